@@ -1,0 +1,71 @@
+"""The project's exceptions.
+
+Every error raised on purpose by pmexo-fmu derives from :class:`PmexoError`. The
+subclasses also derive from the built-in exception a caller would expect
+(``ValueError`` for bad input, ``RuntimeError`` for a failed run), so that
+``except ValueError`` keeps working for code that does not know this package.
+
+Standard library only: this module travels inside the FMUs.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+class PmexoError(Exception):
+    """Base class of every error raised by pmexo-fmu."""
+
+
+class ParameterError(PmexoError, ValueError):
+    """A model or controller parameter is outside its physical range."""
+
+    def __init__(self, owner: str, name: str, value, requirement: str):
+        self.owner = owner
+        self.name = name
+        self.value = value
+        self.requirement = requirement
+        super().__init__(f"{owner}.{name} = {value!r} is invalid: {requirement}")
+
+
+class ScenarioError(PmexoError, ValueError):
+    """A scenario name, parameter key or parameter value is not accepted."""
+
+
+class ModelDomainError(PmexoError, ValueError):
+    """A model function was called outside the domain where its physics holds.
+
+    Raised by the pure model functions, which do not know the simulation time;
+    simulators catch it and re-raise a :class:`SimulationError` with the time.
+    """
+
+    def __init__(self, variable: str, value, requirement: str):
+        self.variable = variable
+        self.value = value
+        self.requirement = requirement
+        super().__init__(f"{variable} = {value!r} is outside the model's range: {requirement}")
+
+
+class SimulationError(PmexoError, RuntimeError):
+    """A run stopped because a signal became invalid.
+
+    Attributes name the component, the variable, the simulation time and the
+    offending value, so that the message can say exactly what went wrong.
+    """
+
+    def __init__(self, component: str, variable: str, time: float, value, reason: str):
+        self.component = component
+        self.variable = variable
+        self.time = time
+        self.value = value
+        self.reason = reason
+        super().__init__(
+            f"{component}.{variable} = {value!r} at t = {time:.6g} s: {reason}"
+        )
+
+
+def check_finite(component: str, variable: str, time: float, value: float) -> float:
+    """Return ``value`` if finite, else raise :class:`SimulationError`."""
+    if not math.isfinite(value):
+        raise SimulationError(component, variable, time, value, "value is not finite")
+    return value

@@ -1,0 +1,290 @@
+"""The MIMO sliding-mode controller (eq 12-51, MODEL-NOTES 10-13).
+
+Outputs: knee angle ``y1 = theta`` and average pressure ``y2 = (P_F + P_E)/2``
+(eq 14). Sliding surfaces (eq 31-32):
+
+    sigma1 = lam^2 e + 2 lam e' + e''        e = theta - theta_ref
+    sigma2 = (P_F + P_E)/2 - P0_ref
+
+Their derivatives (eq 34, with 2 lam where eq 34/37 print lam: MODEL-NOTES 11):
+
+    sigma1' = h1 + s1 + q1 mdot_F + q2 mdot_E
+    sigma2' = h2 + s2 + q3 mdot_F + q4 mdot_E
+
+with ``a = theta''`` the model acceleration (L_f^2 y1, eq 21) and
+
+    h1 = da/dtheta theta' + da/dtheta' a + da/dP_F f_F + da/dP_E f_E   (L_f^3 y1)
+    s1 = lam^2 e' + 2 lam (a - theta_ref'') - theta_ref'''
+    h2 = (f_F + f_E)/2,  s2 = -P0_ref'
+    q1 = da/dP_F g_F, q2 = da/dP_E g_E, q3 = g_F/2, q4 = g_E/2
+
+where ``dP_i/dt = f_i + g_i mdot_i`` is eq 8 split into its drift
+``f_i = -gamma P_i,abs V_i'/V_i`` and gain ``g_i = gamma R T / V_i``. Every
+partial derivative is taken of the plant as implemented here (eq 4-7 with the
+signs of MODEL-NOTES 2, the cable clip, gravity), not of the printed eq 17/26-27.
+
+The paper's inputs are the valve areas, but ``mdot_i = A_i Lambda_i`` and Lambda
+depends on the flow direction, i.e. on the sign of the command, as does B(P): the
+system is not affine in A (MODEL-NOTES 10). It is affine in the mass flows, so the
+law (eq 38-40, 50) is solved for them,
+
+    mdot = Qm^-1 (u_eq + u_rob),  u_eq = -H - S,
+    u_rob = -[k1 sat(sigma1/phi1), k2 sat(sigma2/phi2)],
+
+for each assumption of the two flow directions (the previous one first) until the
+signs of the solution agree with the assumption (if none does, a flow sits on
+the boundary where B switches, and the assumption whose flows contradict it
+least is kept); each mass flow is then divided by
+the Lambda of the direction it produces, and the area saturated at +-A_max.
+The valve voltage follows from eq 51, clipped to 0-10 V.
+
+Standard library only: this module travels inside the FMUs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+from ..errors import ModelDomainError
+from .common import PA_PER_BAR, require, require_finite
+from .force import damping, flow_mode, force_law, force_law_dP, stiffness
+from .load import gravity_torque
+from .plant import PlantParams
+from .pressure import contraction_rates, contractions, muscle_volume, volume_rate
+from .valve import flow_function, saturate_area, valve_voltage
+
+ACCELERATION_SOURCES = ("model", "measured")
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Gains of the SMC (TABLE I as read in MODEL-NOTES 12) and its plant model."""
+
+    lam: float = 8.0
+    """Sliding-surface bandwidth lambda, 1/s (TABLE I's 458 deg/s read as 8 rad/s)."""
+    k1: float = 1.0e7
+    """Robust gain of sigma1, rad/s^3 (TABLE I)."""
+    phi1: float = 3.2e5
+    """Boundary layer of sigma1, rad/s^2 (TABLE I; only k1/phi1 = 31.25 1/s matters)."""
+    k2: float = 5.0e4
+    """Robust gain of sigma2, Pa/s (TABLE I, MODEL-NOTES 12)."""
+    phi2: float = 8.0e3
+    """Boundary layer of sigma2, Pa (TABLE I's 8 read in kPa, MODEL-NOTES 12)."""
+    period: float = 0.01
+    """Sampling period, s (100 Hz, section IV)."""
+    acceleration: str = "model"
+    """theta'' in sigma1: ``"model"`` (L_f^2 y1, eq 21) or ``"measured"`` (an input)."""
+    model: PlantParams = field(default_factory=PlantParams)
+    """The plant model the controller inverts: TABLE I's constants by default."""
+
+    def __post_init__(self):
+        require_finite(self)
+        o = "ControllerParams"
+        for name in ("lam", "k1", "phi1", "k2", "phi2", "period"):
+            v = getattr(self, name)
+            require(o, name, v, v > 0.0, "must be > 0")
+        require(o, "acceleration", self.acceleration, self.acceleration in ACCELERATION_SOURCES,
+                f"must be one of {ACCELERATION_SOURCES}")
+
+
+class Reference(NamedTuple):
+    """What the controller tracks at one instant."""
+
+    theta: float
+    """Knee angle reference, rad."""
+    dtheta: float
+    """Its first derivative, rad/s."""
+    ddtheta: float
+    """Its second derivative, rad/s^2."""
+    dddtheta: float
+    """Its third derivative, rad/s^3."""
+    P0: float
+    """Average-pressure set point, gauge Pa."""
+    dP0: float
+    """Its derivative, Pa/s."""
+
+
+class ModelTerms(NamedTuple):
+    """The controller model's acceleration, its partial derivatives and the pressure split."""
+
+    a: float
+    """Model acceleration theta'' (L_f^2 y1), rad/s^2."""
+    da_dtheta: float
+    """d a / d theta, 1/s^2."""
+    da_ddtheta: float
+    """d a / d theta', 1/s."""
+    da_dP_F: float
+    """d a / d P_F, rad/(s^2 Pa)."""
+    da_dP_E: float
+    """d a / d P_E, rad/(s^2 Pa)."""
+    f_F: float
+    """Drift of dP_F/dt at zero flow, Pa/s."""
+    f_E: float
+    """Drift of dP_E/dt at zero flow, Pa/s."""
+    g_F: float
+    """Gain of dP_F/dt per kg/s, Pa/kg."""
+    g_E: float
+    """Gain of dP_E/dt per kg/s, Pa/kg."""
+
+
+class ControlOutput(NamedTuple):
+    """The controller's command and diagnostics at one sample."""
+
+    A_F: float
+    """Flexor valve area, m^2 (> 0 fills from supply, < 0 exhausts)."""
+    A_E: float
+    """Extensor valve area, m^2."""
+    U_F: float
+    """Flexor valve voltage, V (eq 51)."""
+    U_E: float
+    """Extensor valve voltage, V (eq 51)."""
+    sigma1: float
+    """Trajectory sliding variable, rad/s^2 (eq 31)."""
+    sigma2: float
+    """Pressure sliding variable, Pa (eq 32)."""
+    mdot_F: float
+    """Mass flow the law asks of the flexors, kg/s."""
+    mdot_E: float
+    """Mass flow the law asks of the extensors, kg/s."""
+    inflating_F: bool
+    """Flow direction assumed for the flexors (hysteresis mode)."""
+    inflating_E: bool
+    """Flow direction assumed for the extensors."""
+
+
+def model_terms(
+    theta: float, dtheta: float, P_F: float, P_E: float,
+    inflating_F: bool, inflating_E: bool, model: PlantParams,
+) -> ModelTerms:
+    """Acceleration of the model plant and its partial derivatives (eq 17-30 re-derived).
+
+    The human torque is unknown to the controller (zero in its model). Where the
+    cable clip holds a muscle's force at zero, its derivatives are zero too; if
+    both sides are slack the unclipped law is used, so that Qm stays invertible.
+    """
+    geo, fp, lp, gas = model.geometry, model.force, model.load, model.gas
+    n, r = geo.muscles_per_side, geo.r
+    x_F, x_E = contractions(theta, geo)
+    dx_F, dx_E = contraction_rates(dtheta, geo)
+    LF = force_law(P_F, x_F, dx_F, inflating_F, fp)
+    LE = force_law(P_E, x_E, dx_E, inflating_E, fp)
+    cF = 0.0 if (fp.cable_slack and LF < 0.0) else 1.0
+    cE = 0.0 if (fp.cable_slack and LE < 0.0) else 1.0
+    tau = n * r * (cF * LF - cE * LE)
+    a = (tau - lp.xi * dtheta + gravity_torque(theta, lp)) / lp.J
+    if cF == 0.0 and cE == 0.0:
+        cF = cE = 1.0
+    pF, pE = P_F / PA_PER_BAR, P_E / PA_PER_BAR
+    K_F, _ = stiffness(pF, fp)
+    K_E, _ = stiffness(pE, fp)
+    B_F, _ = damping(pF, inflating_F, fp)
+    B_E, _ = damping(pE, inflating_E, fp)
+    # d x_E / d theta = -r and tau has -L_E: both sides add with a + sign.
+    da_dtheta = (n * r * r * (cF * K_F + cE * K_E) - lp.G * math.cos(theta - lp.theta_h)) / lp.J
+    da_ddtheta = (n * r * r * (cF * B_F + cE * B_E) - lp.xi) / lp.J
+    da_dP_F = n * r * cF * force_law_dP(P_F, x_F, dx_F, inflating_F, fp) / lp.J
+    da_dP_E = -n * r * cE * force_law_dP(P_E, x_E, dx_E, inflating_E, fp) / lp.J
+    V_F = muscle_volume(x_F, geo)
+    V_E = muscle_volume(x_E, geo)
+    g = gas.gamma
+    f_F = -g * (P_F + gas.P_atm) * volume_rate(x_F, dx_F, geo) / V_F
+    f_E = -g * (P_E + gas.P_atm) * volume_rate(x_E, dx_E, geo) / V_E
+    g_F = g * gas.R * gas.T / V_F
+    g_E = g * gas.R * gas.T / V_E
+    return ModelTerms(a, da_dtheta, da_ddtheta, da_dP_F, da_dP_E, f_F, f_E, g_F, g_E)
+
+
+def sat(s: float) -> float:
+    """Boundary-layer saturation (eq 50): s clipped to [-1, 1]."""
+    return max(-1.0, min(1.0, s))
+
+
+def area_for_flow(mdot: float, P: float, model: PlantParams) -> float:
+    """Signed valve area that gives mass flow ``mdot`` into a side at gauge ``P``.
+
+    Inflow comes from the supply, outflow goes to the atmosphere; a flow the
+    pressures cannot give (inflow above supply, outflow below atmosphere) gets a
+    closed valve, the command nearest to it.
+    """
+    gas, valve = model.gas, model.valve
+    if mdot == 0.0:
+        return 0.0
+    p = P + gas.P_atm
+    if mdot > 0.0:
+        p_up, p_down, sign = valve.P_s + gas.P_atm, p, 1.0
+    else:
+        p_up, p_down, sign = p, gas.P_atm, -1.0
+    if not (p_up > p_down and p_down > 0.0):
+        return 0.0
+    lam = flow_function(p_up, p_down, gas, valve)
+    if lam <= 0.0:
+        return sign * valve.A_max
+    return saturate_area(mdot / lam, valve)
+
+
+def smc_control(
+    theta: float, dtheta: float, P_F: float, P_E: float, ref: Reference,
+    params: ControllerParams, previous_modes: tuple[bool, bool] = (True, True),
+    ddtheta_measured: float | None = None,
+) -> ControlOutput:
+    """One evaluation of the MIMO SMC (eq 31-51).
+
+    ``theta`` rad, ``dtheta`` rad/s, ``P_F``/``P_E`` gauge Pa; ``ref`` the
+    reference; ``previous_modes`` the flow directions of the last command (the
+    controller's only state). ``ddtheta_measured`` (rad/s^2) is used in sigma1
+    when ``params.acceleration == "measured"``.
+    """
+    m = params.model
+    lam = params.lam
+    e = theta - ref.theta
+    de = dtheta - ref.dtheta
+    sigma2 = 0.5 * (P_F + P_E) - ref.P0
+    v2_rob = -params.k2 * sat(sigma2 / params.phi2)
+    measured = params.acceleration == "measured"
+    if measured and ddtheta_measured is None:
+        raise ValueError("acceleration='measured' needs ddtheta_measured")
+
+    candidates = [previous_modes]
+    for c in ((True, True), (True, False), (False, True), (False, False)):
+        if c != previous_modes:
+            candidates.append(c)
+    best, best_miss = None, math.inf
+    for mF, mE in candidates:
+        t = model_terms(theta, dtheta, P_F, P_E, mF, mE, m)
+        acc = ddtheta_measured if measured else t.a
+        dde = acc - ref.ddtheta
+        sigma1 = lam * lam * e + 2.0 * lam * de + dde
+        h1 = t.da_dtheta * dtheta + t.da_ddtheta * acc + t.da_dP_F * t.f_F + t.da_dP_E * t.f_E
+        s1 = lam * lam * de + 2.0 * lam * dde - ref.dddtheta
+        h2 = 0.5 * (t.f_F + t.f_E)
+        s2 = -ref.dP0
+        v1 = -h1 - s1 - params.k1 * sat(sigma1 / params.phi1)
+        v2 = -h2 - s2 + v2_rob
+        q1, q2 = t.da_dP_F * t.g_F, t.da_dP_E * t.g_E
+        q3, q4 = 0.5 * t.g_F, 0.5 * t.g_E
+        det = q1 * q4 - q2 * q3
+        if not det > 0.0:
+            raise ModelDomainError(
+                "det(Qm)", det, "the model has lost control authority (d theta''/d P has the wrong sign)"
+            )
+        w_F = (q4 * v1 - q2 * v2) / det
+        w_E = (q1 * v2 - q3 * v1) / det
+        # Flow that runs against the direction assumed for it, per side.
+        miss = (0.0 if flow_mode(w_F, mF) == mF else abs(w_F)) + (0.0 if flow_mode(w_E, mE) == mE else abs(w_E))
+        if miss < best_miss:
+            best, best_miss = (w_F, w_E, sigma1, mF, mE), miss
+        if miss == 0.0:
+            break
+    # With no self-consistent assumption (a flow sits on the boundary where B
+    # switches), the assumption whose flows contradict it least is kept; the
+    # reported modes are those of the flows actually commanded.
+    w_F, w_E, sigma1, mF, mE = best
+    mF, mE = flow_mode(w_F, mF), flow_mode(w_E, mE)
+    A_F = area_for_flow(w_F, P_F, m)
+    A_E = area_for_flow(w_E, P_E, m)
+    return ControlOutput(
+        A_F, A_E, valve_voltage(A_F, m.valve), valve_voltage(A_E, m.valve),
+        sigma1, sigma2, w_F, w_E, mF, mE,
+    )

@@ -1,0 +1,271 @@
+"""Scenario sources: the gait reference, the average-pressure schedule, the human
+torque, and the subjects' leg segments (section IV, MODEL-NOTES 15-17).
+
+Standard library only: this module travels inside the FMUs.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from .common import G_ACCEL, require, require_finite
+
+NORMATIVE_CSV = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                             "data", "knee_flexion_normative.csv")
+"""Public normative knee-flexion curve (Schwartz et al. 2008), shipped with the package."""
+
+
+def read_normative_curve(path: str = NORMATIVE_CSV) -> tuple[list[float], list[float]]:
+    """(gait-cycle percent, knee flexion deg) rows of a two-column CSV; ``#`` lines are comments."""
+    pct, deg = [], []
+    with open(path, newline="") as fh:
+        rows = csv.reader(line for line in fh if not line.lstrip().startswith("#"))
+        header = next(rows)
+        if len(header) < 2:
+            raise ValueError(f"{path}: expected two columns, got header {header!r}")
+        for row in rows:
+            if row:
+                pct.append(float(row[0]))
+                deg.append(float(row[1]))
+    return pct, deg
+
+
+class ReferenceSample(NamedTuple):
+    """The knee reference and its derivatives at one instant (rad, rad/s, rad/s^2, rad/s^3)."""
+
+    theta: float
+    dtheta: float
+    ddtheta: float
+    dddtheta: float
+
+
+@dataclass(frozen=True)
+class GaitReference:
+    """Periodic knee-angle reference: a truncated Fourier series of one gait cycle.
+
+    ``theta(t) = c0 + sum_k a_k cos(k w t) + b_k sin(k w t)``, ``w = 2 pi f``, rad;
+    ``t = 0`` is heel strike (0 % of the cycle). Derivatives are analytic, up to
+    the third, which sigma1' needs (MODEL-NOTES 15).
+    """
+
+    frequency: float = 0.2
+    """Gait-cycle frequency, Hz (0.2 Hz: the 5 s cycle of Fig 3)."""
+    c0: float = 0.0
+    """Mean angle, rad."""
+    a: tuple[float, ...] = ()
+    """Cosine coefficients of harmonics 1..n, rad."""
+    b: tuple[float, ...] = ()
+    """Sine coefficients of harmonics 1..n, rad."""
+
+    def __post_init__(self):
+        require_finite(self)
+        require("GaitReference", "frequency", self.frequency, self.frequency > 0.0, "must be > 0 Hz")
+        require("GaitReference", "b", len(self.b), len(self.a) == len(self.b),
+                "needs as many sine as cosine coefficients")
+
+    @classmethod
+    def fit(cls, frequency: float = 0.2, harmonics: int = 6, path: str = NORMATIVE_CSV) -> "GaitReference":
+        """Least-squares Fourier fit of a normative curve sampled evenly over one cycle.
+
+        The last row is dropped when it lies at 100 % (it repeats 0 %). On evenly
+        spaced samples the discrete Fourier coefficients are the least-squares fit.
+        """
+        pct, deg = read_normative_curve(path)
+        if pct and pct[-1] >= 100.0:
+            pct, deg = pct[:-1], deg[:-1]
+        n = len(deg)
+        require("GaitReference", "harmonics", harmonics,
+                isinstance(harmonics, int) and 1 <= harmonics < n / 2,
+                f"must be an integer in [1, {(n - 1) // 2}] for {n} samples")
+        step = 100.0 / n
+        if any(abs(p - i * step) > 1e-6 for i, p in enumerate(pct)):
+            raise ValueError(f"{path}: samples must be evenly spaced from 0 % in steps of {step} %")
+        y = [math.radians(d) for d in deg]
+        c0 = sum(y) / n
+        a, b = [], []
+        for k in range(1, harmonics + 1):
+            a.append(2.0 / n * sum(yj * math.cos(2 * math.pi * k * j / n) for j, yj in enumerate(y)))
+            b.append(2.0 / n * sum(yj * math.sin(2 * math.pi * k * j / n) for j, yj in enumerate(y)))
+        return cls(frequency=frequency, c0=c0, a=tuple(a), b=tuple(b))
+
+    def at_phase(self, phase: float) -> float:
+        """Angle (rad) at a gait-cycle fraction ``phase`` (0 = heel strike, 1 = the next)."""
+        return self(phase / self.frequency).theta
+
+    def __call__(self, t: float) -> ReferenceSample:
+        w = 2.0 * math.pi * self.frequency
+        th, d1, d2, d3 = self.c0, 0.0, 0.0, 0.0
+        for k, (ak, bk) in enumerate(zip(self.a, self.b), start=1):
+            kw = k * w
+            c, s = math.cos(kw * t), math.sin(kw * t)
+            th += ak * c + bk * s
+            d1 += kw * (bk * c - ak * s)
+            d2 -= kw * kw * (ak * c + bk * s)
+            d3 += kw * kw * kw * (ak * s - bk * c)
+        return ReferenceSample(th, d1, d2, d3)
+
+
+def _smoothstep(u: float) -> tuple[float, float]:
+    """Cosine blend 0 -> 1 on u in [0, 1] and its derivative d/du."""
+    if u <= 0.0:
+        return 0.0, 0.0
+    if u >= 1.0:
+        return 1.0, 0.0
+    return 0.5 - 0.5 * math.cos(math.pi * u), 0.5 * math.pi * math.sin(math.pi * u)
+
+
+@dataclass(frozen=True)
+class PressureSchedule:
+    """Average-pressure set point as a staircase of levels (Fig 3's steps).
+
+    ``levels`` are ``(time s, gauge Pa)`` pairs in increasing time, the first at
+    or before the start. With ``ramp = 0`` each change is a true step (derivative
+    zero); with ``ramp > 0`` it is a cosine blend over ``ramp`` seconds, with its
+    analytic derivative.
+    """
+
+    levels: tuple[tuple[float, float], ...] = ((0.0, 360.0e3),)
+    ramp: float = 0.0
+    """Duration of each transition, s."""
+
+    def __post_init__(self):
+        require("PressureSchedule", "levels", self.levels, len(self.levels) >= 1, "needs at least one level")
+        times = [t for t, _ in self.levels]
+        for t, p in self.levels:
+            require("PressureSchedule", "levels", (t, p), math.isfinite(t) and math.isfinite(p),
+                    "times and pressures must be finite")
+            require("PressureSchedule", "levels", (t, p), p >= 0.0, "set points must be >= 0 Pa gauge")
+        require("PressureSchedule", "levels", times, all(b > a for a, b in zip(times, times[1:])),
+                "times must increase")
+        require("PressureSchedule", "ramp", self.ramp, math.isfinite(self.ramp) and self.ramp >= 0.0,
+                "must be >= 0 s")
+        gaps = [b - a for a, b in zip(times, times[1:])]
+        require("PressureSchedule", "ramp", self.ramp, all(self.ramp <= g for g in gaps),
+                "must not exceed the time between two levels")
+
+    @classmethod
+    def constant(cls, P0: float) -> "PressureSchedule":
+        """A single level from t = 0."""
+        return cls(levels=((0.0, P0),))
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        """(set point gauge Pa, its derivative Pa/s) at time ``t``."""
+        value, rate = self.levels[0][1], 0.0
+        for (t_prev, p_prev), (t_i, p_i) in zip(self.levels, self.levels[1:]):
+            if t < t_i:
+                break
+            if self.ramp > 0.0 and t < t_i + self.ramp:
+                s, ds = _smoothstep((t - t_i) / self.ramp)
+                return p_prev + (p_i - p_prev) * s, (p_i - p_prev) * ds / self.ramp
+            value = p_i
+        return value, rate
+
+
+HUMAN_MODES = ("relaxed", "obstruct")
+
+
+@dataclass(frozen=True)
+class HumanTorque:
+    """Torque the strapped subject applies to the knee, N m, positive flexing.
+
+    ``"relaxed"``: zero. ``"obstruct"``: the subject resists the mechanism's
+    flexion with ``magnitude`` N m from ``start`` to ``end`` of each gait cycle
+    (fractions; the paper's window runs from the start of swing to maximum
+    flexion, ~60-72 %: MODEL-NOTES 16), rising and falling with cosine ramps of
+    ``ramp`` (fraction of the cycle) inside the window.
+    """
+
+    mode: str = "relaxed"
+    magnitude: float = 15.0
+    """Resisting torque at full effort, N m (an assumption: the paper gives none)."""
+    start: float = 0.60
+    end: float = 0.72
+    ramp: float = 0.02
+    frequency: float = 0.2
+    """Gait-cycle frequency, Hz: the window repeats every cycle."""
+
+    def __post_init__(self):
+        require_finite(self)
+        o = "HumanTorque"
+        require(o, "mode", self.mode, self.mode in HUMAN_MODES, f"must be one of {HUMAN_MODES}")
+        require(o, "magnitude", self.magnitude, self.magnitude >= 0.0, "must be >= 0 N m")
+        require(o, "start", self.start, 0.0 <= self.start < 1.0, "must be a cycle fraction in [0, 1)")
+        require(o, "end", self.end, self.start < self.end <= 1.0, "must be in (start, 1]")
+        require(o, "ramp", self.ramp, 0.0 <= self.ramp <= 0.5 * (self.end - self.start),
+                "must be in [0, (end - start)/2]")
+        require(o, "frequency", self.frequency, self.frequency > 0.0, "must be > 0 Hz")
+
+    def weight(self, t: float) -> float:
+        """Effort 0..1 at time ``t``."""
+        if self.mode == "relaxed":
+            return 0.0
+        phase = (t * self.frequency) % 1.0
+        if phase < self.start or phase > self.end:
+            return 0.0
+        if self.ramp == 0.0:
+            return 1.0
+        up, _ = _smoothstep((phase - self.start) / self.ramp)
+        down, _ = _smoothstep((self.end - phase) / self.ramp)
+        return min(up, down)
+
+    def __call__(self, t: float) -> float:
+        """Human torque at ``t``, N m (negative: resisting flexion)."""
+        return -self.magnitude * self.weight(t)
+
+
+@dataclass(frozen=True)
+class Subject:
+    """A subject of section IV, by sex, height and body mass."""
+
+    name: str
+    sex: str
+    height: float
+    """Body height, m."""
+    mass: float
+    """Body mass, kg."""
+
+    def __post_init__(self):
+        require("Subject", "height", self.height, math.isfinite(self.height) and 0.5 < self.height < 2.5,
+                "must be a body height in m (0.5-2.5)")
+        require("Subject", "mass", self.mass, math.isfinite(self.mass) and 10.0 < self.mass < 300.0,
+                "must be a body mass in kg (10-300)")
+
+
+class LegSegment(NamedTuple):
+    """Shank and foot of a subject, about the knee (Winter's tables, MODEL-NOTES 17)."""
+
+    mass: float
+    """kg: 0.061 M."""
+    length: float
+    """Knee to ankle, m: 0.246 H."""
+    com: float
+    """Centre of mass from the knee, m: 0.606 L."""
+    inertia: float
+    """Moment of inertia about the knee, kg m^2: m (0.735 L)^2."""
+    gravity_torque: float
+    """Largest gravity torque, N m: m g com."""
+
+
+def leg_segment(subject: Subject) -> LegSegment:
+    """Leg-and-foot segment of ``subject`` from anthropometric proportions (Winter)."""
+    m = 0.061 * subject.mass
+    L = 0.246 * subject.height
+    com = 0.606 * L
+    k = 0.735 * L
+    return LegSegment(m, L, com, m * k * k, m * G_ACCEL * com)
+
+
+SUBJECTS = {
+    "fig3": Subject("fig3", "male", 1.78, 75.0),
+    "S1": Subject("S1", "male", 1.85, 100.0),
+    "S2": Subject("S2", "male", 1.78, 73.0),
+    "S3": Subject("S3", "male", 1.79, 93.0),
+    "S4": Subject("S4", "male", 1.70, 62.0),
+    "S5": Subject("S5", "female", 1.67, 55.0),
+}
+"""The paper's subjects: ``fig3`` is the subject of the first and last experiments
+(Fig 3 and Fig 5), S1-S5 those of Fig 4 (section IV)."""

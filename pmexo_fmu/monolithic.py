@@ -1,0 +1,174 @@
+"""The monolithic reference engine: the whole closed loop as one model.
+
+The plant (all four stages) is integrated as one ODE, with fixed-step RK4 or with
+``scipy.integrate.solve_ivp``; the controller is sampled every ``period`` with a
+zero-order hold, as on the hardware (100 Hz). This is the yardstick for the
+co-simulation: it has no coupling error, only integration error, and that can
+be made as small as wanted (``integrator="solve_ivp"`` with a tight ``rtol``).
+
+Timing: sample ``k`` is at ``t_k = k * period`` (an integer count, never an
+accumulated float). At ``t_k`` the controller reads the plant state, its command
+is held over ``[t_k, t_k+1)``, and one row is recorded: the state at ``t_k``, the
+reference, and the plant's signals under the new command.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .errors import ModelDomainError, ScenarioError, SimulationError
+from .model.controller import Reference, smc_control
+from .model.plant import PlantState, plant_signals
+from .scenarios import ScenarioSetup
+from .signals import COLUMNS
+
+INTEGRATORS = ("rk4", "solve_ivp")
+_STATE_COMPONENT = (("knee", "theta"), ("knee", "dtheta"), ("muscle_pressure", "P_F"), ("muscle_pressure", "P_E"))
+
+
+@dataclass
+class RunResult:
+    """Recorded signals of one run, one row per controller sample."""
+
+    columns: tuple[str, ...]
+    data: np.ndarray
+    wall_time: float
+    """Wall-clock time of the simulation loop, s."""
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[:, self.columns.index(name)]
+
+
+def _ticks(duration: float, unit: float, what: str, unit_name: str) -> int:
+    n = int(round(duration / unit))
+    if n < 1 or abs(n * unit - duration) > 1e-9 * max(1.0, duration):
+        raise ScenarioError(f"{what} = {duration!r} s is not a whole multiple of the {unit_name} {unit!r} s")
+    return n
+
+
+def run_monolithic(
+    setup: ScenarioSetup,
+    integrator: str = "rk4",
+    step: float = 1.0e-3,
+    rtol: float = 1.0e-10,
+    atol: float | None = None,
+    on_row: Callable[[list[float]], None] | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> RunResult:
+    """Simulate ``setup`` and return the recorded rows.
+
+    ``integrator``: ``"rk4"`` (fixed step ``step``, s, a divisor of the controller
+    period) or ``"solve_ivp"`` (DOP853 with ``rtol`` and ``atol`` restarted at
+    every sample). ``on_row`` receives every recorded row as it is made (a
+    streaming recorder), ``progress`` the simulated time after every sample.
+    """
+    if integrator not in INTEGRATORS:
+        raise ScenarioError(f"unknown integrator {integrator!r}; choose one of {INTEGRATORS}")
+    period = setup.controller.period
+    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0.0):
+        raise ScenarioError(f"integration step {step!r} s must be > 0")
+    n_samples = _ticks(setup.stop_time, period, "stop time", "controller period")
+    n_sub = _ticks(period, step, "controller period", "integration step") if integrator == "rk4" else 0
+
+    plant, cp, ref_fn, sched, human = setup.plant, setup.controller, setup.reference, setup.schedule, setup.human
+    measured = cp.acceleration == "measured"
+    x = tuple(setup.initial_state)
+    plant_modes = setup.initial_modes
+    ctrl_modes = setup.initial_modes
+    u_prev = (0.0, 0.0)
+    rows: list[list[float]] = []
+    t0 = _time.perf_counter()
+
+    def deriv(t, y, A_F, A_E, modes):
+        s = plant_signals(PlantState(*y), A_F, A_E, human(t), modes, plant)
+        return y[1], s.ddtheta, s.dP_F, s.dP_E, s
+
+    for k in range(n_samples + 1):
+        t = k * period
+        for i, value in enumerate(x):
+            if not math.isfinite(value):
+                comp, var = _STATE_COMPONENT[i]
+                raise SimulationError(comp, var, t, value, "state is not finite")
+        r = ref_fn(t)
+        P0, dP0 = sched(t)
+        tau_h = human(t)
+        ref = Reference(r.theta, r.dtheta, r.ddtheta, r.dddtheta, P0, dP0)
+        try:
+            acc = None
+            if measured:
+                acc = plant_signals(PlantState(*x), u_prev[0], u_prev[1], tau_h, plant_modes, plant).ddtheta
+            u = smc_control(x[0], x[1], x[2], x[3], ref, cp, ctrl_modes, acc)
+        except ModelDomainError as exc:
+            raise SimulationError("controller", exc.variable, t, exc.value, exc.requirement) from exc
+        except ZeroDivisionError as exc:
+            raise SimulationError("controller", "Qm", t, float("nan"), "singular decoupling matrix") from exc
+        ctrl_modes = (u.inflating_F, u.inflating_E)
+        try:
+            s = plant_signals(PlantState(*x), u.A_F, u.A_E, tau_h, plant_modes, plant)
+        except ModelDomainError as exc:
+            raise SimulationError("plant", exc.variable, t, exc.value, exc.requirement) from exc
+        row = [t, x[0], x[1], s.ddtheta, x[2], x[3], s.mdot_F, s.mdot_E, s.L_F, s.L_E, s.tau,
+               u.A_F, u.A_E, u.U_F, u.U_E, u.sigma1, u.sigma2,
+               r.theta, r.dtheta, r.ddtheta, r.dddtheta, P0, dP0, tau_h]
+        rows.append(row)
+        if on_row is not None:
+            on_row(row)
+        if progress is not None:
+            progress(t)
+        if k == n_samples:
+            break
+        A_F, A_E = u.A_F, u.A_E
+        u_prev = (A_F, A_E)
+        try:
+            if integrator == "rk4":
+                x, plant_modes = _rk4_interval(deriv, t, x, A_F, A_E, plant_modes, step, n_sub)
+            else:
+                x, plant_modes = _ivp_interval(deriv, t, t + period, x, A_F, A_E, plant_modes, rtol, atol)
+        except ModelDomainError as exc:
+            raise SimulationError("plant", exc.variable, t, exc.value, exc.requirement) from exc
+    wall = _time.perf_counter() - t0
+    return RunResult(COLUMNS, np.asarray(rows, dtype=float), wall)
+
+
+def _rk4_interval(deriv, t, x, A_F, A_E, modes, h, n):
+    """``n`` classical RK4 steps of size ``h`` from ``t``; modes updated after each step."""
+    th, dth, pf, pe = x
+    for j in range(n):
+        tj = t + j * h
+        k1 = deriv(tj, (th, dth, pf, pe), A_F, A_E, modes)
+        y2 = (th + 0.5 * h * k1[0], dth + 0.5 * h * k1[1], pf + 0.5 * h * k1[2], pe + 0.5 * h * k1[3])
+        k2 = deriv(tj + 0.5 * h, y2, A_F, A_E, modes)
+        y3 = (th + 0.5 * h * k2[0], dth + 0.5 * h * k2[1], pf + 0.5 * h * k2[2], pe + 0.5 * h * k2[3])
+        k3 = deriv(tj + 0.5 * h, y3, A_F, A_E, modes)
+        y4 = (th + h * k3[0], dth + h * k3[1], pf + h * k3[2], pe + h * k3[3])
+        k4 = deriv(tj + h, y4, A_F, A_E, modes)
+        c = h / 6.0
+        th += c * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+        dth += c * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+        pf += c * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+        pe += c * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+        s = deriv(t + (j + 1) * h, (th, dth, pf, pe), A_F, A_E, modes)[4]
+        modes = (s.inflating_F, s.inflating_E)
+    return (th, dth, pf, pe), modes
+
+
+def _ivp_interval(deriv, t0, t1, x, A_F, A_E, modes, rtol, atol):
+    """One hold interval with DOP853; the modes are those of the interval's flows."""
+    from scipy.integrate import solve_ivp
+
+    if atol is None:
+        atol = [1e-12, 1e-10, 1e-4, 1e-4]
+    sol = solve_ivp(
+        lambda t, y: deriv(t, y, A_F, A_E, modes)[:4],
+        (t0, t1), list(x), method="DOP853", rtol=rtol, atol=atol,
+    )
+    if not sol.success:
+        raise ModelDomainError("solve_ivp", t0, sol.message)
+    y = tuple(float(v) for v in sol.y[:, -1])
+    s = deriv(t1, y, A_F, A_E, modes)[4]
+    return y, (s.inflating_F, s.inflating_E)

@@ -1,0 +1,193 @@
+"""Recording, metrics, summaries and figures of a run, shared by every engine.
+
+A run directory holds ``results.csv`` (``time`` then one column per signal,
+``component.variable``, SI units), ``summary.json`` and ``tracking.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from . import signals as sig
+
+
+class CsvRecorder:
+    """Streams rows to a CSV file as they are made, so that a run that fails
+    leaves on disk everything recorded before the failure.
+
+    Values are written with ``repr`` (shortest round-trip form): two runs with
+    the same inputs give byte-identical files. Use as a context manager.
+    """
+
+    def __init__(self, path: str, columns: Sequence[str], flush_every: int = 200):
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        self.path = path
+        self._fh = open(path, "w", newline="")
+        self._writer = csv.writer(self._fh)
+        self._writer.writerow(columns)
+        self._flush_every = flush_every
+        self._pending = 0
+        self.rows = 0
+
+    def __call__(self, row: Iterable[float]) -> None:
+        self._writer.writerow([repr(float(v)) for v in row])
+        self.rows += 1
+        self._pending += 1
+        if self._pending >= self._flush_every:
+            self._fh.flush()
+            self._pending = 0
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self._fh.flush()
+            self._fh.close()
+
+    def __enter__(self) -> "CsvRecorder":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def read_results(path: str) -> tuple[tuple[str, ...], np.ndarray]:
+    """(columns, data) of a ``results.csv``."""
+    with open(path, newline="") as fh:
+        header = tuple(next(csv.reader(fh)))
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return header, data
+
+
+def _col(columns: Sequence[str], data: np.ndarray, name: str) -> np.ndarray:
+    """The column ``name``, or else the one whose variable part matches (``*.theta``)."""
+    columns = list(columns)
+    if name in columns:
+        return data[:, columns.index(name)]
+    var = "." + name.split(".")[-1]
+    for i, c in enumerate(columns):
+        if c.endswith(var):
+            return data[:, i]
+    raise KeyError(f"no column {name!r} (or ending in {var!r}) among {columns}")
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
+
+
+def _maxabs(x: np.ndarray) -> float:
+    return float(np.max(np.abs(x))) if x.size else float("nan")
+
+
+def tracking_metrics(
+    columns: Sequence[str], data: np.ndarray, metrics_start: float = 0.0,
+    levels: Sequence[tuple[float, float]] = (),
+) -> dict[str, Any]:
+    """Tracking metrics of a run from its recorded columns.
+
+    Knee error ``theta - theta_ref`` and average-pressure error
+    ``(P_F + P_E)/2 - P0_ref`` over ``t >= metrics_start``; per set-point level
+    (``levels``: (time s, gauge Pa) of the schedule) the same over the level's
+    span, with the pressure step's 10-90 % rise time and overshoot.
+    """
+    t = _col(columns, data, "time")
+    err_deg = np.degrees(_col(columns, data, sig.THETA) - _col(columns, data, sig.THETA_REF))
+    p_avg = 0.5 * (_col(columns, data, sig.P_F) + _col(columns, data, sig.P_E))
+    p_ref = _col(columns, data, sig.P0_REF)
+    perr_kpa = (p_avg - p_ref) / 1e3
+    m = t >= metrics_start - 1e-12
+    out: dict[str, Any] = {
+        "metrics_start_s": float(metrics_start),
+        "rms_error_deg": _rms(err_deg[m]),
+        "max_error_deg": _maxabs(err_deg[m]),
+        "rms_pressure_error_kpa": _rms(perr_kpa[m]),
+        "max_pressure_error_kpa": _maxabs(perr_kpa[m]),
+    }
+    segments = []
+    for i, (t_i, p_i) in enumerate(levels):
+        t_end = levels[i + 1][0] if i + 1 < len(levels) else math.inf
+        s = (t >= max(t_i, metrics_start) - 1e-12) & (t < t_end - 1e-12)
+        if not s.any():
+            continue
+        seg: dict[str, Any] = {
+            "start_s": float(t_i), "end_s": float(min(t_end, t[-1])), "p0_kpa": p_i / 1e3,
+            "rms_error_deg": _rms(err_deg[s]), "max_error_deg": _maxabs(err_deg[s]),
+            "rms_pressure_error_kpa": _rms(perr_kpa[s]),
+        }
+        if i > 0:
+            seg.update(step_response(t[s], p_avg[s], levels[i - 1][1], p_i))
+        segments.append(seg)
+    if segments:
+        out["segments"] = segments
+    return out
+
+
+def step_response(t: np.ndarray, y: np.ndarray, y0: float, y1: float) -> dict[str, float]:
+    """10-90 % rise time (s) and overshoot (kPa, >= 0) of a pressure step y0 -> y1 (Pa)."""
+    span = y1 - y0
+    if span == 0.0 or t.size == 0:
+        return {}
+    u = (y - y0) / span
+    t10 = t[np.argmax(u >= 0.1)] if (u >= 0.1).any() else math.nan
+    t90 = t[np.argmax(u >= 0.9)] if (u >= 0.9).any() else math.nan
+    over = float(max(0.0, np.max((y - y1) * np.sign(span)))) / 1e3
+    return {"rise_time_s": float(t90 - t10), "overshoot_kpa": over}
+
+
+def write_summary(path: str, summary: dict[str, Any]) -> None:
+    with open(path, "w") as fh:
+        json.dump(summary, fh, indent=2, sort_keys=False)
+        fh.write("\n")
+
+
+def plot_tracking(
+    columns: Sequence[str], data: np.ndarray, path: str, title: str = "",
+) -> str:
+    """Knee angle vs reference, its error, and average pressure vs set point.
+
+    Intervals where the human torque is non-zero are shaded. Returns ``path``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = _col(columns, data, "time")
+    th = np.degrees(_col(columns, data, sig.THETA))
+    th_ref = np.degrees(_col(columns, data, sig.THETA_REF))
+    p_avg = 0.5 * (_col(columns, data, sig.P_F) + _col(columns, data, sig.P_E)) / 1e3
+    p_ref = _col(columns, data, sig.P0_REF) / 1e3
+    fig, ax = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True,
+                           gridspec_kw={"height_ratios": [3, 1.3, 2]})
+    ax[0].plot(t, th_ref, "k--", lw=1.2, label="reference")
+    ax[0].plot(t, th, "C0", lw=1.4, label="knee angle")
+    ax[0].set_ylabel("knee flexion (deg)")
+    ax[1].plot(t, th - th_ref, "C3", lw=1.0)
+    ax[1].axhline(0.0, color="k", lw=0.5)
+    ax[1].set_ylabel("error (deg)")
+    ax[2].plot(t, p_ref, "k--", lw=1.2, label="set point")
+    ax[2].plot(t, p_avg, "C2", lw=1.4, label="average pressure")
+    ax[2].set_ylabel("pressure (kPa gauge)")
+    ax[2].set_xlabel("time (s)")
+    if sig.TAU_H in columns:
+        active = np.abs(_col(columns, data, sig.TAU_H)) > 1e-9
+        if active.any():
+            edges = np.flatnonzero(np.diff(np.r_[0, active.astype(int), 0]))
+            for a, b in zip(edges[::2], edges[1::2]):
+                for axis in ax:
+                    axis.axvspan(t[a], t[min(b, len(t) - 1)], color="gold", alpha=0.3, lw=0)
+            ax[0].plot([], [], color="gold", alpha=0.5, lw=6, label="human obstructs")
+    for axis in (ax[0], ax[2]):
+        axis.legend(loc="upper right", fontsize=8)
+    for axis in ax:
+        axis.grid(alpha=0.3)
+    if title:
+        ax[0].set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

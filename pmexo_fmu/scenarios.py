@@ -1,0 +1,310 @@
+"""The paper's experiments as scenarios: named parameter sets that expand to a
+complete closed loop (plant, controller, sources, initial state, stop time).
+
+Every engine (the monolithic reference, the co-simulation) builds its run from a
+:class:`ScenarioSetup`, so both engines run the same experiment.
+
+- ``gait``: Fig 3. One subject, 0.2 Hz gait, average pressure 200 -> 320 -> 360 kPa.
+- ``compliance``: Fig 4. A subject S1-S5 at one average pressure, relaxed or obstructing.
+- ``bandwidth``: Fig 5. The Fig 3 subject at 360 kPa at one gait frequency.
+
+Standard library only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from .errors import ParameterError, ScenarioError
+from .model.common import PA_PER_BAR
+from .model.controller import ACCELERATION_SOURCES, ControllerParams
+from .model.force import K_SWITCHES, flow_mode
+from .model.plant import PlantParams, PlantState, plant_signals
+from .model.sources import (
+    HUMAN_MODES, SUBJECTS, GaitReference, HumanTorque, PressureSchedule, leg_segment,
+)
+from .model.valve import VALVE_MODELS
+
+SUBJECT_CHOICES = ("none",) + tuple(SUBJECTS)
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One scenario parameter: its default, how to read it from text, what it means."""
+
+    name: str
+    default: Any
+    help: str
+    kind: type = float
+    choices: tuple = ()
+
+    def parse(self, text: str, scenario: str) -> Any:
+        if self.kind is str:
+            value = text
+        else:
+            try:
+                value = self.kind(text)
+            except ValueError:
+                raise ScenarioError(
+                    f"scenario {scenario!r}: parameter {self.name!r} expects {self.kind.__name__}, got {text!r}"
+                ) from None
+        return self.check(value, scenario)
+
+    def check(self, value: Any, scenario: str) -> Any:
+        if self.choices and value not in self.choices:
+            raise ScenarioError(
+                f"scenario {scenario!r}: parameter {self.name!r} = {value!r} is not one of {list(self.choices)}"
+            )
+        if self.kind in (float, int):
+            try:
+                value = self.kind(value)
+            except (TypeError, ValueError):
+                raise ScenarioError(
+                    f"scenario {scenario!r}: parameter {self.name!r} expects {self.kind.__name__}, got {value!r}"
+                ) from None
+            if not math.isfinite(value):
+                raise ScenarioError(f"scenario {scenario!r}: parameter {self.name!r} = {value!r} must be finite")
+        return value
+
+
+def _specs(*specs: ParamSpec) -> dict[str, ParamSpec]:
+    return {s.name: s for s in specs}
+
+
+COMMON = _specs(
+    ParamSpec("gait_frequency_hz", 0.2, "gait-cycle frequency, Hz (Fig 3: 0.2)"),
+    ParamSpec("subject", "fig3", "subject whose leg is strapped to the joint (none: the mechanism alone)",
+              str, SUBJECT_CHOICES),
+    ParamSpec("human", "relaxed", "relaxed, or obstruct the flexion during a window of each cycle",
+              str, HUMAN_MODES),
+    ParamSpec("obstruct_torque_nm", 15.0, "resisting torque at full effort, N m (assumed: the paper gives none)"),
+    ParamSpec("obstruct_start", 0.60, "obstruction window start, fraction of the gait cycle (start of swing)"),
+    ParamSpec("obstruct_end", 0.72, "obstruction window end, fraction of the gait cycle (maximum flexion)"),
+    ParamSpec("obstruct_ramp", 0.02, "rise and fall of the obstruction, fraction of the gait cycle"),
+    ParamSpec("valve", "ideal", "plant valve: ideal area, or deadband (eq 51 through a 4.745-5.255 V dead band)",
+              str, VALVE_MODELS),
+    ParamSpec("acceleration", "model", "theta'' in sigma1: the controller's model value or the measured one",
+              str, ACCELERATION_SOURCES),
+    ParamSpec("k_switch", "paper", "K(P) piece switch: paper (2 bar, a jump) or continuous (~1.818 bar)",
+              str, K_SWITCHES),
+    ParamSpec("supply_kpa", 606.0, "supply pressure, kPa gauge (TABLE I, MODEL-NOTES 7)"),
+    ParamSpec("harmonics", 6, "Fourier harmonics of the gait reference fit", int),
+    ParamSpec("lam", 8.0, "SMC sliding-surface bandwidth lambda, 1/s"),
+    ParamSpec("k1", 1.0e7, "SMC robust gain of sigma1, rad/s^3"),
+    ParamSpec("phi1", 3.2e5, "SMC boundary layer of sigma1, rad/s^2"),
+    ParamSpec("k2", 5.0e4, "SMC robust gain of sigma2, Pa/s"),
+    ParamSpec("phi2", 8.0e3, "SMC boundary layer of sigma2, Pa"),
+    ParamSpec("controller_rate_hz", 100.0, "controller sampling rate, Hz"),
+)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named experiment: its own parameters on top of :data:`COMMON`."""
+
+    name: str
+    description: str
+    own: dict[str, ParamSpec]
+    overrides: dict[str, Any] = field(default_factory=dict)
+    """Defaults of common parameters that differ in this scenario."""
+
+    @property
+    def specs(self) -> dict[str, ParamSpec]:
+        specs = dict(COMMON)
+        specs.update(self.own)
+        return specs
+
+    def defaults(self) -> dict[str, Any]:
+        d = {k: s.default for k, s in self.specs.items()}
+        d.update(self.overrides)
+        return d
+
+
+SCENARIOS = {
+    "gait": Scenario(
+        "gait",
+        "Fig 3: gait tracking while the average-pressure set point steps 200 -> 320 -> 360 kPa",
+        _specs(
+            ParamSpec("p0_schedule_kpa", "0:200,10:320,20:360",
+                      "average-pressure set points as TIME_S:KPA pairs", str),
+            ParamSpec("p0_ramp_s", 0.0, "duration of each set-point change, s (0: a true step)"),
+            ParamSpec("stop_time_s", 30.0, "simulated time, s"),
+            ParamSpec("settle_cycles", 0.0, "gait cycles left out of the error metrics at the start"),
+        ),
+    ),
+    "compliance": Scenario(
+        "compliance",
+        "Fig 4: one subject at one average pressure, relaxed or obstructing the flexion",
+        _specs(
+            ParamSpec("p0_kpa", 360.0, "average-pressure set point, kPa gauge (Fig 4: 360, 270, 180)"),
+            ParamSpec("cycles", 3.0, "gait cycles simulated"),
+            ParamSpec("settle_cycles", 1.0, "gait cycles left out of the error metrics at the start"),
+        ),
+        overrides={"subject": "S1"},
+    ),
+    "bandwidth": Scenario(
+        "bandwidth",
+        "Fig 5: the Fig 3 subject at 360 kPa, at one gait frequency (0.2-0.7 Hz)",
+        _specs(
+            ParamSpec("p0_kpa", 360.0, "average-pressure set point, kPa gauge"),
+            ParamSpec("cycles", 3.0, "gait cycles simulated"),
+            ParamSpec("settle_cycles", 1.0, "gait cycles left out of the error metrics at the start"),
+        ),
+    ),
+}
+
+
+@dataclass(frozen=True)
+class ScenarioSetup:
+    """Everything an engine needs to run one experiment."""
+
+    name: str
+    values: dict[str, Any]
+    plant: PlantParams
+    controller: ControllerParams
+    reference: GaitReference
+    schedule: PressureSchedule
+    human: HumanTorque
+    stop_time: float
+    metrics_start: float
+    """Time from which tracking metrics are computed, s."""
+    initial_state: PlantState
+    initial_modes: tuple[bool, bool] = (True, True)
+
+
+def parse_schedule(text: str, scenario: str = "gait") -> tuple[tuple[float, float], ...]:
+    """``"0:200,10:320"`` -> ((0.0, 200e3), (10.0, 320e3)): TIME_S:KPA pairs to (s, Pa)."""
+    levels = []
+    for item in text.split(","):
+        try:
+            t, p = item.split(":")
+            levels.append((float(t), float(p) * 1.0e3))
+        except ValueError:
+            raise ScenarioError(
+                f"scenario {scenario!r}: p0_schedule_kpa item {item!r} is not TIME_S:KPA"
+            ) from None
+    return tuple(levels)
+
+
+def resolve(name: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """A scenario's parameter values: defaults, then ``overrides`` (text or values)."""
+    if name not in SCENARIOS:
+        raise ScenarioError(f"unknown scenario {name!r}; choose one of {sorted(SCENARIOS)}")
+    sc = SCENARIOS[name]
+    specs = sc.specs
+    values = sc.defaults()
+    for key, value in (overrides or {}).items():
+        if key not in specs:
+            raise ScenarioError(
+                f"scenario {name!r} has no parameter {key!r}; its parameters are: {', '.join(sorted(specs))}"
+            )
+        spec = specs[key]
+        values[key] = spec.parse(value, name) if isinstance(value, str) else spec.check(value, name)
+    return values
+
+
+def _positive(name: str, values: dict, key: str, strict: bool = True) -> float:
+    v = values[key]
+    if (strict and not v > 0) or (not strict and not v >= 0):
+        raise ScenarioError(f"scenario {name!r}: parameter {key!r} = {v!r} must be {'>' if strict else '>='} 0")
+    return v
+
+
+def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float | None = None) -> ScenarioSetup:
+    """Expand a scenario into a :class:`ScenarioSetup`, checking every value.
+
+    ``stop_time`` (s) overrides the scenario's own duration.
+    """
+    v = resolve(name, overrides)
+    f = _positive(name, v, "gait_frequency_hz")
+    rate = _positive(name, v, "controller_rate_hz")
+    P_s = _positive(name, v, "supply_kpa") * 1.0e3
+    try:
+        base = PlantParams().with_changes(
+            valve={"P_s": P_s},
+            force={"k_switch": v["k_switch"]},
+        )
+        model = base  # the controller keeps TABLE I's plant (J, G), with the same reading
+        plant = base
+        if v["subject"] != "none":
+            leg = leg_segment(SUBJECTS[v["subject"]])
+            plant = plant.with_changes(load={"J": base.load.J + leg.inertia, "G": base.load.G + leg.gravity_torque})
+        plant = plant.with_changes(valve={"model": v["valve"]})
+        controller = ControllerParams(
+            lam=v["lam"], k1=v["k1"], phi1=v["phi1"], k2=v["k2"], phi2=v["phi2"],
+            period=1.0 / rate, acceleration=v["acceleration"], model=model,
+        )
+        reference = GaitReference.fit(f, v["harmonics"])
+        human = HumanTorque(
+            mode=v["human"], magnitude=v["obstruct_torque_nm"], start=v["obstruct_start"],
+            end=v["obstruct_end"], ramp=v["obstruct_ramp"], frequency=f,
+        )
+        if name == "gait":
+            schedule = PressureSchedule(parse_schedule(v["p0_schedule_kpa"], name), ramp=v["p0_ramp_s"])
+            duration = v["stop_time_s"]
+        else:
+            schedule = PressureSchedule.constant(v["p0_kpa"] * 1.0e3)
+            duration = _positive(name, v, "cycles") / f
+    except ParameterError as exc:
+        raise ScenarioError(f"scenario {name!r}: {exc}") from None
+    for t, p in schedule.levels:
+        if p >= P_s:
+            raise ScenarioError(
+                f"scenario {name!r}: average-pressure set point {p / 1e3:g} kPa (at t = {t:g} s) "
+                f"is not below the supply pressure {P_s / 1e3:g} kPa"
+            )
+    if schedule.levels[0][0] > 0.0:
+        raise ScenarioError(f"scenario {name!r}: the first set point must start at t <= 0 s")
+    if stop_time is not None:
+        duration = stop_time
+    if not (math.isfinite(duration) and duration > 0.0):
+        raise ScenarioError(f"scenario {name!r}: stop time {duration!r} s must be > 0")
+    settle = _positive(name, v, "settle_cycles", strict=False) / f
+    x0 = equilibrium_state(plant, reference, schedule(0.0)[0], name)
+    return ScenarioSetup(
+        name=name, values=v, plant=plant, controller=controller, reference=reference,
+        schedule=schedule, human=human, stop_time=duration, metrics_start=min(settle, duration),
+        initial_state=x0,
+    )
+
+
+def equilibrium_state(plant: PlantParams, reference: GaitReference, P0: float, name: str = "") -> PlantState:
+    """Start on the reference: theta, theta' of the reference at t = 0, and the two
+    pressures around ``P0`` whose torque gives the reference's acceleration there.
+
+    Solved by bisection on the pressure difference (the torque rises with P_F - P_E).
+    """
+    r = reference(0.0)
+
+    def residual(dp: float) -> float:
+        x = PlantState(r.theta, r.dtheta, P0 + dp, P0 - dp)
+        return plant_signals(x, 0.0, 0.0, 0.0, (True, True), plant).ddtheta - r.ddtheta
+
+    lo, hi = -P0, P0
+    f_lo, f_hi = residual(lo), residual(hi)
+    if f_lo > 0.0 or f_hi < 0.0:
+        raise ScenarioError(
+            f"scenario {name!r}: the reference start ({math.degrees(r.theta):.2f} deg) cannot be held "
+            f"at {P0 / 1e3:g} kPa average pressure (torque balance not bracketed)"
+        )
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if residual(mid) > 0.0:
+            hi = mid
+        else:
+            lo = mid
+    dp = 0.5 * (lo + hi)
+    return PlantState(r.theta, r.dtheta, P0 + dp, P0 - dp)
+
+
+def describe(name: str) -> str:
+    """Text listing of one scenario and its parameters with defaults."""
+    sc = SCENARIOS[name]
+    d = sc.defaults()
+    lines = [f"{name}: {sc.description}"]
+    for key, spec in sorted(sc.specs.items()):
+        choices = f" [{'|'.join(map(str, spec.choices))}]" if spec.choices else ""
+        lines.append(f"  {key} = {d[key]!r}{choices}  {spec.help}")
+    return "\n".join(lines)

@@ -1,0 +1,54 @@
+"""Names of the recorded signals: ``component.variable``, as the FMUs will name them.
+
+Both engines write these columns to ``results.csv`` (after ``time``), in SI units,
+pressures gauge. Standard library only.
+"""
+
+from __future__ import annotations
+
+COMPONENTS = {
+    "reference": "GaitReference",
+    "human": "HumanTorque",
+    "controller": "SlidingModeController",
+    "valve": "ValveFlow",
+    "muscle_pressure": "MusclePressure",
+    "muscle_force": "MuscleForce",
+    "knee": "KneeLoad",
+}
+"""Instance name -> FMU model name of each component of the closed loop."""
+
+SIGNALS = {
+    "knee.theta": ("rad", "knee flexion angle"),
+    "knee.dtheta": ("rad/s", "knee angular velocity"),
+    "knee.ddtheta": ("rad/s2", "knee angular acceleration"),
+    "muscle_pressure.P_F": ("Pa", "flexor pressure, gauge"),
+    "muscle_pressure.P_E": ("Pa", "extensor pressure, gauge"),
+    "valve.mdot_F": ("kg/s", "mass flow into the flexors"),
+    "valve.mdot_E": ("kg/s", "mass flow into the extensors"),
+    "muscle_force.F_F": ("N", "cable force of one flexor muscle"),
+    "muscle_force.F_E": ("N", "cable force of one extensor muscle"),
+    "muscle_force.tau": ("N.m", "net muscle torque, positive flexing"),
+    "controller.A_F": ("m2", "flexor valve area command (> 0 fills, < 0 exhausts)"),
+    "controller.A_E": ("m2", "extensor valve area command"),
+    "controller.U_F": ("V", "flexor valve voltage (eq 51)"),
+    "controller.U_E": ("V", "extensor valve voltage (eq 51)"),
+    "controller.sigma1": ("rad/s2", "trajectory sliding variable (eq 31)"),
+    "controller.sigma2": ("Pa", "average-pressure sliding variable (eq 32)"),
+    "reference.theta_ref": ("rad", "knee angle reference"),
+    "reference.dtheta_ref": ("rad/s", "its first derivative"),
+    "reference.ddtheta_ref": ("rad/s2", "its second derivative"),
+    "reference.dddtheta_ref": ("rad/s3", "its third derivative"),
+    "reference.P0_ref": ("Pa", "average-pressure set point, gauge"),
+    "reference.dP0_ref": ("Pa/s", "its derivative"),
+    "human.tau_h": ("N.m", "torque of the human on the knee, positive flexing"),
+}
+"""Recorded signal -> (unit, meaning)."""
+
+COLUMNS = ("time",) + tuple(SIGNALS)
+
+THETA = "knee.theta"
+THETA_REF = "reference.theta_ref"
+P_F = "muscle_pressure.P_F"
+P_E = "muscle_pressure.P_E"
+P0_REF = "reference.P0_ref"
+TAU_H = "human.tau_h"

@@ -1,0 +1,200 @@
+"""The MIMO SMC: Lie derivatives against the plant, the sliding condition, the
+flow-direction resolution and the valve outputs."""
+
+import math
+
+import pytest
+
+from pmexo_fmu.model.controller import (
+    ControllerParams, Reference, area_for_flow, model_terms, sat, smc_control,
+)
+from pmexo_fmu.model.plant import PlantParams, PlantState, plant_derivatives, plant_signals
+from pmexo_fmu.model.pressure import pressure_rates
+from pmexo_fmu.model.sources import GaitReference
+from pmexo_fmu.model.valve import valve_mass_flow, valve_voltage
+
+MODEL = PlantParams()
+STATES = [
+    # theta, dtheta, P_F, P_E, inflating_F, inflating_E: high and low K pieces, both modes
+    (0.6, 0.8, 350e3, 250e3, True, False),
+    (0.3, -0.5, 150e3, 450e3, False, True),
+    (0.9, 1.5, 420e3, 120e3, True, True),
+    (0.15, -1.2, 180e3, 520e3, False, False),
+]
+
+
+def accel(x, modes, p=MODEL):
+    """The plant's theta'' with closed valves, so that the modes stay as given."""
+    return plant_signals(PlantState(*x), 0.0, 0.0, 0.0, modes, p).ddtheta
+
+
+@pytest.mark.parametrize("state", STATES)
+def test_partial_derivatives_match_finite_differences_of_the_plant(state):
+    *x, mF, mE = state
+    t = model_terms(*x, mF, mE, MODEL)
+    assert t.a == pytest.approx(accel(x, (mF, mE)), rel=1e-12)
+    steps = (1e-6, 1e-6, 1.0, 1.0)
+    names = ("da_dtheta", "da_ddtheta", "da_dP_F", "da_dP_E")
+    for i, (h, name) in enumerate(zip(steps, names)):
+        hi, lo = list(x), list(x)
+        hi[i] += h
+        lo[i] -= h
+        fd = (accel(hi, (mF, mE)) - accel(lo, (mF, mE))) / (2 * h)
+        assert getattr(t, name) == pytest.approx(fd, rel=1e-6, abs=1e-12), name
+
+
+@pytest.mark.parametrize("state", STATES)
+def test_pressure_split_matches_eq8(state):
+    *x, mF, mE = state
+    t = model_terms(*x, mF, mE, MODEL)
+    mdot_F, mdot_E = 2e-3, -1.5e-3
+    dP_F, dP_E = pressure_rates(x[2], x[3], mdot_F, mdot_E, x[0], x[1], MODEL.geometry, MODEL.gas)
+    assert t.f_F + t.g_F * mdot_F == pytest.approx(dP_F, rel=1e-12)
+    assert t.f_E + t.g_E * mdot_E == pytest.approx(dP_E, rel=1e-12)
+
+
+@pytest.mark.parametrize("state", STATES)
+def test_third_derivative_L_f3_plus_Lg_u_matches_the_plant_trajectory(state):
+    """d/dt theta'' along the plant's own flow equals h1 + q1 mdot_F + q2 mdot_E."""
+    *x, mF, mE = state
+    A_F = 1.0e-5 if mF else -1.0e-5
+    A_E = 1.0e-5 if mE else -1.0e-5
+    modes = (mF, mE)
+    dx = plant_derivatives(PlantState(*x), A_F, A_E, 0.0, modes, MODEL)
+    s = plant_signals(PlantState(*x), A_F, A_E, 0.0, modes, MODEL)
+    assert (s.inflating_F, s.inflating_E) == modes
+    eps = 1e-7
+    xp = [xi + eps * d for xi, d in zip(x, dx)]
+    xm = [xi - eps * d for xi, d in zip(x, dx)]
+    fd = (accel(xp, modes) - accel(xm, modes)) / (2 * eps)
+    t = model_terms(*x, mF, mE, MODEL)
+    h1 = t.da_dtheta * x[1] + t.da_ddtheta * t.a + t.da_dP_F * t.f_F + t.da_dP_E * t.f_E
+    q1, q2 = t.da_dP_F * t.g_F, t.da_dP_E * t.g_E
+    assert h1 + q1 * s.mdot_F + q2 * s.mdot_E == pytest.approx(fd, rel=1e-6)
+
+
+def test_signs_of_the_decoupling_matrix():
+    """Eq 27-30 with MODEL-NOTES 2's signs: flexor pressure flexes, extensor extends."""
+    for *x, mF, mE in STATES:
+        t = model_terms(*x, mF, mE, MODEL)
+        assert t.da_dP_F > 0 and t.da_dP_E < 0 and t.g_F > 0 and t.g_E > 0
+
+
+def _sigmas(x, t, modes, ref_fn, P0_fn, cp):
+    theta, dtheta, P_F, P_E = x
+    r = ref_fn(t)
+    a = model_terms(theta, dtheta, P_F, P_E, modes[0], modes[1], cp.model).a
+    s1 = cp.lam ** 2 * (theta - r.theta) + 2 * cp.lam * (dtheta - r.dtheta) + (a - r.ddtheta)
+    s2 = 0.5 * (P_F + P_E) - P0_fn(t)[0]
+    return s1, s2
+
+
+def _rk4(x, h, A_F, A_E, modes, p):
+    f = lambda y: plant_derivatives(PlantState(*y), A_F, A_E, 0.0, modes, p)
+    k1 = f(x)
+    k2 = f([a + 0.5 * h * b for a, b in zip(x, k1)])
+    k3 = f([a + 0.5 * h * b for a, b in zip(x, k2)])
+    k4 = f([a + h * b for a, b in zip(x, k3)])
+    return [a + h / 6 * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
+
+
+@pytest.mark.parametrize("phi1, k1", [(3.2e5, 1e7), (1.0, 31.25)])
+@pytest.mark.parametrize("p0_offset", [0.0, 3e3, -50e3, 80e3])
+def test_sliding_condition_on_the_nominal_model(phi1, k1, p0_offset):
+    """On the nominal model (plant = controller model, no area limit) the law
+    gives sigma' = -k sat(sigma/phi) exactly, so sigma sigma' < 0 off the surface."""
+    p = MODEL.with_changes(valve={"A_max": 1.0})
+    cp = ControllerParams(k1=k1, phi1=phi1, model=p)
+    ref_fn = GaitReference.fit(0.3)
+    t0 = 0.7
+    x = [ref_fn(t0).theta + 0.05, ref_fn(t0).dtheta - 0.2, 330e3, 300e3]
+    P0 = 0.5 * (x[2] + x[3]) - p0_offset
+    P0_fn = lambda t: (P0 + 2e3 * (t - t0), 2e3)  # a ramp, so dP0 enters too
+    r = ref_fn(t0)
+    u = smc_control(*x, Reference(*r, *P0_fn(t0)), cp)
+    modes = (u.inflating_F, u.inflating_E)
+    d = 1e-6
+    xp = _rk4(x, d, u.A_F, u.A_E, modes, p)
+    xm = _rk4(x, -d, u.A_F, u.A_E, modes, p)
+    sp = _sigmas(xp, t0 + d, modes, ref_fn, P0_fn, cp)
+    sm = _sigmas(xm, t0 - d, modes, ref_fn, P0_fn, cp)
+    s0 = _sigmas(x, t0, modes, ref_fn, P0_fn, cp)
+    assert s0[0] == pytest.approx(u.sigma1, rel=1e-12)
+    assert s0[1] == pytest.approx(u.sigma2, rel=1e-12)
+    ds1 = (sp[0] - sm[0]) / (2 * d)
+    ds2 = (sp[1] - sm[1]) / (2 * d)
+    assert ds1 == pytest.approx(-k1 * sat(u.sigma1 / phi1), rel=1e-4, abs=1e-3)
+    assert ds2 == pytest.approx(-cp.k2 * sat(u.sigma2 / cp.phi2), rel=1e-4, abs=1e-2)
+    assert u.sigma1 * ds1 < 0
+    if p0_offset:
+        assert u.sigma2 * ds2 < 0
+
+
+def test_flow_directions_are_resolved_consistently():
+    """Whatever the previous modes, the command's flows have the signs assumed for them,
+    and the areas give exactly the flows the law asks for."""
+    cp = ControllerParams()
+    ref = Reference(0.5, 1.0, 0.0, 0.0, 300e3, 0.0)
+    for prev in ((True, True), (False, False), (True, False), (False, True)):
+        u = smc_control(0.45, 0.9, 320e3, 260e3, ref, cp, prev)
+        assert u.inflating_F == (u.mdot_F > 0) and u.inflating_E == (u.mdot_E > 0)
+        for A, P, mdot in ((u.A_F, 320e3, u.mdot_F), (u.A_E, 260e3, u.mdot_E)):
+            assert abs(A) < cp.model.valve.A_max
+            assert valve_mass_flow(A, P, cp.model.gas, cp.model.valve) == pytest.approx(mdot, rel=1e-9)
+    # the answer does not depend on the starting guess
+    a = smc_control(0.45, 0.9, 320e3, 260e3, ref, cp, (True, True))
+    b = smc_control(0.45, 0.9, 320e3, 260e3, ref, cp, (False, False))
+    assert a == b
+
+
+def test_voltages_follow_eq51():
+    cp = ControllerParams()
+    v = smc_control(0.45, 0.9, 320e3, 260e3, Reference(0.5, 1.0, 0.0, 0.0, 300e3, 0.0), cp)
+    assert v.U_F == valve_voltage(v.A_F, cp.model.valve)
+    assert v.U_E == valve_voltage(v.A_E, cp.model.valve)
+    assert 0.0 <= v.U_F <= 10.0 and 0.0 <= v.U_E <= 10.0
+
+
+def test_reported_modes_follow_the_commanded_flows():
+    cp = ControllerParams()
+    # a state where the pressure loop saturates and the flexor flow sits near the B switch
+    u = smc_control(0.3, 0.0, 50e3, 50e3, Reference(0.3, 0.0, 0.0, 0.0, 400e3, 0.0), cp)
+    assert u.sigma2 == -350e3
+    assert u.inflating_F == (u.mdot_F > 0) and u.inflating_E == (u.mdot_E > 0)
+
+
+def test_area_for_flow_inverts_the_valve_saturates_and_closes_on_impossible_flows():
+    m = PlantParams()
+    A = area_for_flow(2e-3, 300e3, m)
+    assert valve_mass_flow(A, 300e3, m.gas, m.valve) == pytest.approx(2e-3, rel=1e-12)
+    A = area_for_flow(-2e-3, 300e3, m)
+    assert A < 0 and valve_mass_flow(A, 300e3, m.gas, m.valve) == pytest.approx(-2e-3, rel=1e-12)
+    assert area_for_flow(10.0, 300e3, m) == m.valve.A_max
+    assert area_for_flow(-10.0, 300e3, m) == -m.valve.A_max
+    # inflow above the supply, outflow below the atmosphere: the valve closes
+    assert area_for_flow(1e-3, 620e3, m) == 0.0
+    assert area_for_flow(-1e-3, -5e3, m) == 0.0
+    assert area_for_flow(0.0, 300e3, m) == 0.0
+
+
+def test_measured_acceleration_enters_sigma1():
+    cp = ControllerParams(acceleration="measured")
+    ref = Reference(0.5, 1.0, 2.0, 0.0, 300e3, 0.0)
+    u = smc_control(0.45, 0.9, 320e3, 260e3, ref, cp, ddtheta_measured=7.0)
+    expected = 64 * (0.45 - 0.5) + 16 * (0.9 - 1.0) + (7.0 - 2.0)
+    assert u.sigma1 == pytest.approx(expected, rel=1e-12)
+    with pytest.raises(ValueError, match="ddtheta_measured"):
+        smc_control(0.45, 0.9, 320e3, 260e3, ref, cp)
+
+
+def test_model_acceleration_sigma1_uses_the_model():
+    cp = ControllerParams()
+    ref = Reference(0.5, 1.0, 2.0, 0.0, 300e3, 0.0)
+    u = smc_control(0.45, 0.9, 320e3, 260e3, ref, cp)
+    a = model_terms(0.45, 0.9, 320e3, 260e3, u.inflating_F, u.inflating_E, cp.model).a
+    assert u.sigma1 == pytest.approx(64 * -0.05 + 16 * -0.1 + (a - 2.0), rel=1e-12)
+
+
+def test_table_I_gains():
+    cp = ControllerParams()
+    assert (cp.lam, cp.k1 / cp.phi1, cp.k2, cp.phi2, cp.period) == (8.0, 31.25, 5e4, 8e3, 0.01)
