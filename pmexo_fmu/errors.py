@@ -39,11 +39,12 @@ class ModelDomainError(PmexoError, ValueError):
     simulators catch it and re-raise a :class:`SimulationError` with the time.
     """
 
-    def __init__(self, variable: str, value, requirement: str):
+    def __init__(self, variable: str, value, requirement: str, component: str = "model"):
+        self.component = component
         self.variable = variable
         self.value = value
         self.requirement = requirement
-        super().__init__(f"{variable} = {value!r} is outside the model's range: {requirement}")
+        super().__init__(f"{component}.{variable} = {value!r} is outside the model's range: {requirement}")
 
 
 class SimulationError(PmexoError, RuntimeError):

@@ -85,7 +85,10 @@ def run_monolithic(
     t0 = _time.perf_counter()
 
     def deriv(t, y, A_F, A_E, modes):
-        s = plant_signals(PlantState(*y), A_F, A_E, human(t), modes, plant)
+        tau_h = human(t)
+        if not math.isfinite(tau_h):
+            raise SimulationError("human", "tau_h", t, tau_h, "input is not finite")
+        s = plant_signals(PlantState(*y), A_F, A_E, tau_h, modes, plant)
         return y[1], s.ddtheta, s.dP_F, s.dP_E, s
 
     for k in range(n_samples + 1):
@@ -104,14 +107,12 @@ def run_monolithic(
                 acc = plant_signals(PlantState(*x), u_prev[0], u_prev[1], tau_h, plant_modes, plant).ddtheta
             u = smc_control(x[0], x[1], x[2], x[3], ref, cp, ctrl_modes, acc)
         except ModelDomainError as exc:
-            raise SimulationError("controller", exc.variable, t, exc.value, exc.requirement) from exc
-        except ZeroDivisionError as exc:
-            raise SimulationError("controller", "Qm", t, float("nan"), "singular decoupling matrix") from exc
+            raise SimulationError(exc.component, exc.variable, t, exc.value, exc.requirement) from exc
         ctrl_modes = (u.inflating_F, u.inflating_E)
         try:
             s = plant_signals(PlantState(*x), u.A_F, u.A_E, tau_h, plant_modes, plant)
         except ModelDomainError as exc:
-            raise SimulationError("plant", exc.variable, t, exc.value, exc.requirement) from exc
+            raise SimulationError(exc.component, exc.variable, t, exc.value, exc.requirement) from exc
         row = [t, x[0], x[1], s.ddtheta, x[2], x[3], s.mdot_F, s.mdot_E, s.L_F, s.L_E, s.tau,
                u.A_F, u.A_E, u.U_F, u.U_E, u.sigma1, u.sigma2,
                r.theta, r.dtheta, r.ddtheta, r.dddtheta, P0, dP0, tau_h]
@@ -130,7 +131,7 @@ def run_monolithic(
             else:
                 x, plant_modes = _ivp_interval(deriv, t, t + period, x, A_F, A_E, plant_modes, rtol, atol)
         except ModelDomainError as exc:
-            raise SimulationError("plant", exc.variable, t, exc.value, exc.requirement) from exc
+            raise SimulationError(exc.component, exc.variable, t, exc.value, exc.requirement) from exc
     wall = _time.perf_counter() - t0
     return RunResult(COLUMNS, np.asarray(rows, dtype=float), wall)
 
@@ -168,7 +169,7 @@ def _ivp_interval(deriv, t0, t1, x, A_F, A_E, modes, rtol, atol):
         (t0, t1), list(x), method="DOP853", rtol=rtol, atol=atol,
     )
     if not sol.success:
-        raise ModelDomainError("solve_ivp", t0, sol.message)
+        raise ModelDomainError("state", list(x), f"solve_ivp failed: {sol.message}", "plant")
     y = tuple(float(v) for v in sol.y[:, -1])
     s = deriv(t1, y, A_F, A_E, modes)[4]
     return y, (s.inflating_F, s.inflating_E)

@@ -267,7 +267,8 @@ def smc_control(
         det = q1 * q4 - q2 * q3
         if not det > 0.0:
             raise ModelDomainError(
-                "det(Qm)", det, "the model has lost control authority (d theta''/d P has the wrong sign)"
+                "det_Q", det, "the model has lost control authority (d theta''/d P has the wrong sign)",
+                "controller",
             )
         w_F = (q4 * v1 - q2 * v2) / det
         w_E = (q1 * v2 - q3 * v1) / det

@@ -28,7 +28,9 @@ def muscle_volume(x: float, geo: MuscleGeometry) -> float:
     """Air volume of one side's muscles at contraction ``x`` (m), m^3 (eq 9)."""
     V = geo.muscles_per_side * ((geo.a1 * x + geo.a2) * x + geo.a3)
     if not V > 0.0:
-        raise ModelDomainError("x", x, "the volume fit of eq 9 is not positive at this contraction")
+        raise ModelDomainError(
+            "x", x, "the volume fit of eq 9 is not positive at this contraction", "muscle_pressure"
+        )
     return V
 
 

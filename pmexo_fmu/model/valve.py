@@ -95,9 +95,9 @@ def flow_function(p_up_abs: float, p_down_abs: float, gas: GasParams, valve: Val
     linearised to zero above ``valve.laminar_ratio``.
     """
     if not p_down_abs > 0.0:
-        raise ModelDomainError("p_down_abs", p_down_abs, "absolute pressure must be > 0 Pa")
+        raise ModelDomainError("p_down_abs", p_down_abs, "absolute pressure must be > 0 Pa", "valve")
     if p_up_abs < p_down_abs:
-        raise ModelDomainError("p_up_abs", p_up_abs, f"must be >= p_down_abs = {p_down_abs!r}")
+        raise ModelDomainError("p_up_abs", p_up_abs, f"must be >= p_down_abs = {p_down_abs!r}", "valve")
     ratio = p_down_abs / p_up_abs
     g = gas.gamma
     if ratio <= valve.C_r:
@@ -134,8 +134,13 @@ def valve_mass_flow(A: float, P_muscle: float, gas: GasParams, valve: ValveParam
     """
     A = saturate_area(A, valve)
     p_m = P_muscle + gas.P_atm
-    if not p_m > 0.0:
-        raise ModelDomainError("P_muscle", P_muscle, f"absolute pressure must be > 0 (P_muscle > {-gas.P_atm} Pa)")
+    if not (p_m > 0.0 and math.isfinite(p_m)):
+        raise ModelDomainError(
+            "P_muscle", P_muscle, f"must be finite with a positive absolute pressure (> {-gas.P_atm:g} Pa gauge)",
+            "valve",
+        )
+    if not math.isfinite(A):
+        raise ModelDomainError("A", A, "valve area must be finite", "valve")
     if A >= 0.0:
         return orifice_mass_flow(A, valve.P_s + gas.P_atm, p_m, gas, valve)
     return orifice_mass_flow(-A, gas.P_atm, p_m, gas, valve)

@@ -1,0 +1,59 @@
+"""The pmexo command."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from pmexo_fmu.cli import main
+
+
+def test_run_writes_results_summary_and_figure(tmp_path, capsys):
+    out = tmp_path / "gait"
+    assert main(["run", "gait", "--engine", "monolithic", "--out", str(out), "--stop-time", "2",
+                 "--set", "subject=none"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("scenario", "engine", "stop_time_s", "wall_time_s", "real_time_factor",
+                "rms_error_deg", "max_error_deg", "rms_pressure_error_kpa"):
+        assert key in summary
+    assert summary["scenario"] == "gait" and summary["engine"] == "monolithic"
+    assert summary["stop_time_s"] == 2.0 and summary["parameters"]["subject"] == "none"
+    assert summary["rms_error_deg"] < 1.0
+    assert (out / "tracking.png").stat().st_size > 10_000
+    header = (out / "results.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "time" and any(c.endswith(".theta") for c in header)
+    assert "wrote" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "gait", "--set", "pressure=3"], "has no parameter 'pressure'"),
+    (["run", "gait", "--set", "lam"], "--set expects KEY=VALUE"),
+    (["run", "nowhere"], "unknown scenario 'nowhere'"),
+    (["run", "gait", "--step", "0.004", "--stop-time", "1"], "not a whole multiple of the integration step"),
+    (["run", "compliance", "--set", "p0_kpa=700"], "not below the supply pressure"),
+    (["scenarios", "nowhere"], "unknown scenario"),
+])
+def test_bad_input_exits_2_with_a_clear_message(tmp_path, capsys, args, message):
+    assert main(args + (["--out", str(tmp_path)] if args[0] == "run" else [])) == 2
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("flag", ["--step", "--stop-time"])
+@pytest.mark.parametrize("value", ["0", "-1", "nan"])
+def test_non_positive_steps_are_refused_by_the_parser(capsys, flag, value):
+    with pytest.raises(SystemExit) as info:
+        main(["run", "gait", flag, value])
+    assert info.value.code == 2
+    assert flag in capsys.readouterr().err
+
+
+def test_scenarios_lists_parameters(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    assert "gait:" in out and "compliance:" in out and "bandwidth:" in out and "p0_schedule_kpa" in out
+
+
+def test_console_script_is_installed():
+    r = subprocess.run([sys.executable, "-m", "pmexo_fmu.cli", "scenarios", "gait"], capture_output=True, text=True)
+    assert r.returncode == 0 and "p0_schedule_kpa" in r.stdout

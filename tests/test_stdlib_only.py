@@ -1,0 +1,24 @@
+"""The model travels inside FMUs: it must import and run with the standard library alone."""
+
+import subprocess
+import sys
+import textwrap
+
+
+def test_model_and_scenarios_need_only_the_standard_library():
+    code = textwrap.dedent("""
+        import sys
+        for mod in ("numpy", "scipy", "matplotlib"):
+            sys.modules[mod] = None  # any import of these now fails
+        from pmexo_fmu.model.controller import ControllerParams, Reference, smc_control
+        from pmexo_fmu.model.plant import PlantParams, PlantState, plant_signals
+        from pmexo_fmu.model.sources import GaitReference
+        from pmexo_fmu.scenarios import build
+        s = build("gait")
+        u = smc_control(*s.initial_state, Reference(*s.reference(0.0), 200e3, 0.0), s.controller)
+        sig = plant_signals(s.initial_state, u.A_F, u.A_E, 0.0, (True, True), s.plant)
+        print(abs(u.A_F) <= 2.84e-5, sig.mdot_F == sig.mdot_F)
+    """)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["True", "True"]
