@@ -30,6 +30,25 @@ def _positive_float(text: str) -> float:
     return v
 
 
+def _validate(paths: list[str]) -> int:
+    from .validate import validate
+
+    if not paths:
+        folder = "fmus"
+        paths = sorted(os.path.join(folder, f) for f in os.listdir(folder)) if os.path.isdir(folder) else []
+        paths = [p for p in paths if p.endswith(".fmu")]
+        if not paths:
+            raise PmexoError("no FMUs given and none in fmus/; run 'pmexo build' first")
+    total = 0
+    for path in paths:
+        problems = validate(path)
+        total += len(problems)
+        print(f"{path}: {'ok' if not problems else f'{len(problems)} problem(s)'}")
+        for p in problems:
+            print(f"  - {p}")
+    return min(total, 125)
+
+
 def main(argv: list[str] | None = None) -> int:
     from .runner import ENGINES
     from .scenarios import SCENARIOS
@@ -57,8 +76,23 @@ def main(argv: list[str] | None = None) -> int:
     sc = sub.add_parser("scenarios", help="list the scenarios and their parameters")
     sc.add_argument("name", nargs="?", help="show one scenario only")
 
+    bd = sub.add_parser("build", help="build the FMUs (FMI 2.0 co-simulation) into a directory")
+    bd.add_argument("--out", default="fmus", help="output directory (default: fmus)")
+    bd.add_argument("names", nargs="*", help="FMUs to build (default: all)")
+
+    va = sub.add_parser("validate", help="validate FMUs: fmpy's checks plus units, dependencies, ranges")
+    va.add_argument("fmus", nargs="*", help="FMU files (default: every .fmu in fmus/)")
+
     args = ap.parse_args(argv)
     try:
+        if args.command == "build":
+            from .build import build_fmus
+
+            for path in build_fmus(args.out, args.names or None):
+                print(f"built {path}")
+            return 0
+        if args.command == "validate":
+            return _validate(args.fmus)
         if args.command == "scenarios":
             from .scenarios import describe
 

@@ -15,12 +15,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from .errors import ParameterError, ScenarioError
-from .model.common import PA_PER_BAR
 from .model.controller import ACCELERATION_SOURCES, ControllerParams
-from .model.force import K_SWITCHES, flow_mode
+from .model.force import K_SWITCHES
 from .model.plant import PlantParams, PlantState, plant_signals
 from .model.sources import (
     HUMAN_MODES, SUBJECTS, GaitReference, HumanTorque, PressureSchedule, leg_segment,
@@ -176,16 +175,10 @@ class ScenarioSetup:
 
 def parse_schedule(text: str, scenario: str = "gait") -> tuple[tuple[float, float], ...]:
     """``"0:200,10:320"`` -> ((0.0, 200e3), (10.0, 320e3)): TIME_S:KPA pairs to (s, Pa)."""
-    levels = []
-    for item in text.split(","):
-        try:
-            t, p = item.split(":")
-            levels.append((float(t), float(p) * 1.0e3))
-        except ValueError:
-            raise ScenarioError(
-                f"scenario {scenario!r}: p0_schedule_kpa item {item!r} is not TIME_S:KPA"
-            ) from None
-    return tuple(levels)
+    try:
+        return PressureSchedule.parse_levels(text, 1.0e3)
+    except ValueError as exc:
+        raise ScenarioError(f"scenario {scenario!r}: p0_schedule_kpa: {exc}") from None
 
 
 def resolve(name: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:

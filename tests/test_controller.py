@@ -1,7 +1,6 @@
 """The MIMO SMC: Lie derivatives against the plant, the sliding condition, the
 flow-direction resolution and the valve outputs."""
 
-import math
 
 import pytest
 

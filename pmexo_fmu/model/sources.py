@@ -148,6 +148,25 @@ class PressureSchedule:
                 "must not exceed the time between two levels")
 
     @classmethod
+    def parse_levels(cls, text: str, pressure_unit: float = 1.0) -> tuple[tuple[float, float], ...]:
+        """``"0:200,10:320"`` -> ((0.0, 200 u), (10.0, 320 u)): TIME_S:PRESSURE pairs,
+        pressures multiplied by ``pressure_unit`` (1 for Pa, 1e3 for kPa)."""
+        levels = []
+        for item in text.split(","):
+            t, sep, p = item.partition(":")
+            try:
+                if not sep:
+                    raise ValueError(item)
+                levels.append((float(t), float(p) * pressure_unit))
+            except ValueError:
+                raise ValueError(f"schedule item {item.strip()!r} is not TIME_S:PRESSURE") from None
+        return tuple(levels)
+
+    def to_text(self, pressure_unit: float = 1.0) -> str:
+        """Inverse of :meth:`parse_levels`."""
+        return ",".join(f"{t!r}:{p / pressure_unit!r}" for t, p in self.levels)
+
+    @classmethod
     def constant(cls, P0: float) -> "PressureSchedule":
         """A single level from t = 0."""
         return cls(levels=((0.0, P0),))
@@ -155,7 +174,7 @@ class PressureSchedule:
     def __call__(self, t: float) -> tuple[float, float]:
         """(set point gauge Pa, its derivative Pa/s) at time ``t``."""
         value, rate = self.levels[0][1], 0.0
-        for (t_prev, p_prev), (t_i, p_i) in zip(self.levels, self.levels[1:]):
+        for (_, p_prev), (t_i, p_i) in zip(self.levels, self.levels[1:]):
             if t < t_i:
                 break
             if self.ramp > 0.0 and t < t_i + self.ramp:

@@ -1,0 +1,241 @@
+"""Build the pmexo FMUs with pythonfmu and complete their model descriptions.
+
+``build_fmus(out_dir)`` writes ``<out_dir>/<Name>.fmu`` for every FMU. Each FMU
+carries a minimal copy of this package (the standard-library model and the FMU
+classes, with the normative gait data) and pythonfmu's own runtime, so any host
+with a Python 3 interpreter runs it without pmexo-fmu installed.
+
+pythonfmu writes no units, ranges, dependencies or initial unknowns; the build
+adds them from each class's declared ports: ``UnitDefinitions`` (with display
+units deg, deg/s, kPa), a unit and the physical min/max on every real variable,
+``ModelStructure`` with the outputs' direct dependencies on inputs, the state
+derivatives and the initial unknowns, a ``DefaultExperiment``, and metadata.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+import shutil
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+from .errors import PmexoError
+from .fmus import FMU_CLASSES, fmu_class
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+_BUNDLED = ("__init__.py", "errors.py", "model", "fmus", "data")
+"""What of this package travels inside each FMU: nothing that needs numpy."""
+
+# unit -> (base-unit exponents, factor, display units {name: factor})
+UNITS: dict[str, tuple[dict[str, int], float, dict[str, float]]] = {
+    "1": ({}, 1.0, {}),
+    "s": ({"s": 1}, 1.0, {}),
+    "1/s": ({"s": -1}, 1.0, {}),
+    "Hz": ({"s": -1}, 1.0, {}),
+    "m": ({"m": 1}, 1.0, {"mm": 1.0e3}),
+    "m2": ({"m": 2}, 1.0, {"mm2": 1.0e6}),
+    "m3": ({"m": 3}, 1.0, {}),
+    "K": ({"K": 1}, 1.0, {}),
+    "kg/s": ({"kg": 1, "s": -1}, 1.0, {"g/s": 1.0e3}),
+    "kg.m2": ({"kg": 1, "m": 2}, 1.0, {}),
+    "N": ({"kg": 1, "m": 1, "s": -2}, 1.0, {}),
+    "N.m": ({"kg": 1, "m": 2, "s": -2}, 1.0, {}),
+    "N/m": ({"kg": 1, "s": -2}, 1.0, {}),
+    "N.s/m": ({"kg": 1, "s": -1}, 1.0, {}),
+    "N.m.s/rad": ({"kg": 1, "m": 2, "s": -1, "rad": -1}, 1.0, {}),
+    "Pa": ({"kg": 1, "m": -1, "s": -2}, 1.0, {"kPa": 1.0e-3, "bar": 1.0e-5}),
+    "Pa/s": ({"kg": 1, "m": -1, "s": -3}, 1.0, {"kPa/s": 1.0e-3}),
+    "bar": ({"kg": 1, "m": -1, "s": -2}, 1.0e5, {}),
+    "N/bar": ({"m": 2}, 1.0e-5, {}),
+    "N/(m.bar)": ({"m": 1}, 1.0e-5, {}),
+    "N.s/(m.bar)": ({"m": 1, "s": 1}, 1.0e-5, {}),
+    "J/(kg.K)": ({"m": 2, "s": -2, "K": -1}, 1.0, {}),
+    "rad": ({"rad": 1}, 1.0, {"deg": 57.29577951308232}),
+    "rad/s": ({"rad": 1, "s": -1}, 1.0, {"deg/s": 57.29577951308232}),
+    "rad/s2": ({"rad": 1, "s": -2}, 1.0, {"deg/s2": 57.29577951308232}),
+    "rad/s3": ({"rad": 1, "s": -3}, 1.0, {}),
+    "V": ({"kg": 1, "m": 2, "s": -3, "A": -1}, 1.0, {}),
+}
+_DISPLAY = {"rad": "deg", "rad/s": "deg/s", "Pa": "kPa"}
+
+
+class BuildError(PmexoError):
+    """An FMU could not be built or its description is inconsistent."""
+
+
+def _g(x: float) -> str:
+    return repr(float(x))
+
+
+def complete_model_description(xml: bytes, cls) -> bytes:
+    """Add units, ranges, dependencies and metadata to pythonfmu's description of ``cls``."""
+    root = ET.fromstring(xml)
+    root.set("variableNamingConvention", "flat")
+    if cls.__doc__:
+        root.set("description", " ".join(cls.__doc__.split("\n\n")[0].split()))
+    ports = {p.name: p for p in cls.PORTS}
+    mv = root.find("ModelVariables")
+    svs = list(mv)
+    index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}
+    missing = set(ports) - set(index)
+    if missing:
+        raise BuildError(f"{cls.__name__}: ports missing from the model description: {sorted(missing)}")
+    used_units = set()
+    for sv in svs:
+        p = ports.get(sv.get("name"))
+        if p is None:
+            raise BuildError(f"{cls.__name__}: variable {sv.get('name')!r} has no declared port")
+        sv.set("description", p.description)
+        typ = sv[0]
+        if typ.tag != p.type:
+            raise BuildError(f"{cls.__name__}.{p.name}: type {typ.tag} differs from its port ({p.type})")
+        if p.type == "Real":
+            if p.unit not in UNITS:
+                raise BuildError(f"{cls.__name__}.{p.name}: unit {p.unit!r} has no definition")
+            used_units.add(p.unit)
+            typ.set("unit", p.unit)
+            if p.unit in _DISPLAY:
+                typ.set("displayUnit", _DISPLAY[p.unit])
+            if p.min is not None:
+                typ.set("min", _g(p.min))
+            if p.max is not None:
+                typ.set("max", _g(p.max))
+            if p.derivative is not None:
+                typ.set("derivative", str(index[p.derivative]))
+            if "start" in typ.attrib:
+                typ.set("start", _g(float(typ.get("start"))))
+        elif p.type == "Integer" and (p.min is not None or p.max is not None):
+            if p.min is not None:
+                typ.set("min", str(int(p.min)))
+            if p.max is not None:
+                typ.set("max", str(int(p.max)))
+
+    # UnitDefinitions after CoSimulation, DefaultExperiment after LogCategories (schema order).
+    units = ET.Element("UnitDefinitions")
+    for name in sorted(used_units):
+        exps, factor, displays = UNITS[name]
+        u = ET.SubElement(units, "Unit", name=name)
+        base = {k: str(v) for k, v in exps.items()}
+        if factor != 1.0:
+            base["factor"] = _g(factor)
+        ET.SubElement(u, "BaseUnit", base)
+        for dname, dfactor in displays.items():
+            ET.SubElement(u, "DisplayUnit", name=dname, factor=_g(dfactor))
+    children = list(root)
+    cs_pos = [i for i, c in enumerate(children) if c.tag == "CoSimulation"][0]
+    root.insert(cs_pos + 1, units)
+    for old in root.findall("DefaultExperiment"):
+        root.remove(old)
+    children = list(root)
+    mv_pos = [i for i, c in enumerate(children) if c.tag == "ModelVariables"][0]
+    root.insert(mv_pos, ET.Element("DefaultExperiment", startTime="0.0", stopTime=_g(cls.DEFAULT_STOP),
+                                   stepSize=_g(cls.DEFAULT_STEP)))
+
+    old = root.find("ModelStructure")
+    root.remove(old)
+    ms = ET.SubElement(root, "ModelStructure")
+    outputs = [p for p in cls.PORTS if p.causality == "output"]
+    derivs = [p for p in cls.PORTS if p.derivative is not None]
+    inputs = {p.name for p in cls.PORTS if p.causality == "input"}
+    for name, deps in cls.DEPENDENCIES.items():
+        bad = set(deps) - inputs
+        if name not in ports or bad:
+            raise BuildError(f"{cls.__name__}: dependency of {name!r} on unknown inputs {sorted(bad)}")
+
+    def deps_of(name):
+        return " ".join(str(index[d]) for d in sorted(cls.DEPENDENCIES.get(name, ()), key=index.get))
+
+    if outputs:
+        el = ET.SubElement(ms, "Outputs")
+        for p in outputs:
+            ET.SubElement(el, "Unknown", index=str(index[p.name]), dependencies=deps_of(p.name))
+    if derivs:
+        el = ET.SubElement(ms, "Derivatives")
+        for p in derivs:
+            ET.SubElement(el, "Unknown", index=str(index[p.name]))
+    initial = sorted({index[p.name] for p in outputs + derivs})
+    if initial:
+        el = ET.SubElement(ms, "InitialUnknowns")
+        for i in initial:
+            ET.SubElement(el, "Unknown", index=str(i))
+    ET.indent(root, space="  ")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+
+
+_SCRIPT = """\
+\"\"\"FMU entry module: pythonfmu imports it and instantiates the one slave class it names.\"\"\"
+from pmexo_fmu.fmus.{module} import {name}
+
+# pythonfmu 0.7.0 re-runs this file on every instantiation and then releases one
+# reference to this module's namespace that it never took. Taking one here on
+# every run keeps the namespace alive, so that any number of instances can be
+# created and freed in one process.
+globals().setdefault("_namespace_refs", []).append(globals())
+"""
+
+
+def _stage_package(dest: Path) -> Path:
+    pkg = dest / "pmexo_fmu"
+    pkg.mkdir(parents=True)
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
+    for name in _BUNDLED:
+        src = PACKAGE_DIR / name
+        if src.is_dir():
+            shutil.copytree(src, pkg / name, ignore=ignore)
+        else:
+            shutil.copy2(src, pkg / name)
+    return pkg
+
+
+def _snake(name: str) -> str:
+    return re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower()
+
+
+def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None) -> Path:
+    """Build one FMU into ``out_dir/<name>.fmu`` and return its path."""
+    from pythonfmu.builder import FmuBuilder
+
+    cls = fmu_class(name)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    dest = out_dir / f"{name}.fmu"
+    with tempfile.TemporaryDirectory(prefix="pmexo_build_") as tmp:
+        tmp = Path(tmp)
+        pkg = staged or _stage_package(tmp / "pkg")
+        scripts = tmp / "scripts"
+        scripts.mkdir()
+        # A script name unique to each FMU: pythonfmu imports it by name, and two
+        # FMUs with the same script name collide in one process (pythonfmu #228).
+        script = scripts / f"pmexo_{_snake(name)}_fmu.py"
+        script.write_text(_SCRIPT.format(module=FMU_CLASSES[name], name=name))
+        raw = tmp / "raw"
+        try:
+            built = FmuBuilder.build_FMU(script, dest=raw / f"{name}.fmu", project_files=[pkg])
+        except Exception as exc:
+            raise BuildError(f"pythonfmu could not build {name}: {exc}") from exc
+        with zipfile.ZipFile(built) as zin:
+            md = complete_model_description(zin.read("modelDescription.xml"), cls)
+            buf = io.BytesIO()
+            with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zout:
+                for item in zin.infolist():
+                    data = md if item.filename == "modelDescription.xml" else zin.read(item.filename)
+                    zout.writestr(item.filename, data)
+        tmp_dest = dest.with_suffix(".fmu.part")
+        tmp_dest.write_bytes(buf.getvalue())
+        os.replace(tmp_dest, dest)
+    return dest
+
+
+def build_fmus(out_dir: str | os.PathLike = "fmus", names=None) -> list[Path]:
+    """Build every FMU (or ``names``) into ``out_dir``."""
+    names = list(names or FMU_CLASSES)
+    for n in names:
+        if n not in FMU_CLASSES:
+            raise BuildError(f"unknown FMU {n!r}; the pmexo FMUs are {sorted(FMU_CLASSES)}")
+    with tempfile.TemporaryDirectory(prefix="pmexo_stage_") as tmp:
+        staged = _stage_package(Path(tmp))
+        return [build_fmu(n, out_dir, staged) for n in names]

@@ -1,0 +1,217 @@
+"""Per-FMU documentation: equations, port table and a reference result.
+
+``python -m pmexo_fmu.fmu_docs [DOCS_DIR]`` builds the FMUs into a temporary
+folder, runs each on its reference input with fmpy, and writes
+``DOCS_DIR/<Name>.md`` and ``DOCS_DIR/<Name>_ref.csv`` (default ``docs/fmus``).
+The test suite checks that the committed files match the code.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+
+import numpy as np
+
+from .fmus import FMU_CLASSES, fmu_class
+
+EQUATIONS = {
+    "ValveFlow": """\
+Per side, with the area saturated at ±A_max (eq 10-11, MODEL-NOTES 8):
+
+- A > 0 connects the muscles to the supply, A < 0 to the atmosphere; the flow runs from
+  the higher to the lower absolute pressure: ṁ = |A|·Λ(P_u, P_d), signed into the muscles.
+- choked (P_d/P_u ≤ C_r): Λ = C_f P_u √(γ/(RT)) (2/(γ+1))^((γ+1)/(2(γ−1)))
+- unchoked: Λ = C_f P_u √(2γ/(RT(γ−1))) √((P_d/P_u)^(2/γ) − (P_d/P_u)^((γ+1)/γ)),
+  linear to zero above P_d/P_u = `laminar_ratio`.
+- with `deadband`, the area opened is that of the voltage of eq 51 through its outer
+  branches, zero between 4.745 and 5.255 V.""",
+    "MusclePressure": """\
+States P_F, P_E (gauge), inputs held over each step (eq 2, 8, 9):
+
+- x_F = r(θ − θ_F0), x_E = r(θ_E0 − θ); V = n(a₁x² + a₂x + a₃), V̇ = n(2a₁x + a₂)ẋ
+- Ṗ = γ(RT·ṁ − P_abs·V̇)/V
+
+Integrated with RK4 substeps of at most `max_step`.""",
+    "MuscleForce": """\
+Per muscle, P in gauge bar (eq 4-6, MODEL-NOTES 2-5):
+
+- L = F(P) + B(P)ẋ + K(P)x, L ≥ 0 if `cable_slack`
+- F = F0 + F1·P; K piecewise at `k_switch_bar` (or where the pieces meet, with
+  `k_switch_continuous`); B with the inflation or deflation coefficients by the sign of
+  the side's mass flow, the last mode kept while the flow is zero
+- τ = n·r·(L_F − L_E) (eq 7)""",
+    "KneeLoad": """\
+States θ, θ̇, torques held over each step (eq 3, MODEL-NOTES 6):
+
+- J θ̈ = τ + τ_h − ξθ̇ − G sin(θ − θ_h)
+
+Integrated with RK4 substeps of at most `max_step`.""",
+    "SlidingModeController": """\
+Sampled every `period` (100 Hz) with zero-order hold (eq 31-51; derivation in
+[docs/model.md](../model.md)):
+
+- σ₁ = λ²e + 2λė + (θ̈ − θ̈_ref), e = θ − θ_ref, with θ̈ the model's (or the input `ddtheta`
+  with `acceleration_measured`); σ₂ = (P_F + P_E)/2 − P0_ref
+- mass flows ṁ = Q⁻¹(−H − S − [k₁ sat(σ₁/φ₁), k₂ sat(σ₂/φ₂)]), the flow directions resolved
+  explicitly; areas A = ṁ/Λ saturated at ±A_max; voltages by eq 51, clipped to 0-10 V.
+
+Its outputs are direct feedthrough of its inputs at a sample instant: a master that
+orders the exchange by the declared dependencies applies the command without delay.""",
+    "GaitReference": """\
+- θ_ref(t) = c₀ + Σₖ aₖ cos(kωt) + bₖ sin(kωt), ω = 2π·`gait_frequency`: a least-squares
+  Fourier fit with `harmonics` terms of the normative knee-flexion curve carried in the FMU
+  (Schwartz et al. 2008); analytic derivatives to the third.
+- P0_ref(t) from `p0_schedule` (`TIME_S:PA,...`): steps, or cosine ramps of `p0_ramp` s.""",
+    "HumanTorque": """\
+- relaxed: τ_h = 0
+- `obstruct`: τ_h = −`magnitude`·w(phase), w = 1 inside [`window_start`, `window_end`] of
+  each gait cycle with cosine ramps of `ramp` (fractions of the cycle), 0 outside.""",
+}
+
+REFERENCE_RUNS = {
+    "ValveFlow": dict(
+        inputs={"A_F": lambda t: 2.84e-5 * np.sin(2 * np.pi * t), "A_E": lambda t: -2.84e-5 * np.sin(2 * np.pi * t),
+                "P_F": lambda t: 300e3 + 250e3 * np.sin(np.pi * t), "P_E": lambda t: 300e3 - 250e3 * np.sin(np.pi * t)},
+        outputs=["mdot_F", "mdot_E"], stop=1.0, step=1e-3, start={}),
+    "MusclePressure": dict(
+        inputs={"mdot_F": lambda t: 2e-3 * np.sin(2 * np.pi * t), "mdot_E": lambda t: -2e-3 * np.sin(2 * np.pi * t),
+                "theta": lambda t: 0.6 + 0.5 * np.sin(2 * np.pi * t), "dtheta": lambda t: np.pi * np.cos(2 * np.pi * t)},
+        outputs=["P_F", "P_E"], stop=1.0, step=1e-3, start={"P_F_start": 300e3, "P_E_start": 300e3}),
+    "MuscleForce": dict(
+        inputs={"P_F": lambda t: 100e3 + 400e3 * t, "P_E": lambda t: 500e3 - 400e3 * t,
+                "theta": lambda t: 0.1 + 0.9 * t, "dtheta": lambda t: 0.9 + 0 * t,
+                "mdot_F": lambda t: 1e-3 + 0 * t, "mdot_E": lambda t: -1e-3 + 0 * t},
+        outputs=["F_F", "F_E", "tau"], stop=1.0, step=1e-3, start={}),
+    "KneeLoad": dict(
+        inputs={"tau": lambda t: 10.0 * np.sin(2 * np.pi * t), "tau_h": lambda t: 0 * t},
+        outputs=["theta", "dtheta", "ddtheta"], stop=1.0, step=1e-3, start={"theta_start": 0.3}),
+    "SlidingModeController": dict(
+        inputs={"theta": lambda t: 0.3 + 0.1 * t, "dtheta": lambda t: 0.1 + 0 * t,
+                "P_F": lambda t: 320e3 + 0 * t, "P_E": lambda t: 300e3 + 0 * t,
+                "theta_ref": lambda t: 0.3 + 0.2 * np.sin(2 * np.pi * t),
+                "dtheta_ref": lambda t: 0.4 * np.pi * np.cos(2 * np.pi * t),
+                "ddtheta_ref": lambda t: -0.8 * np.pi ** 2 * np.sin(2 * np.pi * t),
+                "dddtheta_ref": lambda t: -1.6 * np.pi ** 3 * np.cos(2 * np.pi * t),
+                "P0_ref": lambda t: 300e3 + 0 * t, "dP0_ref": lambda t: 0 * t, "ddtheta": lambda t: 0 * t},
+        outputs=["A_F", "A_E", "U_F", "U_E", "sigma1", "sigma2"], stop=1.0, step=0.01, start={}),
+    "GaitReference": dict(
+        inputs={}, outputs=["theta_ref", "dtheta_ref", "ddtheta_ref", "dddtheta_ref", "P0_ref", "dP0_ref"],
+        stop=5.0, step=0.01, start={"p0_schedule": "0:200000,2:320000", "p0_ramp": 1.0}),
+    "HumanTorque": dict(
+        inputs={}, outputs=["tau_h"], stop=5.0, step=0.01, start={"obstruct": True}),
+}
+
+
+def reference_result(fmu_path: str, name: str) -> np.ndarray:
+    """Run an FMU on its reference input with fmpy and return the recorded outputs."""
+    from fmpy import simulate_fmu
+
+    spec = REFERENCE_RUNS[name]
+    inp = None
+    if spec["inputs"]:
+        t = np.arange(0.0, spec["stop"] + spec["step"] / 2, spec["step"])
+        inp = np.zeros(len(t), dtype=[("time", float)] + [(k, float) for k in spec["inputs"]])
+        inp["time"] = t
+        for k, f in spec["inputs"].items():
+            inp[k] = f(t)
+    return simulate_fmu(fmu_path, stop_time=spec["stop"], step_size=spec["step"],
+                        output_interval=max(spec["step"], 0.01), input=inp, output=spec["outputs"],
+                        start_values=spec["start"])
+
+
+def port_table(name: str) -> str:
+    """Markdown table of an FMU's ports."""
+    cls = fmu_class(name)
+    rows = ["| name | causality | type | unit | start | range | meaning |", "|---|---|---|---|---|---|---|"]
+    order = {"input": 0, "output": 1, "local": 2, "parameter": 3}
+    for p in sorted(cls.PORTS, key=lambda p: order[p.causality]):
+        rng = ""
+        if p.min is not None or p.max is not None:
+            rng = f"[{'' if p.min is None else f'{p.min:g}'}, {'' if p.max is None else f'{p.max:g}'}]"
+        start = "" if p.causality in ("output", "local") else (f"{p.start:g}" if isinstance(p.start, float)
+                                                               else str(p.start))
+        deps = cls.DEPENDENCIES.get(p.name)
+        meaning = p.description
+        if p.causality == "output":
+            meaning += f" — depends directly on: {', '.join(deps)}" if deps else " — no direct input dependency"
+        rows.append(f"| `{p.name}` | {p.causality} | {p.type} | {p.unit or '-'} | {start} | {rng} | {meaning} |")
+    return "\n".join(rows)
+
+
+def document(name: str) -> str:
+    """The Markdown page of one FMU."""
+    cls = fmu_class(name)
+    spec = REFERENCE_RUNS[name]
+    summary = " ".join((cls.__doc__ or "").split("\n\n")[0].split())
+    starts = ", ".join(f"`{k}` = {v!r}" for k, v in spec["start"].items()) or "defaults"
+    inputs = ", ".join(f"`{k}`" for k in spec["inputs"]) or "none"
+    return f"""# {name}
+
+{summary}
+
+FMI 2.0 co-simulation FMU, built by `pmexo build` (model identifier `{name}`). Default
+communication step {cls.DEFAULT_STEP:g} s. Units are SI; pressures are gauge.
+
+## Equations
+
+{EQUATIONS[name]}
+
+## Ports
+
+{port_table(name)}
+
+## Reference result
+
+[`{name}_ref.csv`]({name}_ref.csv): fmpy's `simulate_fmu` to {spec['stop']:g} s with
+communication step {spec['step']:g} s, parameters {starts}, inputs {inputs} as defined in
+`pmexo_fmu/fmu_docs.py` (`REFERENCE_RUNS`). The test suite re-runs it on every build.
+"""
+
+
+def write_csv(path: str, result: np.ndarray) -> None:
+    names = result.dtype.names
+    with open(path, "w") as fh:
+        fh.write(",".join(names) + "\n")
+        for row in result:
+            fh.write(",".join(repr(float(v)) for v in row) + "\n")
+
+
+def index() -> str:
+    """The Markdown index of the FMU pages."""
+    lines = ["# The pmexo FMUs", "",
+             "FMI 2.0 co-simulation FMUs built with pythonfmu by `pmexo build`, one per stage of the",
+             "plant, the controller and the scenario sources. Each page gives the equations, the port",
+             "table (name, causality, unit, range, meaning, direct dependencies) and a reference result.", ""]
+    for name in FMU_CLASSES:
+        summary = " ".join((fmu_class(name).__doc__ or "").split("\n\n")[0].split())
+        lines.append(f"- [{name}]({name}.md): {summary}")
+    return "\n".join(lines) + "\n"
+
+
+def write_docs(docs_dir: str, fmu_dir: str) -> None:
+    os.makedirs(docs_dir, exist_ok=True)
+    with open(os.path.join(docs_dir, "README.md"), "w") as fh:
+        fh.write(index())
+    for name in FMU_CLASSES:
+        with open(os.path.join(docs_dir, f"{name}.md"), "w") as fh:
+            fh.write(document(name))
+        write_csv(os.path.join(docs_dir, f"{name}_ref.csv"),
+                  reference_result(os.path.join(fmu_dir, f"{name}.fmu"), name))
+
+
+def main(argv=None) -> int:
+    from .build import build_fmus
+
+    argv = sys.argv[1:] if argv is None else argv
+    docs_dir = argv[0] if argv else os.path.join("docs", "fmus")
+    with tempfile.TemporaryDirectory() as tmp:
+        build_fmus(tmp)
+        write_docs(docs_dir, tmp)
+    print(f"wrote {docs_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,285 @@
+"""The shared base of every pmexo FMU: declared ports, safe FMI callbacks, faults.
+
+Each FMU is a thin :class:`PmexoSlave` subclass over the pure model functions. It
+declares its ports once (:attr:`PmexoSlave.PORTS`, name, causality, unit, range,
+meaning) and which outputs depend directly on which inputs
+(:attr:`PmexoSlave.DEPENDENCIES`); the build writes both into the model description.
+
+Contract for subclasses:
+
+1. ``configure()`` builds the model's parameter objects from the parameter
+   attributes; it runs when initialization mode is left (and may raise
+   :class:`~pmexo_fmu.errors.PmexoError` for a bad value).
+2. ``compute_outputs()`` sets the output attributes from the inputs and the
+   state at the current instant. It runs whenever an output is read after an
+   input changed, so that feedthrough outputs see the inputs of the same instant
+   (pythonfmu's outputs would otherwise only change inside ``do_step``).
+3. ``advance(t, h)`` integrates the internal state from ``t`` to ``t + h`` with
+   the inputs held, and commits discrete state.
+
+No Python exception ever leaves an FMI callback: pythonfmu turns one into
+``fmi2Fatal``, after which a host cannot even terminate the instance. Instead a
+bad input, parameter or state is logged (status error, naming the FMU, the
+instance, the variable, the time and the value) and the next ``fmi2DoStep``
+returns ``fmi2Discard``. Messages reach the host only if it instantiated the FMU
+with logging on.
+
+Standard library (and pythonfmu, which every FMU carries) only.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+from pythonfmu.variables import Boolean, Integer, Real, String
+
+from .. import __version__
+from ..errors import ModelDomainError
+
+
+class Port(NamedTuple):
+    """One FMI variable of a pmexo FMU."""
+
+    name: str
+    causality: str
+    """``"input"``, ``"output"``, ``"parameter"`` or ``"local"``."""
+    unit: str
+    """Unit name as in the model description (``"1"`` for dimensionless); ``""`` for non-Real."""
+    description: str
+    start: object = None
+    min: float | None = None
+    max: float | None = None
+    type: str = "Real"
+    """``"Real"``, ``"Integer"``, ``"Boolean"`` or ``"String"``."""
+    derivative: str | None = None
+    """Name of the state this variable is the time derivative of."""
+
+
+_CAUSALITY = {
+    "input": Fmi2Causality.input,
+    "output": Fmi2Causality.output,
+    "parameter": Fmi2Causality.parameter,
+    "local": Fmi2Causality.local,
+}
+_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+
+
+def fmt_time(t: float) -> str:
+    return f"{t:.6g}"
+
+
+class PmexoSlave(Fmi2Slave):
+    """Base of the pmexo FMUs; see the module docstring for the subclass contract."""
+
+    author = "pmexo-fmu maintainers"
+    license = "MIT"
+    version = __version__
+    copyright = "pmexo-fmu maintainers"
+
+    PORTS: tuple[Port, ...] = ()
+    DEPENDENCIES: dict[str, tuple[str, ...]] = {}
+    """Output -> the inputs it depends on directly (feedthrough). Outputs not listed
+    depend on no input (they are functions of state and time)."""
+    DEFAULT_STEP: float = 1.0e-3
+    """Communication step size for the default experiment, s."""
+    DEFAULT_STOP: float = 10.0
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.time = 0.0
+        self._faults: dict[str, str] = {}
+        self._warned: set[str] = set()
+        self._dirty = True
+        self._configured = False
+        for p in self.PORTS:
+            setattr(self, p.name, p.start if p.start is not None else (0.0 if p.type == "Real" else None))
+        for p in self.PORTS:
+            self._register(p)
+
+    # -- registration -------------------------------------------------------------
+
+    def _register(self, p: Port) -> None:
+        kw = {"causality": _CAUSALITY[p.causality], "description": p.description}
+        if p.causality == "parameter":
+            kw["variability"] = Fmi2Variability.fixed
+        elif p.type != "Real":
+            kw["variability"] = Fmi2Variability.discrete
+        else:
+            kw["variability"] = Fmi2Variability.continuous
+        if p.causality == "input":
+            kw["setter"] = self._input_setter(p)
+            kw["getter"] = (lambda name=p.name: getattr(self, name))
+        elif p.causality in ("output", "local"):
+            kw["getter"] = self._output_getter(p.name)
+            kw["setter"] = None
+            kw["initial"] = Fmi2Initial.calculated
+        else:
+            kw["setter"] = self._parameter_setter(p)
+            kw["getter"] = (lambda name=p.name: getattr(self, name))
+        var = _TYPES[p.type](p.name, **kw)
+        self.register_variable(var, nested=False)
+
+    def _input_setter(self, p: Port):
+        def setter(value):
+            try:
+                value = float(value)
+                if not math.isfinite(value):
+                    self._fault(p.name, f"input {p.name} = {value!r} at t = {fmt_time(self.time)} s is not finite")
+                    return
+                lo, hi = p.min, p.max
+                if (lo is not None and value < lo) or (hi is not None and value > hi):
+                    bounds = f"[{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}] {p.unit}"
+                    self._fault(p.name, f"input {p.name} = {value!r} at t = {fmt_time(self.time)} s is outside "
+                                        f"the model's range {bounds}")
+                    return
+                self._faults.pop(p.name, None)
+                setattr(self, p.name, value)
+                self._dirty = True
+            except Exception as exc:  # never let an exception reach pythonfmu
+                self._fault(p.name, f"setting input {p.name} = {value!r} failed: {exc!r}")
+
+        return setter
+
+    def _parameter_setter(self, p: Port):
+        def setter(value):
+            try:
+                if p.type == "Real":
+                    value = float(value)
+                elif p.type == "Integer":
+                    value = int(value)
+                elif p.type == "Boolean":
+                    value = bool(value)
+                else:
+                    value = str(value)
+                setattr(self, p.name, value)
+                self._configured = False
+                self._dirty = True
+            except Exception as exc:
+                self._fault(p.name, f"setting parameter {p.name} = {value!r} failed: {exc!r}")
+
+        return setter
+
+    def _output_getter(self, name: str):
+        def getter():
+            if self._dirty:
+                self._refresh()
+            return getattr(self, name)
+
+        return getter
+
+    # -- faults and logging -------------------------------------------------------
+
+    def _log(self, status: Fmi2Status, message: str) -> None:
+        self.log(f"{type(self).__name__} '{self.instance_name}': {message}", status)
+
+    def _warn_once(self, key: str, message: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            self._log(Fmi2Status.warning, message + " (reported once)")
+
+    def _fault(self, key: str, message: str) -> None:
+        self._faults[key] = message
+        self._log(Fmi2Status.error, message)
+
+    @property
+    def faults(self) -> dict[str, str]:
+        """Pending faults (variable -> message); while any is pending, doStep discards."""
+        return dict(self._faults)
+
+    # -- FMI callbacks --------------------------------------------------------------
+
+    def _refresh(self) -> None:
+        try:
+            if not self._configured:
+                self._configure_safely()
+            if self._configured:
+                self.compute_outputs()
+            self._faults.pop("outputs", None)
+        except Exception as exc:
+            self._fault("outputs", f"computing outputs at t = {fmt_time(self.time)} s failed: {exc}")
+        self._dirty = False
+
+    def _configure_safely(self) -> None:
+        try:
+            self.configure()
+            self._configured = True
+            self._faults.pop("parameters", None)
+        except Exception as exc:
+            self._fault("parameters", f"invalid parameters: {exc}")
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.time = float(start_time)
+
+    def exit_initialization_mode(self):
+        self._configure_safely()
+        self._dirty = True
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            if self._dirty:
+                self._refresh()
+            if self._faults:
+                self._log(Fmi2Status.discard,
+                          f"step at t = {fmt_time(current_time)} s discarded: " + "; ".join(self._faults.values()))
+                return False
+            self.advance(current_time, step_size)
+            self.time = current_time + step_size
+            self._dirty = True
+            return True
+        except Exception as exc:
+            self._fault("step", f"step at t = {fmt_time(current_time)} s failed: {exc}")
+            return False
+
+    # -- subclass hooks -----------------------------------------------------------
+
+    def configure(self) -> None:
+        """Build the model's parameter objects from the parameter attributes."""
+
+    def compute_outputs(self) -> None:
+        """Set the output attributes from inputs and state at the current instant."""
+
+    def advance(self, t: float, h: float) -> None:
+        """Integrate the internal state over [t, t + h] with the inputs held."""
+
+
+    # -- helpers for subclasses --------------------------------------------------------
+
+    @classmethod
+    def port(cls, name: str) -> Port:
+        for p in cls.PORTS:
+            if p.name == name:
+                return p
+        raise KeyError(name)
+
+
+def rk4(f, y: list[float], t: float, h: float, n: int, names: tuple[str, ...] = ()) -> list[float]:
+    """``n`` classical RK4 steps of ``y' = f(t, y)`` over [t, t + h].
+
+    Every stage is checked: a state that turns non-finite raises
+    :class:`~pmexo_fmu.errors.ModelDomainError` naming it (from ``names``).
+    """
+    dt = h / n
+
+    def check(v):
+        for i, x in enumerate(v):
+            if not math.isfinite(x):
+                raise ModelDomainError(names[i] if i < len(names) else f"y[{i}]", x,
+                                       "became non-finite during the step", "state")
+        return v
+
+    for j in range(n):
+        tj = t + j * dt
+        k1 = f(tj, y)
+        k2 = f(tj + 0.5 * dt, check([a + 0.5 * dt * b for a, b in zip(y, k1)]))
+        k3 = f(tj + 0.5 * dt, check([a + 0.5 * dt * b for a, b in zip(y, k2)]))
+        k4 = f(tj + dt, check([a + dt * b for a, b in zip(y, k3)]))
+        y = check([a + dt / 6.0 * (b + 2.0 * c + 2.0 * d + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)])
+    return y
+
+
+def substeps(h: float, max_step: float) -> int:
+    """Number of equal substeps of at most ``max_step`` in ``h``."""
+    return max(1, int(math.ceil(h / max_step - 1e-9)))

@@ -1,0 +1,148 @@
+"""The controller and the scenario sources as FMUs: SlidingModeController,
+GaitReference, HumanTorque.
+
+The controller's ports are a contract other tools wire to (SI units, pressures
+gauge); see ``docs/fmus/SlidingModeController.md``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..model.controller import Reference, smc_control
+from ..model.sources import GaitReference as _GaitReference
+from ..model.sources import HumanTorque as _HumanTorque
+from ..model.sources import PressureSchedule
+from . import params as P
+from .base import PmexoSlave, Port
+
+_CONTROLLER_INPUTS = (
+    Port("theta", "input", "rad", "knee flexion angle", 0.0, -3.0, 3.0),
+    Port("dtheta", "input", "rad/s", "knee angular velocity", 0.0, -100.0, 100.0),
+    Port("P_F", "input", "Pa", "flexor pressure, gauge", 0.0, -1.0e5, 1.0e6),
+    Port("P_E", "input", "Pa", "extensor pressure, gauge", 0.0, -1.0e5, 1.0e6),
+    Port("theta_ref", "input", "rad", "knee angle reference", 0.0),
+    Port("dtheta_ref", "input", "rad/s", "first derivative of the reference", 0.0),
+    Port("ddtheta_ref", "input", "rad/s2", "second derivative of the reference", 0.0),
+    Port("dddtheta_ref", "input", "rad/s3", "third derivative of the reference", 0.0),
+    Port("P0_ref", "input", "Pa", "average-pressure set point, gauge", 0.0, 0.0, 1.0e6),
+    Port("dP0_ref", "input", "Pa/s", "derivative of the set point", 0.0),
+    Port("ddtheta", "input", "rad/s2", "measured knee acceleration (used if acceleration_measured)", 0.0),
+)
+_CONTROLLER_OUTPUTS = (
+    Port("A_F", "output", "m2", "flexor valve area (> 0 fills from supply, < 0 exhausts)", 0.0),
+    Port("A_E", "output", "m2", "extensor valve area (> 0 fills from supply, < 0 exhausts)", 0.0),
+    Port("U_F", "output", "V", "flexor valve voltage (eq 51)", 0.0),
+    Port("U_E", "output", "V", "extensor valve voltage (eq 51)", 0.0),
+    Port("sigma1", "output", "rad/s2", "trajectory sliding variable (eq 31)", 0.0),
+    Port("sigma2", "output", "Pa", "average-pressure sliding variable (eq 32)", 0.0),
+)
+
+
+class SlidingModeController(PmexoSlave):
+    """MIMO sliding-mode controller of knee angle and average pressure (eq 31-51).
+
+    Sampled with zero-order hold: at every communication point that falls on a
+    multiple of ``period`` (from the start time) the outputs are computed from the
+    inputs of that instant (direct feedthrough, so a master that orders the
+    exchange sees no extra delay); between samples they hold. Step it at its
+    ``period`` (100 Hz) or at a divisor of it.
+    """
+
+    DEFAULT_STEP = 0.01
+    PORTS = _CONTROLLER_INPUTS + _CONTROLLER_OUTPUTS + P.CONTROLLER + P.LOAD + P.GEOMETRY + P.FORCE \
+        + P.GAS + P.VALVE
+    DEPENDENCIES = {p.name: tuple(i.name for i in _CONTROLLER_INPUTS) for p in _CONTROLLER_OUTPUTS}
+
+    def __init__(self, **kwargs):
+        self._modes = (True, True)
+        self._pending_modes = (True, True)
+        self._start = 0.0
+        super().__init__(**kwargs)
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        super().setup_experiment(start_time, stop_time, tolerance)
+        self._start = float(start_time)
+
+    def configure(self):
+        self.params = P.controller_params(self)
+
+    def _at_sample(self) -> bool:
+        n = (self.time - self._start) / self.params.period
+        return abs(n - round(n)) < 1e-6
+
+    def compute_outputs(self):
+        if not self._at_sample():
+            return  # zero-order hold between samples
+        ref = Reference(self.theta_ref, self.dtheta_ref, self.ddtheta_ref, self.dddtheta_ref,
+                        self.P0_ref, self.dP0_ref)
+        u = smc_control(self.theta, self.dtheta, self.P_F, self.P_E, ref, self.params, self._modes,
+                        self.ddtheta if self.params.acceleration == "measured" else None)
+        self.A_F, self.A_E, self.U_F, self.U_E, self.sigma1, self.sigma2 = u[:6]
+        self._pending_modes = (u.inflating_F, u.inflating_E)
+
+    def advance(self, t, h):
+        if self._at_sample():
+            self._modes = self._pending_modes  # commit the flow directions of this sample
+
+
+class GaitReference(PmexoSlave):
+    """Knee gait reference with its derivatives, and the average-pressure set point.
+
+    A 6-harmonic Fourier fit of a normative knee-flexion curve (the data travels
+    in the FMU), at ``gait_frequency``; the set point follows ``p0_schedule``
+    (``"TIME_S:PA,TIME_S:PA,..."``, steps, or cosine ramps of ``p0_ramp`` s).
+    Outputs are functions of time only.
+    """
+
+    DEFAULT_STEP = 0.01
+    PORTS = (
+        Port("theta_ref", "output", "rad", "knee angle reference", 0.0),
+        Port("dtheta_ref", "output", "rad/s", "first derivative of the reference", 0.0),
+        Port("ddtheta_ref", "output", "rad/s2", "second derivative of the reference", 0.0),
+        Port("dddtheta_ref", "output", "rad/s3", "third derivative of the reference", 0.0),
+        Port("P0_ref", "output", "Pa", "average-pressure set point, gauge", 0.0),
+        Port("dP0_ref", "output", "Pa/s", "derivative of the set point", 0.0),
+        Port("gait_frequency", "parameter", "Hz", "gait-cycle frequency (Fig 3: 0.2 Hz)", 0.2, 0.0),
+        Port("harmonics", "parameter", "", "Fourier harmonics of the fit", 6, 1, 24, "Integer"),
+        Port("p0_schedule", "parameter", "", "set points as TIME_S:PA pairs, comma separated",
+             "0:360000", type="String"),
+        Port("p0_ramp", "parameter", "s", "duration of each set-point change (0: a step)", 0.0, 0.0),
+    )
+
+    def configure(self):
+        self.reference = _GaitReference.fit(self.gait_frequency, int(self.harmonics))
+        self.schedule = PressureSchedule(PressureSchedule.parse_levels(self.p0_schedule), self.p0_ramp)
+
+    def compute_outputs(self):
+        r = self.reference(self.time)
+        self.theta_ref, self.dtheta_ref, self.ddtheta_ref, self.dddtheta_ref = r
+        self.P0_ref, self.dP0_ref = self.schedule(self.time)
+
+
+class HumanTorque(PmexoSlave):
+    """Torque of the strapped subject on the knee (relaxed, or obstructing in a
+    window of every gait cycle with cosine ramps). Output is a function of time."""
+
+    DEFAULT_STEP = 1.0e-3
+    PORTS = (
+        Port("tau_h", "output", "N.m", "torque of the human on the knee, positive flexing", 0.0),
+        Port("obstruct", "parameter", "", "obstruct the flexion in the window (else relaxed)", False,
+             type="Boolean"),
+        Port("magnitude", "parameter", "N.m", "resisting torque at full effort", 15.0, 0.0),
+        Port("window_start", "parameter", "1", "window start, fraction of the gait cycle", 0.60, 0.0, 1.0),
+        Port("window_end", "parameter", "1", "window end, fraction of the gait cycle", 0.72, 0.0, 1.0),
+        Port("ramp", "parameter", "1", "rise and fall, fraction of the gait cycle", 0.02, 0.0, 0.5),
+        Port("gait_frequency", "parameter", "Hz", "gait-cycle frequency", 0.2, 0.0),
+    )
+
+    def configure(self):
+        self.human = _HumanTorque(
+            mode="obstruct" if self.obstruct else "relaxed", magnitude=self.magnitude,
+            start=self.window_start, end=self.window_end, ramp=self.ramp, frequency=self.gait_frequency,
+        )
+
+    def compute_outputs(self):
+        self.tau_h = self.human(self.time)
+        if not math.isfinite(self.tau_h):
+            raise ValueError(f"tau_h = {self.tau_h!r}")

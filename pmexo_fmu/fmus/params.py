@@ -1,0 +1,134 @@
+"""The model's parameters as FMU parameter ports, with units, ranges and sources.
+
+Start values are the parameter dataclasses' defaults (TABLE I and MODEL-NOTES),
+so the FMUs and the pure model share one set of values. Two string/choice
+fields become Booleans at the FMU boundary: ``ForceParams.k_switch`` is
+``k_switch_continuous`` and ``ValveParams.model`` is ``deadband``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields, replace
+
+from ..model.common import GasParams, MuscleGeometry
+from ..model.controller import ControllerParams
+from ..model.force import ForceParams
+from ..model.load import LoadParams
+from ..model.plant import PlantParams
+from ..model.valve import ValveParams
+from .base import Port
+
+_G, _V, _M, _F, _L, _C = GasParams(), ValveParams(), MuscleGeometry(), ForceParams(), LoadParams(), ControllerParams()
+
+
+def _p(name, unit, description, default, lo=None, hi=None, type_="Real"):
+    return Port(name, "parameter", unit if type_ == "Real" else "", description, default, lo, hi, type_)
+
+
+GAS = (
+    _p("gamma", "1", "ratio of specific heats of air (TABLE I)", _G.gamma, 1.0),
+    _p("R", "J/(kg.K)", "specific gas constant of air (TABLE I)", _G.R, 0.0),
+    _p("T", "K", "gas temperature (MODEL-NOTES 8)", _G.T, 0.0),
+    _p("P_atm", "Pa", "atmospheric pressure, absolute (TABLE I)", _G.P_atm, 0.0),
+)
+VALVE = (
+    _p("A_max", "m2", "largest equivalent valve area (TABLE I)", _V.A_max, 0.0),
+    _p("P_s", "Pa", "supply pressure, gauge (TABLE I, MODEL-NOTES 7)", _V.P_s, 0.0),
+    _p("C_f", "1", "discharge coefficient (MODEL-NOTES 8)", _V.C_f, 0.0, 1.0),
+    _p("C_r", "1", "critical pressure ratio, choked below (TABLE I)", _V.C_r, 0.0, 1.0),
+    _p("laminar_ratio", "1", "pressure ratio above which the flow is linearised to zero (eq 11 regularised)",
+       _V.laminar_ratio, 0.0, 1.0),
+)
+VALVE_MODEL = (
+    _p("deadband", "", "valve opens by the voltage of eq 51 with a 4.745-5.255 V dead band (else: ideal area)",
+       _V.model == "deadband", type_="Boolean"),
+)
+GEOMETRY = (
+    _p("r", "m", "cable moment arm (TABLE I)", _M.r, 0.0),
+    _p("theta_F0", "rad", "knee angle of zero flexor contraction (TABLE I)", _M.theta_F0),
+    _p("theta_E0", "rad", "knee angle of zero extensor contraction (TABLE I)", _M.theta_E0),
+    _p("a1", "m", "volume fit coefficient (eq 9, TABLE I)", _M.a1),
+    _p("a2", "m2", "volume fit coefficient (eq 9, TABLE I)", _M.a2),
+    _p("a3", "m3", "volume fit coefficient (eq 9, TABLE I)", _M.a3, 0.0),
+    _p("muscles_per_side", "", "muscles in parallel on each side", _M.muscles_per_side, 1, None, "Integer"),
+)
+FORCE = (
+    _p("F0", "N", "force law: force at zero contraction and pressure (eq 6)", _F.F0),
+    _p("F1", "N/bar", "force law: force per gauge bar (eq 6)", _F.F1),
+    _p("K0_low", "N/m", "force law: stiffness, low-pressure piece (eq 6)", _F.K0_low),
+    _p("K1_low", "N/(m.bar)", "force law: stiffness per bar, low-pressure piece (eq 6)", _F.K1_low),
+    _p("K0_high", "N/m", "force law: stiffness, high-pressure piece (eq 6)", _F.K0_high),
+    _p("K1_high", "N/(m.bar)", "force law: stiffness per bar, high-pressure piece (eq 6)", _F.K1_high),
+    _p("B0_inflation", "N.s/m", "force law: damping while inflating (eq 6)", _F.B0_inflation),
+    _p("B1_inflation", "N.s/(m.bar)", "force law: damping per bar while inflating (eq 6)", _F.B1_inflation),
+    _p("B0_deflation", "N.s/m", "force law: damping while deflating (eq 6)", _F.B0_deflation),
+    _p("B1_deflation", "N.s/(m.bar)", "force law: damping per bar while deflating (eq 6)", _F.B1_deflation),
+    _p("k_switch_bar", "bar", "gauge pressure of the K(P) switch as printed (eq 6)", _F.k_switch_bar),
+    _p("k_switch_continuous", "", "switch K(P) where its pieces meet (~1.818 bar) instead of at k_switch_bar",
+       _F.k_switch == "continuous", type_="Boolean"),
+    _p("cable_slack", "", "clip each muscle's force at >= 0 (a cable cannot push)", _F.cable_slack, type_="Boolean"),
+)
+LOAD = (
+    _p("J", "kg.m2", "moment of inertia about the knee (TABLE I: the mechanism)", _L.J, 0.0),
+    _p("xi", "N.m.s/rad", "viscous friction (neglected in the paper)", _L.xi, 0.0),
+    _p("G", "N.m", "largest gravity torque (TABLE I, MODEL-NOTES 6)", _L.G, 0.0),
+    _p("theta_h", "rad", "thigh angle from the vertical (0 standing)", _L.theta_h),
+)
+CONTROLLER = (
+    _p("lam", "1/s", "sliding-surface bandwidth lambda (TABLE I, MODEL-NOTES 12)", _C.lam, 0.0),
+    _p("k1", "rad/s3", "robust gain of sigma1 (TABLE I)", _C.k1, 0.0),
+    _p("phi1", "rad/s2", "boundary layer of sigma1 (TABLE I)", _C.phi1, 0.0),
+    _p("k2", "Pa/s", "robust gain of sigma2 (TABLE I, MODEL-NOTES 12)", _C.k2, 0.0),
+    _p("phi2", "Pa", "boundary layer of sigma2 (TABLE I, MODEL-NOTES 12)", _C.phi2, 0.0),
+    _p("period", "s", "sampling period (100 Hz, section IV)", _C.period, 0.0),
+    _p("acceleration_measured", "", "use the input ddtheta in sigma1 instead of the model acceleration",
+       _C.acceleration == "measured", type_="Boolean"),
+)
+
+
+def require_positive(slave, name: str) -> None:
+    """A step-like parameter must be a finite number > 0."""
+    from ..errors import ParameterError
+
+    v = getattr(slave, name)
+    if not (isinstance(v, (int, float)) and v > 0 and v != float("inf")):
+        raise ParameterError(type(slave).__name__, name, v, "must be > 0")
+
+
+def _build(cls, slave):
+    """``cls`` from the slave's attributes named as its fields (absent ones keep their defaults)."""
+    return cls(**{f.name: getattr(slave, f.name) for f in fields(cls) if hasattr(slave, f.name)})
+
+
+def gas_params(slave) -> GasParams:
+    return _build(GasParams, slave)
+
+
+def valve_params(slave) -> ValveParams:
+    v = _build(ValveParams, slave)
+    return replace(v, model="deadband") if getattr(slave, "deadband", False) else v
+
+
+def geometry_params(slave) -> MuscleGeometry:
+    return _build(MuscleGeometry, slave)
+
+
+def force_params(slave) -> ForceParams:
+    f = _build(ForceParams, slave)
+    return replace(f, k_switch="continuous" if slave.k_switch_continuous else "paper")
+
+
+def load_params(slave) -> LoadParams:
+    return _build(LoadParams, slave)
+
+
+def plant_params(slave) -> PlantParams:
+    return PlantParams(gas_params(slave), valve_params(slave), geometry_params(slave),
+                       force_params(slave), load_params(slave))
+
+
+def controller_params(slave) -> ControllerParams:
+    return ControllerParams(
+        lam=slave.lam, k1=slave.k1, phi1=slave.phi1, k2=slave.k2, phi2=slave.phi2, period=slave.period,
+        acceleration="measured" if slave.acceleration_measured else "model", model=plant_params(slave),
+    )

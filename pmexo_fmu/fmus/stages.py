@@ -1,0 +1,210 @@
+"""The four plant stages as FMUs: ValveFlow, MusclePressure, MuscleForce, KneeLoad.
+
+Each is a thin class over the pure model (``pmexo_fmu.model``). Feedthrough stages
+(ValveFlow, MuscleForce) compute their outputs from the inputs of the same
+instant; stateful stages (MusclePressure, KneeLoad) integrate their states inside
+``doStep`` with RK4 substeps of at most ``max_step``, the inputs held over the step.
+"""
+
+from __future__ import annotations
+
+
+from ..model.force import flow_mode, joint_torque, muscle_forces
+from ..model.load import knee_acceleration
+from ..model.pressure import pressure_rates
+from ..model.valve import effective_area, valve_mass_flow
+from . import params as P
+from .base import PmexoSlave, Port, rk4, substeps
+
+_PA_MIN = -1.0e5   # 1 kPa absolute: below it the gas laws of eq 8-11 break down
+_PA_MAX = 1.0e6    # 10 bar gauge: far above supply; the force fit stops at 6 bar
+_THETA_LIM = 3.0   # rad: beyond +-172 deg the geometry of eq 2/9 is meaningless
+_DTHETA_LIM = 100.0  # rad/s
+
+
+def _in(name, unit, description, lo=None, hi=None, start=0.0):
+    return Port(name, "input", unit, description, start, lo, hi)
+
+
+def _out(name, unit, description, derivative=None):
+    return Port(name, "output", unit, description, 0.0, derivative=derivative)
+
+
+def _local(name, unit, description, derivative=None):
+    return Port(name, "local", unit, description, 0.0, derivative=derivative)
+
+
+def _max_step(default):
+    return Port("max_step", "parameter", "s", "largest internal RK4 substep", default, 0.0)
+
+
+class ValveFlow(PmexoSlave):
+    """Mass flow through the two proportional valves (eq 10-11, 51).
+
+    ``A > 0`` connects a side to the supply, ``A < 0`` to the atmosphere; flow
+    runs from the higher to the lower pressure, choked or unchoked. Areas beyond
+    +-A_max are clipped (with a warning). Direct feedthrough.
+    """
+
+    DEFAULT_STEP = 1.0e-3
+    PORTS = (
+        _in("A_F", "m2", "flexor valve area command (> 0 fills from supply, < 0 exhausts; saturated at A_max)"),
+        _in("A_E", "m2", "extensor valve area command (saturated at A_max)"),
+        _in("P_F", "Pa", "flexor pressure, gauge", _PA_MIN, _PA_MAX),
+        _in("P_E", "Pa", "extensor pressure, gauge", _PA_MIN, _PA_MAX),
+        _out("mdot_F", "kg/s", "mass flow into the flexors"),
+        _out("mdot_E", "kg/s", "mass flow into the extensors"),
+        _out("A_F_eff", "m2", "flexor area the valve opens (differs from A_F with deadband)"),
+        _out("A_E_eff", "m2", "extensor area the valve opens"),
+    ) + P.GAS + P.VALVE + P.VALVE_MODEL
+    DEPENDENCIES = {
+        "mdot_F": ("A_F", "P_F"), "mdot_E": ("A_E", "P_E"),
+        "A_F_eff": ("A_F",), "A_E_eff": ("A_E",),
+    }
+
+    def configure(self):
+        self.gas = P.gas_params(self)
+        self.valve = P.valve_params(self)
+
+    def compute_outputs(self):
+        for name in ("A_F", "A_E"):
+            A = getattr(self, name)
+            if abs(A) > self.valve.A_max:
+                self._warn_once(name, f"input {name} = {A!r} at t = {self.time:.6g} s is beyond "
+                                      f"A_max = {self.valve.A_max!r} m2: saturated")
+        self.A_F_eff = effective_area(self.A_F, self.valve)
+        self.A_E_eff = effective_area(self.A_E, self.valve)
+        self.mdot_F = valve_mass_flow(self.A_F_eff, self.P_F, self.gas, self.valve)
+        self.mdot_E = valve_mass_flow(self.A_E_eff, self.P_E, self.gas, self.valve)
+
+
+class MusclePressure(PmexoSlave):
+    """Pressure of the flexor and extensor pairs (eq 2, 8, 9); states P_F, P_E.
+
+    The mass flows and the joint motion are held over each communication step.
+    """
+
+    DEFAULT_STEP = 1.0e-3
+    PORTS = (
+        _in("mdot_F", "kg/s", "mass flow into the flexors"),
+        _in("mdot_E", "kg/s", "mass flow into the extensors"),
+        _in("theta", "rad", "knee flexion angle", -_THETA_LIM, _THETA_LIM),
+        _in("dtheta", "rad/s", "knee angular velocity", -_DTHETA_LIM, _DTHETA_LIM),
+        _out("P_F", "Pa", "flexor pressure, gauge (state)"),
+        _out("P_E", "Pa", "extensor pressure, gauge (state)"),
+        _local("dP_F", "Pa/s", "derivative of P_F", derivative="P_F"),
+        _local("dP_E", "Pa/s", "derivative of P_E", derivative="P_E"),
+        Port("P_F_start", "parameter", "Pa", "flexor pressure at the start, gauge", 200.0e3, _PA_MIN, _PA_MAX),
+        Port("P_E_start", "parameter", "Pa", "extensor pressure at the start, gauge", 200.0e3, _PA_MIN, _PA_MAX),
+        _max_step(1.0e-3),
+    ) + P.GAS + P.GEOMETRY
+    DEPENDENCIES = {"dP_F": ("mdot_F", "theta", "dtheta"), "dP_E": ("mdot_E", "theta", "dtheta")}
+
+    def configure(self):
+        self.gas = P.gas_params(self)
+        self.geo = P.geometry_params(self)
+        P.require_positive(self, "max_step")
+        if not self._started:
+            self.P_F, self.P_E = self.P_F_start, self.P_E_start
+
+    def __init__(self, **kwargs):
+        self._started = False
+        super().__init__(**kwargs)
+
+    def compute_outputs(self):
+        self.dP_F, self.dP_E = pressure_rates(self.P_F, self.P_E, self.mdot_F, self.mdot_E,
+                                              self.theta, self.dtheta, self.geo, self.gas)
+
+    def advance(self, t, h):
+        mF, mE, th, dth, geo, gas = self.mdot_F, self.mdot_E, self.theta, self.dtheta, self.geo, self.gas
+        f = lambda _t, y: pressure_rates(y[0], y[1], mF, mE, th, dth, geo, gas)
+        self.P_F, self.P_E = rk4(f, [self.P_F, self.P_E], t, h, substeps(h, self.max_step), ("P_F", "P_E"))
+        self._started = True
+
+
+
+class MuscleForce(PmexoSlave):
+    """Cable force of the muscles and the net knee torque (eq 2, 4-7).
+
+    The damping uses the inflation or deflation law by the sign of each side's
+    mass flow, keeping the last mode while the flow is zero. Direct feedthrough.
+    """
+
+    DEFAULT_STEP = 1.0e-3
+    PORTS = (
+        _in("P_F", "Pa", "flexor pressure, gauge", _PA_MIN, _PA_MAX),
+        _in("P_E", "Pa", "extensor pressure, gauge", _PA_MIN, _PA_MAX),
+        _in("theta", "rad", "knee flexion angle", -_THETA_LIM, _THETA_LIM),
+        _in("dtheta", "rad/s", "knee angular velocity", -_DTHETA_LIM, _DTHETA_LIM),
+        _in("mdot_F", "kg/s", "mass flow into the flexors (selects the damping law)"),
+        _in("mdot_E", "kg/s", "mass flow into the extensors (selects the damping law)"),
+        _out("F_F", "N", "cable force of one flexor muscle"),
+        _out("F_E", "N", "cable force of one extensor muscle"),
+        _out("tau", "N.m", "net muscle torque on the knee, positive flexing"),
+    ) + P.GEOMETRY + P.FORCE
+    _ALL = ("P_F", "P_E", "theta", "dtheta", "mdot_F", "mdot_E")
+    DEPENDENCIES = {
+        "F_F": ("P_F", "theta", "dtheta", "mdot_F"),
+        "F_E": ("P_E", "theta", "dtheta", "mdot_E"),
+        "tau": _ALL,
+    }
+
+    def __init__(self, **kwargs):
+        self._modes = (True, True)
+        super().__init__(**kwargs)
+
+    def configure(self):
+        self.geo = P.geometry_params(self)
+        self.fp = P.force_params(self)
+
+    def _current_modes(self):
+        return flow_mode(self.mdot_F, self._modes[0]), flow_mode(self.mdot_E, self._modes[1])
+
+    def compute_outputs(self):
+        mF, mE = self._current_modes()
+        self.F_F, self.F_E = muscle_forces(self.P_F, self.P_E, self.theta, self.dtheta, mF, mE, self.geo, self.fp)
+        self.tau = joint_torque(self.F_F, self.F_E, self.geo)
+
+    def advance(self, t, h):
+        self._modes = self._current_modes()
+
+
+class KneeLoad(PmexoSlave):
+    """Load dynamics of the knee (eq 3); states theta, dtheta.
+
+    The muscle torque and the human torque are held over each communication step.
+    """
+
+    DEFAULT_STEP = 1.0e-3
+    PORTS = (
+        _in("tau", "N.m", "net muscle torque, positive flexing"),
+        _in("tau_h", "N.m", "torque of the human on the knee, positive flexing"),
+        _out("theta", "rad", "knee flexion angle (state)"),
+        _out("dtheta", "rad/s", "knee angular velocity (state; derivative of theta)", derivative="theta"),
+        _out("ddtheta", "rad/s2", "knee angular acceleration (derivative of dtheta)", derivative="dtheta"),
+        Port("theta_start", "parameter", "rad", "knee angle at the start", 0.0, -_THETA_LIM, _THETA_LIM),
+        Port("dtheta_start", "parameter", "rad/s", "knee velocity at the start", 0.0, -_DTHETA_LIM, _DTHETA_LIM),
+        _max_step(1.0e-3),
+    ) + P.LOAD
+    DEPENDENCIES = {"ddtheta": ("tau", "tau_h")}
+
+    def __init__(self, **kwargs):
+        self._started = False
+        super().__init__(**kwargs)
+
+    def configure(self):
+        self.lp = P.load_params(self)
+        P.require_positive(self, "max_step")
+        if not self._started:
+            self.theta, self.dtheta = self.theta_start, self.dtheta_start
+
+    def compute_outputs(self):
+        self.ddtheta = knee_acceleration(self.theta, self.dtheta, self.tau, self.tau_h, self.lp)
+
+    def advance(self, t, h):
+        tau, tau_h, lp = self.tau, self.tau_h, self.lp
+        f = lambda _t, y: (y[1], knee_acceleration(y[0], y[1], tau, tau_h, lp))
+        self.theta, self.dtheta = rk4(f, [self.theta, self.dtheta], t, h, substeps(h, self.max_step),
+                                      ("theta", "dtheta"))
+        self._started = True
+

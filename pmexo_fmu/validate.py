@@ -1,0 +1,67 @@
+"""Validate FMUs: fmpy's checks plus the project's own.
+
+The project's checks, on any FMI 2.0 FMU (not only pmexo's):
+
+- every Real variable has a unit, and every unit is defined in ``UnitDefinitions``;
+- every output declares its dependencies (``ModelStructure/Outputs/Unknown/@dependencies``),
+  so that a master can order direct feedthrough;
+- every start value lies within its variable's min/max;
+- a ``DefaultExperiment`` with a step size is present.
+"""
+
+from __future__ import annotations
+
+import os
+import xml.etree.ElementTree as ET
+import zipfile
+
+
+def project_checks(fmu_path: str) -> list[str]:
+    """Problems found by the project's own checks (empty if none)."""
+    with zipfile.ZipFile(fmu_path) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    problems = []
+    defined = {u.get("name") for u in root.findall("UnitDefinitions/Unit")}
+    svs = root.findall("ModelVariables/ScalarVariable")
+    for sv in svs:
+        name = sv.get("name")
+        real = sv.find("Real")
+        typ = sv[0] if len(sv) else None
+        if real is not None:
+            unit = real.get("unit")
+            if not unit:
+                problems.append(f"variable {name!r} has no unit")
+            elif unit not in defined:
+                problems.append(f"variable {name!r} has unit {unit!r}, which UnitDefinitions does not define")
+        if typ is not None and typ.get("start") is not None and typ.tag in ("Real", "Integer"):
+            start = float(typ.get("start"))
+            lo, hi = typ.get("min"), typ.get("max")
+            if lo is not None and start < float(lo):
+                problems.append(f"variable {name!r}: start {start!r} is below min {lo}")
+            if hi is not None and start > float(hi):
+                problems.append(f"variable {name!r}: start {start!r} is above max {hi}")
+    for unknown in root.findall("ModelStructure/Outputs/Unknown"):
+        if unknown.get("dependencies") is None:
+            idx = int(unknown.get("index"))
+            problems.append(f"output {svs[idx - 1].get('name')!r} declares no dependencies")
+    de = root.find("DefaultExperiment")
+    if de is None or de.get("stepSize") is None:
+        problems.append("no DefaultExperiment with a stepSize")
+    return problems
+
+
+def validate(fmu_path: str) -> list[str]:
+    """fmpy's validation problems followed by the project's, for one FMU."""
+    from fmpy.validation import validate_fmu
+
+    if not os.path.isfile(fmu_path):
+        return [f"{fmu_path}: no such file"]
+    try:
+        problems = [f"fmpy: {p}" for p in validate_fmu(fmu_path)]
+    except Exception as exc:  # fmpy raises on unreadable archives
+        return [f"fmpy could not read the FMU: {exc}"]
+    try:
+        problems += project_checks(fmu_path)
+    except (KeyError, ET.ParseError, zipfile.BadZipFile) as exc:
+        problems.append(f"could not read modelDescription.xml: {exc}")
+    return problems

@@ -1,0 +1,32 @@
+"""The per-FMU pages and reference results in docs/fmus stay true to the code."""
+
+import os
+
+import numpy as np
+import pytest
+
+from pmexo_fmu.fmu_docs import document, index, reference_result
+from pmexo_fmu.fmus import FMU_CLASSES
+
+DOCS = os.path.join(os.path.dirname(__file__), "..", "docs", "fmus")
+
+
+def test_index_is_current():
+    with open(os.path.join(DOCS, "README.md")) as fh:
+        assert fh.read() == index(), "regenerate with: python -m pmexo_fmu.fmu_docs"
+
+
+@pytest.mark.parametrize("name", list(FMU_CLASSES))
+def test_page_is_current(name):
+    with open(os.path.join(DOCS, f"{name}.md")) as fh:
+        assert fh.read() == document(name), "regenerate with: python -m pmexo_fmu.fmu_docs"
+
+
+@pytest.mark.parametrize("name", list(FMU_CLASSES))
+def test_fmu_reproduces_its_reference_result(fmu_dir, name):
+    ref = np.genfromtxt(os.path.join(DOCS, f"{name}_ref.csv"), delimiter=",", names=True)
+    res = reference_result(str(fmu_dir / f"{name}.fmu"), name)
+    assert ref.dtype.names == res.dtype.names and len(ref) == len(res) > 50
+    for col in ref.dtype.names:
+        np.testing.assert_allclose(res[col], ref[col], rtol=1e-9, atol=1e-12, err_msg=col)
+    assert any(np.ptp(res[c]) > 0 for c in ref.dtype.names[1:])  # the reference does move
