@@ -236,3 +236,41 @@ def test_many_instances_of_one_fmu_in_one_process(fmu_dir):
             inst.enter_initialization()
             inst.exit_initialization()
             inst.step(0.0, 1e-3)
+
+
+def test_fmus_carry_their_own_model(fmu_dir, tmp_path):
+    """With pmexo-fmu hidden from the host interpreter, the FMU imports the model it carries."""
+    code = f"""
+import sys
+sys.meta_path[:] = [f for f in sys.meta_path if "pmexo" not in repr(f).lower() and "editable" not in repr(f).lower()]
+sys.path[:] = [p for p in sys.path if p not in ("", ".") and "pmexo" not in p.lower()]
+try:
+    import pmexo_fmu
+    raise SystemExit("pmexo_fmu is still importable from the host")
+except ImportError:
+    pass
+from fmpy import simulate_fmu
+r = simulate_fmu({str(fmu_dir / 'KneeLoad.fmu')!r}, stop_time=0.1, step_size=0.001, start_values={{'theta_start': 0.5}})
+import pmexo_fmu
+print(pmexo_fmu.__file__)
+print(r['theta'][-1])
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    origin, theta = r.stdout.split()
+    assert "resources" in origin  # the copy inside the unzipped FMU
+    assert float(theta) < 0.5  # gravity pulled it down
+
+
+def test_cli_build_and_validate(tmp_path, capsys):
+    from pmexo_fmu.cli import main
+
+    assert main(["build", "--out", str(tmp_path), "KneeLoad", "HumanTorque"]) == 0
+    assert sorted(p.name for p in tmp_path.glob("*.fmu")) == ["HumanTorque.fmu", "KneeLoad.fmu"]
+    assert main(["validate", str(tmp_path / "KneeLoad.fmu"), str(tmp_path / "HumanTorque.fmu")]) == 0
+    out = capsys.readouterr().out
+    assert "KneeLoad.fmu: ok" in out and "HumanTorque.fmu: ok" in out
+    assert main(["build", "--out", str(tmp_path), "Pump"]) == 2
+    assert "unknown FMU 'Pump'" in capsys.readouterr().err
+    assert main(["validate", str(tmp_path / "missing.fmu")]) == 1
+    assert "no such file" in capsys.readouterr().out
