@@ -191,14 +191,58 @@ def _stage_package(dest: Path) -> Path:
     return pkg
 
 
+def source_digest() -> str:
+    """A digest of everything a built FMU carries from this package: FMUs built from
+    other sources are stale."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name in _BUNDLED:
+        src = PACKAGE_DIR / name
+        files = sorted(src.rglob("*")) if src.is_dir() else [src]
+        for f in files:
+            if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc":
+                h.update(str(f.relative_to(PACKAGE_DIR)).encode())
+                h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def built_digest(fmu_path: str | os.PathLike) -> str | None:
+    """The source digest recorded in a built FMU, or None if it has none or cannot be read."""
+    import json
+
+    try:
+        with zipfile.ZipFile(fmu_path) as z:
+            return json.loads(z.read("resources/pmexo_build.json"))["digest"]
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+
+
+def ensure_fmus(fmu_dir: str | os.PathLike = "fmus", names=None, log=None) -> list[Path]:
+    """Build the FMUs that are missing from ``fmu_dir`` or were built from other sources."""
+    names = list(names or FMU_CLASSES)
+    digest = source_digest()
+    stale = [n for n in names if built_digest(Path(fmu_dir) / f"{n}.fmu") != digest]
+    if stale:
+        if log:
+            log(f"building {', '.join(stale)} into {fmu_dir}")
+        build_fmus(fmu_dir, stale)
+    return [Path(fmu_dir) / f"{n}.fmu" for n in names]
+
+
 def _snake(name: str) -> str:
     return re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower()
 
 
 def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None) -> Path:
     """Build one FMU into ``out_dir/<name>.fmu`` and return its path."""
+    import json
+
     from pythonfmu.builder import FmuBuilder
 
+    from . import __version__
+
+    digest = source_digest()
     cls = fmu_class(name)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -224,6 +268,8 @@ def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None)
                 for item in zin.infolist():
                     data = md if item.filename == "modelDescription.xml" else zin.read(item.filename)
                     zout.writestr(item.filename, data)
+                zout.writestr("resources/pmexo_build.json",
+                              json.dumps({"model": name, "version": __version__, "digest": digest}))
         tmp_dest = dest.with_suffix(".fmu.part")
         tmp_dest.write_bytes(buf.getvalue())
         os.replace(tmp_dest, dest)

@@ -47,6 +47,17 @@ class ModelDomainError(PmexoError, ValueError):
         super().__init__(f"{component}.{variable} = {value!r} is outside the model's range: {requirement}")
 
 
+class SystemDefinitionError(PmexoError, ValueError):
+    """A co-simulation system (components, connections, experiment) is not valid.
+
+    ``problems`` lists every problem found, each naming what is wrong.
+    """
+
+    def __init__(self, problems):
+        self.problems = list(problems)
+        super().__init__("invalid system:\n  - " + "\n  - ".join(self.problems))
+
+
 class SimulationError(PmexoError, RuntimeError):
     """A run stopped because a signal became invalid.
 

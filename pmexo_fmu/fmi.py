@@ -185,7 +185,7 @@ class FmuInstance:
             fn = {"Real": self.slave.setReal, "Integer": self.slave.setInteger, "Enumeration": self.slave.setInteger,
                   "Boolean": self.slave.setBoolean, "String": self.slave.setString}[typ]
             if typ == "String":
-                vals = [str(x).encode("utf-8") for x in vals]
+                vals = [str(x) for x in vals]
             self._call(f"fmi2Set{typ}", fn, vrs, vals, time=time)
 
     def set_real(self, vrs: Sequence[int], values: Sequence[float], time: float | None = None) -> None:

@@ -58,6 +58,7 @@ class SlidingModeController(PmexoSlave):
         self._modes = (True, True)
         self._pending_modes = (True, True)
         self._start = 0.0
+        self._computed_at = None
         super().__init__(**kwargs)
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
@@ -80,10 +81,20 @@ class SlidingModeController(PmexoSlave):
                         self.ddtheta if self.params.acceleration == "measured" else None)
         self.A_F, self.A_E, self.U_F, self.U_E, self.sigma1, self.sigma2 = u[:6]
         self._pending_modes = (u.inflating_F, u.inflating_E)
+        self._computed_at = self.time
 
     def advance(self, t, h):
         if self._at_sample():
+            if self._computed_at != self.time:
+                self.compute_outputs()  # a sample whose inputs the host did not set again
             self._modes = self._pending_modes  # commit the flow directions of this sample
+
+    def do_step(self, current_time, step_size):
+        ok = super().do_step(current_time, step_size)
+        # The outputs hold what the last sample computed: reading them after the step
+        # must not recompute them from inputs that belong to the previous instant.
+        self._dirty = False
+        return ok
 
 
 class GaitReference(PmexoSlave):

@@ -132,3 +132,31 @@ def controller_params(slave) -> ControllerParams:
         lam=slave.lam, k1=slave.k1, phi1=slave.phi1, k2=slave.k2, phi2=slave.phi2, period=slave.period,
         acceleration="measured" if slave.acceleration_measured else "model", model=plant_params(slave),
     )
+
+
+def parameter_values(ports, plant: PlantParams, controller: ControllerParams | None = None) -> dict:
+    """Values of an FMU's model parameters (by port name) for given parameter objects.
+
+    The inverse of the ``*_params(slave)`` builders: every parameter port that is a
+    field of one of the plant's (or the controller's) dataclasses gets that field's
+    value; the three Booleans follow their string fields.
+    """
+    sources = [plant.gas, plant.valve, plant.geometry, plant.force, plant.load]
+    if controller is not None:
+        sources.insert(0, controller)
+    out = {}
+    for p in ports:
+        if p.causality != "parameter":
+            continue
+        if p.name == "deadband":
+            out[p.name] = plant.valve.model == "deadband"
+        elif p.name == "k_switch_continuous":
+            out[p.name] = plant.force.k_switch == "continuous"
+        elif p.name == "acceleration_measured" and controller is not None:
+            out[p.name] = controller.acceleration == "measured"
+        else:
+            for src in sources:
+                if p.name in {f.name for f in fields(src)}:
+                    out[p.name] = getattr(src, p.name)
+                    break
+    return out

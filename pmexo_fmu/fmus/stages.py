@@ -182,6 +182,8 @@ class KneeLoad(PmexoSlave):
         _out("theta", "rad", "knee flexion angle (state)"),
         _out("dtheta", "rad/s", "knee angular velocity (state; derivative of theta)", derivative="theta"),
         _out("ddtheta", "rad/s2", "knee angular acceleration (derivative of dtheta)", derivative="dtheta"),
+        _out("ddtheta_meas", "rad/s2", "acceleration sensor: the acceleration at the end of the last step, "
+                                      "under the torque held over it (no direct feedthrough)"),
         Port("theta_start", "parameter", "rad", "knee angle at the start", 0.0, -_THETA_LIM, _THETA_LIM),
         Port("dtheta_start", "parameter", "rad/s", "knee velocity at the start", 0.0, -_DTHETA_LIM, _DTHETA_LIM),
         _max_step(1.0e-3),
@@ -200,11 +202,14 @@ class KneeLoad(PmexoSlave):
 
     def compute_outputs(self):
         self.ddtheta = knee_acceleration(self.theta, self.dtheta, self.tau, self.tau_h, self.lp)
+        if not self._started:
+            self.ddtheta_meas = self.ddtheta
 
     def advance(self, t, h):
         tau, tau_h, lp = self.tau, self.tau_h, self.lp
         f = lambda _t, y: (y[1], knee_acceleration(y[0], y[1], tau, tau_h, lp))
         self.theta, self.dtheta = rk4(f, [self.theta, self.dtheta], t, h, substeps(h, self.max_step),
                                       ("theta", "dtheta"))
+        self.ddtheta_meas = knee_acceleration(self.theta, self.dtheta, tau, tau_h, lp)
         self._started = True
 

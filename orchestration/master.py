@@ -1,0 +1,498 @@
+"""The multi-rate co-simulation master, in the shape of libcosim.
+
+- :class:`Execution` owns time as an integer tick count (``t = start + k * base_step``,
+  never an accumulated float), instantiates and frees the components, and runs an
+  algorithm; observers only read, manipulators only write.
+- :class:`GaussSeidel` (default) resolves, at every tick, the values of that instant
+  in the order of the variables' direct dependencies (inputs are set, then the
+  outputs that depend on them are read), and only then steps the components that
+  are due. A feedthrough component therefore sees its inputs of the same instant.
+- :class:`Jacobi` reproduces libcosim's fixed-step algorithm: the due components
+  step first, then their outputs are transferred along every connection; each
+  edge carries a delay of at least one step of its source.
+
+Exchange between rates (both algorithms): a component with step ``n * base_step``
+is *due* at ticks ``k`` with ``k % n == 0``. Its inputs are set only when it is due
+(it samples its inputs at its own rate and holds them over its step). Its outputs
+are read only when it is due, so a fast component sees a slow one's outputs
+sampled at the slow one's communication points and held between them (zero-order
+hold); a slow component sees a fast one's outputs of the instant it samples them.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import time as _time
+from dataclasses import dataclass
+from typing import Callable, Iterable, Sequence
+
+from pmexo_fmu.errors import PmexoError, SimulationError
+from pmexo_fmu.fmi import FmuCallError, FmuInstance
+
+from .system import (
+    System, check_system, describe_fmu, inputs_of, outputs_of, variable_graph,
+)
+
+
+class CosimError(SimulationError):
+    """An FMU call failed during a co-simulation: names the component, the FMI
+    function, the time, and carries the FMU's own messages."""
+
+    def __init__(self, component: str, function: str, time: float, status: str, messages: Sequence[str]):
+        self.messages = list(messages)
+        detail = "; ".join(self.messages) if self.messages else "the FMU logged no message"
+        super().__init__(component, function, time, status, f"returned {status}: {detail}")
+
+
+# -- manipulators ---------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TimeEvent:
+    """At ``time``, ``action`` an input ``target`` (``component.variable``).
+
+    ``override``: the input takes ``value`` from then on; ``bias``: ``value`` is added
+    to what its connection delivers; ``reset``: back to the connection's value.
+    """
+
+    time: float
+    target: str
+    action: str
+    value: float = 0.0
+
+    def __post_init__(self):
+        if self.action not in ("override", "bias", "reset"):
+            raise PmexoError(f"time event on {self.target}: action {self.action!r} is not override, bias or reset")
+        if not math.isfinite(self.time) or not math.isfinite(self.value):
+            raise PmexoError(f"time event on {self.target}: time and value must be finite")
+
+
+# -- observers ---------------------------------------------------------------------------
+
+class Observer:
+    """Reads the system's values; never writes. ``observe`` is called at every tick
+    the observer asked for (``every`` ticks), after that instant's values are resolved."""
+
+    every: int = 1
+
+    def start(self, execution: "Execution") -> None: ...
+
+    def observe(self, tick: int, t: float, values: list[float]) -> None: ...
+
+    def stop(self) -> None: ...
+
+
+# -- algorithms ----------------------------------------------------------------------------
+
+_CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
+
+
+class _Op:
+    """One batched FMI call of a plan."""
+
+    __slots__ = ("kind", "comp", "fn", "handle", "vr", "n", "buf", "idx", "src", "scale", "shift", "names", "simple")
+
+
+class _Algorithm:
+    """Shared machinery: per-variable buffer indices, compiled per-tick plans."""
+
+    name = "base"
+
+    def __init__(self):
+        self.ex: Execution | None = None
+
+    def setup(self, ex: "Execution") -> None:
+        self.ex = ex
+
+    # compile -----------------------------------------------------------------------
+    def _set_op(self, comp: str, names: list[str]) -> _Op:
+        ex = self.ex
+        inst = ex.instances[comp]
+        op = _Op()
+        op.kind = "set"
+        op.comp = comp
+        typ = ex.infos[comp][names[0]].type
+        op.fn = {"Real": inst.slave.fmi2SetReal, "Integer": inst.slave.fmi2SetInteger,
+                 "Boolean": inst.slave.fmi2SetBoolean}[typ]
+        op.handle = inst.slave.component
+        op.vr = (ctypes.c_uint * len(names))(*inst.vrs(names))
+        op.n = len(names)
+        op.buf = (_CTYPE[typ] * len(names))()
+        op.names = names
+        op.src, op.scale, op.shift = [], [], []
+        for name in names:
+            src, factor, offset = ex.input_source(comp, name)
+            op.src.append(src)
+            op.scale.append(factor)
+            op.shift.append(offset)
+        op.simple = all(s is not None for s in op.src) and all(f == 1.0 for f in op.scale) and \
+            all(o == 0.0 for o in op.shift)
+        return op
+
+    def _get_op(self, comp: str, names: list[str]) -> _Op:
+        ex = self.ex
+        inst = ex.instances[comp]
+        op = _Op()
+        op.kind = "get"
+        op.comp = comp
+        typ = ex.infos[comp][names[0]].type
+        op.fn = {"Real": inst.slave.fmi2GetReal, "Integer": inst.slave.fmi2GetInteger,
+                 "Boolean": inst.slave.fmi2GetBoolean}[typ]
+        op.handle = inst.slave.component
+        op.vr = (ctypes.c_uint * len(names))(*inst.vrs(names))
+        op.n = len(names)
+        op.buf = (_CTYPE[typ] * len(names))()
+        op.idx = [ex.index[f"{comp}.{n}"] for n in names]
+        op.names = names
+        return op
+
+    def _batched(self, sequence: list[tuple[str, str, str]]) -> list[_Op]:
+        """Group consecutive (kind, component, variable) of one type into single calls."""
+        ops, run = [], []
+
+        def flush():
+            if run:
+                kind, comp = run[0][0], run[0][1]
+                names = [r[2] for r in run]
+                ops.append(self._set_op(comp, names) if kind == "set" else self._get_op(comp, names))
+                run.clear()
+
+        for item in sequence:
+            kind, comp, var = item
+            typ = self.ex.infos[comp][var].type
+            if run and (run[0][0] != kind or run[0][1] != comp or self.ex.infos[comp][run[0][2]].type != typ):
+                flush()
+            run.append(item)
+        flush()
+        return ops
+
+    def compile_init(self) -> None:
+        """Initialization: every input set and every output read once, in dependency order."""
+        self.init_plan = self._batched([(kind, comp, var) for comp, kind, var in self.ex.dependency_order()])
+
+    def initialize(self, t: float) -> None:
+        self._run_ops(self.init_plan, t)
+
+    # run -------------------------------------------------------------------------------
+    def _run_ops(self, ops: Iterable[_Op], t: float) -> None:
+        values = self.ex.values
+        try:
+            for op in ops:
+                if op.kind == "set":
+                    b = op.buf
+                    if op.simple:
+                        for i, s in enumerate(op.src):
+                            b[i] = values[s]
+                    else:
+                        for i in range(op.n):
+                            s = op.src[i]
+                            b[i] = values[s] * op.scale[i] + op.shift[i] if s is not None else op.shift[i]
+                    op.fn(op.handle, op.vr, op.n, b)
+                else:
+                    b = op.buf
+                    op.fn(op.handle, op.vr, op.n, b)
+                    for i, j in enumerate(op.idx):
+                        v = b[i]
+                        if v - v != 0.0:  # nan or inf, without a function call
+                            raise SimulationError(op.comp, op.names[i], t, float(v), "output is not finite")
+                        values[j] = v
+        except SimulationError:
+            raise
+        except Exception as exc:
+            self.ex.raise_fmu_error(op.comp, "fmi2SetReal" if op.kind == "set" else "fmi2GetReal", t, exc)
+
+    def _step(self, due: Sequence[tuple[str, object, object, float]], t: float) -> None:
+        comp = None
+        try:
+            for comp, fn, handle, h in due:
+                fn(handle, t, h, 1)
+        except Exception as exc:
+            self.ex.raise_fmu_error(comp, "fmi2DoStep", t, exc)
+
+
+class GaussSeidel(_Algorithm):
+    """Resolve each instant in dependency order, then step the due components."""
+
+    name = "gauss-seidel"
+
+    def compile(self) -> None:
+        ex = self.ex
+        order = ex.dependency_order()
+        self.plans = []
+        for r in range(ex.period):
+            due = {c for c, n in ex.decimation.items() if r % n == 0}
+            seq = [(kind, comp, var) for comp, kind, var in order if comp in due]
+            self.plans.append((self._batched(seq), ex.step_calls(due)))
+        self.compile_init()
+
+    def resolve(self, tick: int, t: float) -> None:
+        self._run_ops(self.plans[tick % self.ex.period][0], t)
+
+    def step(self, tick: int, t: float) -> None:
+        self._step(self.plans[tick % self.ex.period][1], t)
+
+
+class Jacobi(_Algorithm):
+    """libcosim's fixed-step algorithm, one for one.
+
+    At tick k the due components step (each from its inputs as last transferred),
+    and their outputs are read. Then, at counter k + 1, every connection whose
+    source has just completed a step and whose ``lcm(source, target)`` decimation
+    divides k + 1 transfers its value to the target's input. Initialization
+    propagates values through the whole graph, as libcosim's initial iterations do.
+    """
+
+    name = "jacobi"
+
+    def compile(self) -> None:
+        ex = self.ex
+        comps = [c.name for c in ex.system.components]
+        n = ex.decimation
+        self.plans = []
+        for r in range(ex.period):
+            due = {c for c in comps if r % n[c] == 0}
+            gets = [("get", c, v) for c in comps if c in due for v in ex.connected_outputs(c)]
+            sets = []
+            for d in comps:
+                for v in inputs_of(ex.infos[d]):
+                    src = ex.source_component(d, v)
+                    if src is None:
+                        if (d, v) in ex.manipulated and (r + 1) % n[d] == 0:
+                            sets.append(("set", d, v))
+                    elif (r + 1) % math.lcm(n[src], n[d]) == 0:
+                        sets.append(("set", d, v))
+            self.plans.append((ex.step_calls(due), self._batched(gets), self._batched(sets)))
+        self.compile_init()
+
+    def resolve(self, tick: int, t: float) -> None:
+        pass  # values were transferred after the previous step
+
+    def step(self, tick: int, t: float) -> None:
+        steps, gets, sets = self.plans[tick % self.ex.period]
+        self._step(steps, t)
+        t_end = t + self.ex.base_step
+        self._run_ops(gets, t_end)
+        self._run_ops(sets, t_end)
+
+
+ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
+
+
+# -- execution --------------------------------------------------------------------------------
+
+class Execution:
+    """Runs a :class:`~orchestration.system.System` from start to stop.
+
+    Use as a context manager, or call :meth:`run`, which frees every instance on
+    every path (success, FMU failure, non-finite value, Ctrl-C).
+    """
+
+    def __init__(self, system: System, algorithm: str = "gauss-seidel",
+                 observers: Sequence[Observer] = (), events: Sequence[TimeEvent] = ()):
+        if algorithm not in ALGORITHMS:
+            raise PmexoError(f"unknown algorithm {algorithm!r}; choose one of {sorted(ALGORITHMS)}")
+        self.system = system
+        self.warnings = check_system(system)
+        ex = system.experiment
+        self.base_step = ex.base_step
+        self.start_time = ex.start
+        self.n_ticks = int(round((ex.stop - ex.start) / ex.base_step))
+        self.decimation = {c.name: int(round(c.step / ex.base_step)) for c in system.components}
+        self.period = math.lcm(*self.decimation.values()) if self.decimation else 1
+        self.infos = {c.name: describe_fmu(c.fmu) for c in system.components}
+        self.index: dict[str, int] = {}
+        for c in system.components:
+            for name, v in self.infos[c.name].items():
+                if v.causality == "output" and v.type in _CTYPE:
+                    self.index[f"{c.name}.{name}"] = len(self.index)
+        self.values: list[float] = [0.0] * len(self.index)
+        self._driver = {(conn.dst): conn for conn in system.connections}
+        self._manip: dict[tuple[str, str], tuple[str, float]] = {}
+        for e in events:
+            comp, _, var = e.target.partition(".")
+            v = self.infos.get(comp, {}).get(var)
+            if v is None or v.causality != "input":
+                raise PmexoError(f"time event at t = {e.time:g} s: {e.target} is not an input of the system")
+        self.events = sorted(events, key=lambda e: e.time)
+        self.observers = list(observers)
+        self.algorithm = ALGORITHMS[algorithm]()
+        self.instances: dict[str, FmuInstance] = {}
+        self.tick = 0
+        self.time = ex.start
+        self.wall_time = 0.0
+
+    # -- wiring queries used by the algorithms ------------------------------------------------
+    def input_source(self, comp: str, var: str) -> tuple[int | None, float, float]:
+        """(buffer index of the source or None, factor, offset) of an input, manipulators applied."""
+        conn = self._driver.get((comp, var))
+        manip = self._manip.get((comp, var))
+        if manip and manip[0] == "override":
+            return None, 1.0, manip[1]
+        bias = manip[1] if manip and manip[0] == "bias" else 0.0
+        if conn is None:
+            start = self.system.component(comp).parameters.get(var)
+            if start is None:
+                start = self._start_value(comp, var)
+            return None, 1.0, float(start) + bias
+        return self.index[conn.source], conn.factor, conn.offset + bias
+
+    def _start_value(self, comp: str, var: str) -> float:
+        v = self.instances[comp].variables[var]
+        return float(v.start) if v.start is not None else 0.0
+
+    @property
+    def manipulated(self) -> set[tuple[str, str]]:
+        return set(self._manip)
+
+    def source_component(self, comp: str, var: str) -> str | None:
+        """The component driving an input through a connection, or None."""
+        conn = self._driver.get((comp, var))
+        return conn.src[0] if conn else None
+
+    def connected_outputs(self, comp: str) -> list[str]:
+        """Outputs of a component that the master reads (every Real/Integer/Boolean output)."""
+        return [v for v in outputs_of(self.infos[comp]) if f"{comp}.{v}" in self.index]
+
+    def dependency_order(self) -> list[tuple[str, str, str]]:
+        """Every input (to set) and output (to read) as (component, kind, variable),
+        topologically sorted by the variable graph; ties keep one component together."""
+        graph = variable_graph(self.system, self.infos)
+        nodes = []
+        for c in self.system.components:
+            info = self.infos[c.name]
+            nodes += [f"{c.name}.{v}" for v in inputs_of(info)]
+            nodes += [f"{c.name}.{v}" for v in outputs_of(info) if f"{c.name}.{v}" in self.index]
+        indeg = {n: 0 for n in nodes}
+        for src, dsts in graph.items():
+            for d in dsts:
+                if d in indeg and src in indeg:
+                    indeg[d] += 1
+        pos = {n: i for i, n in enumerate(nodes)}
+        ready = sorted((n for n in nodes if indeg[n] == 0), key=pos.get)
+        out = []
+        last_comp, last_kind = None, None
+        kind_of = {}
+        for c in self.system.components:
+            for name, v in self.infos[c.name].items():
+                kind_of[f"{c.name}.{name}"] = "set" if v.causality == "input" else "get"
+        while ready:
+            # prefer a node of the same component and kind as the previous one (batching)
+            pick = next((n for n in ready if n.split(".", 1)[0] == last_comp and kind_of[n] == last_kind),
+                        next((n for n in ready if n.split(".", 1)[0] == last_comp), ready[0]))
+            ready.remove(pick)
+            comp, var = pick.split(".", 1)
+            out.append((comp, kind_of[pick], var))
+            last_comp, last_kind = comp, kind_of[pick]
+            for d in graph.get(pick, ()):
+                if d in indeg:
+                    indeg[d] -= 1
+                    if indeg[d] == 0:
+                        ready.append(d)
+            ready.sort(key=pos.get)
+        return out
+
+    def step_calls(self, due: set[str]) -> list[tuple[str, object, object, float]]:
+        calls = []
+        for c in self.system.components:
+            if c.name in due:
+                inst = self.instances[c.name]
+                calls.append((c.name, inst.slave.fmi2DoStep, inst.slave.component,
+                              self.decimation[c.name] * self.base_step))
+        return calls
+
+    def raise_fmu_error(self, comp: str, function: str, t: float, exc: Exception):
+        from fmpy.fmi1 import FMICallException
+
+        inst = self.instances.get(comp)
+        if isinstance(exc, FMICallException):
+            labels = ("ok", "warning", "discard", "error", "fatal", "pending")
+            status = labels[exc.status] if 0 <= exc.status < len(labels) else str(exc.status)
+            if exc.status == 4 and inst is not None:
+                inst._fatal = True
+            msgs = [r.message for r in (inst.log if inst else []) if r.status in ("warning", "discard", "error",
+                                                                                   "fatal")][-5:]
+            raise CosimError(comp, function, t, status, msgs) from None
+        if isinstance(exc, (SimulationError, KeyboardInterrupt)):
+            raise exc
+        raise CosimError(comp, function, t, "exception", [repr(exc)]) from exc
+
+    # -- life cycle ------------------------------------------------------------------------------
+    def _instantiate(self) -> None:
+        for c in self.system.components:
+            inst = FmuInstance(c.fmu, c.name)
+            self.instances[c.name] = inst
+            try:
+                if c.parameters:
+                    inst.set(c.parameters)
+                inst.setup(self.start_time, self.start_time + self.n_ticks * self.base_step)
+            except FmuCallError as exc:
+                raise CosimError(c.name, exc.function, self.start_time, exc.status, exc.messages) from None
+
+    def free(self) -> None:
+        for inst in self.instances.values():
+            inst.free()
+
+    def _apply_events(self, t_next: float) -> bool:
+        changed = False
+        while self.events and self.events[0].time <= t_next + 1e-12:
+            e = self.events.pop(0)
+            comp, _, var = e.target.partition(".")
+            if e.action == "reset":
+                self._manip.pop((comp, var), None)
+            else:
+                self._manip[(comp, var)] = (e.action, e.value)
+            changed = True
+        return changed
+
+    def run(self, progress: Callable[[float], None] | None = None) -> None:
+        """Initialize, run every tick to the stop time, terminate; free on every path."""
+        t0 = _time.perf_counter()
+        try:
+            self._instantiate()
+            alg = self.algorithm
+            alg.setup(self)
+            self._apply_events(self.start_time)
+            alg.compile()
+            for c in self.system.components:
+                inst = self.instances[c.name]
+                try:
+                    inst.enter_initialization()
+                except FmuCallError as exc:
+                    raise CosimError(c.name, exc.function, self.start_time, exc.status, exc.messages) from None
+            alg.initialize(self.start_time)
+            for c in self.system.components:
+                try:
+                    self.instances[c.name].exit_initialization()
+                except FmuCallError as exc:
+                    raise CosimError(c.name, exc.function, self.start_time, exc.status, exc.messages) from None
+            for ob in self.observers:
+                ob.start(self)
+            obs = [(ob, max(1, ob.every)) for ob in self.observers]
+            values = self.values
+            h, start, n = self.base_step, self.start_time, self.n_ticks
+            progress_every = max(1, n // 200)
+            for k in range(n + 1):
+                t = start + k * h
+                self.tick, self.time = k, t
+                if self.events and self.events[0].time <= t + 1e-12:
+                    if self._apply_events(t):
+                        alg.compile()
+                alg.resolve(k, t)
+                for ob, every in obs:
+                    if k % every == 0:
+                        ob.observe(k, t, values)
+                if k == n:
+                    break
+                alg.step(k, t)
+                if progress is not None and k % progress_every == 0:
+                    progress(t)
+            if progress is not None:
+                progress(start + n * h)
+        finally:
+            self.wall_time = _time.perf_counter() - t0
+            for ob in self.observers:
+                try:
+                    ob.stop()
+                except Exception:
+                    pass
+            self.free()

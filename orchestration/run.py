@@ -1,0 +1,84 @@
+"""Run a system or a scenario with the co-simulation master and record it."""
+
+from __future__ import annotations
+
+from array import array
+from typing import Callable, Sequence
+
+import numpy as np
+
+from pmexo_fmu.errors import PmexoError
+from pmexo_fmu.monolithic import RunResult
+from pmexo_fmu.scenarios import ScenarioSetup
+from pmexo_fmu.signals import SIGNALS
+
+from .master import Execution, Observer, TimeEvent
+from .scenarios import StepSizes, scenario_system
+from .system import System
+
+
+class Recorder(Observer):
+    """Records chosen signals every ``every`` ticks, streaming each row to ``on_row``
+    (e.g. a CSV writer) as it is made and keeping a compact copy for the summary."""
+
+    def __init__(self, signals: Sequence[str] | None = None, every: int = 1,
+                 on_row: Callable[[list[float]], None] | None = None):
+        self.signals = list(signals) if signals is not None else None
+        self.every = max(1, int(every))
+        self.on_row = on_row
+        self._data = array("d")
+
+    def start(self, execution: Execution) -> None:
+        if self.signals is None:
+            self.signals = list(execution.index)
+        unknown = [s for s in self.signals if s not in execution.index]
+        if unknown:
+            raise PmexoError(f"cannot record {unknown}: not outputs of the system "
+                             f"(outputs are {sorted(execution.index)})")
+        self._idx = [execution.index[s] for s in self.signals]
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        return ("time",) + tuple(self.signals or ())
+
+    def observe(self, tick: int, t: float, values: list[float]) -> None:
+        row = [t] + [values[i] for i in self._idx]
+        self._data.extend(row)
+        if self.on_row is not None:
+            self.on_row(row)
+
+    def data(self) -> np.ndarray:
+        n = len(self.columns)
+        return np.frombuffer(self._data, dtype=float).reshape(-1, n).copy() if n else np.zeros((0, 0))
+
+
+def run_system(system: System, algorithm: str = "gauss-seidel", signals: Sequence[str] | None = None,
+               record_step: float | None = None, on_row=None, progress=None,
+               events: Sequence[TimeEvent] = ()) -> tuple[RunResult, list[str]]:
+    """Co-simulate a system; return the recorded result and the validation warnings.
+
+    ``record_step`` (s, a multiple of the base step; default the base step)
+    decimates the recording. If the run fails, the rows recorded so far have
+    already gone to ``on_row`` and every instance is freed before the error rises.
+    """
+    base = system.experiment.base_step
+    every = 1 if record_step is None else int(round(record_step / base))
+    if record_step is not None and (every < 1 or abs(every * base - record_step) > 1e-9 * record_step):
+        raise PmexoError(f"record step {record_step!r} s is not a whole multiple of the base step {base!r} s")
+    rec = Recorder(signals, every, on_row)
+    ex = Execution(system, algorithm, observers=[rec], events=events)
+    ex.run(progress)
+    return RunResult(rec.columns, rec.data(), ex.wall_time), ex.warnings
+
+
+def run_cosim(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSizes = StepSizes(),
+              algorithm: str = "gauss-seidel", on_row=None, progress=None,
+              events: Sequence[TimeEvent] = (), build: bool = True) -> RunResult:
+    """Co-simulate a scenario; record the monolithic engine's signals at the controller's rate."""
+    if build:
+        from pmexo_fmu.build import ensure_fmus
+
+        ensure_fmus(fmu_dir)
+    system = scenario_system(setup, fmu_dir, steps)
+    result, _ = run_system(system, algorithm, list(SIGNALS), setup.controller.period, on_row, progress, events)
+    return result

@@ -1,0 +1,101 @@
+"""The paper's scenarios as co-simulation systems of the pmexo FMUs.
+
+Each scenario (the same names and parameters as the monolithic engine) expands
+to a :class:`~orchestration.system.System` that is complete as FMUs plus
+parameter values: the set-point schedule and the human torque live in the
+source FMUs, and the initial state in the stateful FMUs' start parameters, so an
+exported SSP reproduces the scenario in another master.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+from pmexo_fmu.errors import PmexoError
+from pmexo_fmu.fmus import fmu_class
+from pmexo_fmu.fmus.params import parameter_values
+from pmexo_fmu.scenarios import ScenarioSetup
+
+from .system import Component, Connection, Experiment, System
+
+
+@dataclass(frozen=True)
+class StepSizes:
+    """Communication step sizes of the component groups, s."""
+
+    pneumatics: float = 1.0e-3
+    """ValveFlow and MusclePressure."""
+    mechanics: float = 1.0e-3
+    """MuscleForce, KneeLoad and HumanTorque."""
+    controller: float | None = None
+    """SlidingModeController and GaitReference; None: the controller's period."""
+    base: float | None = None
+    """The master's tick; None: the smallest of the others."""
+
+    def resolved(self, period: float) -> "StepSizes":
+        ctrl = self.controller if self.controller is not None else period
+        base = self.base if self.base is not None else min(self.pneumatics, self.mechanics, ctrl)
+        return StepSizes(self.pneumatics, self.mechanics, ctrl, base)
+
+
+GROUPS = {
+    "reference": "controller", "controller": "controller",
+    "valve": "pneumatics", "muscle_pressure": "pneumatics",
+    "muscle_force": "mechanics", "knee": "mechanics", "human": "mechanics",
+}
+
+CONNECTIONS = [
+    *[(f"reference.{v}", f"controller.{v}") for v in
+      ("theta_ref", "dtheta_ref", "ddtheta_ref", "dddtheta_ref", "P0_ref", "dP0_ref")],
+    *[(f"knee.{v}", f"{c}.{v}") for v in ("theta", "dtheta") for c in ("controller", "muscle_pressure",
+                                                                       "muscle_force")],
+    ("knee.ddtheta_meas", "controller.ddtheta"),
+    *[(f"muscle_pressure.{v}", f"{c}.{v}") for v in ("P_F", "P_E") for c in ("controller", "valve",
+                                                                              "muscle_force")],
+    ("controller.A_F", "valve.A_F"), ("controller.A_E", "valve.A_E"),
+    *[(f"valve.{v}", f"{c}.{v}") for v in ("mdot_F", "mdot_E") for c in ("muscle_pressure", "muscle_force")],
+    ("muscle_force.tau", "knee.tau"),
+    ("human.tau_h", "knee.tau_h"),
+]
+
+
+def fmu_path(fmu_dir: str, model: str) -> str:
+    return os.path.join(fmu_dir, f"{model}.fmu")
+
+
+def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSizes = StepSizes(),
+                    stop_time: float | None = None) -> System:
+    """The co-simulation system of a scenario (see :func:`pmexo_fmu.scenarios.build`)."""
+    plant, cp = setup.plant, setup.controller
+    st = steps.resolved(cp.period)
+    x0 = setup.initial_state
+
+    def comp(name, model, extra):
+        cls = fmu_class(model)
+        params = parameter_values(cls.PORTS, plant if name != "controller" else cp.model,
+                                  cp if name == "controller" else None)
+        params.update(extra)
+        return Component(name, fmu_path(fmu_dir, model), getattr(st, GROUPS[name]), params)
+
+    h = setup.human
+    components = [
+        comp("reference", "GaitReference", {
+            "gait_frequency": setup.reference.frequency, "harmonics": len(setup.reference.a),
+            "p0_schedule": setup.schedule.to_text(), "p0_ramp": setup.schedule.ramp}),
+        comp("human", "HumanTorque", {
+            "obstruct": h.mode == "obstruct", "magnitude": h.magnitude, "window_start": h.start,
+            "window_end": h.end, "ramp": h.ramp, "gait_frequency": h.frequency}),
+        comp("controller", "SlidingModeController", {}),
+        comp("valve", "ValveFlow", {}),
+        comp("muscle_pressure", "MusclePressure", {"P_F_start": x0.P_F, "P_E_start": x0.P_E,
+                                                   "max_step": min(st.pneumatics, 1e-3)}),
+        comp("muscle_force", "MuscleForce", {}),
+        comp("knee", "KneeLoad", {"theta_start": x0.theta, "dtheta_start": x0.dtheta,
+                                  "max_step": min(st.mechanics, 1e-3)}),
+    ]
+    if setup.initial_modes != (True, True):
+        raise PmexoError("the FMUs start in inflation mode on both sides; other initial modes are not exposed")
+    connections = [Connection(s, t) for s, t in CONNECTIONS]
+    stop = setup.stop_time if stop_time is None else stop_time
+    return System(setup.name, components, connections, Experiment(0.0, stop, st.base))

@@ -1,0 +1,276 @@
+"""A co-simulation system as data: components, connections, experiment.
+
+The same description is written to and read from SSP (:mod:`orchestration.ssp`)
+and run by the master (:mod:`orchestration.master`). :func:`check_system` validates
+it against the FMUs' model descriptions before anything is instantiated.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+from pmexo_fmu.errors import SystemDefinitionError
+
+
+@dataclass
+class Component:
+    """One FMU instance of the system."""
+
+    name: str
+    fmu: str
+    """Path of the FMU file."""
+    step: float
+    """Communication step size, s: a whole multiple of the experiment's base step."""
+    parameters: dict[str, Any] = field(default_factory=dict)
+    """Start values of parameters (or of unconnected inputs), by variable name."""
+
+
+@dataclass(frozen=True)
+class Connection:
+    """``target = factor * source + offset``, both written ``component.variable``."""
+
+    source: str
+    target: str
+    factor: float = 1.0
+    offset: float = 0.0
+
+    @property
+    def src(self) -> tuple[str, str]:
+        return _split(self.source)
+
+    @property
+    def dst(self) -> tuple[str, str]:
+        return _split(self.target)
+
+
+def _split(ref: str) -> tuple[str, str]:
+    comp, sep, var = ref.partition(".")
+    if not sep or not comp or not var:
+        raise SystemDefinitionError([f"connection end {ref!r} is not 'component.variable'"])
+    return comp, var
+
+
+@dataclass
+class Experiment:
+    start: float = 0.0
+    stop: float = 10.0
+    base_step: float = 1.0e-3
+    """The master's tick, s; every component's step is a whole multiple of it."""
+
+
+@dataclass
+class System:
+    name: str
+    components: list[Component]
+    connections: list[Connection]
+    experiment: Experiment = field(default_factory=Experiment)
+
+    def component(self, name: str) -> Component:
+        for c in self.components:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+
+@dataclass
+class VariableInfo:
+    name: str
+    causality: str
+    type: str
+    unit: str | None
+    variability: str | None
+    dependencies: list[str] | None = None
+    """For outputs: the inputs it depends on directly; None if the FMU does not say (all)."""
+
+
+_MD_CACHE: dict[tuple[str, float], dict[str, VariableInfo]] = {}
+
+
+def describe_fmu(path: str) -> dict[str, VariableInfo]:
+    """The variables of an FMU (FMI 2.0 co-simulation), read from its model description."""
+    from fmpy import read_model_description
+
+    key = (os.path.abspath(path), os.path.getmtime(path))
+    if key in _MD_CACHE:
+        return _MD_CACHE[key]
+    md = read_model_description(path)
+    if md.fmiVersion != "2.0" or md.coSimulation is None:
+        raise SystemDefinitionError([f"{path}: not an FMI 2.0 co-simulation FMU (fmiVersion {md.fmiVersion})"])
+    units = {}
+    for v in md.modelVariables:
+        unit = v.unit
+        if unit is None and v.declaredType is not None:
+            unit = getattr(v.declaredType, "unit", None)
+        units[v.name] = unit
+    info = {v.name: VariableInfo(v.name, v.causality, v.type, units[v.name], v.variability)
+            for v in md.modelVariables}
+    for u in md.outputs:
+        if u.dependencies is not None:
+            info[u.variable.name].dependencies = [d.name for d in u.dependencies]
+    _MD_CACHE[key] = info
+    return info
+
+
+def inputs_of(info: dict[str, VariableInfo]) -> list[str]:
+    return [n for n, v in info.items() if v.causality == "input"]
+
+
+def outputs_of(info: dict[str, VariableInfo]) -> list[str]:
+    return [n for n, v in info.items() if v.causality == "output"]
+
+
+def output_dependencies(info: dict[str, VariableInfo], output: str) -> list[str]:
+    deps = info[output].dependencies
+    if deps is None:
+        return inputs_of(info)  # undeclared: depends on every input
+    return [d for d in deps if info[d].causality == "input"]
+
+
+def _multiple(value: float, base: float) -> int | None:
+    n = round(value / base)
+    if n >= 1 and abs(n * base - value) <= 1e-9 * max(abs(value), base):
+        return int(n)
+    return None
+
+
+def check_system(system: System) -> list[str]:
+    """Validate a system; return warnings, raise :class:`SystemDefinitionError` on errors.
+
+    Errors: duplicate or unknown components, missing FMU files, unknown variables,
+    wrong causality, type or unit mismatch, an input driven twice, a parameter that
+    is not settable, a step size (or stop time) that is not a whole multiple of the
+    base step, a cycle of direct feedthrough (an algebraic loop, named).
+    Warnings: unconnected inputs that keep their start value.
+    """
+    errors: list[str] = []
+    warnings: list[str] = []
+    ex = system.experiment
+    if not (math.isfinite(ex.base_step) and ex.base_step > 0):
+        errors.append(f"experiment: base step {ex.base_step!r} s must be > 0")
+        raise SystemDefinitionError(errors)
+    if not (math.isfinite(ex.stop) and math.isfinite(ex.start) and ex.stop > ex.start):
+        errors.append(f"experiment: stop time {ex.stop!r} s must be after start time {ex.start!r} s")
+    elif _multiple(ex.stop - ex.start, ex.base_step) is None:
+        errors.append(f"experiment: duration {ex.stop - ex.start!r} s is not a whole multiple of the "
+                      f"base step {ex.base_step!r} s")
+    infos: dict[str, dict[str, VariableInfo]] = {}
+    seen = set()
+    for c in system.components:
+        if c.name in seen:
+            errors.append(f"component {c.name!r} is defined twice")
+        seen.add(c.name)
+        if "." in c.name or not c.name:
+            errors.append(f"component name {c.name!r} must be non-empty and contain no '.'")
+        if not os.path.isfile(c.fmu):
+            errors.append(f"component {c.name!r}: FMU file {c.fmu!r} does not exist")
+            continue
+        try:
+            infos[c.name] = describe_fmu(c.fmu)
+        except SystemDefinitionError as exc:
+            errors.extend(f"component {c.name!r}: {p}" for p in exc.problems)
+            continue
+        except Exception as exc:
+            errors.append(f"component {c.name!r}: cannot read {c.fmu!r}: {exc}")
+            continue
+        if not (isinstance(c.step, (int, float)) and math.isfinite(c.step) and c.step > 0):
+            errors.append(f"component {c.name!r}: step size {c.step!r} s must be > 0")
+        elif _multiple(c.step, ex.base_step) is None:
+            errors.append(f"component {c.name!r}: step size {c.step!r} s is not a whole multiple of the "
+                          f"base step {ex.base_step!r} s")
+        for pname, value in c.parameters.items():
+            v = infos[c.name].get(pname)
+            if v is None:
+                errors.append(f"component {c.name!r}: no variable {pname!r} to set (value {value!r})")
+            elif v.causality not in ("parameter", "input") or v.variability == "constant":
+                errors.append(f"component {c.name!r}: {pname!r} is a {v.causality} and cannot be set "
+                              f"(value {value!r})")
+    driven: dict[tuple[str, str], str] = {}
+    for conn in system.connections:
+        try:
+            (sc, sv), (dc, dv) = conn.src, conn.dst
+        except SystemDefinitionError as exc:
+            errors.extend(exc.problems)
+            continue
+        ok = True
+        for comp, var, role in ((sc, sv, "source"), (dc, dv, "target")):
+            if comp not in seen:
+                errors.append(f"connection {conn.source} -> {conn.target}: unknown component {comp!r}")
+                ok = False
+            elif comp in infos and var not in infos[comp]:
+                errors.append(f"connection {conn.source} -> {conn.target}: component {comp!r} has no "
+                              f"variable {var!r}")
+                ok = False
+        if not ok or sc not in infos or dc not in infos:
+            continue
+        s, d = infos[sc][sv], infos[dc][dv]
+        if s.causality != "output":
+            errors.append(f"connection {conn.source} -> {conn.target}: source is a {s.causality}, not an output")
+        if d.causality != "input":
+            errors.append(f"connection {conn.source} -> {conn.target}: target is a {d.causality}, not an input")
+        if s.type != d.type:
+            errors.append(f"connection {conn.source} -> {conn.target}: type {s.type} does not match {d.type}")
+        elif s.type != "Real" and (conn.factor != 1.0 or conn.offset != 0.0):
+            errors.append(f"connection {conn.source} -> {conn.target}: a linear transformation needs Real "
+                          f"variables")
+        transformed = conn.factor != 1.0 or conn.offset != 0.0
+        if s.unit and d.unit and s.unit != d.unit and not transformed:
+            errors.append(f"connection {conn.source} -> {conn.target}: unit {s.unit!r} does not match "
+                          f"{d.unit!r} (add a linear transformation to convert)")
+        if (dc, dv) in driven:
+            errors.append(f"input {conn.target} is driven twice: by {driven[(dc, dv)]} and by {conn.source}")
+        driven[(dc, dv)] = conn.source
+    if errors:
+        raise SystemDefinitionError(errors)
+    for c in system.components:
+        for name in inputs_of(infos[c.name]):
+            if (c.name, name) not in driven and name not in c.parameters:
+                warnings.append(f"input {c.name}.{name} is not connected: it keeps its start value")
+    cycle = find_algebraic_loop(system, infos)
+    if cycle:
+        raise SystemDefinitionError([f"algebraic loop (a cycle of direct feedthrough): {' -> '.join(cycle)}"])
+    return warnings
+
+
+def variable_graph(system: System, infos) -> dict[str, list[str]]:
+    """Edges between ``component.variable`` nodes: output -> connected input, and
+    input -> each output of the same component that depends on it directly."""
+    graph: dict[str, list[str]] = {}
+    for c in system.components:
+        info = infos[c.name]
+        for out in outputs_of(info):
+            for inp in output_dependencies(info, out):
+                graph.setdefault(f"{c.name}.{inp}", []).append(f"{c.name}.{out}")
+    for conn in system.connections:
+        graph.setdefault(conn.source, []).append(conn.target)
+    return graph
+
+
+def find_algebraic_loop(system: System, infos) -> list[str] | None:
+    """A cycle in the variable graph, as a list of nodes ending where it starts; None if acyclic."""
+    graph = variable_graph(system, infos)
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node):
+        state[node] = 1
+        stack.append(node)
+        for nxt in graph.get(node, ()):
+            if state.get(nxt) == 1:
+                return stack[stack.index(nxt):] + [nxt]
+            if state.get(nxt) is None:
+                found = visit(nxt)
+                if found:
+                    return found
+        stack.pop()
+        state[node] = 2
+        return None
+
+    for node in list(graph):
+        if state.get(node) is None:
+            found = visit(node)
+            if found:
+                return found
+    return None
