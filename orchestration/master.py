@@ -90,7 +90,8 @@ _CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_
 class _Op:
     """One batched FMI call of a plan."""
 
-    __slots__ = ("kind", "comp", "fn", "handle", "vr", "n", "buf", "idx", "src", "scale", "shift", "names", "simple")
+    __slots__ = ("kind", "comp", "fn", "fname", "handle", "vr", "n", "buf", "idx", "src", "scale", "shift", "names",
+                 "simple", "real")
 
 
 class _Algorithm:
@@ -112,6 +113,7 @@ class _Algorithm:
         op.kind = "set"
         op.comp = comp
         typ = ex.infos[comp][names[0]].type
+        op.fname, op.real = f"fmi2Set{typ}", typ == "Real"
         op.fn = {"Real": inst.slave.fmi2SetReal, "Integer": inst.slave.fmi2SetInteger,
                  "Boolean": inst.slave.fmi2SetBoolean}[typ]
         op.handle = inst.slave.component
@@ -125,7 +127,7 @@ class _Algorithm:
             op.src.append(src)
             op.scale.append(factor)
             op.shift.append(offset)
-        op.simple = all(s is not None for s in op.src) and all(f == 1.0 for f in op.scale) and \
+        op.simple = op.real and all(s is not None for s in op.src) and all(f == 1.0 for f in op.scale) and \
             all(o == 0.0 for o in op.shift)
         return op
 
@@ -136,6 +138,7 @@ class _Algorithm:
         op.kind = "get"
         op.comp = comp
         typ = ex.infos[comp][names[0]].type
+        op.fname, op.real = f"fmi2Get{typ}", typ == "Real"
         op.fn = {"Real": inst.slave.fmi2GetReal, "Integer": inst.slave.fmi2GetInteger,
                  "Boolean": inst.slave.fmi2GetBoolean}[typ]
         op.handle = inst.slave.component
@@ -186,7 +189,8 @@ class _Algorithm:
                     else:
                         for i in range(op.n):
                             s = op.src[i]
-                            b[i] = values[s] * op.scale[i] + op.shift[i] if s is not None else op.shift[i]
+                            v = values[s] * op.scale[i] + op.shift[i] if s is not None else op.shift[i]
+                            b[i] = v if op.real else int(round(v))
                     op.fn(op.handle, op.vr, op.n, b)
                 else:
                     b = op.buf
@@ -199,7 +203,7 @@ class _Algorithm:
         except SimulationError:
             raise
         except Exception as exc:
-            self.ex.raise_fmu_error(op.comp, "fmi2SetReal" if op.kind == "set" else "fmi2GetReal", t, exc)
+            self.ex.raise_fmu_error(op.comp, op.fname, t, exc)
 
     def _step(self, due: Sequence[tuple[str, object, object, float]], t: float) -> None:
         comp = None
@@ -331,14 +335,17 @@ class Execution:
         bias = manip[1] if manip and manip[0] == "bias" else 0.0
         if conn is None:
             start = self.system.component(comp).parameters.get(var)
-            if start is None:
-                start = self._start_value(comp, var)
-            return None, 1.0, float(start) + bias
+            start = self._start_value(comp, var) if start is None else float(start)
+            return None, 1.0, start + bias
         return self.index[conn.source], conn.factor, conn.offset + bias
 
     def _start_value(self, comp: str, var: str) -> float:
         v = self.instances[comp].variables[var]
-        return float(v.start) if v.start is not None else 0.0
+        if v.start is None:
+            return 0.0
+        if v.type == "Boolean":
+            return 1.0 if str(v.start).strip().lower() in ("true", "1") else 0.0
+        return float(v.start)
 
     @property
     def manipulated(self) -> set[tuple[str, str]]:
@@ -409,8 +416,9 @@ class Execution:
             status = labels[exc.status] if 0 <= exc.status < len(labels) else str(exc.status)
             if exc.status == 4 and inst is not None:
                 inst._fatal = True
-            msgs = [r.message for r in (inst.log if inst else []) if r.status in ("warning", "discard", "error",
-                                                                                   "fatal")][-5:]
+            log = inst.log if inst else []
+            bad = [r.message for r in log[-20:] if r.status in ("warning", "discard", "error", "fatal")]
+            msgs = bad[-5:] if bad else [r.message for r in log[-3:]]
             raise CosimError(comp, function, t, status, msgs) from None
         if isinstance(exc, (SimulationError, KeyboardInterrupt)):
             raise exc

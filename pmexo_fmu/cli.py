@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 
@@ -25,9 +26,51 @@ def _positive_float(text: str) -> float:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not v > 0.0 or v != v or v == float("inf"):
+    if not (v > 0.0 and math.isfinite(v)):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
     return v
+
+
+def _ms(text: str) -> float:
+    return _positive_float(text) / 1e3
+
+
+def _add_scenario_args(p, default_out: str | None = None) -> None:
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="scenario parameter (repeatable); see 'pmexo scenarios'")
+    p.add_argument("--stop-time", type=_positive_float, help="simulated time, s (overrides the scenario's)")
+
+
+def _add_cosim_args(p) -> None:
+    g = p.add_argument_group("co-simulation")
+    g.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
+                   help="exchange: dependency-ordered (default) or libcosim's Jacobi")
+    g.add_argument("--pneumatics-step", type=_ms, metavar="MS", help="ValveFlow, MusclePressure step, ms (1)")
+    g.add_argument("--mechanics-step", type=_ms, metavar="MS", help="MuscleForce, KneeLoad, HumanTorque step, ms (1)")
+    g.add_argument("--fmu-dir", default="fmus", help="where the FMUs are (built there if missing): fmus/")
+
+
+def _steps(args):
+    from orchestration.scenarios import StepSizes
+
+    d = StepSizes()
+    return StepSizes(args.pneumatics_step or d.pneumatics, args.mechanics_step or d.mechanics)
+
+
+def _print_summary(summary: dict, out: str, figure: bool) -> None:
+    keys = ("scenario", "system", "engine", "algorithm", "stop_time_s", "wall_time_s", "real_time_factor",
+            "rms_error_deg", "max_error_deg", "rms_pressure_error_kpa")
+    print(json.dumps({k: summary[k] for k in keys if k in summary}, indent=2))
+    for seg in summary.get("segments", []):
+        extra = ""
+        if "rise_time_s" in seg:
+            extra = f", rise {seg['rise_time_s']:.2f} s, overshoot {seg['overshoot_kpa']:.2f} kPa"
+        print(f"  {seg['start_s']:6.1f}-{seg['end_s']:6.1f} s at {seg['p0_kpa']:5.0f} kPa: "
+              f"RMS {seg['rms_error_deg']:.3f} deg, max {seg['max_error_deg']:.3f} deg{extra}")
+    for w in summary.get("warnings", []):
+        print(f"  warning: {w}")
+    files = ", ".join(f"{out}/{f}" for f in summary.get("files", {}).values())
+    print(f"wrote {files}, {out}/summary.json")
 
 
 def _validate(paths: list[str]) -> int:
@@ -55,22 +98,21 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(
         prog="pmexo",
-        description="Simulate the pneumatic-muscle knee exoskeleton and its MIMO sliding-mode controller.",
+        description="Co-simulate the pneumatic-muscle knee exoskeleton and its MIMO sliding-mode controller.",
     )
     sub = ap.add_subparsers(dest="command", required=True)
 
-    run = sub.add_parser("run", help="run a scenario and write results.csv, summary.json and a figure")
-    run.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
-    run.add_argument("--engine", choices=ENGINES, default="monolithic",
-                     help="simulation engine (default: monolithic)")
+    run = sub.add_parser("run", help="run a scenario (or an SSP system) and write results.csv, summary.json, a figure")
+    run.add_argument("scenario", nargs="?", help=f"one of: {', '.join(SCENARIOS)}")
+    run.add_argument("--ssp", metavar="FILE", help="run any SSP system (.ssp, .ssd or folder) instead of a scenario")
+    run.add_argument("--engine", choices=ENGINES, default="cosim",
+                     help="cosim: the FMUs with the co-simulation master (default); monolithic: one ODE")
     run.add_argument("--out", help="output directory (default: results/SCENARIO)")
-    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                     help="scenario parameter (repeatable); see 'pmexo scenarios'")
-    run.add_argument("--stop-time", type=_positive_float, help="simulated time, s (overrides the scenario's)")
-    run.add_argument("--integrator", choices=("rk4", "solve_ivp"), default="rk4",
-                     help="plant integrator of the monolithic engine (default: rk4)")
-    run.add_argument("--step", type=_positive_float, default=1.0e-3,
-                     help="RK4 step, s; must divide the controller period (default: 0.001)")
+    _add_scenario_args(run)
+    _add_cosim_args(run)
+    g = run.add_argument_group("monolithic engine")
+    g.add_argument("--integrator", choices=("rk4", "solve_ivp"), help="plant integrator (rk4)")
+    g.add_argument("--step", type=_positive_float, help="RK4 step, s; must divide the controller period (0.001)")
     run.add_argument("--no-figure", action="store_true", help="do not draw tracking.png")
 
     sc = sub.add_parser("scenarios", help="list the scenarios and their parameters")
@@ -83,7 +125,25 @@ def main(argv: list[str] | None = None) -> int:
     va = sub.add_parser("validate", help="validate FMUs: fmpy's checks plus units, dependencies, ranges")
     va.add_argument("fmus", nargs="*", help="FMU files (default: every .fmu in fmus/)")
 
+    ex = sub.add_parser("export-ssp", help="write a scenario's system as a self-contained .ssp archive")
+    ex.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
+    ex.add_argument("--out", required=True, metavar="FILE.ssp")
+    _add_scenario_args(ex)
+    _add_cosim_args(ex)
+
+    cv = sub.add_parser("converge", help="step-size study of the co-simulation against the monolithic engine")
+    cv.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
+    cv.add_argument("--out", help="output directory (default: results/converge-SCENARIO)")
+    _add_scenario_args(cv)
+    cv.add_argument("--tolerance", type=_positive_float, default=0.1,
+                    help="knee-angle RMS difference to stay under, deg (0.1)")
+    cv.add_argument("--steps", default="0.25,0.5,1,2,5", help="step sizes to try, ms (0.25,0.5,1,2,5)")
+    cv.add_argument("--window", metavar="START:END", help="compare only over this time window, s")
+    cv.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
+    cv.add_argument("--fmu-dir", default="fmus")
+
     args = ap.parse_args(argv)
+    out = getattr(args, "out", None)
     try:
         if args.command == "build":
             from .build import build_fmus
@@ -103,16 +163,61 @@ def main(argv: list[str] | None = None) -> int:
                 print(describe(n))
                 print()
             return 0
-        from .runner import run_scenario
+        if args.command == "export-ssp":
+            from orchestration.scenarios import scenario_system
+            from orchestration.ssp import export_ssp
 
-        out = args.out or os.path.join("results", args.scenario)
-        summary = run_scenario(
-            args.scenario, out, _parse_sets(args.set), args.stop_time, args.engine,
-            args.integrator, args.step, figure=not args.no_figure, progress=True,
-        )
+            from .build import ensure_fmus
+            from .scenarios import build
+
+            setup = build(args.scenario, _parse_sets(args.set), args.stop_time)
+            ensure_fmus(args.fmu_dir)
+            system = scenario_system(setup, args.fmu_dir, _steps(args))
+            from orchestration.system import check_system
+
+            for w in check_system(system):
+                print(f"warning: {w}", file=sys.stderr)
+            print(f"wrote {export_ssp(system, args.out)}")
+            return 0
+        if args.command == "converge":
+            from orchestration.converge import run_study
+
+            out = out or os.path.join("results", f"converge-{args.scenario}")
+            try:
+                steps = [float(s) / 1e3 for s in args.steps.split(",")]
+                window = tuple(float(x) for x in args.window.split(":")) if args.window else None
+            except ValueError:
+                raise PmexoError("--steps takes comma-separated milliseconds, --window START:END seconds") from None
+            if window is not None and (len(window) != 2 or not window[0] < window[1]):
+                raise PmexoError(f"--window {args.window!r}: expected START:END with START < END")
+            run_study(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, steps, args.tolerance,
+                      args.algorithm, args.fmu_dir, verbose=True, window=window)
+            return 0
+        # run
+        from .runner import run_scenario, run_ssp
+
+        if args.ssp:
+            if args.scenario:
+                raise PmexoError("give a scenario or --ssp FILE, not both")
+            out = out or os.path.join("results", os.path.splitext(os.path.basename(args.ssp.rstrip("/")))[0])
+            summary = run_ssp(args.ssp, out, args.stop_time, args.algorithm, figure=not args.no_figure,
+                              progress=True)
+        else:
+            if not args.scenario:
+                raise PmexoError("give a scenario (one of: " + ", ".join(SCENARIOS) + ") or --ssp FILE")
+            if args.engine == "cosim" and (args.integrator or args.step):
+                raise PmexoError("--integrator and --step apply to the monolithic engine; the co-simulation "
+                                 "takes --pneumatics-step and --mechanics-step")
+            out = out or os.path.join("results", args.scenario)
+            summary = run_scenario(
+                args.scenario, out, _parse_sets(args.set), args.stop_time, args.engine, args.integrator or "rk4",
+                args.step or 1.0e-3, figure=not args.no_figure, progress=True, steps=_steps(args),
+                algorithm=args.algorithm, fmu_dir=args.fmu_dir,
+            )
     except SimulationError as exc:
         print(f"pmexo: run failed: {exc}", file=sys.stderr)
-        print(f"pmexo: what was recorded before the failure is in {out}/results.csv", file=sys.stderr)
+        if out:
+            print(f"pmexo: what was recorded before the failure is in {out}/results.csv", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"\npmexo: interrupted; what was recorded is in {out}/results.csv", file=sys.stderr)
@@ -120,16 +225,7 @@ def main(argv: list[str] | None = None) -> int:
     except PmexoError as exc:
         print(f"pmexo: error: {exc}", file=sys.stderr)
         return 2
-    keys = ("scenario", "engine", "stop_time_s", "wall_time_s", "real_time_factor",
-            "rms_error_deg", "max_error_deg", "rms_pressure_error_kpa")
-    print(json.dumps({k: summary[k] for k in keys}, indent=2))
-    for seg in summary.get("segments", []):
-        extra = ""
-        if "rise_time_s" in seg:
-            extra = f", rise {seg['rise_time_s']:.2f} s, overshoot {seg['overshoot_kpa']:.2f} kPa"
-        print(f"  {seg['start_s']:6.1f}-{seg['end_s']:6.1f} s at {seg['p0_kpa']:5.0f} kPa: "
-              f"RMS {seg['rms_error_deg']:.3f} deg, max {seg['max_error_deg']:.3f} deg{extra}")
-    print(f"wrote {out}/results.csv, {out}/summary.json" + ("" if args.no_figure else f", {out}/tracking.png"))
+    _print_summary(summary, out, not args.no_figure)
     return 0
 
 

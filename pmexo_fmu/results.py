@@ -10,7 +10,7 @@ import csv
 import json
 import math
 import os
-from typing import Any, Iterable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -34,9 +34,12 @@ class CsvRecorder:
         self._flush_every = flush_every
         self._pending = 0
         self.rows = 0
+        self.last_time: float | None = None
+        """Time (first column) of the last row written."""
 
-    def __call__(self, row: Iterable[float]) -> None:
+    def __call__(self, row: Sequence[float]) -> None:
         self._writer.writerow([repr(float(v)) for v in row])
+        self.last_time = float(row[0])
         self.rows += 1
         self._pending += 1
         if self._pending >= self._flush_every:

@@ -9,3 +9,15 @@ def fmu_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("fmus")
     build_fmus(out)
     return out
+
+
+@pytest.fixture(scope="session")
+def probe_fmu(tmp_path_factory):
+    """A small generic pythonfmu FMU (no declared dependencies, non-Real ports, faults on request)."""
+    import os
+
+    from pythonfmu.builder import FmuBuilder
+
+    out = tmp_path_factory.mktemp("probe")
+    src = os.path.join(os.path.dirname(__file__), "fmu_sources", "pmexo_test_probe.py")
+    return str(FmuBuilder.build_FMU(src, dest=out))

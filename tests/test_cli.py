@@ -30,12 +30,17 @@ def test_run_writes_results_summary_and_figure(tmp_path, capsys):
     (["run", "gait", "--set", "pressure=3"], "has no parameter 'pressure'"),
     (["run", "gait", "--set", "lam"], "--set expects KEY=VALUE"),
     (["run", "nowhere"], "unknown scenario 'nowhere'"),
-    (["run", "gait", "--step", "0.004", "--stop-time", "1"], "not a whole multiple of the integration step"),
+    (["run", "gait", "--engine", "monolithic", "--step", "0.004", "--stop-time", "1"],
+     "not a whole multiple of the integration step"),
+    (["run", "gait", "--step", "0.0005"], "--integrator and --step apply to the monolithic engine"),
+    (["run", "gait", "--pneumatics-step", "1.5", "--stop-time", "1"], "is not a whole multiple of the base step"),
+    (["run"], "give a scenario"),
     (["run", "compliance", "--set", "p0_kpa=700"], "not below the supply pressure"),
     (["scenarios", "nowhere"], "unknown scenario"),
 ])
-def test_bad_input_exits_2_with_a_clear_message(tmp_path, capsys, args, message):
-    assert main(args + (["--out", str(tmp_path)] if args[0] == "run" else [])) == 2
+def test_bad_input_exits_2_with_a_clear_message(tmp_path, capsys, args, message, fmu_dir):
+    extra = ["--out", str(tmp_path), "--fmu-dir", str(fmu_dir)] if args[0] == "run" else []
+    assert main(args + extra) == 2
     assert message in capsys.readouterr().err
 
 
@@ -57,3 +62,26 @@ def test_scenarios_lists_parameters(capsys):
 def test_console_script_is_installed():
     r = subprocess.run([sys.executable, "-m", "pmexo_fmu.cli", "scenarios", "gait"], capture_output=True, text=True)
     assert r.returncode == 0 and "p0_schedule_kpa" in r.stdout
+
+
+def test_run_cosim_export_ssp_and_run_it_back(tmp_path, capsys, fmu_dir):
+    """The default engine, then the same system through an exported SSP: same numbers."""
+    fd = ["--fmu-dir", str(fmu_dir)]
+    assert main(["run", "gait", "--out", str(tmp_path / "cosim"), "--stop-time", "1"] + fd) == 0
+    assert json.loads((tmp_path / "cosim" / "summary.json").read_text())["engine"] == "cosim"
+    ssp = tmp_path / "gait.ssp"
+    assert main(["export-ssp", "gait", "--out", str(ssp), "--stop-time", "1"] + fd) == 0
+    assert main(["run", "--ssp", str(ssp), "--out", str(tmp_path / "ssp")]) == 0
+    import numpy as np
+
+    from pmexo_fmu.results import read_results
+
+    ca, da = read_results(str(tmp_path / "cosim" / "results.csv"))
+    cb, db = read_results(str(tmp_path / "ssp" / "results.csv"))
+    # the SSP run records every output at every base tick; compare at the controller's samples
+    for col in ("knee.theta", "muscle_pressure.P_F", "controller.A_F", "human.tau_h"):
+        a = da[:, ca.index(col)]
+        b = db[::10, cb.index(col)]
+        assert np.array_equal(a, b), col
+    s = json.loads((tmp_path / "ssp" / "summary.json").read_text())
+    assert s["rms_error_deg"] > 0 and s["step_sizes_s"]["controller"] == 0.01

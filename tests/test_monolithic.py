@@ -83,8 +83,8 @@ def test_rk4_with_the_paper_k_jump_stays_close():
 
 
 def test_run_writes_identical_files_for_identical_inputs(tmp_path):
-    a = run_scenario("gait", str(tmp_path / "a"), stop_time=2.0, figure=False)
-    b = run_scenario("gait", str(tmp_path / "b"), stop_time=2.0, figure=False)
+    a = run_scenario("gait", str(tmp_path / "a"), stop_time=2.0, figure=False, engine="monolithic")
+    b = run_scenario("gait", str(tmp_path / "b"), stop_time=2.0, figure=False, engine="monolithic")
     assert (tmp_path / "a" / "results.csv").read_bytes() == (tmp_path / "b" / "results.csv").read_bytes()
     assert a["rms_error_deg"] == b["rms_error_deg"]
     cols, data = read_results(str(tmp_path / "a" / "results.csv"))
@@ -109,7 +109,7 @@ def test_a_non_finite_signal_stops_the_run_and_keeps_what_was_recorded(tmp_path,
     monkeypatch.setattr(runner, "build", lambda *a, **k: dataclasses.replace(
         real_build(*a, **k), human=_FailingHuman(real_build(*a, **k).human)))
     with pytest.raises(SimulationError, match=r"human\.tau_h = nan at t = 0\.5 s: input is not finite") as info:
-        run_scenario("gait", str(tmp_path), stop_time=2.0)
+        run_scenario("gait", str(tmp_path), stop_time=2.0, engine="monolithic")
     assert (info.value.component, info.value.variable, info.value.time) == ("human", "tau_h", 0.5)
     # the last RK4 stage of [0.49, 0.5] met the bad input: rows 0 .. 0.49 s are on disk
     cols, data = read_results(str(tmp_path / "results.csv"))

@@ -1,0 +1,176 @@
+"""Step-size study: the co-simulation against the monolithic engine.
+
+The reference is the monolithic engine integrated tightly (``solve_ivp`` DOP853,
+rtol 1e-10): the closed loop with no coupling error and negligible integration
+error. The co-simulation is then run while one component group's step size
+varies (the other plant group at the finest step), and with both plant groups
+together; the controller always runs at its own period (100 Hz), which is part
+of the model, not a numerical choice. For each run the knee angle's RMS and
+maximum difference from the reference, the difference in RMS tracking error and
+the pressure difference are measured; the observed order of convergence is the
+slope of log(error) against log(step); the largest step of each group whose
+knee-angle RMS difference stays under the tolerance is reported, and that
+combination is run once more to confirm it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from pmexo_fmu.errors import PmexoError
+from pmexo_fmu.monolithic import run_monolithic
+from pmexo_fmu.scenarios import build
+
+from .run import run_cosim
+from .scenarios import StepSizes
+
+
+@dataclass
+class Point:
+    sweep: str
+    pneumatics_ms: float
+    mechanics_ms: float
+    rms_diff_deg: float
+    max_diff_deg: float
+    tracking_rms_deg: float
+    tracking_rel_diff: float
+    rms_pressure_diff_kpa: float
+    wall_time_s: float
+
+
+def _compare(ref, res, sweep, st: StepSizes, window=None) -> Point:
+    t = ref["time"]
+    m = np.ones_like(t, dtype=bool) if window is None else (t >= window[0] - 1e-12) & (t <= window[1] + 1e-12)
+    d = np.degrees(res["knee.theta"] - ref["knee.theta"])[m]
+    e_ref = np.degrees(ref["knee.theta"] - ref["reference.theta_ref"])[m]
+    e = np.degrees(res["knee.theta"] - res["reference.theta_ref"])[m]
+    p_ref = (0.5 * (ref["muscle_pressure.P_F"] + ref["muscle_pressure.P_E"]))[m]
+    p = (0.5 * (res["muscle_pressure.P_F"] + res["muscle_pressure.P_E"]))[m]
+    rms_ref, rms = float(np.sqrt(np.mean(e_ref ** 2))), float(np.sqrt(np.mean(e ** 2)))
+    return Point(sweep, st.pneumatics * 1e3, st.mechanics * 1e3, float(np.sqrt(np.mean(d ** 2))),
+                 float(np.max(np.abs(d))), rms, (rms - rms_ref) / rms_ref, float(np.sqrt(np.mean((p - p_ref) ** 2)) / 1e3),
+                 res.wall_time)
+
+
+def observed_orders(points: list[Point], key: str) -> list[float]:
+    """log(e2/e1)/log(h2/h1) between consecutive steps of a sweep."""
+    pts = sorted(points, key=lambda p: getattr(p, key))
+    out = []
+    for a, b in zip(pts, pts[1:]):
+        ha, hb = getattr(a, key), getattr(b, key)
+        if a.rms_diff_deg > 0 and b.rms_diff_deg > 0 and hb != ha:
+            out.append(math.log(b.rms_diff_deg / a.rms_diff_deg) / math.log(hb / ha))
+    return out
+
+
+def run_study(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
+              steps=(0.25e-3, 0.5e-3, 1e-3, 2e-3, 5e-3), tolerance: float = 0.1,
+              algorithm: str = "gauss-seidel", fmu_dir: str = "fmus", verbose: bool = False,
+              window: tuple[float, float] | None = None) -> dict:
+    """Run the study, write ``converge.json``, ``converge.csv`` and ``converge.png``; return the report."""
+    from pmexo_fmu.build import ensure_fmus
+
+    say = print if verbose else (lambda *a, **k: None)
+    setup = build(name, overrides, stop_time)
+    period = setup.controller.period
+    steps = sorted(set(steps))
+    for h in steps:
+        n = period / h
+        if h <= 0 or abs(n - round(n)) > 1e-9:
+            raise PmexoError(f"step {h * 1e3:g} ms does not divide the controller period {period * 1e3:g} ms")
+    ensure_fmus(fmu_dir)
+    os.makedirs(out_dir, exist_ok=True)
+    say(f"reference: monolithic engine, solve_ivp DOP853 rtol 1e-10, {stop_time:g} s of {name}")
+    ref = run_monolithic(setup, integrator="solve_ivp", rtol=1e-10)
+    rk4 = run_monolithic(setup)
+    rk4_diff = float(np.degrees(np.sqrt(np.mean((rk4["knee.theta"] - ref["knee.theta"]) ** 2))))
+    say(f"  monolithic RK4 at 1 ms differs from it by {rk4_diff:.2e} deg RMS")
+    fine = steps[0]
+    points: list[Point] = []
+    say(f"{'sweep':12s} {'pneu ms':>8s} {'mech ms':>8s} {'RMS diff deg':>13s} {'max diff deg':>13s} "
+        f"{'track. err':>10s} {'P diff kPa':>10s} {'wall s':>7s}")
+
+    def one(sweep, pn, me):
+        st = StepSizes(pn, me)
+        p = _compare(ref, run_cosim(setup, fmu_dir, st, algorithm, build=False), sweep, st, window)
+        points.append(p)
+        say(f"{sweep:12s} {p.pneumatics_ms:8.3g} {p.mechanics_ms:8.3g} {p.rms_diff_deg:13.3e} "
+            f"{p.max_diff_deg:13.3e} {p.tracking_rel_diff:+10.2%} {p.rms_pressure_diff_kpa:10.3f} "
+            f"{p.wall_time_s:7.2f}")
+        return p
+
+    for h in steps:
+        one("pneumatics", h, fine)
+    for h in steps:
+        one("mechanics", fine, h)
+    for h in steps:
+        one("together", h, h)
+    report = {"scenario": name, "parameters": setup.values, "stop_time_s": stop_time, "algorithm": algorithm,
+              "tolerance_deg": tolerance, "reference": "monolithic solve_ivp DOP853 rtol 1e-10",
+              "window_s": list(window) if window else [0.0, stop_time],
+              "monolithic_rk4_1ms_rms_diff_deg": rk4_diff, "points": [asdict(p) for p in points], "sweeps": {}}
+    best = {}
+    for sweep, key in (("pneumatics", "pneumatics_ms"), ("mechanics", "mechanics_ms"), ("together", "pneumatics_ms")):
+        pts = [p for p in points if p.sweep == sweep]
+        ok = [getattr(p, key) for p in pts if p.rms_diff_deg <= tolerance]
+        orders = observed_orders(pts, key)
+        best[sweep] = max(ok) if ok else None
+        finest = sorted(pts, key=lambda p: getattr(p, key))[:2]
+        floor = len(finest) == 2 and finest[1].rms_diff_deg < 1.3 * finest[0].rms_diff_deg
+        report["sweeps"][sweep] = {"observed_orders": orders, "largest_step_ms_within_tolerance": best[sweep],
+                                   "floor": floor}
+        say(f"{sweep}: observed order {', '.join(f'{o:.2f}' for o in orders)}; largest step within "
+            f"{tolerance:g} deg: {best[sweep] if best[sweep] is not None else 'none'} ms")
+        if floor:
+            say(f"  the two finest steps differ by less than 30 %: the difference no longer shrinks with the "
+                f"step. A discrete switch of the model (a flow direction flipping the damping law, a valve "
+                f"closing) fell differently in the two engines; restrict --window to the time before it to "
+                f"see the order of the coupling")
+    if best["pneumatics"] and best["mechanics"]:
+        rec = one("recommended", best["pneumatics"] / 1e3, best["mechanics"] / 1e3)
+        report["recommended"] = {"pneumatics_ms": best["pneumatics"], "mechanics_ms": best["mechanics"],
+                                 "rms_diff_deg": rec.rms_diff_deg, "within_tolerance": rec.rms_diff_deg <= tolerance,
+                                 "wall_time_s": rec.wall_time_s}
+        report["points"].append(asdict(rec))
+        say(f"recommended: pneumatics {best['pneumatics']:g} ms, mechanics {best['mechanics']:g} ms: "
+            f"{rec.rms_diff_deg:.3e} deg RMS ({'within' if rec.rms_diff_deg <= tolerance else 'NOT within'} "
+            f"tolerance)")
+    with open(os.path.join(out_dir, "converge.json"), "w") as fh:
+        json.dump(report, fh, indent=2)
+    with open(os.path.join(out_dir, "converge.csv"), "w") as fh:
+        fields = list(asdict(points[0]))
+        fh.write(",".join(fields) + "\n")
+        for p in report["points"]:
+            fh.write(",".join(str(p[f]) for f in fields) + "\n")
+    _plot(report, os.path.join(out_dir, "converge.png"))
+    say(f"wrote {out_dir}/converge.json, converge.csv, converge.png")
+    return report
+
+
+def _plot(report: dict, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for sweep, key, style in (("pneumatics", "pneumatics_ms", "o-"), ("mechanics", "mechanics_ms", "s-"),
+                              ("together", "pneumatics_ms", "^-")):
+        pts = sorted((p for p in report["points"] if p["sweep"] == sweep), key=lambda p: p[key])
+        ax.loglog([p[key] for p in pts], [max(p["rms_diff_deg"], 1e-12) for p in pts], style, label=sweep)
+    ax.axhline(report["tolerance_deg"], color="k", ls="--", lw=1, label=f"tolerance {report['tolerance_deg']:g} deg")
+    ax.axhline(max(report["monolithic_rk4_1ms_rms_diff_deg"], 1e-12), color="gray", ls=":", lw=1,
+               label="monolithic RK4 1 ms")
+    ax.set_xlabel("communication step of the group (ms)")
+    ax.set_ylabel("knee angle RMS difference from reference (deg)")
+    ax.set_title(f"{report['scenario']}: co-simulation ({report['algorithm']}) vs monolithic", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -1,0 +1,336 @@
+"""Systems to and from SSP 1.0 (``SystemStructure.ssd``, ``.ssp`` archives).
+
+Written so that libcosim reads it as is: the prefixes ``ssd:``, ``ssc:``, ``ssv:``,
+``osp:`` exactly (its parser matches them literally), parameter values as an inline
+``ssv:ParameterSet`` in each component's ``ssd:ParameterBindings``, step sizes as
+``osp:StepSizeHint`` per component and ``osp:FixedStepAlgorithm baseStepSize`` in
+the default experiment. Read by namespace, so other tools' prefixes work too.
+
+Reading is defensive: XML goes through defusedxml (no DTDs, no entity expansion),
+archive members must stay inside the archive (no absolute paths, ``..``, or links)
+and within a size budget, and the components of an archive must come from
+inside it.
+"""
+
+from __future__ import annotations
+
+import atexit
+import math
+import os
+import shutil
+import stat
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+from pmexo_fmu.errors import PmexoError
+
+from .system import Component, Connection, Experiment, System, describe_fmu
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+OSP_ANNOTATION = "com.opensimulationplatform"
+MAX_ARCHIVE_BYTES = 2 * 1024 ** 3
+"""Largest total uncompressed size of an .ssp archive that is extracted."""
+
+
+class SspError(PmexoError):
+    """An SSP file could not be read or written; says which file and why."""
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+def _fmt(v: float) -> str:
+    return repr(float(v))
+
+
+# -- writing ------------------------------------------------------------------------------------
+
+def system_to_ssd(system: System, sources: dict[str, str]) -> bytes:
+    """The SystemStructure.ssd of ``system``; ``sources`` maps component name -> source URI."""
+    for prefix, uri in NS.items():
+        ET.register_namespace(prefix, uri)
+    root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": system.name})
+    sys_el = ET.SubElement(root, _q("ssd", "System"), {"name": system.name})
+    elements = ET.SubElement(sys_el, _q("ssd", "Elements"))
+    connected = {}
+    for conn in system.connections:
+        connected.setdefault(conn.src[0], set()).add(conn.src[1])
+        connected.setdefault(conn.dst[0], set()).add(conn.dst[1])
+    used_units = set()
+    for c in system.components:
+        info = describe_fmu(c.fmu)
+        comp = ET.SubElement(elements, _q("ssd", "Component"),
+                             {"name": c.name, "source": sources[c.name], "type": "application/x-fmu-sharedlibrary"})
+        conns = ET.SubElement(comp, _q("ssd", "Connectors"))
+        for name in sorted(connected.get(c.name, ()), key=list(info).index):
+            v = info[name]
+            con = ET.SubElement(conns, _q("ssd", "Connector"), {"name": name, "kind": v.causality})
+            attrs = {}
+            if v.type == "Real" and v.unit:
+                attrs["unit"] = v.unit
+                used_units.add(v.unit)
+            ET.SubElement(con, _q("ssc", v.type if v.type in ("Real", "Integer", "Boolean", "String") else "Real"),
+                          attrs)
+        if c.parameters:
+            pb = ET.SubElement(ET.SubElement(comp, _q("ssd", "ParameterBindings")), _q("ssd", "ParameterBinding"))
+            pset = ET.SubElement(ET.SubElement(pb, _q("ssd", "ParameterValues")), _q("ssv", "ParameterSet"),
+                                 {"version": "1.0", "name": f"{c.name}_parameters"})
+            params = ET.SubElement(pset, _q("ssv", "Parameters"))
+            for name, value in c.parameters.items():
+                typ = info[name].type
+                p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": name})
+                if typ == "Real":
+                    ET.SubElement(p, _q("ssv", "Real"), {"value": _fmt(value)})
+                elif typ == "Boolean":
+                    ET.SubElement(p, _q("ssv", "Boolean"), {"value": "true" if value else "false"})
+                elif typ in ("Integer", "Enumeration"):
+                    ET.SubElement(p, _q("ssv", "Integer"), {"value": str(int(value))})
+                else:
+                    ET.SubElement(p, _q("ssv", "String"), {"value": str(value)})
+        ann = ET.SubElement(ET.SubElement(comp, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
+                            {"type": OSP_ANNOTATION})
+        ET.SubElement(ann, _q("osp", "StepSizeHint"), {"value": _fmt(c.step)})
+    conns_el = ET.SubElement(sys_el, _q("ssd", "Connections"))
+    for conn in system.connections:
+        (sc, sv), (dc, dv) = conn.src, conn.dst
+        el = ET.SubElement(conns_el, _q("ssd", "Connection"),
+                           {"startElement": sc, "startConnector": sv, "endElement": dc, "endConnector": dv})
+        if conn.factor != 1.0 or conn.offset != 0.0:
+            ET.SubElement(el, _q("ssc", "LinearTransformation"),
+                          {"factor": _fmt(conn.factor), "offset": _fmt(conn.offset)})
+    if used_units:
+        from pmexo_fmu.build import UNITS
+
+        units = ET.SubElement(root, _q("ssd", "Units"))
+        for name in sorted(used_units):
+            u = ET.SubElement(units, _q("ssc", "Unit"), {"name": name})
+            exps, factor, _ = UNITS.get(name, ({}, 1.0, {}))
+            base = {k: str(v) for k, v in exps.items()}
+            if factor != 1.0:
+                base["factor"] = _fmt(factor)
+            ET.SubElement(u, _q("ssc", "BaseUnit"), base)
+    ex = system.experiment
+    de = ET.SubElement(root, _q("ssd", "DefaultExperiment"), {"startTime": _fmt(ex.start), "stopTime": _fmt(ex.stop)})
+    ann = ET.SubElement(ET.SubElement(de, _q("ssd", "Annotations")), _q("ssc", "Annotation"), {"type": OSP_ANNOTATION})
+    ET.SubElement(ET.SubElement(ann, _q("osp", "Algorithm")), _q("osp", "FixedStepAlgorithm"),
+                  {"baseStepSize": _fmt(ex.base_step)})
+    ET.indent(root, space="  ")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+
+
+def export_ssp(system: System, path: str | os.PathLike) -> Path:
+    """Write ``system`` as a self-contained ``.ssp``: the SSD plus every FMU under ``resources/``."""
+    path = Path(path)
+    sources, files = {}, {}
+    for c in system.components:
+        name = os.path.basename(c.fmu)
+        if name in files and os.path.abspath(files[name]) != os.path.abspath(c.fmu):
+            stem, ext = os.path.splitext(name)
+            name = f"{stem}_{c.name}{ext}"
+        files[name] = c.fmu
+        sources[c.name] = f"resources/{name}"
+    ssd = system_to_ssd(system, sources)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".part")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", ssd)
+        for name, src in files.items():
+            z.write(src, f"resources/{name}")
+    os.replace(tmp, path)
+    return path
+
+
+# -- reading ------------------------------------------------------------------------------------
+
+_EXTRACTED: list[str] = []
+
+
+def _cleanup():
+    for d in _EXTRACTED:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def _safe_extract(archive: Path) -> Path:
+    """Extract an .ssp into a folder kept for the life of the process (FMUs load from it)."""
+    try:
+        z = zipfile.ZipFile(archive)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise SspError(f"{archive}: not a readable .ssp (zip) archive: {exc}") from None
+    with z:
+        total = 0
+        for info in z.infolist():
+            name = info.filename
+            parts = Path(name).parts
+            if name.startswith(("/", "\\")) or (len(name) > 1 and name[1] == ":") or ".." in parts:
+                raise SspError(f"{archive}: member {name!r} would be extracted outside the archive's folder")
+            mode = info.external_attr >> 16
+            if stat.S_ISLNK(mode):
+                raise SspError(f"{archive}: member {name!r} is a symbolic link")
+            total += info.file_size
+            if total > MAX_ARCHIVE_BYTES:
+                raise SspError(f"{archive}: more than {MAX_ARCHIVE_BYTES} bytes uncompressed; refused")
+        dest = Path(tempfile.mkdtemp(prefix="pmexo_ssp_"))
+        if not _EXTRACTED:
+            atexit.register(_cleanup)
+        _EXTRACTED.append(str(dest))
+        root = dest.resolve()
+        for info in z.infolist():
+            target = (dest / info.filename).resolve()
+            if root != target and root not in target.parents:
+                raise SspError(f"{archive}: member {info.filename!r} would be extracted outside the archive's folder")
+            if info.is_dir():
+                target.mkdir(parents=True, exist_ok=True)
+                continue
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with z.open(info) as src, open(target, "wb") as out:
+                shutil.copyfileobj(src, out)
+    return dest
+
+
+def _parse(path: Path):
+    from defusedxml import ElementTree as DET
+    from defusedxml.common import DefusedXmlException
+
+    try:
+        return DET.parse(str(path)).getroot()
+    except DefusedXmlException as exc:
+        raise SspError(f"{path}: refused: {type(exc).__name__} (DTDs and entities are not allowed)") from None
+    except ET.ParseError as exc:
+        raise SspError(f"{path}: malformed XML: {exc}") from None
+    except OSError as exc:
+        raise SspError(f"{path}: cannot read: {exc}") from None
+
+
+def _float(el, attr: str, where: str, default=None) -> float:
+    raw = el.get(attr)
+    if raw is None:
+        if default is not None:
+            return default
+        raise SspError(f"{where}: missing attribute {attr!r}")
+    try:
+        v = float(raw)
+    except ValueError:
+        raise SspError(f"{where}: {attr}={raw!r} is not a number") from None
+    if not math.isfinite(v):
+        raise SspError(f"{where}: {attr}={raw!r} is not finite")
+    return v
+
+
+def _osp(el):
+    """The OSP annotation elements below an ssd:Annotations parent, if any."""
+    anns = el.find("ssd:Annotations", NS)
+    if anns is None:
+        return []
+    out = []
+    for a in anns:
+        if a.get("type") == OSP_ANNOTATION:
+            out.extend(a.iter())
+    return out
+
+
+def _osp_named(el, tag: str):
+    for node in _osp(el):
+        if node.tag.endswith("}" + tag) or node.tag == tag:
+            return node
+    return None
+
+
+def _parameter_value(p, where):
+    for typ in ("Real", "Integer", "Boolean", "String"):
+        v = p.find(f"ssv:{typ}", NS)
+        if v is not None:
+            raw = v.get("value")
+            if raw is None:
+                raise SspError(f"{where}: parameter {p.get('name')!r} has no value")
+            if typ == "Real":
+                return _float(v, "value", f"{where}: parameter {p.get('name')!r}")
+            if typ == "Integer":
+                return int(raw)
+            if typ == "Boolean":
+                return raw.strip().lower() in ("true", "1")
+            return raw
+    raise SspError(f"{where}: parameter {p.get('name')!r} has no ssv:Real, Integer, Boolean or String value")
+
+
+def read_ssp(path: str | os.PathLike) -> System:
+    """A :class:`System` from an ``.ssp`` archive, a folder with ``SystemStructure.ssd``, or an ``.ssd``."""
+    path = Path(path)
+    if not path.exists():
+        raise SspError(f"{path}: no such file or folder")
+    archive = False
+    if path.is_dir():
+        folder, ssd = path, path / "SystemStructure.ssd"
+    elif path.suffix.lower() == ".ssp":
+        folder, archive = _safe_extract(path), True
+        ssd = folder / "SystemStructure.ssd"
+    else:
+        folder, ssd = path.parent, path
+    if not ssd.is_file():
+        raise SspError(f"{path}: no SystemStructure.ssd")
+    root = _parse(ssd)
+    if root.tag != _q("ssd", "SystemStructureDescription"):
+        raise SspError(f"{ssd}: the root element is {root.tag!r}, not ssd:SystemStructureDescription")
+    sys_el = root.find("ssd:System", NS)
+    if sys_el is None:
+        raise SspError(f"{ssd}: no ssd:System")
+    name = sys_el.get("name") or root.get("name") or "system"
+    base_folder = folder.resolve()
+    components = []
+    for el in sys_el.findall("ssd:Elements/ssd:Component", NS):
+        cname, source = el.get("name"), el.get("source")
+        where = f"{ssd}: component {cname!r}"
+        if not cname or not source:
+            raise SspError(f"{ssd}: a component needs a name and a source")
+        if "://" in source and not source.startswith("file:"):
+            raise SspError(f"{where}: source {source!r} is not a file in the system's folder")
+        source = source[len("file:"):] if source.startswith("file:") else source
+        fmu = (folder / source).resolve()
+        if archive and base_folder not in fmu.parents:
+            raise SspError(f"{where}: source {source!r} points outside the archive")
+        hint = _osp_named(el, "StepSizeHint")
+        step = _float(hint, "value", where) if hint is not None else None
+        params = {}
+        for pb in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+            if pb.get("source"):
+                src = (ssd.parent / pb.get("source")).resolve()
+                if archive and base_folder not in src.parents:
+                    raise SspError(f"{where}: parameter source {pb.get('source')!r} points outside the folder")
+                psets = [_parse(src)]
+            else:
+                psets = pb.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
+            for pset in psets:
+                for p in pset.findall("ssv:Parameters/ssv:Parameter", NS):
+                    params[p.get("name")] = _parameter_value(p, where)
+        components.append(Component(cname, str(fmu), step if step is not None else -1.0, params))
+    connections = []
+    for el in sys_el.findall("ssd:Connections/ssd:Connection", NS):
+        attrs = [el.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector")]
+        if not all(attrs):
+            raise SspError(f"{ssd}: a connection needs startElement, startConnector, endElement and endConnector")
+        lt = el.find("ssc:LinearTransformation", NS)
+        factor = _float(lt, "factor", f"{ssd}: connection", 1.0) if lt is not None else 1.0
+        offset = _float(lt, "offset", f"{ssd}: connection", 0.0) if lt is not None else 0.0
+        connections.append(Connection(f"{attrs[0]}.{attrs[1]}", f"{attrs[2]}.{attrs[3]}", factor, offset))
+    de = root.find("ssd:DefaultExperiment", NS)
+    start = _float(de, "startTime", f"{ssd}: DefaultExperiment", 0.0) if de is not None else 0.0
+    stop = _float(de, "stopTime", f"{ssd}: DefaultExperiment", 10.0) if de is not None else 10.0
+    fixed = _osp_named(de, "FixedStepAlgorithm") if de is not None else None
+    hints = [c.step for c in components if c.step > 0]
+    if fixed is not None:
+        base = _float(fixed, "baseStepSize", f"{ssd}: FixedStepAlgorithm")
+    elif hints:
+        base = min(hints)
+    else:
+        raise SspError(f"{ssd}: no base step (osp:FixedStepAlgorithm) and no step size hints")
+    for c in components:
+        if c.step <= 0:
+            c.step = base  # libcosim: no hint means every base step
+    return System(name, components, connections, Experiment(start, stop, base))

@@ -1,0 +1,121 @@
+"""SSP export and import: round trip, the form libcosim reads, and hostile files refused."""
+
+import stat
+import zipfile
+
+import numpy as np
+import pytest
+
+from orchestration.run import run_system
+from orchestration.scenarios import scenario_system
+from orchestration.ssp import SspError, export_ssp, read_ssp
+from pmexo_fmu.scenarios import build
+
+SSD_HEAD = ('<?xml version="1.0"?>\n<ssd:SystemStructureDescription version="1.0" name="x" '
+            'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription">')
+
+
+@pytest.fixture(scope="module")
+def gait(fmu_dir):
+    return scenario_system(build("gait", {"subject": "S3", "human": "obstruct"}, 1.0), str(fmu_dir))
+
+
+def test_round_trip_keeps_the_system(gait, tmp_path):
+    back = read_ssp(export_ssp(gait, tmp_path / "gait.ssp"))
+    assert back.name == gait.name and back.experiment == gait.experiment
+    assert [(c.name, c.step) for c in back.components] == [(c.name, c.step) for c in gait.components]
+    for a, b in zip(gait.components, back.components):
+        assert b.parameters == pytest.approx(a.parameters), a.name
+    assert back.connections == gait.connections
+
+
+def test_round_trip_runs_the_same(gait, tmp_path):
+    back = read_ssp(export_ssp(gait, tmp_path / "gait.ssp"))
+    a, _ = run_system(gait, signals=["knee.theta", "controller.A_F"])
+    b, _ = run_system(back, signals=["knee.theta", "controller.A_F"])
+    assert np.array_equal(a.data, b.data)
+
+
+def test_the_ssd_has_the_form_libcosim_reads(gait, tmp_path):
+    path = export_ssp(gait, tmp_path / "gait.ssp")
+    with zipfile.ZipFile(path) as z:
+        names = set(z.namelist())
+        ssd = z.read("SystemStructure.ssd").decode()
+    assert {"SystemStructure.ssd", "resources/KneeLoad.fmu", "resources/SlidingModeController.fmu"} <= names
+    for text in ('<ssd:SystemStructureDescription', '<ssd:Component name="knee" source="resources/KneeLoad.fmu"',
+                 '<osp:StepSizeHint value="0.001"', '<osp:StepSizeHint value="0.01"',
+                 '<osp:Algorithm>', '<osp:FixedStepAlgorithm baseStepSize="0.001"',
+                 'type="com.opensimulationplatform"', '<ssv:ParameterSet version="1.0"',
+                 '<ssv:Parameter name="J">', '<ssv:Boolean value="true"',
+                 '<ssd:Connection startElement="controller" startConnector="A_F" endElement="valve" '
+                 'endConnector="A_F"', '<ssc:Real unit="Pa"'):
+        assert text in ssd, text
+
+
+def test_a_linear_transformation_round_trips(fmu_dir, tmp_path):
+    from orchestration.system import Component, Connection, Experiment, System
+
+    s = System("lt", [Component("h", str(fmu_dir / "HumanTorque.fmu"), 1e-3, {"obstruct": True}),
+                      Component("k", str(fmu_dir / "KneeLoad.fmu"), 1e-3)],
+               [Connection("h.tau_h", "k.tau", 2.0, 0.5)], Experiment(0, 0.5, 1e-3))
+    back = read_ssp(export_ssp(s, tmp_path / "lt.ssp"))
+    assert back.connections == [Connection("h.tau_h", "k.tau", 2.0, 0.5)]
+
+
+def _ssp(tmp_path, ssd: str, extra=()):
+    p = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(p, "w") as z:
+        z.writestr("SystemStructure.ssd", ssd)
+        for item in extra:
+            z.writestr(*item)
+    return p
+
+
+@pytest.mark.parametrize("ssd, match", [
+    (SSD_HEAD + "<ssd:System name='x'><ssd:Elements>", "malformed XML"),
+    ('<?xml version="1.0"?><!DOCTYPE lol [<!ENTITY a "aaaaaaaaaa"><!ENTITY b "&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;">'
+     ']><ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription">'
+     '&b;</ssd:SystemStructureDescription>', "refused: (EntitiesForbidden|DTDForbidden)"),
+    ('<?xml version="1.0"?><!DOCTYPE x [<!ENTITY e SYSTEM "file:///etc/passwd">]>'
+     '<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription">&e;'
+     '</ssd:SystemStructureDescription>', "refused"),
+    ('<?xml version="1.0"?><root/>', "not ssd:SystemStructureDescription"),
+    (SSD_HEAD + "<ssd:System name='x'><ssd:Elements><ssd:Component name='a' source='../../etc/KneeLoad.fmu'/>"
+     "</ssd:Elements></ssd:System></ssd:SystemStructureDescription>", "points outside the archive"),
+    (SSD_HEAD + "<ssd:System name='x'><ssd:Elements><ssd:Component name='a' source='http://host/a.fmu'/>"
+     "</ssd:Elements></ssd:System></ssd:SystemStructureDescription>", "is not a file in the system's folder"),
+    (SSD_HEAD + "<ssd:System name='x'/><ssd:DefaultExperiment startTime='0' stopTime='nan'/>"
+     "</ssd:SystemStructureDescription>", "stopTime='nan' is not finite"),
+])
+def test_hostile_or_malformed_ssd_is_refused(tmp_path, ssd, match):
+    with pytest.raises(SspError, match=match):
+        read_ssp(_ssp(tmp_path, ssd))
+
+
+@pytest.mark.parametrize("member", ["../evil.txt", "/abs/evil.txt", "resources/../../evil.txt"])
+def test_archive_members_cannot_escape(tmp_path, member):
+    with pytest.raises(SspError, match="outside the archive's folder"):
+        read_ssp(_ssp(tmp_path, SSD_HEAD + "</ssd:SystemStructureDescription>", [(member, "x")]))
+    assert not (tmp_path.parent / "evil.txt").exists()
+
+
+def test_symbolic_links_in_the_archive_are_refused(tmp_path):
+    p = tmp_path / "link.ssp"
+    with zipfile.ZipFile(p, "w") as z:
+        z.writestr("SystemStructure.ssd", SSD_HEAD + "</ssd:SystemStructureDescription>")
+        info = zipfile.ZipInfo("resources/link.fmu")
+        info.external_attr = (stat.S_IFLNK | 0o777) << 16
+        z.writestr(info, "/etc/passwd")
+    with pytest.raises(SspError, match="symbolic link"):
+        read_ssp(p)
+
+
+def test_not_an_archive_and_missing_files(tmp_path):
+    p = tmp_path / "x.ssp"
+    p.write_text("hello")
+    with pytest.raises(SspError, match="not a readable .ssp"):
+        read_ssp(p)
+    with pytest.raises(SspError, match="no such file"):
+        read_ssp(tmp_path / "missing.ssp")
+    with pytest.raises(SspError, match="no SystemStructure.ssd"):
+        read_ssp(tmp_path)
