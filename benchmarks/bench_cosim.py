@@ -1,0 +1,165 @@
+"""The co-simulation master against the floor of its FMI calls, and against the monolithic engine.
+
+Run: ``python benchmarks/bench_cosim.py``. Everything is measured in this one run
+on 10 s of the ``gait`` scenario (pneumatics and mechanics at 1 ms, controller
+and reference at 10 ms, records at 10 ms), best of ``--repeat``:
+
+- the orchestrator (``orchestration``, Gauss-Seidel, as ``pmexo run gait`` runs it);
+- a minimal hand-written fmpy loop stepping the same seven FMUs at the same rates
+  with the same exchange and recording the same signals: the floor set by the FMI
+  calls and pythonfmu;
+- the monolithic engine (RK4 at 1 ms);
+
+then the real-time factor, and the peak resident memory of a 60 s run recording
+every output at every base tick (in a fresh process, against a 1 s run).
+Not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+from orchestration.run import run_cosim
+from orchestration.scenarios import scenario_system
+from pmexo_fmu.build import build_fmus
+from pmexo_fmu.fmi import unzipped
+from pmexo_fmu.monolithic import run_monolithic
+from pmexo_fmu.scenarios import build
+from pmexo_fmu.signals import SIGNALS
+
+
+def hand_loop(setup, fmu_dir: str) -> float:
+    """The same system, wired by hand: the fewest FMI calls that do the job."""
+    system = scenario_system(setup, fmu_dir)
+    slaves, vr = {}, {}
+    for c in system.components:
+        md = read_model_description(c.fmu)
+        s = FMU2Slave(guid=md.guid, unzipDirectory=unzipped(c.fmu), modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName=c.name)
+        s.instantiate()
+        vr[c.name] = {v.name: v.valueReference for v in md.modelVariables}
+        types = {v.name: v.type for v in md.modelVariables}
+        for k, v in c.parameters.items():
+            {"Real": s.setReal, "Integer": s.setInteger, "Boolean": s.setBoolean,
+             "String": s.setString}[types[k]]([vr[c.name][k]], [v])
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        slaves[c.name] = s
+
+    def V(comp, *names):
+        return [vr[comp][n] for n in names]
+
+    ref_out = V("reference", "theta_ref", "dtheta_ref", "ddtheta_ref", "dddtheta_ref", "P0_ref", "dP0_ref")
+    ctl_in = V("controller", "theta", "dtheta", "P_F", "P_E", "theta_ref", "dtheta_ref", "ddtheta_ref",
+               "dddtheta_ref", "P0_ref", "dP0_ref", "ddtheta")
+    ctl_out = V("controller", "A_F", "A_E", "U_F", "U_E", "sigma1", "sigma2")
+    knee_state, knee_acc = V("knee", "theta", "dtheta", "ddtheta_meas"), V("knee", "ddtheta")
+    pres_out, valve_in, valve_out = V("muscle_pressure", "P_F", "P_E"), V("valve", "A_F", "A_E", "P_F", "P_E"), \
+        V("valve", "mdot_F", "mdot_E")
+    force_in, force_out = V("muscle_force", "P_F", "P_E", "theta", "dtheta", "mdot_F", "mdot_E"), \
+        V("muscle_force", "F_F", "F_E", "tau")
+    knee_in, pres_in = V("knee", "tau", "tau_h"), V("muscle_pressure", "mdot_F", "mdot_E", "theta", "dtheta")
+    human_out = V("human", "tau_h")
+    S = slaves
+    rows = []
+    n = int(round(setup.stop_time / 1e-3))
+    h, hc = 1e-3, 1e-2
+    ctl = [0.0] * 6
+    ref = [0.0] * 6
+    t0 = time.perf_counter()
+    for k in range(n + 1):
+        t = k * h
+        th, dth, acc_m = S["knee"].getReal(knee_state)
+        pf, pe = S["muscle_pressure"].getReal(pres_out)
+        tau_h, = S["human"].getReal(human_out)
+        sample = k % 10 == 0
+        if sample:
+            ref = S["reference"].getReal(ref_out)
+            S["controller"].setReal(ctl_in, [th, dth, pf, pe, *ref, acc_m])
+            ctl = S["controller"].getReal(ctl_out)
+        S["valve"].setReal(valve_in, [ctl[0], ctl[1], pf, pe])
+        mf, me = S["valve"].getReal(valve_out)
+        S["muscle_force"].setReal(force_in, [pf, pe, th, dth, mf, me])
+        ff, fe, tau = S["muscle_force"].getReal(force_out)
+        S["knee"].setReal(knee_in, [tau, tau_h])
+        acc, = S["knee"].getReal(knee_acc)
+        S["muscle_pressure"].setReal(pres_in, [mf, me, th, dth])
+        if k == 0:
+            for s in S.values():
+                s.exitInitializationMode()
+        if sample:
+            rows.append([t, th, dth, acc, pf, pe, mf, me, ff, fe, tau, *ctl, *ref, tau_h])
+        if k == n:
+            break
+        for name in ("valve", "muscle_pressure", "muscle_force", "knee", "human"):
+            S[name].doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        if sample:
+            S["reference"].doStep(currentCommunicationPoint=t, communicationStepSize=hc)
+            S["controller"].doStep(currentCommunicationPoint=t, communicationStepSize=hc)
+    wall = time.perf_counter() - t0
+    for s in S.values():
+        s.terminate()
+        s.freeInstance()
+    assert len(rows[0]) == len(SIGNALS) + 1
+    return wall
+
+
+MEMORY_PROBE = """
+import json, resource, sys
+from orchestration.run import run_system
+from orchestration.scenarios import scenario_system
+from pmexo_fmu.scenarios import build
+system = scenario_system(build("gait", stop_time=float(sys.argv[2])), sys.argv[1])
+res, _ = run_system(system)  # every output, every base tick
+print(json.dumps({"rows": res.data.shape[0], "columns": res.data.shape[1],
+                  "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+"""
+
+
+def peak_memory(fmu_dir: str, stop: float) -> dict:
+    out = subprocess.run([sys.executable, "-c", MEMORY_PROBE, fmu_dir, str(stop)], capture_output=True, text=True,
+                         check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def best_of(n, fn):
+    best = float("inf")
+    for _ in range(n):
+        best = min(best, fn())
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--stop-time", type=float, default=10.0)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as fmu_dir:
+        build_fmus(fmu_dir)
+        setup = build("gait", stop_time=args.stop_time)
+        orch = best_of(args.repeat, lambda: run_cosim(setup, fmu_dir, build=False).wall_time)
+        floor = best_of(args.repeat, lambda: hand_loop(setup, fmu_dir))
+        mono = best_of(args.repeat, lambda: run_monolithic(setup).wall_time)
+        mem60 = peak_memory(fmu_dir, 60.0)
+        mem1 = peak_memory(fmu_dir, 1.0)
+    T = args.stop_time
+    print(f"gait, {T:g} s simulated, best of {args.repeat}")
+    print(f"  orchestrator (Gauss-Seidel)   {orch:7.3f} s   real-time factor {T / orch:6.1f}")
+    print(f"  hand-written fmpy loop        {floor:7.3f} s   real-time factor {T / floor:6.1f}")
+    print(f"  monolithic engine (RK4 1 ms)  {mono:7.3f} s   real-time factor {T / mono:6.1f}")
+    print(f"  orchestrator / hand loop      {orch / floor:7.2f}   (goal <= 1.25)")
+    print(f"  orchestrator / monolithic     {orch / mono:7.2f}")
+    print(f"  peak RSS, 60 s with every output at every tick: {mem60['maxrss_mb']:.0f} MB "
+          f"({mem60['rows']} rows x {mem60['columns']} columns); 1 s: {mem1['maxrss_mb']:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
