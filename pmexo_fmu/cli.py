@@ -142,6 +142,12 @@ def main(argv: list[str] | None = None) -> int:
     cv.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
     cv.add_argument("--fmu-dir", default="fmus")
 
+    xc = sub.add_parser("crosscheck", help="run a scenario's exported SSP in libcosim and in this master; compare")
+    xc.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
+    xc.add_argument("--out", help="output directory (default: results/crosscheck-SCENARIO)")
+    _add_scenario_args(xc)
+    xc.add_argument("--fmu-dir", default="fmus")
+
     args = ap.parse_args(argv)
     out = getattr(args, "out", None)
     try:
@@ -178,6 +184,13 @@ def main(argv: list[str] | None = None) -> int:
             for w in check_system(system):
                 print(f"warning: {w}", file=sys.stderr)
             print(f"wrote {export_ssp(system, args.out)}")
+            return 0
+        if args.command == "crosscheck":
+            from orchestration.crosscheck import crosscheck
+
+            out = out or os.path.join("results", f"crosscheck-{args.scenario}")
+            crosscheck(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, args.fmu_dir, verbose=True)
+            print(f"wrote {out}/crosscheck.json, crosscheck.md, crosscheck.png")
             return 0
         if args.command == "converge":
             from orchestration.converge import run_study
