@@ -50,6 +50,17 @@ def _add_cosim_args(p) -> None:
     g.add_argument("--fmu-dir", default="fmus", help="where the FMUs are (built there if missing): fmus/")
 
 
+def _add_batch_args(p) -> None:
+    p.add_argument("--jobs", type=int, help="local worker processes (default: all cores)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask cluster instead")
+    p.add_argument("--fmu-dir", default="fmus")
+
+
+def _batch_progress(outcome, done, total):
+    mark = "ok" if outcome.status == "ok" else f"FAILED: {outcome.error}"
+    print(f"  [{done}/{total}] {outcome.name} ({outcome.wall_time_s:.1f} s) {mark}", file=sys.stderr)
+
+
 def _steps(args):
     from orchestration.scenarios import StepSizes
 
@@ -148,6 +159,20 @@ def main(argv: list[str] | None = None) -> int:
     _add_scenario_args(xc)
     xc.add_argument("--fmu-dir", default="fmus")
 
+    sw = sub.add_parser("sweep", help="run a scenario over the cartesian product of parameter values")
+    sw.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
+    sw.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...", help="repeatable")
+    sw.add_argument("--out", help="output directory (default: results/sweep-SCENARIO)")
+    _add_scenario_args(sw)
+    _add_batch_args(sw)
+    sw.add_argument("--engine", choices=ENGINES, default="cosim")
+
+    rp = sub.add_parser("reproduce", help="run the paper's experiments (Fig 3-5): figures, report, trends")
+    rp.add_argument("--out", default=os.path.join("results", "reproduce"), help="results/reproduce")
+    rp.add_argument("--only", metavar="PREFIXES", help="run only these experiments, e.g. fig3,fig5")
+    rp.add_argument("--stop-time", type=_positive_float, help="shorten every run (s), e.g. for a quick look")
+    _add_batch_args(rp)
+
     args = ap.parse_args(argv)
     out = getattr(args, "out", None)
     try:
@@ -185,6 +210,38 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"warning: {w}", file=sys.stderr)
             print(f"wrote {export_ssp(system, args.out)}")
             return 0
+        if args.command == "sweep":
+            from orchestration.sweep import parse_grid, sweep
+
+            out = out or os.path.join("results", f"sweep-{args.scenario}")
+            if args.jobs is not None and args.jobs < 1:
+                raise PmexoError(f"--jobs {args.jobs} must be >= 1")
+            outcomes = sweep(args.scenario, parse_grid(args.grid), out, _parse_sets(args.set), args.stop_time,
+                             args.engine, args.jobs, args.scheduler, args.fmu_dir, _batch_progress)
+            bad = [x for x in outcomes if x.status != "ok"]
+            print(f"{len(outcomes) - len(bad)} of {len(outcomes)} runs ok; wrote {out}/sweep.csv, {out}/sweep.json")
+            for x in outcomes:
+                m = x.metrics
+                if x.status == "ok":
+                    print(f"  {x.name:40s} RMS {m['rms_error_deg']:.3f} deg, max {m['max_error_deg']:.3f} deg, "
+                          f"pressure RMS {m['rms_pressure_error_kpa']:.2f} kPa")
+                else:
+                    print(f"  {x.name:40s} FAILED: {x.error}")
+            return 1 if bad else 0
+        if args.command == "reproduce":
+            from orchestration.reproduce import reproduce
+
+            if args.jobs is not None and args.jobs < 1:
+                raise PmexoError(f"--jobs {args.jobs} must be >= 1")
+            only = [s.strip() for s in args.only.split(",")] if args.only else None
+            rep = reproduce(out, args.jobs, args.scheduler, args.fmu_dir, only, args.stop_time, _batch_progress)
+            print(f"{rep['runs']} runs in {rep['wall_time_s']:.1f} s with {rep['jobs']} worker(s)")
+            for t in rep["trends"]:
+                print(f"  {t['verdict']:16s} {t['claim']}: {t['summary']}")
+            for f in rep["failed"]:
+                print(f"  FAILED {f['name']}: {f['error']}")
+            print(f"wrote {out}/report.md, reproduce.json, runs.csv, figures")
+            return 1 if rep["failed"] else 0
         if args.command == "crosscheck":
             from orchestration.crosscheck import crosscheck
 

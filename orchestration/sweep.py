@@ -1,0 +1,290 @@
+"""One runner for every batch of runs: parameter sweeps, the paper's experiments.
+
+A batch is a list of :class:`Task` (a scenario, its parameter overrides, the
+engine and its settings). :func:`run_batch` runs them
+
+- on local worker processes (``jobs``, default all cores), one process per run, so
+  that a run that fails, or a worker that dies, loses only that run; or
+- on a Dask cluster (``scheduler="tcp://HOST:PORT"``, dask.distributed), the FMUs
+  shipped to the workers with the tasks.
+
+Each run returns its metrics and, if asked, a decimated trace for figures; results
+come back in task order whatever the order they finish in.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import itertools
+import json
+import math
+import multiprocessing as mp
+import os
+import tempfile
+import time
+import traceback
+from dataclasses import asdict, dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from pmexo_fmu.errors import PmexoError
+
+
+@dataclass
+class Task:
+    """One run of a batch."""
+
+    name: str
+    scenario: str
+    overrides: dict[str, Any] = field(default_factory=dict)
+    stop_time: float | None = None
+    engine: str = "cosim"
+    trace: bool = False
+    """Return the knee angle, reference, pressures and human torque at 100 Hz."""
+
+
+@dataclass
+class Outcome:
+    name: str
+    scenario: str
+    overrides: dict[str, Any]
+    status: str
+    metrics: dict[str, Any] = field(default_factory=dict)
+    error: str | None = None
+    wall_time_s: float = 0.0
+    trace: dict[str, list] | None = None
+
+
+TRACE = ("time", "knee.theta", "reference.theta_ref", "muscle_pressure.P_F", "muscle_pressure.P_E",
+         "reference.P0_ref", "human.tau_h")
+
+
+def expand_grid(grid: dict[str, Sequence[Any]]) -> list[dict[str, Any]]:
+    """The cartesian product of a grid: ``{"a": [1, 2], "b": ["x"]}`` -> [{a:1,b:x}, {a:2,b:x}]."""
+    keys = list(grid)
+    return [dict(zip(keys, values)) for values in itertools.product(*(grid[k] for k in keys))]
+
+
+def parse_grid(items: Sequence[str]) -> dict[str, list[str]]:
+    """``["p0_kpa=180,270", "subject=S1,S2"]`` -> {"p0_kpa": ["180", "270"], ...}."""
+    grid: dict[str, list[str]] = {}
+    for item in items:
+        key, sep, values = item.partition("=")
+        vals = [v.strip() for v in values.split(",") if v.strip()]
+        if not sep or not key.strip() or not vals:
+            raise PmexoError(f"--grid expects KEY=V1,V2,..., got {item!r}")
+        if key.strip() in grid:
+            raise PmexoError(f"--grid {key.strip()!r} is given twice")
+        grid[key.strip()] = vals
+    return grid
+
+
+# -- one run (in a worker) ----------------------------------------------------------------
+
+def _materialize_fmus(bundle: dict[str, bytes]) -> str:
+    """Write shipped FMUs once per worker, in a folder named by their content."""
+    digest = hashlib.sha256(b"".join(bundle[k] for k in sorted(bundle))).hexdigest()[:16]
+    folder = os.path.join(tempfile.gettempdir(), f"pmexo_fmus_{digest}")
+    if not os.path.isdir(folder):
+        tmp = tempfile.mkdtemp(prefix="pmexo_fmus_part_")
+        for name, data in bundle.items():
+            with open(os.path.join(tmp, name), "wb") as fh:
+                fh.write(data)
+        try:
+            os.rename(tmp, folder)
+        except OSError:  # another worker got there first
+            pass
+    return folder
+
+
+def run_task(task: Task, fmu_dir: str | None = None, fmu_bundle: dict[str, bytes] | None = None) -> Outcome:
+    """Run one task and return its outcome; never raises for a failed run."""
+    from pmexo_fmu.results import tracking_metrics
+    from pmexo_fmu.scenarios import build
+
+    from .metrics import run_metrics
+
+    t0 = time.perf_counter()
+    try:
+        if fmu_bundle is not None:
+            fmu_dir = _materialize_fmus(fmu_bundle)
+        setup = build(task.scenario, task.overrides, task.stop_time)
+        if task.engine == "monolithic":
+            from pmexo_fmu.monolithic import run_monolithic
+
+            result = run_monolithic(setup)
+        else:
+            from .run import run_cosim
+
+            result = run_cosim(setup, fmu_dir or "fmus", build=fmu_bundle is None)
+        metrics = tracking_metrics(result.columns, result.data, setup.metrics_start, setup.schedule.levels)
+        metrics.update(run_metrics(setup, result))
+        metrics["real_time_factor"] = setup.stop_time / result.wall_time if result.wall_time else None
+        trace = None
+        if task.trace:
+            trace = {c: result[c].tolist() for c in TRACE}
+        return Outcome(task.name, task.scenario, dict(task.overrides), "ok", metrics, None,
+                       time.perf_counter() - t0, trace)
+    except Exception as exc:  # a failed run is reported, not raised
+        return Outcome(task.name, task.scenario, dict(task.overrides), "failed", {},
+                       f"{type(exc).__name__}: {exc}", time.perf_counter() - t0)
+
+
+def _child(task, fmu_dir, conn):
+    try:
+        conn.send(run_task(task, fmu_dir))
+    finally:
+        conn.close()
+
+
+# -- batches ----------------------------------------------------------------------------------
+
+def run_batch(tasks: Sequence[Task], jobs: int | None = None, scheduler: str | None = None,
+              fmu_dir: str = "fmus", progress: Callable[[Outcome, int, int], None] | None = None,
+              client=None) -> list[Outcome]:
+    """Run every task; return their outcomes in task order.
+
+    ``scheduler`` (or an existing dask ``client``) runs them on a Dask cluster;
+    otherwise on ``jobs`` local processes (default: all cores).
+    """
+    from pmexo_fmu.build import ensure_fmus
+
+    names = [t.name for t in tasks]
+    if len(set(names)) != len(names):
+        raise PmexoError("task names must be unique")
+    ensure_fmus(fmu_dir)
+    if scheduler is not None or client is not None:
+        return _run_dask(tasks, scheduler, fmu_dir, progress, client)
+    return _run_local(tasks, jobs or os.cpu_count() or 1, fmu_dir, progress)
+
+
+def _run_local(tasks, jobs, fmu_dir, progress) -> list[Outcome]:
+    ctx = mp.get_context("spawn")
+    pending = list(enumerate(tasks))
+    running: dict[int, tuple] = {}
+    results: dict[int, Outcome] = {}
+    try:
+        while pending or running:
+            while pending and len(running) < jobs:
+                i, task = pending.pop(0)
+                parent, child = ctx.Pipe(duplex=False)
+                proc = ctx.Process(target=_child, args=(task, fmu_dir, child), daemon=True)
+                proc.start()
+                child.close()
+                running[i] = (proc, parent, task)
+            done = mp.connection.wait([r[1] for r in running.values()] + [r[0].sentinel for r in running.values()],
+                                      timeout=1.0)
+            for i, (proc, conn, task) in list(running.items()):
+                if conn in done or proc.sentinel in done:
+                    outcome = None
+                    if conn.poll():
+                        try:
+                            outcome = conn.recv()
+                        except EOFError:
+                            outcome = None
+                    proc.join(timeout=10)
+                    if outcome is None:
+                        outcome = Outcome(task.name, task.scenario, dict(task.overrides), "failed", {},
+                                          f"the worker process died (exit code {proc.exitcode})")
+                    conn.close()
+                    del running[i]
+                    results[i] = outcome
+                    if progress:
+                        progress(outcome, len(results), len(tasks))
+    finally:
+        for proc, conn, _ in running.values():
+            proc.kill()
+    return [results[i] for i in range(len(tasks))]
+
+
+def _run_dask(tasks, scheduler, fmu_dir, progress, client=None) -> list[Outcome]:
+    try:
+        from distributed import Client, as_completed
+    except ImportError as exc:
+        raise PmexoError("a Dask scheduler needs dask.distributed: pip install 'pmexo-fmu[dask]'") from exc
+    own = client is None
+    if own:
+        client = Client(scheduler)
+    try:
+        bundle = {}
+        for name in sorted(os.listdir(fmu_dir)):
+            if name.endswith(".fmu"):
+                with open(os.path.join(fmu_dir, name), "rb") as fh:
+                    bundle[name] = fh.read()
+        shipped = client.scatter(bundle, broadcast=True)
+        futures = {client.submit(run_task, t, None, shipped, key=f"pmexo-{t.name}-{id(t)}", pure=False,
+                                 retries=0): i for i, t in enumerate(tasks)}
+        results: dict[int, Outcome] = {}
+        for fut in as_completed(list(futures)):
+            i = futures[fut]
+            t = tasks[i]
+            try:
+                outcome = fut.result()
+            except Exception as exc:  # a worker that died, or a task lost with it
+                outcome = Outcome(t.name, t.scenario, dict(t.overrides), "failed", {},
+                                  f"lost on the cluster: {type(exc).__name__}: {exc}")
+            results[i] = outcome
+            if progress:
+                progress(outcome, len(results), len(tasks))
+        return [results[i] for i in range(len(tasks))]
+    finally:
+        if own:
+            client.close()
+
+
+# -- tables -------------------------------------------------------------------------------------
+
+def _flat(outcome: Outcome) -> dict[str, Any]:
+    row = {"name": outcome.name, "scenario": outcome.scenario, "status": outcome.status}
+    row.update({f"param.{k}": v for k, v in outcome.overrides.items()})
+    for k, v in outcome.metrics.items():
+        if isinstance(v, (int, float, str, bool)) or v is None:
+            row[k] = v
+    row["error"] = outcome.error or ""
+    row["wall_time_s"] = outcome.wall_time_s
+    return row
+
+
+def write_table(outcomes: Sequence[Outcome], out_dir: str, stem: str = "sweep") -> tuple[str, str]:
+    """``stem.csv`` (one row per run, flat) and ``stem.json`` (everything but traces)."""
+    os.makedirs(out_dir, exist_ok=True)
+    rows = [_flat(o) for o in outcomes]
+    cols: list[str] = []
+    for r in rows:
+        cols += [k for k in r if k not in cols]
+    csv_path = os.path.join(out_dir, f"{stem}.csv")
+    with open(csv_path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r.get(k) is None else r.get(k, "")) for k in cols})
+    json_path = os.path.join(out_dir, f"{stem}.json")
+    with open(json_path, "w") as fh:
+        json.dump([{k: v for k, v in asdict(o).items() if k != "trace"} for o in outcomes], fh, indent=2,
+                  default=lambda x: None if isinstance(x, float) and not math.isfinite(x) else str(x))
+    return csv_path, json_path
+
+
+def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dict[str, Any] | None = None,
+          stop_time: float | None = None, engine: str = "cosim", jobs: int | None = None,
+          scheduler: str | None = None, fmu_dir: str = "fmus", progress=None) -> list[Outcome]:
+    """Run a scenario over the cartesian product of ``grid``; write ``sweep.csv`` and ``sweep.json``."""
+    from pmexo_fmu.scenarios import resolve
+
+    points = expand_grid(grid)
+    tasks = []
+    for p in points:
+        overrides = dict(base or {})
+        overrides.update(p)
+        resolve(scenario, overrides)  # a bad key or value fails before anything runs
+        label = ",".join(f"{k}={v}" for k, v in p.items()) or scenario
+        tasks.append(Task(label, scenario, overrides, stop_time, engine))
+    outcomes = run_batch(tasks, jobs, scheduler, fmu_dir, progress)
+    write_table(outcomes, out_dir)
+    return outcomes
+
+
+def trace_array(outcome: Outcome, name: str) -> np.ndarray:
+    return np.asarray(outcome.trace[name]) if outcome.trace else np.zeros(0)
