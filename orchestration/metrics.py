@@ -46,7 +46,8 @@ def run_metrics(setup: ScenarioSetup, result) -> dict:
     err = np.degrees(result["knee.theta"] - result["reference.theta_ref"])
     w = window_mask(t, setup) & m
     period = 1.0 / setup.reference.frequency
-    lag = phase_lag(t[m], result["knee.theta"][m], result["reference.theta_ref"][m], period)
+    lag = phase_lag(t[m], result["knee.theta"][m], result["reference.theta_ref"][m], period) \
+        if np.count_nonzero(m) >= 20 else float("nan")
     return {
         "window_rms_error_deg": float(np.sqrt(np.mean(err[w] ** 2))) if w.any() else float("nan"),
         "window_max_error_deg": float(np.max(np.abs(err[w]))) if w.any() else float("nan"),

@@ -132,9 +132,9 @@ def run_task(task: Task, fmu_dir: str | None = None, fmu_bundle: dict[str, bytes
                        f"{type(exc).__name__}: {exc}", time.perf_counter() - t0)
 
 
-def _child(task, fmu_dir, conn):
+def _child(task, fmu_dir, conn, runner):
     try:
-        conn.send(run_task(task, fmu_dir))
+        conn.send(runner(task, fmu_dir))
     finally:
         conn.close()
 
@@ -143,11 +143,12 @@ def _child(task, fmu_dir, conn):
 
 def run_batch(tasks: Sequence[Task], jobs: int | None = None, scheduler: str | None = None,
               fmu_dir: str = "fmus", progress: Callable[[Outcome, int, int], None] | None = None,
-              client=None) -> list[Outcome]:
+              client=None, runner: Callable = run_task) -> list[Outcome]:
     """Run every task; return their outcomes in task order.
 
     ``scheduler`` (or an existing dask ``client``) runs them on a Dask cluster;
-    otherwise on ``jobs`` local processes (default: all cores).
+    otherwise on ``jobs`` local processes (default: all cores). ``runner(task,
+    fmu_dir, fmu_bundle=None)`` runs one task (default :func:`run_task`).
     """
     from pmexo_fmu.build import ensure_fmus
 
@@ -156,11 +157,11 @@ def run_batch(tasks: Sequence[Task], jobs: int | None = None, scheduler: str | N
         raise PmexoError("task names must be unique")
     ensure_fmus(fmu_dir)
     if scheduler is not None or client is not None:
-        return _run_dask(tasks, scheduler, fmu_dir, progress, client)
-    return _run_local(tasks, jobs or os.cpu_count() or 1, fmu_dir, progress)
+        return _run_dask(tasks, scheduler, fmu_dir, progress, client, runner)
+    return _run_local(tasks, jobs or os.cpu_count() or 1, fmu_dir, progress, runner)
 
 
-def _run_local(tasks, jobs, fmu_dir, progress) -> list[Outcome]:
+def _run_local(tasks, jobs, fmu_dir, progress, runner=run_task) -> list[Outcome]:
     ctx = mp.get_context("spawn")
     pending = list(enumerate(tasks))
     running: dict[int, tuple] = {}
@@ -170,7 +171,7 @@ def _run_local(tasks, jobs, fmu_dir, progress) -> list[Outcome]:
             while pending and len(running) < jobs:
                 i, task = pending.pop(0)
                 parent, child = ctx.Pipe(duplex=False)
-                proc = ctx.Process(target=_child, args=(task, fmu_dir, child), daemon=True)
+                proc = ctx.Process(target=_child, args=(task, fmu_dir, child, runner), daemon=True)
                 proc.start()
                 child.close()
                 running[i] = (proc, parent, task)
@@ -199,7 +200,7 @@ def _run_local(tasks, jobs, fmu_dir, progress) -> list[Outcome]:
     return [results[i] for i in range(len(tasks))]
 
 
-def _run_dask(tasks, scheduler, fmu_dir, progress, client=None) -> list[Outcome]:
+def _run_dask(tasks, scheduler, fmu_dir, progress, client=None, runner=run_task) -> list[Outcome]:
     try:
         from distributed import Client, as_completed
     except ImportError as exc:
@@ -214,7 +215,7 @@ def _run_dask(tasks, scheduler, fmu_dir, progress, client=None) -> list[Outcome]
                 with open(os.path.join(fmu_dir, name), "rb") as fh:
                     bundle[name] = fh.read()
         shipped = client.scatter(bundle, broadcast=True)
-        futures = {client.submit(run_task, t, None, shipped, key=f"pmexo-{t.name}-{id(t)}", pure=False,
+        futures = {client.submit(runner, t, None, shipped, key=f"pmexo-{t.name}-{id(t)}", pure=False,
                                  retries=0): i for i, t in enumerate(tasks)}
         results: dict[int, Outcome] = {}
         for fut in as_completed(list(futures)):

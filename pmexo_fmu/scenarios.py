@@ -138,7 +138,7 @@ SCENARIOS = {
         "Fig 4: one subject at one average pressure, relaxed or obstructing the flexion",
         _specs(
             ParamSpec("p0_kpa", 360.0, "average-pressure set point, kPa gauge (Fig 4: 360, 270, 180)"),
-            ParamSpec("cycles", 3.0, "gait cycles simulated"),
+            ParamSpec("cycles", 3.0, "gait cycles simulated (rounded up to the controller period)"),
             ParamSpec("settle_cycles", 1.0, "gait cycles left out of the error metrics at the start"),
         ),
         overrides={"subject": "S1"},
@@ -148,7 +148,7 @@ SCENARIOS = {
         "Fig 5: the Fig 3 subject at 360 kPa, at one gait frequency (0.2-0.7 Hz)",
         _specs(
             ParamSpec("p0_kpa", 360.0, "average-pressure set point, kPa gauge"),
-            ParamSpec("cycles", 3.0, "gait cycles simulated"),
+            ParamSpec("cycles", 3.0, "gait cycles simulated (rounded up to the controller period)"),
             ParamSpec("settle_cycles", 1.0, "gait cycles left out of the error metrics at the start"),
         ),
     ),
@@ -239,7 +239,9 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
             duration = v["stop_time_s"]
         else:
             schedule = PressureSchedule.constant(v["p0_kpa"] * 1.0e3)
-            duration = _positive(name, v, "cycles") / f
+            # whole cycles, rounded up to the controller's sampling period
+            n = math.ceil(_positive(name, v, "cycles") / f / controller.period - 1e-9)
+            duration = n * controller.period
     except ParameterError as exc:
         raise ScenarioError(f"scenario {name!r}: {exc}") from None
     for t, p in schedule.levels:

@@ -35,3 +35,14 @@ class InProcess:
     @property
     def messages(self) -> list[str]:
         return [m.msg for m in self.slave.log_queue]
+
+
+def run_or_die(task, fmu_dir=None, fmu_bundle=None):
+    """A batch runner for tests: a task named ``die*`` kills its worker process."""
+    import os
+
+    from orchestration.sweep import run_task
+
+    if task.name.startswith("die"):
+        os._exit(13)
+    return run_task(task, fmu_dir, fmu_bundle)

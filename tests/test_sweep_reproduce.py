@@ -1,0 +1,128 @@
+"""Batches of runs (local processes and Dask), the paper's experiments and their trends."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from helpers import run_or_die
+
+from orchestration.reproduce import (
+    FIG4_SUBJECTS, FREQUENCIES, PRESSURES, experiments, reproduce, trends,
+)
+from orchestration.sweep import Outcome, Task, expand_grid, parse_grid, run_batch, sweep
+from pmexo_fmu.errors import PmexoError, ScenarioError
+from pmexo_fmu.model.sources import SUBJECTS, leg_segment
+from pmexo_fmu.scenarios import build
+
+
+def test_grids():
+    assert expand_grid({"a": [1, 2], "b": ["x", "y"]}) == [
+        {"a": 1, "b": "x"}, {"a": 1, "b": "y"}, {"a": 2, "b": "x"}, {"a": 2, "b": "y"}]
+    assert parse_grid(["p0_kpa=180,270", "subject=S1"]) == {"p0_kpa": ["180", "270"], "subject": ["S1"]}
+    for bad in (["p0_kpa"], ["=1,2"], ["a=1", "a=2"], ["a="]):
+        with pytest.raises(PmexoError):
+            parse_grid(bad)
+
+
+def test_the_experiments_are_the_papers():
+    tasks = {t.name: t for t in experiments()}
+    f3 = build(tasks["fig3"].scenario, tasks["fig3"].overrides)
+    assert f3.schedule.levels == ((0.0, 200e3), (10.0, 320e3), (20.0, 360e3))
+    assert f3.reference.frequency == 0.2 and f3.values["subject"] == "fig3"
+    assert (SUBJECTS["fig3"].height, SUBJECTS["fig3"].mass) == (1.78, 75.0)
+    fig4 = [t for t in tasks if t.startswith("fig4-")]
+    assert len(fig4) == 5 * 3 * 2
+    for s in FIG4_SUBJECTS:
+        for p in PRESSURES:
+            ob = build("compliance", tasks[f"fig4-{s}-{p}-obstruct"].overrides)
+            rel = build("compliance", tasks[f"fig4-{s}-{p}-relaxed"].overrides)
+            assert ob.schedule.levels == ((0.0, p * 1e3),) and ob.human.mode == "obstruct"
+            assert (ob.human.start, ob.human.end) == (0.60, 0.72) and rel.human.mode == "relaxed"
+            assert ob.plant.load.J == pytest.approx(0.2 + leg_segment(SUBJECTS[s]).inertia)
+    fig5 = sorted(build("bandwidth", tasks[f"fig5-{f:g}"].overrides).reference.frequency for f in FREQUENCIES)
+    assert fig5 == [0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
+    assert all(build("bandwidth", tasks[f"fig5-{f:g}"].overrides).schedule.levels == ((0.0, 360e3),)
+               for f in FREQUENCIES)
+
+
+def _fake(name, **metrics):
+    return Outcome(name, "compliance", {}, "ok", metrics)
+
+
+def _fig4(rms, window):
+    """Outcomes with given mean RMS (by kPa) and window RMS (by kPa, human)."""
+    out = []
+    for s in FIG4_SUBJECTS:
+        for p in PRESSURES:
+            for h in ("relaxed", "obstruct"):
+                out.append(_fake(f"fig4-{s}-{p}-{h}", rms_error_deg=rms[p], window_rms_error_deg=window[(p, h)]))
+    return out
+
+
+def test_trend_verdicts_are_computed_from_the_metrics():
+    up = {180: 3.0, 270: 2.0, 360: 1.0}
+    window = {(p, "relaxed"): 1.0 for p in PRESSURES}
+    window.update({(180, "obstruct"): 4.0, (270, "obstruct"): 3.0, (360, "obstruct"): 1.5})
+    fig5 = [_fake(f"fig5-{f:g}", rms_error_deg=1 + f, phase_lag_pct=2 * f) for f in FREQUENCIES]
+    steps = Outcome("fig3", "gait", {}, "ok", {"segments": [
+        {"p0_kpa": 320, "rise_time_s": 1.9, "overshoot_kpa": 0.1}, {"p0_kpa": 360, "rise_time_s": 0.7,
+                                                                     "overshoot_kpa": 0.0}]})
+    t = trends(_fig4(up, window) + fig5 + [steps])
+    assert [x["verdict"] for x in t] == ["reproduced"] * 4
+    flat = {180: 1.0, 270: 2.0, 360: 3.0}
+    window[(180, "obstruct")] = 1.2
+    fig5[-1] = _fake("fig5-0.7", rms_error_deg=0.1, phase_lag_pct=0.1)
+    steps.metrics["segments"][0]["overshoot_kpa"] = 9.0
+    t = trends(_fig4(flat, window) + fig5 + [steps])
+    assert [x["verdict"] for x in t] == ["not reproduced"] * 4
+    assert t[0]["numbers"]["mean_rms_error_deg_by_kpa"] == {180: 1.0, 270: 2.0, 360: 3.0}
+    assert [x["verdict"] for x in trends([])] == ["not enough runs"] * 4
+
+
+def test_a_small_reproduce_run(fmu_dir, tmp_path):
+    rep = reproduce(str(tmp_path), jobs=2, fmu_dir=str(fmu_dir), only=["fig3", "fig5-0.5"], stop_time=14.0)
+    assert rep["runs"] == 2 and rep["failed"] == []
+    steps = rep["trends"][3]
+    assert steps["verdict"] == "reproduced"  # 200 -> 320 kPa at 10 s: long rise, no overshoot
+    assert steps["numbers"]["steps"][0]["rise_time_s"] > 1.0
+    assert rep["trends"][0]["verdict"] == "not enough runs"
+    for f in ("report.md", "reproduce.json", "runs.csv", "fig3.png", "fig3.svg", "fig5.png"):
+        assert (tmp_path / f).stat().st_size > 200, f
+    text = (tmp_path / "report.md").read_text()
+    assert "![fig3](fig3.png)" in text and "| 0.5 Hz |" in text
+    json.loads((tmp_path / "reproduce.json").read_text())
+
+
+def test_sweep_on_local_processes_and_on_dask_gives_the_same_table(fmu_dir, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    grid = {"p0_kpa": [360, 180]}
+    local = sweep("compliance", grid, str(tmp_path / "local"), {"cycles": 1, "settle_cycles": 0}, jobs=2,
+                  fmu_dir=str(fmu_dir))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c:
+        remote = sweep("compliance", grid, str(tmp_path / "dask"), {"cycles": 1, "settle_cycles": 0},
+                       scheduler=c.scheduler_address, fmu_dir=str(fmu_dir))
+    assert [o.status for o in local] == [o.status for o in remote] == ["ok", "ok"]
+    for a, b in zip(local, remote):
+        assert a.name == b.name
+        for k in ("rms_error_deg", "max_error_deg", "rms_pressure_error_kpa", "phase_lag_s"):
+            assert a.metrics[k] == b.metrics[k], k
+    assert local[1].metrics["rms_error_deg"] != local[0].metrics["rms_error_deg"]
+    head = (tmp_path / "local" / "sweep.csv").read_text().splitlines()[0]
+    assert "param.p0_kpa" in head and "rms_error_deg" in head
+
+
+def test_a_failed_or_dead_worker_loses_only_its_run(fmu_dir):
+    one = {"cycles": 1, "settle_cycles": 0}
+    tasks = [Task("ok1", "compliance", one), Task("die", "compliance", one),
+             Task("bad", "compliance", {"p0_kpa": 900}), Task("ok2", "compliance", dict(one, p0_kpa=270))]
+    out = run_batch(tasks, jobs=2, fmu_dir=str(fmu_dir), runner=run_or_die)
+    assert [o.status for o in out] == ["ok", "failed", "failed", "ok"]
+    assert "worker process died (exit code 13)" in out[1].error
+    assert "not below the supply pressure" in out[2].error
+    assert math.isfinite(out[3].metrics["rms_error_deg"])
+
+
+def test_a_sweep_checks_its_grid_before_running(fmu_dir, tmp_path):
+    with pytest.raises(ScenarioError, match="has no parameter 'pressure'"):
+        sweep("compliance", {"pressure": [1, 2]}, str(tmp_path), fmu_dir=str(fmu_dir))
