@@ -121,7 +121,7 @@ def trends(outcomes_list: Sequence[Outcome]) -> list[dict]:
     # 1. accuracy falls with average pressure (Fig 3, 4)
     acc = accuracy_by_pressure(o)
     ok = None if None in acc.values() else _decreasing([acc[180], acc[270], acc[360]])
-    mech = {k: accuracy_by_pressure(o, f"mech-{k}", ("S1",) if k != "noleg" else ("S1",)) for k in MECHANISMS}
+    mech = {k: accuracy_by_pressure(o, f"mech-{k}", (_mech_subject(k),)) for k in MECHANISMS}
     out.append(_trend(
         "accuracy falls as the average pressure falls",
         ok, {"mean_rms_error_deg_by_kpa": acc, "mechanism_runs_rms_error_deg_by_kpa": mech},
@@ -131,7 +131,7 @@ def trends(outcomes_list: Sequence[Outcome]) -> list[dict]:
     # 2. deviation under obstruction grows as pressure falls (Fig 4)
     dev = extra_deviation(o)
     ok = None if None in dev.values() else (_decreasing([dev[180], dev[270], dev[360]]) and dev[360] > 0)
-    mech = {k: extra_deviation(o, f"mech-{k}", ("S1",)) for k in MECHANISMS}
+    mech = {k: extra_deviation(o, f"mech-{k}", (_mech_subject(k),)) for k in MECHANISMS}
     out.append(_trend(
         "the deviation under obstruction grows as the average pressure falls",
         ok, {"mean_extra_window_rms_deg_by_kpa": dev, "mechanism_runs_extra_window_rms_deg_by_kpa": mech},
@@ -173,6 +173,10 @@ def trends(outcomes_list: Sequence[Outcome]) -> list[dict]:
     return out
 
 
+def _mech_subject(key: str) -> str:
+    return MECHANISMS[key][0].get("subject", "S1")
+
+
 def _fmt_p(d):
     return ", ".join(f"{p} kPa {v:.2f}" if v is not None else f"{p} kPa n/a" for p, v in sorted(d.items()))
 
@@ -189,7 +193,8 @@ def _mechanism_text(mech, what, decreasing_ok=True):
         if None in d.values():
             continue
         shows = _decreasing([d[180], d[270], d[360]])
-        parts.append(f"with {MECHANISMS[k][1]} (S1): {_fmt_p(d)}, trend {'appears' if shows else 'absent'}")
+        parts.append(f"with {MECHANISMS[k][1]} ({_mech_subject(k)}): {_fmt_p(d)}, trend "
+                     f"{'appears' if shows else 'absent'}")
     if not parts:
         return None
     return (f"{what} under the other readings: " + "; ".join(parts) + ". With the leg in the plant and TABLE I's "
@@ -199,10 +204,16 @@ def _mechanism_text(mech, what, decreasing_ok=True):
 
 
 def _freq_mechanism(ftm):
-    if any(r is None for r, _ in ftm.values()):
+    if any(r is None or lag is None for r, lag in ftm.values()):
         return None
-    return ("with measured acceleration in sigma1: " + ", ".join(
-        f"{f:g} Hz {r:.2f} deg/{lag:.1f} %" for f, (r, lag) in ftm.items()))
+    fs = list(ftm)
+    rho_e = _spearman(fs, [r for r, _ in ftm.values()])
+    rho_l = _spearman(fs, [lag for _, lag in ftm.values()])
+    return ("with measured acceleration in sigma1 (RMS error / lag): " + ", ".join(
+        f"{f:g} Hz {r:.2f} deg/{lag:.1f} %" for f, (r, lag) in ftm.items())
+        + f"; the error {'grows' if rho_e >= 0.9 else 'does not grow'} with frequency (rank correlation "
+        f"{rho_e:.2f}), the lag {'grows' if rho_l >= 0.9 else 'does not grow'} ({rho_l:.2f}). With the model "
+        "acceleration, the error is dominated at every frequency by the unmodelled leg (see the first trend).")
 
 
 # -- figures ----------------------------------------------------------------------------------
