@@ -127,10 +127,10 @@ def run_study(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
         say(f"{sweep}: observed order {', '.join(f'{o:.2f}' for o in orders)}; largest step within "
             f"{tolerance:g} deg: {best[sweep] if best[sweep] is not None else 'none'} ms")
         if floor:
-            say(f"  the two finest steps differ by less than 30 %: the difference no longer shrinks with the "
-                f"step. A discrete switch of the model (a flow direction flipping the damping law, a valve "
-                f"closing) fell differently in the two engines; restrict --window to the time before it to "
-                f"see the order of the coupling")
+            say("  the two finest steps differ by less than 30 %: the difference no longer shrinks with the "
+                "step. A discrete switch of the model (a flow direction flipping the damping law, a valve "
+                "closing) fell differently in the two engines; restrict --window to the time before it to "
+                "see the order of the coupling")
     if best["pneumatics"] and best["mechanics"]:
         rec = one("recommended", best["pneumatics"] / 1e3, best["mechanics"] / 1e3)
         report["recommended"] = {"pneumatics_ms": best["pneumatics"], "mechanics_ms": best["mechanics"],

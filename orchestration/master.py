@@ -84,7 +84,7 @@ class Observer:
 
 # -- algorithms ----------------------------------------------------------------------------
 
-_CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
+_CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": ctypes.c_int, "Boolean": ctypes.c_int}
 
 
 class _Op:
@@ -106,21 +106,22 @@ class _Algorithm:
         self.ex = ex
 
     # compile -----------------------------------------------------------------------
-    def _set_op(self, comp: str, names: list[str]) -> _Op:
+    def _op(self, kind: str, comp: str, names: list[str]) -> _Op:
+        """One batched call: fmi2Set<Type> or fmi2Get<Type> on one component's variables of one type."""
         ex = self.ex
         inst = ex.instances[comp]
-        op = _Op()
-        op.kind = "set"
-        op.comp = comp
         typ = ex.infos[comp][names[0]].type
-        op.fname, op.real = f"fmi2Set{typ}", typ == "Real"
-        op.fn = {"Real": inst.slave.fmi2SetReal, "Integer": inst.slave.fmi2SetInteger,
-                 "Boolean": inst.slave.fmi2SetBoolean}[typ]
+        verb = "Set" if kind == "set" else "Get"
+        op = _Op()
+        op.kind, op.comp, op.names, op.n = kind, comp, names, len(names)
+        op.fname, op.real = f"fmi2{verb}{typ}", typ == "Real"
+        op.fn = getattr(inst.slave, f"fmi2{verb}{'Integer' if typ == 'Enumeration' else typ}")
         op.handle = inst.slave.component
         op.vr = (ctypes.c_uint * len(names))(*inst.vrs(names))
-        op.n = len(names)
         op.buf = (_CTYPE[typ] * len(names))()
-        op.names = names
+        if kind == "get":
+            op.idx = [ex.index[f"{comp}.{n}"] for n in names]
+            return op
         op.src, op.scale, op.shift = [], [], []
         for name in names:
             src, factor, offset = ex.input_source(comp, name)
@@ -131,24 +132,6 @@ class _Algorithm:
             all(o == 0.0 for o in op.shift)
         return op
 
-    def _get_op(self, comp: str, names: list[str]) -> _Op:
-        ex = self.ex
-        inst = ex.instances[comp]
-        op = _Op()
-        op.kind = "get"
-        op.comp = comp
-        typ = ex.infos[comp][names[0]].type
-        op.fname, op.real = f"fmi2Get{typ}", typ == "Real"
-        op.fn = {"Real": inst.slave.fmi2GetReal, "Integer": inst.slave.fmi2GetInteger,
-                 "Boolean": inst.slave.fmi2GetBoolean}[typ]
-        op.handle = inst.slave.component
-        op.vr = (ctypes.c_uint * len(names))(*inst.vrs(names))
-        op.n = len(names)
-        op.buf = (_CTYPE[typ] * len(names))()
-        op.idx = [ex.index[f"{comp}.{n}"] for n in names]
-        op.names = names
-        return op
-
     def _batched(self, sequence: list[tuple[str, str, str]]) -> list[_Op]:
         """Group consecutive (kind, component, variable) of one type into single calls."""
         ops, run = [], []
@@ -157,7 +140,7 @@ class _Algorithm:
             if run:
                 kind, comp = run[0][0], run[0][1]
                 names = [r[2] for r in run]
-                ops.append(self._set_op(comp, names) if kind == "set" else self._get_op(comp, names))
+                ops.append(self._op(kind, comp, names))
                 run.clear()
 
         for item in sequence:

@@ -23,7 +23,6 @@ import multiprocessing as mp
 import os
 import tempfile
 import time
-import traceback
 from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Sequence
 

@@ -12,7 +12,6 @@ from orchestration.run import run_system  # noqa: E402
 from orchestration.scenarios import scenario_system  # noqa: E402
 from orchestration.ssp import export_ssp, read_ssp  # noqa: E402
 from pmexo_fmu.fmi import FmuInstance  # noqa: E402
-from pmexo_fmu.model.controller import Reference  # noqa: E402
 from pmexo_fmu.model.plant import PlantState, plant_derivatives, plant_signals  # noqa: E402
 from orchestration.run import run_cosim  # noqa: E402
 from pmexo_fmu.scenarios import build  # noqa: E402

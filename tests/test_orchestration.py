@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from orchestration.master import CosimError, Execution, Observer, TimeEvent
-from orchestration.run import Recorder, run_cosim, run_system
-from orchestration.scenarios import CONNECTIONS, StepSizes, scenario_system
+from orchestration.run import run_cosim, run_system
+from orchestration.scenarios import StepSizes, scenario_system
 from orchestration.system import Component, Connection, Experiment, System, check_system
 from pmexo_fmu.errors import PmexoError, SimulationError, SystemDefinitionError
 from pmexo_fmu.monolithic import run_monolithic
@@ -248,10 +248,18 @@ def test_ctrl_c_frees_every_instance_and_keeps_the_rows(fmu_dir, tmp_path, monke
     assert summary["status"] == "failed" and summary["error"] == "interrupted at t = 0.3 s"
 
 
-def test_a_non_finite_input_from_a_source_stops_at_the_fmu_boundary(fmu_dir, tmp_path):
-    """A NaN reaching a pmexo FMU is refused there: the run stops naming the input."""
-    system = System("nan", [Component("k", str(fmu_dir / "KneeLoad.fmu"), 1e-3)], [], Experiment(0.0, 0.1, 1e-3))
-    events = [TimeEvent(0.05, "k.tau", "override", float("inf"))] if False else []
-    system.components[0].parameters["tau"] = 1.0
-    res, _ = run_system(system, signals=["k.theta"], events=events)
-    assert res["k.theta"][-1] > 0
+def test_the_convergence_study(fmu_dir, tmp_path):
+    from orchestration.converge import run_study
+
+    rep = run_study("gait", str(tmp_path), {"k_switch": "continuous"}, stop_time=1.0, steps=(5e-4, 1e-3),
+                    tolerance=0.1, fmu_dir=str(fmu_dir))
+    sweeps = rep["sweeps"]
+    assert set(sweeps) == {"pneumatics", "mechanics", "together"}
+    assert 0.7 < sweeps["together"]["observed_orders"][0] < 1.4  # first-order coupling
+    assert sweeps["together"]["largest_step_ms_within_tolerance"] == 1.0
+    assert rep["recommended"]["within_tolerance"] is True
+    assert rep["monolithic_rk4_1ms_rms_diff_deg"] < 1e-3
+    for f in ("converge.json", "converge.csv", "converge.png"):
+        assert (tmp_path / f).stat().st_size > 100
+    with pytest.raises(PmexoError, match="does not divide the controller period"):
+        run_study("gait", str(tmp_path), stop_time=1.0, steps=(3e-3,), fmu_dir=str(fmu_dir))

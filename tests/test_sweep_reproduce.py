@@ -3,7 +3,6 @@
 import json
 import math
 
-import numpy as np
 import pytest
 from helpers import run_or_die
 
