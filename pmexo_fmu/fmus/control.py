@@ -16,17 +16,22 @@ from ..model.sources import PressureSchedule
 from . import params as P
 from .base import PmexoSlave, Port
 
+_REFERENCE = (
+    ("theta_ref", "rad", "knee angle reference", ()),
+    ("dtheta_ref", "rad/s", "first derivative of the reference", ()),
+    ("ddtheta_ref", "rad/s2", "second derivative of the reference", ()),
+    ("dddtheta_ref", "rad/s3", "third derivative of the reference", ()),
+    ("P0_ref", "Pa", "average-pressure set point, gauge", (0.0, 1.0e6)),
+    ("dP0_ref", "Pa/s", "derivative of the set point", ()),
+)
+"""The reference signals: outputs of GaitReference, inputs of the controller."""
+
 _CONTROLLER_INPUTS = (
     Port("theta", "input", "rad", "knee flexion angle", 0.0, -3.0, 3.0),
     Port("dtheta", "input", "rad/s", "knee angular velocity", 0.0, -100.0, 100.0),
     Port("P_F", "input", "Pa", "flexor pressure, gauge", 0.0, -1.0e5, 1.0e6),
     Port("P_E", "input", "Pa", "extensor pressure, gauge", 0.0, -1.0e5, 1.0e6),
-    Port("theta_ref", "input", "rad", "knee angle reference", 0.0),
-    Port("dtheta_ref", "input", "rad/s", "first derivative of the reference", 0.0),
-    Port("ddtheta_ref", "input", "rad/s2", "second derivative of the reference", 0.0),
-    Port("dddtheta_ref", "input", "rad/s3", "third derivative of the reference", 0.0),
-    Port("P0_ref", "input", "Pa", "average-pressure set point, gauge", 0.0, 0.0, 1.0e6),
-    Port("dP0_ref", "input", "Pa/s", "derivative of the set point", 0.0),
+    *(Port(n, "input", u, d, 0.0, *lim) for n, u, d, lim in _REFERENCE),
     Port("ddtheta", "input", "rad/s2", "measured knee acceleration (used if acceleration_measured)", 0.0),
 )
 _CONTROLLER_OUTPUTS = (
@@ -108,12 +113,7 @@ class GaitReference(PmexoSlave):
 
     DEFAULT_STEP = 0.01
     PORTS = (
-        Port("theta_ref", "output", "rad", "knee angle reference", 0.0),
-        Port("dtheta_ref", "output", "rad/s", "first derivative of the reference", 0.0),
-        Port("ddtheta_ref", "output", "rad/s2", "second derivative of the reference", 0.0),
-        Port("dddtheta_ref", "output", "rad/s3", "third derivative of the reference", 0.0),
-        Port("P0_ref", "output", "Pa", "average-pressure set point, gauge", 0.0),
-        Port("dP0_ref", "output", "Pa/s", "derivative of the set point", 0.0),
+        *(Port(n, "output", u, d, 0.0) for n, u, d, _ in _REFERENCE),
         Port("gait_frequency", "parameter", "Hz", "gait-cycle frequency (Fig 3: 0.2 Hz)", 0.2, 0.0),
         Port("harmonics", "parameter", "", "Fourier harmonics of the fit", 6, 1, 24, "Integer"),
         Port("p0_schedule", "parameter", "", "set points as TIME_S:PA pairs, comma separated",
