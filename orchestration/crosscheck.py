@@ -60,14 +60,12 @@ def run_libcosim(ssp_path: str, signals: Sequence[str], stop_time: float) -> Run
     wall = time.perf_counter() - t0
     if not ok:
         raise PmexoError(f"libcosim failed to simulate {ssp_path} to {stop_time} s")
-    # libcosim samples a slave when its step completes, labelled with the step number
-    # at which it completes (its start plus its decimation n); this master's recorder
-    # shows a value from the base tick after the step started. Hold each sample, then
-    # shift by n - 1 so that both label a value the same way.
+    # libcosim samples a slave when its step completes, labelled with the step number at
+    # which it completes; this master publishes a component's outputs at the same
+    # instant. Hold each sample until the next.
     n = n_steps + 1
-    decimation = {c.name: int(round(c.step / system.experiment.base_step)) for c in system.components}
     cols, lasts = [], []
-    for (idx, vr), sig in zip(refs, signals):
+    for idx, vr in refs:
         _, step_numbers, values = obs.time_series_real_samples(idx, vr, 0, n_steps + 2)
         col = np.full(n, np.nan)
         for v, k in zip(values, step_numbers):
@@ -76,10 +74,8 @@ def run_libcosim(ssp_path: str, signals: Sequence[str], stop_time: float) -> Run
         for k in range(1, n):
             if np.isnan(col[k]):
                 col[k] = col[k - 1]
-        shift = decimation[sig.split(".", 1)[0]] - 1
-        real = np.nonzero(np.isin(np.arange(n), step_numbers))[0]
-        lasts.append(int(real.max()) - shift if real.size else 0)
-        cols.append(np.concatenate([col[:1], col[1 + shift:], np.full(shift, np.nan)]) if shift else col)
+        lasts.append(max((k for k in step_numbers if 0 <= k < n), default=0))
+        cols.append(col)
     last = min(lasts)  # the last row every signal has a genuine sample for
     times = np.arange(n) * system.experiment.base_step + system.experiment.start
     data = np.column_stack([times] + cols)[: last + 1]

@@ -157,6 +157,9 @@ class _Algorithm:
         self.init_plan = self._batched([(kind, comp, var) for comp, kind, var in self.ex.dependency_order()])
 
     def initialize(self, t: float) -> None:
+        # Twice, so that an output an FMU derives from its inputs without declaring it
+        # (a sensor value before the first step) settles, as libcosim's iterations do.
+        self._run_ops(self.init_plan, t)
         self._run_ops(self.init_plan, t)
 
     # run -------------------------------------------------------------------------------
@@ -222,11 +225,11 @@ class GaussSeidel(_Algorithm):
 class Jacobi(_Algorithm):
     """libcosim's fixed-step algorithm, one for one.
 
-    At tick k the due components step (each from its inputs as last transferred),
-    and their outputs are read. Then, at counter k + 1, every connection whose
-    source has just completed a step and whose ``lcm(source, target)`` decimation
-    divides k + 1 transfers its value to the target's input. Initialization
-    propagates values through the whole graph, as libcosim's initial iterations do.
+    At tick k the due components step, each from its inputs as last transferred.
+    At counter k + 1 the components whose step has just ended publish their
+    outputs, and every connection whose ``lcm(source, target)`` decimation divides
+    k + 1 transfers its value to the target's input. Initialization propagates
+    values through the whole graph, as libcosim's initial iterations do.
     """
 
     name = "jacobi"
@@ -238,13 +241,16 @@ class Jacobi(_Algorithm):
         self.plans = []
         for r in range(ex.period):
             due = {c for c in comps if r % n[c] == 0}
-            gets = [("get", c, v) for c in comps if c in due for v in ex.connected_outputs(c)]
+            ending = [c for c in comps if (r + 1) % n[c] == 0]
+            gets = [("get", c, v) for c in ending for v in ex.connected_outputs(c)]
             sets = []
             for d in comps:
                 for v in inputs_of(ex.infos[d]):
+                    if ex.infos[d][v].type not in _CTYPE:
+                        continue
                     src = ex.source_component(d, v)
                     if src is None:
-                        if (d, v) in ex.manipulated and (r + 1) % n[d] == 0:
+                        if (d, v) in ex.ever_manipulated and (r + 1) % n[d] == 0:
                             sets.append(("set", d, v))
                     elif (r + 1) % math.lcm(n[src], n[d]) == 0:
                         sets.append(("set", d, v))
@@ -255,11 +261,16 @@ class Jacobi(_Algorithm):
         pass  # values were transferred after the previous step
 
     def step(self, tick: int, t: float) -> None:
-        steps, gets, sets = self.plans[tick % self.ex.period]
+        ex = self.ex
+        steps, gets, _ = self.plans[tick % ex.period]
         self._step(steps, t)
-        t_end = t + self.ex.base_step
+        t_end = t + ex.base_step
         self._run_ops(gets, t_end)
-        self._run_ops(sets, t_end)
+        # Time events of the next instant act on the inputs transferred now, so that
+        # an event at t reaches the components stepping from t.
+        if ex.events and ex.events[0].time <= t_end + 1e-12 and ex._apply_events(t_end):
+            self.compile()
+        self._run_ops(self.plans[tick % ex.period][2], t_end)
 
 
 ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
@@ -268,10 +279,10 @@ ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
 # -- execution --------------------------------------------------------------------------------
 
 class Execution:
-    """Runs a :class:`~orchestration.system.System` from start to stop.
+    """Runs a :class:`~orchestration.system.System` from start to stop, once.
 
-    Use as a context manager, or call :meth:`run`, which frees every instance on
-    every path (success, FMU failure, non-finite value, Ctrl-C).
+    :meth:`run` frees every instance on every path (success, FMU failure,
+    non-finite value, Ctrl-C).
     """
 
     def __init__(self, system: System, algorithm: str = "gauss-seidel",
@@ -295,6 +306,8 @@ class Execution:
         self.values: list[float] = [0.0] * len(self.index)
         self._driver = {(conn.dst): conn for conn in system.connections}
         self._manip: dict[tuple[str, str], tuple[str, float]] = {}
+        self.ever_manipulated: set[tuple[str, str]] = set()
+        self._ran = False
         for e in events:
             comp, _, var = e.target.partition(".")
             v = self.infos.get(comp, {}).get(var)
@@ -330,10 +343,6 @@ class Execution:
             return 1.0 if str(v.start).strip().lower() in ("true", "1") else 0.0
         return float(v.start)
 
-    @property
-    def manipulated(self) -> set[tuple[str, str]]:
-        return set(self._manip)
-
     def source_component(self, comp: str, var: str) -> str | None:
         """The component driving an input through a connection, or None."""
         conn = self._driver.get((comp, var))
@@ -350,7 +359,7 @@ class Execution:
         nodes = []
         for c in self.system.components:
             info = self.infos[c.name]
-            nodes += [f"{c.name}.{v}" for v in inputs_of(info)]
+            nodes += [f"{c.name}.{v}" for v in inputs_of(info) if info[v].type in _CTYPE]
             nodes += [f"{c.name}.{v}" for v in outputs_of(info) if f"{c.name}.{v}" in self.index]
         indeg = {n: 0 for n in nodes}
         for src, dsts in graph.items():
@@ -428,6 +437,7 @@ class Execution:
         while self.events and self.events[0].time <= t_next + 1e-12:
             e = self.events.pop(0)
             comp, _, var = e.target.partition(".")
+            self.ever_manipulated.add((comp, var))
             if e.action == "reset":
                 self._manip.pop((comp, var), None)
             else:
@@ -437,6 +447,9 @@ class Execution:
 
     def run(self, progress: Callable[[float], None] | None = None) -> None:
         """Initialize, run every tick to the stop time, terminate; free on every path."""
+        if self._ran:
+            raise PmexoError("an Execution runs once; make a new one to run the system again")
+        self._ran = True
         t0 = _time.perf_counter()
         try:
             self._instantiate()

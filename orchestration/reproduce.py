@@ -24,7 +24,7 @@ import numpy as np
 
 from pmexo_fmu.model.sources import SUBJECTS
 
-from .sweep import Outcome, Task, run_batch, trace_array, write_table
+from .sweep import Outcome, Task, json_safe, run_batch, trace_array, write_table
 
 PRESSURES = (360, 270, 180)
 FIG4_SUBJECTS = ("S1", "S2", "S3", "S4", "S5")
@@ -340,7 +340,7 @@ def reproduce(out_dir: str, jobs: int | None = None, scheduler: str | None = Non
               "metrics": {x.name: {"parameters": x.overrides, "status": x.status, **{
                   k: v for k, v in x.metrics.items() if not isinstance(v, list)}} for x in outcomes}}
     with open(os.path.join(out_dir, "reproduce.json"), "w") as fh:
-        json.dump(report, fh, indent=2, default=lambda v: None)
+        json.dump(json_safe(report), fh, indent=2, allow_nan=False)
     with open(os.path.join(out_dir, "report.md"), "w") as fh:
         fh.write(report_markdown(report, outcomes))
     return report

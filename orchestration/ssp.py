@@ -190,8 +190,11 @@ def _safe_extract(archive: Path) -> Path:
                 target.mkdir(parents=True, exist_ok=True)
                 continue
             target.parent.mkdir(parents=True, exist_ok=True)
-            with z.open(info) as src, open(target, "wb") as out:
-                shutil.copyfileobj(src, out)
+            try:
+                with z.open(info) as src, open(target, "wb") as out:
+                    shutil.copyfileobj(src, out)
+            except (zipfile.BadZipFile, OSError, EOFError) as exc:
+                raise SspError(f"{archive}: member {info.filename!r} cannot be extracted: {exc}") from None
     return dest
 
 
@@ -253,7 +256,10 @@ def _parameter_value(p, where):
             if typ == "Real":
                 return _float(v, "value", f"{where}: parameter {p.get('name')!r}")
             if typ == "Integer":
-                return int(raw)
+                try:
+                    return int(raw)
+                except ValueError:
+                    raise SspError(f"{where}: parameter {p.get('name')!r}: {raw!r} is not an integer") from None
             if typ == "Boolean":
                 return raw.strip().lower() in ("true", "1")
             return raw

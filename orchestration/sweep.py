@@ -82,19 +82,25 @@ def parse_grid(items: Sequence[str]) -> dict[str, list[str]]:
 
 # -- one run (in a worker) ----------------------------------------------------------------
 
+_MATERIALIZED: dict[str, str] = {}
+
+
 def _materialize_fmus(bundle: dict[str, bytes]) -> str:
-    """Write shipped FMUs once per worker, in a folder named by their content."""
-    digest = hashlib.sha256(b"".join(bundle[k] for k in sorted(bundle))).hexdigest()[:16]
-    folder = os.path.join(tempfile.gettempdir(), f"pmexo_fmus_{digest}")
-    if not os.path.isdir(folder):
-        tmp = tempfile.mkdtemp(prefix="pmexo_fmus_part_")
+    """Write shipped FMUs once per worker process, into a private folder of its own."""
+    h = hashlib.sha256()
+    for name in sorted(bundle):
+        h.update(len(name).to_bytes(8, "big") + name.encode() + len(bundle[name]).to_bytes(8, "big"))
+        h.update(bundle[name])
+    digest = h.hexdigest()
+    folder = _MATERIALIZED.get(digest)
+    if folder is None or not os.path.isdir(folder):
+        folder = tempfile.mkdtemp(prefix="pmexo_fmus_")  # mode 0700, a fresh name
         for name, data in bundle.items():
-            with open(os.path.join(tmp, name), "wb") as fh:
+            if os.path.basename(name) != name or not name.endswith(".fmu"):
+                raise PmexoError(f"shipped FMU name {name!r} is not a plain .fmu file name")
+            with open(os.path.join(folder, name), "wb") as fh:
                 fh.write(data)
-        try:
-            os.rename(tmp, folder)
-        except OSError:  # another worker got there first
-            pass
+        _MATERIALIZED[digest] = folder
     return folder
 
 
@@ -184,7 +190,10 @@ def _run_local(tasks, jobs, fmu_dir, progress, runner=run_task) -> list[Outcome]
                             outcome = conn.recv()
                         except EOFError:
                             outcome = None
-                    proc.join(timeout=10)
+                    proc.join(timeout=5)
+                    if proc.is_alive():  # it sent its result but does not exit
+                        proc.kill()
+                        proc.join()
                     if outcome is None:
                         outcome = Outcome(task.name, task.scenario, dict(task.overrides), "failed", {},
                                           f"the worker process died (exit code {proc.exitcode})")
@@ -196,6 +205,8 @@ def _run_local(tasks, jobs, fmu_dir, progress, runner=run_task) -> list[Outcome]
     finally:
         for proc, conn, _ in running.values():
             proc.kill()
+            proc.join()
+            conn.close()
     return [results[i] for i in range(len(tasks))]
 
 
@@ -213,7 +224,8 @@ def _run_dask(tasks, scheduler, fmu_dir, progress, client=None, runner=run_task)
             if name.endswith(".fmu"):
                 with open(os.path.join(fmu_dir, name), "rb") as fh:
                     bundle[name] = fh.read()
-        shipped = client.scatter(bundle, broadcast=True)
+        # one future keyed by its content: batches with other FMUs never share it
+        shipped = client.scatter([bundle], broadcast=True)[0]
         futures = {client.submit(runner, t, None, shipped, key=f"pmexo-{t.name}-{id(t)}", pure=False,
                                  retries=0): i for i, t in enumerate(tasks)}
         results: dict[int, Outcome] = {}
@@ -262,9 +274,22 @@ def write_table(outcomes: Sequence[Outcome], out_dir: str, stem: str = "sweep") 
             w.writerow({k: ("" if r.get(k) is None else r.get(k, "")) for k in cols})
     json_path = os.path.join(out_dir, f"{stem}.json")
     with open(json_path, "w") as fh:
-        json.dump([{k: v for k, v in asdict(o).items() if k != "trace"} for o in outcomes], fh, indent=2,
-                  default=lambda x: None if isinstance(x, float) and not math.isfinite(x) else str(x))
+        json.dump([json_safe({k: v for k, v in asdict(o).items() if k != "trace"}) for o in outcomes], fh,
+                  indent=2, allow_nan=False)
     return csv_path, json_path
+
+
+def json_safe(value):
+    """A copy with non-finite floats as None (JSON has no NaN) and unknown objects as text."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if value is None or isinstance(value, (str, int, bool)):
+        return value
+    return str(value)
 
 
 def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dict[str, Any] | None = None,

@@ -156,6 +156,11 @@ def check_system(system: System) -> list[str]:
     elif _multiple(ex.stop - ex.start, ex.base_step) is None:
         errors.append(f"experiment: duration {ex.stop - ex.start!r} s is not a whole multiple of the "
                       f"base step {ex.base_step!r} s")
+    else:
+        for c in system.components:
+            if isinstance(c.step, (int, float)) and c.step > 0 and _multiple(ex.stop - ex.start, c.step) is None:
+                errors.append(f"component {c.name!r}: the duration {ex.stop - ex.start!r} s is not a whole "
+                              f"multiple of its step {c.step!r} s (its last step would pass the stop time)")
     infos: dict[str, dict[str, VariableInfo]] = {}
     seen = set()
     for c in system.components:
@@ -212,6 +217,8 @@ def check_system(system: System) -> list[str]:
             errors.append(f"connection {conn.source} -> {conn.target}: target is a {d.causality}, not an input")
         if s.type != d.type:
             errors.append(f"connection {conn.source} -> {conn.target}: type {s.type} does not match {d.type}")
+        elif s.type == "String":
+            errors.append(f"connection {conn.source} -> {conn.target}: String connections are not supported")
         elif s.type != "Real" and (conn.factor != 1.0 or conn.offset != 0.0):
             errors.append(f"connection {conn.source} -> {conn.target}: a linear transformation needs Real "
                           f"variables")

@@ -64,13 +64,35 @@ def test_controller_samples_at_100_hz_and_acts_without_delay(fmu_dir):
     assert len(changes) > 5
     assert np.allclose(np.round(changes / 0.01) * 0.01, changes, atol=1e-12)
     assert np.array_equal(gs["valve.A_F_eff"], a)  # same instant
-    # Jacobi (libcosim): values read after a step show at the next tick; the command the
-    # controller computed at 10 ms (visible from tick 11) reaches the valve's step at 20 ms
-    # (visible from tick 21): one controller period of delay
+    # Jacobi (libcosim): a component's outputs are published when its step ends. The
+    # command computed from the plant at 10 ms is published at 20 ms, transferred then,
+    # and the valve's step from 20 ms publishes at 21 ms: one controller period late.
     k = 10
-    assert jc["controller.A_F"][k + 1] != jc["controller.A_F"][k]
-    assert np.array_equal(jc["valve.A_F_eff"][2 * k + 1:3 * k + 1], np.full(k, jc["controller.A_F"][k + 1]))
-    assert jc["valve.A_F_eff"][2 * k] == jc["controller.A_F"][k]
+    assert jc["controller.A_F"][2 * k] != jc["controller.A_F"][2 * k - 1]
+    assert np.array_equal(jc["valve.A_F_eff"][2 * k + 1:3 * k + 1], np.full(k, jc["controller.A_F"][2 * k]))
+    assert jc["valve.A_F_eff"][2 * k] == jc["controller.A_F"][2 * k - 1]
+
+
+def test_jacobi_time_events_act_like_gauss_seidel_ones(fmu_dir, probe_fmu):
+    """An override at t is seen by the component stepping from t, and a reset restores the
+    start value, in both algorithms."""
+    def system():
+        return System("ev", [Component("p", probe_fmu, 1e-3)], [], Experiment(0.0, 0.01, 1e-3))
+
+    ev = [TimeEvent(0.003, "p.u", "override", 3.0), TimeEvent(0.006, "p.u", "reset")]
+    gs, _ = run_system(system(), "gauss-seidel", ["p.y"], events=ev)
+    jc, _ = run_system(system(), "jacobi", ["p.y"], events=ev)
+    assert list(gs["p.y"]) == [0, 0, 0, 6, 6, 6, 0, 0, 0, 0, 0]
+    # Jacobi publishes y after the step that used u: one tick later, and back to 0 after the reset
+    assert list(jc["p.y"]) == [0, 0, 0, 0, 6, 6, 6, 0, 0, 0, 0]
+
+
+def test_a_slow_component_may_not_step_past_the_stop_time(fmu_dir):
+    system = gait_system(fmu_dir, stop=1.0)
+    system.experiment.stop = 1.005
+    with pytest.raises(SystemDefinitionError, match="component 'controller': the duration 1.005 s is not a whole "
+                                                    "multiple of its step 0.01 s"):
+        check_system(system)
 
 
 def test_identical_runs_give_identical_files(fmu_dir, tmp_path):

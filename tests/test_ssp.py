@@ -119,3 +119,15 @@ def test_not_an_archive_and_missing_files(tmp_path):
         read_ssp(tmp_path / "missing.ssp")
     with pytest.raises(SspError, match="no SystemStructure.ssd"):
         read_ssp(tmp_path)
+
+
+def test_a_bad_parameter_value_is_an_ssp_error(tmp_path):
+    ssd = (SSD_HEAD.replace('xmlns:ssd=', 'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
+                                          'xmlns:ssd=')
+           + "<ssd:System name='x'><ssd:Elements><ssd:Component name='a' source='resources/a.fmu'>"
+           "<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues><ssv:ParameterSet name='p'>"
+           "<ssv:Parameters><ssv:Parameter name='n'><ssv:Integer value='2.5'/></ssv:Parameter></ssv:Parameters>"
+           "</ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>"
+           "</ssd:Component></ssd:Elements></ssd:System></ssd:SystemStructureDescription>")
+    with pytest.raises(SspError, match="'2.5' is not an integer"):
+        read_ssp(_ssp(tmp_path, ssd))

@@ -125,3 +125,12 @@ def test_a_failed_or_dead_worker_loses_only_its_run(fmu_dir):
 def test_a_sweep_checks_its_grid_before_running(fmu_dir, tmp_path):
     with pytest.raises(ScenarioError, match="has no parameter 'pressure'"):
         sweep("compliance", {"pressure": [1, 2]}, str(tmp_path), fmu_dir=str(fmu_dir))
+
+
+def test_tables_are_strict_json(tmp_path):
+    from orchestration.sweep import write_table
+
+    out = [Outcome("a", "gait", {"p0_kpa": 1}, "ok", {"rms_error_deg": float("nan"), "x": 1.5})]
+    csv_path, json_path = write_table(out, str(tmp_path))
+    data = json.loads(open(json_path).read(), parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
+    assert data[0]["metrics"] == {"rms_error_deg": None, "x": 1.5}

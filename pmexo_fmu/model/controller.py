@@ -250,7 +250,7 @@ def smc_control(
     for c in ((True, True), (True, False), (False, True), (False, False)):
         if c != previous_modes:
             candidates.append(c)
-    best, best_miss = None, math.inf
+    best, best_miss, last_det = None, math.inf, None
     for mF, mE in candidates:
         t = model_terms(theta, dtheta, P_F, P_E, mF, mE, m)
         acc = ddtheta_measured if measured else t.a
@@ -266,10 +266,8 @@ def smc_control(
         q3, q4 = 0.5 * t.g_F, 0.5 * t.g_E
         det = q1 * q4 - q2 * q3
         if not det > 0.0:
-            raise ModelDomainError(
-                "det_Q", det, "the model has lost control authority (d theta''/d P has the wrong sign)",
-                "controller",
-            )
+            last_det = det
+            continue  # this flow-direction assumption gives the model no authority
         w_F = (q4 * v1 - q2 * v2) / det
         w_E = (q1 * v2 - q3 * v1) / det
         # Flow that runs against the direction assumed for it, per side.
@@ -281,6 +279,11 @@ def smc_control(
     # With no self-consistent assumption (a flow sits on the boundary where B
     # switches), the assumption whose flows contradict it least is kept; the
     # reported modes are those of the flows actually commanded.
+    if best is None:
+        raise ModelDomainError(
+            "det_Q", last_det, "the model has lost control authority (d theta''/d P has the wrong sign)",
+            "controller",
+        )
     w_F, w_E, sigma1, mF, mE = best
     mF, mE = flow_mode(w_F, mF), flow_mode(w_E, mE)
     A_F = area_for_flow(w_F, P_F, m)
