@@ -83,6 +83,9 @@ class PmexoSlave(Fmi2Slave):
     DEPENDENCIES: dict[str, tuple[str, ...]] = {}
     """Output -> the inputs it depends on directly (feedthrough). Outputs not listed
     depend on no input (they are functions of state and time)."""
+    STATES: dict[str, str] = {}
+    """State variable -> the parameter that gives its start value. Until the first
+    step the states follow their start parameters; :meth:`integrate_states` advances them."""
     DEFAULT_STEP: float = 1.0e-3
     """Communication step size for the default experiment, s."""
     DEFAULT_STOP: float = 10.0
@@ -94,6 +97,8 @@ class PmexoSlave(Fmi2Slave):
         self._warned: set[str] = set()
         self._dirty = True
         self._configured = False
+        self.stepped = False
+        """True once a step has succeeded: the states no longer follow their start parameters."""
         for p in self.PORTS:
             setattr(self, p.name, p.start if p.start is not None else (0.0 if p.type == "Real" else None))
         for p in self.PORTS:
@@ -205,6 +210,9 @@ class PmexoSlave(Fmi2Slave):
     def _configure_safely(self) -> None:
         try:
             self.configure()
+            if not self.stepped:
+                for state, start in self.STATES.items():
+                    setattr(self, state, getattr(self, start))
             self._configured = True
             self._faults.pop("parameters", None)
         except Exception as exc:
@@ -226,6 +234,7 @@ class PmexoSlave(Fmi2Slave):
                           f"step at t = {fmt_time(current_time)} s discarded: " + "; ".join(self._faults.values()))
                 return False
             self.advance(current_time, step_size)
+            self.stepped = True
             self.time = current_time + step_size
             self._dirty = True
             return True
@@ -246,6 +255,14 @@ class PmexoSlave(Fmi2Slave):
 
 
     # -- helpers for subclasses --------------------------------------------------------
+
+    def integrate_states(self, f, t: float, h: float) -> None:
+        """Advance :attr:`STATES` over [t, t + h] by RK4 substeps of at most ``max_step``;
+        ``f(t, y)`` gives their derivatives in the order of :attr:`STATES`."""
+        names = tuple(self.STATES)
+        y = rk4(f, [getattr(self, n) for n in names], t, h, substeps(h, self.max_step), names)
+        for n, v in zip(names, y):
+            setattr(self, n, v)
 
     @classmethod
     def port(cls, name: str) -> Port:

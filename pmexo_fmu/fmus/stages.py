@@ -14,7 +14,7 @@ from ..model.load import knee_acceleration
 from ..model.pressure import pressure_rates
 from ..model.valve import effective_area, valve_mass_flow
 from . import params as P
-from .base import PmexoSlave, Port, rk4, substeps
+from .base import PmexoSlave, Port
 
 _PA_MIN = -1.0e5   # 1 kPa absolute: below it the gas laws of eq 8-11 break down
 _PA_MAX = 1.0e6    # 10 bar gauge: far above supply; the force fit stops at 6 bar
@@ -99,17 +99,12 @@ class MusclePressure(PmexoSlave):
         _max_step(1.0e-3),
     ) + P.GAS + P.GEOMETRY
     DEPENDENCIES = {"dP_F": ("mdot_F", "theta", "dtheta"), "dP_E": ("mdot_E", "theta", "dtheta")}
+    STATES = {"P_F": "P_F_start", "P_E": "P_E_start"}
 
     def configure(self):
         self.gas = P.gas_params(self)
         self.geo = P.geometry_params(self)
         P.require_positive(self, "max_step")
-        if not self._started:
-            self.P_F, self.P_E = self.P_F_start, self.P_E_start
-
-    def __init__(self, **kwargs):
-        self._started = False
-        super().__init__(**kwargs)
 
     def compute_outputs(self):
         self.dP_F, self.dP_E = pressure_rates(self.P_F, self.P_E, self.mdot_F, self.mdot_E,
@@ -117,9 +112,7 @@ class MusclePressure(PmexoSlave):
 
     def advance(self, t, h):
         mF, mE, th, dth, geo, gas = self.mdot_F, self.mdot_E, self.theta, self.dtheta, self.geo, self.gas
-        f = lambda _t, y: pressure_rates(y[0], y[1], mF, mE, th, dth, geo, gas)
-        self.P_F, self.P_E = rk4(f, [self.P_F, self.P_E], t, h, substeps(h, self.max_step), ("P_F", "P_E"))
-        self._started = True
+        self.integrate_states(lambda _t, y: pressure_rates(y[0], y[1], mF, mE, th, dth, geo, gas), t, h)
 
 
 
@@ -189,27 +182,19 @@ class KneeLoad(PmexoSlave):
         _max_step(1.0e-3),
     ) + P.LOAD
     DEPENDENCIES = {"ddtheta": ("tau", "tau_h")}
-
-    def __init__(self, **kwargs):
-        self._started = False
-        super().__init__(**kwargs)
+    STATES = {"theta": "theta_start", "dtheta": "dtheta_start"}
 
     def configure(self):
         self.lp = P.load_params(self)
         P.require_positive(self, "max_step")
-        if not self._started:
-            self.theta, self.dtheta = self.theta_start, self.dtheta_start
 
     def compute_outputs(self):
         self.ddtheta = knee_acceleration(self.theta, self.dtheta, self.tau, self.tau_h, self.lp)
-        if not self._started:
+        if not self.stepped:
             self.ddtheta_meas = self.ddtheta
 
     def advance(self, t, h):
         tau, tau_h, lp = self.tau, self.tau_h, self.lp
-        f = lambda _t, y: (y[1], knee_acceleration(y[0], y[1], tau, tau_h, lp))
-        self.theta, self.dtheta = rk4(f, [self.theta, self.dtheta], t, h, substeps(h, self.max_step),
-                                      ("theta", "dtheta"))
+        self.integrate_states(lambda _t, y: (y[1], knee_acceleration(y[0], y[1], tau, tau_h, lp)), t, h)
         self.ddtheta_meas = knee_acceleration(self.theta, self.dtheta, tau, tau_h, lp)
-        self._started = True
 
