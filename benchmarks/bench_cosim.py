@@ -17,13 +17,13 @@ Not a test.
 
 from __future__ import annotations
 
-import argparse
 import json
 import subprocess
 import sys
 import tempfile
 import time
 
+from common import arguments, best_of
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 
@@ -130,18 +130,8 @@ def peak_memory(fmu_dir: str, stop: float) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def best_of(n, fn):
-    best = float("inf")
-    for _ in range(n):
-        best = min(best, fn())
-    return best
-
-
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--stop-time", type=float, default=10.0)
-    ap.add_argument("--repeat", type=int, default=3)
-    args = ap.parse_args()
+    args = arguments(__doc__)
     with tempfile.TemporaryDirectory() as fmu_dir:
         build_fmus(fmu_dir)
         setup = build("gait", stop_time=args.stop_time)

@@ -9,9 +9,9 @@ same signal). Not a test.
 
 from __future__ import annotations
 
-import argparse
 import tempfile
-import time
+
+from common import arguments, best_of, wall
 
 from orchestration.crosscheck import run_libcosim
 from orchestration.run import run_system
@@ -22,22 +22,14 @@ from pmexo_fmu.scenarios import build
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--stop-time", type=float, default=10.0)
-    ap.add_argument("--repeat", type=int, default=3)
-    args = ap.parse_args()
+    args = arguments(__doc__)
     with tempfile.TemporaryDirectory() as tmp:
         build_fmus(tmp)
         ssp = export_ssp(scenario_system(build("gait", stop_time=args.stop_time), tmp), f"{tmp}/gait.ssp")
         sig = ["knee.theta"]
-        times = {"libcosim": [], "jacobi": [], "gauss-seidel": []}
-        for _ in range(args.repeat):
-            times["libcosim"].append(run_libcosim(str(ssp), sig, args.stop_time).wall_time)
-            for alg in ("jacobi", "gauss-seidel"):
-                t0 = time.perf_counter()
-                run_system(read_ssp(ssp), alg, sig)
-                times[alg].append(time.perf_counter() - t0)
-    best = {k: min(v) for k, v in times.items()}
+        best = {"libcosim": best_of(args.repeat, lambda: run_libcosim(str(ssp), sig, args.stop_time).wall_time)}
+        for alg in ("jacobi", "gauss-seidel"):
+            best[alg] = best_of(args.repeat, lambda alg=alg: wall(lambda: run_system(read_ssp(ssp), alg, sig)))
     T = args.stop_time
     print(f"gait SSP, {T:g} s simulated, best of {args.repeat}")
     for k, v in best.items():

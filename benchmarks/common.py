@@ -1,0 +1,26 @@
+"""Shared helpers of the benchmark scripts (run as ``python benchmarks/NAME.py``)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+
+def arguments(doc: str, stop_time: float = 10.0, repeat: int = 3) -> argparse.Namespace:
+    """The usual ``--stop-time`` and ``--repeat`` options, with the script's docstring as help."""
+    ap = argparse.ArgumentParser(description=doc)
+    ap.add_argument("--stop-time", type=float, default=stop_time, help="simulated time, s")
+    ap.add_argument("--repeat", type=int, default=repeat, help="runs of each case; the best counts")
+    return ap.parse_args()
+
+
+def wall(fn) -> float:
+    """Wall-clock seconds of one call."""
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def best_of(n: int, seconds) -> float:
+    """The smallest of ``n`` calls of ``seconds()``, which returns a duration in s."""
+    return min(seconds() for _ in range(n))
