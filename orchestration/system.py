@@ -190,8 +190,8 @@ def check_system(system: System) -> list[str]:
             if v is None:
                 errors.append(f"component {c.name!r}: no variable {pname!r} to set (value {value!r})")
             elif v.causality not in ("parameter", "input") or v.variability == "constant":
-                errors.append(f"component {c.name!r}: {pname!r} is a {v.causality} and cannot be set "
-                              f"(value {value!r})")
+                errors.append(f"component {c.name!r}: {pname!r} has causality {v.causality!r} and cannot be "
+                              f"set (value {value!r})")
     driven: dict[tuple[str, str], str] = {}
     for conn in system.connections:
         try:
@@ -212,9 +212,9 @@ def check_system(system: System) -> list[str]:
             continue
         s, d = infos[sc][sv], infos[dc][dv]
         if s.causality != "output":
-            errors.append(f"connection {conn.source} -> {conn.target}: source is a {s.causality}, not an output")
+            errors.append(f"connection {conn.source} -> {conn.target}: source has causality {s.causality!r}, not 'output'")
         if d.causality != "input":
-            errors.append(f"connection {conn.source} -> {conn.target}: target is a {d.causality}, not an input")
+            errors.append(f"connection {conn.source} -> {conn.target}: target has causality {d.causality!r}, not 'input'")
         if s.type != d.type:
             errors.append(f"connection {conn.source} -> {conn.target}: type {s.type} does not match {d.type}")
         elif s.type == "String":

@@ -24,7 +24,7 @@ def gait_system(fmu_dir, stop=1.0, **overrides):
 
 def test_gauss_seidel_agrees_with_the_monolithic_engine(fmu_dir):
     """The acceptance of the default steps: knee-angle RMS difference <= 0.1 deg and
-    RMS tracking errors within 5 % of each other (10 s of gait, both pressure steps' start)."""
+    RMS tracking errors within 5 % of each other (12 s of gait, through the first pressure step)."""
     setup = build("gait", stop_time=12.0)
     mono = run_monolithic(setup)
     cos = run_cosim(setup, str(fmu_dir), build=False)
@@ -121,19 +121,16 @@ def _with(system, **changes):
 
 def test_validation_errors_name_what_is_wrong(fmu_dir, probe_fmu):
     base = gait_system(fmu_dir)
-    cases = []
-    cases.append((_with(base, connections=base.connections + [Connection("valve.mdot_X", "knee.tau_h")]),
-                  "component 'valve' has no variable 'mdot_X'"))
-    cases.append((_with(base, connections=base.connections + [Connection("pump.out", "knee.tau_h")]),
-                  "unknown component 'pump'"))
-    cases.append((_with(base, connections=base.connections + [Connection("knee.tau", "valve.P_F")]),
-                  "source is a input, not an output"))
-    cases.append((_with(base, connections=base.connections + [Connection("human.tau_h", "knee.theta")]),
-                  "target is a output, not an input"))
-    cases.append((_with(base, connections=base.connections + [Connection("human.tau_h", "muscle_force.P_F")]),
-                  "input muscle_force.P_F is driven twice: by muscle_pressure.P_F and by human.tau_h"))
-    cases.append((_with(base, connections=base.connections + [Connection("human.tau_h", "valve.P_F")]),
-                  "unit 'N.m' does not match 'Pa'"))
+    extra_connection = [
+        (Connection("valve.mdot_X", "knee.tau_h"), "component 'valve' has no variable 'mdot_X'"),
+        (Connection("pump.out", "knee.tau_h"), "unknown component 'pump'"),
+        (Connection("knee.tau", "valve.P_F"), "source has causality 'input', not 'output'"),
+        (Connection("human.tau_h", "knee.theta"), "target has causality 'output', not 'input'"),
+        (Connection("human.tau_h", "muscle_force.P_F"),
+         "input muscle_force.P_F is driven twice: by muscle_pressure.P_F and by human.tau_h"),
+        (Connection("human.tau_h", "valve.P_F"), "unit 'N.m' does not match 'Pa'"),
+    ]
+    cases = [(_with(base, connections=base.connections + [c]), m) for c, m in extra_connection]
     probe = Component("probe", probe_fmu, 1e-3)
     cases.append((_with(base, components=base.components + [probe],
                         connections=base.connections + [Connection("probe.count", "probe.u")]),
@@ -143,7 +140,7 @@ def test_validation_errors_name_what_is_wrong(fmu_dir, probe_fmu):
     comps = [dataclasses.replace(c, parameters={"J_typo": 1.0}) if c.name == "knee" else c for c in base.components]
     cases.append((_with(base, components=comps), "component 'knee': no variable 'J_typo' to set"))
     comps = [dataclasses.replace(c, parameters={"theta": 1.0}) if c.name == "knee" else c for c in base.components]
-    cases.append((_with(base, components=comps), "'theta' is a output and cannot be set"))
+    cases.append((_with(base, components=comps), "'theta' has causality 'output' and cannot be set"))
     comps = [dataclasses.replace(c, fmu="/nowhere/KneeLoad.fmu") if c.name == "knee" else c for c in base.components]
     cases.append((_with(base, components=comps), "FMU file '/nowhere/KneeLoad.fmu' does not exist"))
     cases.append((_with(base, experiment=Experiment(0.0, 1.0005, 1e-3)), "is not a whole multiple of the base step"))
