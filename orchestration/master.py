@@ -278,6 +278,17 @@ ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
 
 # -- execution --------------------------------------------------------------------------------
 
+def exchanged_outputs(system: System) -> list[str]:
+    """Every output the master reads (Real, Integer, Enumeration, Boolean), as
+    ``component.variable`` in component order: the signals a run can record."""
+    out = []
+    for c in system.components:
+        for name, v in describe_fmu(c.fmu).items():
+            if v.causality == "output" and v.type in _CTYPE:
+                out.append(f"{c.name}.{name}")
+    return out
+
+
 class Execution:
     """Runs a :class:`~orchestration.system.System` from start to stop, once.
 
@@ -298,11 +309,7 @@ class Execution:
         self.decimation = {c.name: int(round(c.step / ex.base_step)) for c in system.components}
         self.period = math.lcm(*self.decimation.values()) if self.decimation else 1
         self.infos = {c.name: describe_fmu(c.fmu) for c in system.components}
-        self.index: dict[str, int] = {}
-        for c in system.components:
-            for name, v in self.infos[c.name].items():
-                if v.causality == "output" and v.type in _CTYPE:
-                    self.index[f"{c.name}.{name}"] = len(self.index)
+        self.index = {name: i for i, name in enumerate(exchanged_outputs(system))}
         self.values: list[float] = [0.0] * len(self.index)
         self._driver = {(conn.dst): conn for conn in system.connections}
         self._manip: dict[tuple[str, str], tuple[str, float]] = {}

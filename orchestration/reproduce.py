@@ -126,7 +126,7 @@ def trends(outcomes_list: Sequence[Outcome]) -> list[dict]:
         "accuracy falls as the average pressure falls",
         ok, {"mean_rms_error_deg_by_kpa": acc, "mechanism_runs_rms_error_deg_by_kpa": mech},
         "RMS knee error (relaxed, mean of S1-S5): " + _fmt_p(acc),
-        _mechanism_text(mech, "RMS error", decreasing_ok=True)))
+        _mechanism_text(mech, "RMS error")))
 
     # 2. deviation under obstruction grows as pressure falls (Fig 4)
     dev = extra_deviation(o)
@@ -136,7 +136,7 @@ def trends(outcomes_list: Sequence[Outcome]) -> list[dict]:
         "the deviation under obstruction grows as the average pressure falls",
         ok, {"mean_extra_window_rms_deg_by_kpa": dev, "mechanism_runs_extra_window_rms_deg_by_kpa": mech},
         "extra RMS error in the obstruction window (obstruct - relaxed, mean of S1-S5): " + _fmt_p(dev),
-        _mechanism_text(mech, "extra deviation", decreasing_ok=True)))
+        _mechanism_text(mech, "extra deviation")))
 
     # 3. RMS error and phase lag grow with frequency (Fig 5)
     ft = frequency_table(o)
@@ -187,7 +187,7 @@ def _trend(claim, ok, numbers, text, mechanism):
             "mechanism": mechanism if ok is False else None}
 
 
-def _mechanism_text(mech, what, decreasing_ok=True):
+def _mechanism_text(mech, what):
     parts = []
     for k, d in mech.items():
         if None in d.values():

@@ -16,6 +16,7 @@ from pmexo_fmu.errors import PmexoError
 from pmexo_fmu.fmus import fmu_class
 from pmexo_fmu.fmus.params import parameter_values
 from pmexo_fmu.scenarios import ScenarioSetup
+from pmexo_fmu.signals import COMPONENTS
 
 from .system import Component, Connection, Experiment, System
 
@@ -71,7 +72,8 @@ def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSize
     st = steps.resolved(cp.period)
     x0 = setup.initial_state
 
-    def comp(name, model, extra):
+    def comp(name, extra):
+        model = COMPONENTS[name]
         cls = fmu_class(model)
         params = parameter_values(cls.PORTS, plant if name != "controller" else cp.model,
                                   cp if name == "controller" else None)
@@ -80,19 +82,17 @@ def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSize
 
     h = setup.human
     components = [
-        comp("reference", "GaitReference", {
+        comp("reference", {
             "gait_frequency": setup.reference.frequency, "harmonics": len(setup.reference.a),
             "p0_schedule": setup.schedule.to_text(), "p0_ramp": setup.schedule.ramp}),
-        comp("human", "HumanTorque", {
+        comp("human", {
             "obstruct": h.mode == "obstruct", "magnitude": h.magnitude, "window_start": h.start,
             "window_end": h.end, "ramp": h.ramp, "gait_frequency": h.frequency}),
-        comp("controller", "SlidingModeController", {}),
-        comp("valve", "ValveFlow", {}),
-        comp("muscle_pressure", "MusclePressure", {"P_F_start": x0.P_F, "P_E_start": x0.P_E,
-                                                   "max_step": min(st.pneumatics, 1e-3)}),
-        comp("muscle_force", "MuscleForce", {}),
-        comp("knee", "KneeLoad", {"theta_start": x0.theta, "dtheta_start": x0.dtheta,
-                                  "max_step": min(st.mechanics, 1e-3)}),
+        comp("controller", {}),
+        comp("valve", {}),
+        comp("muscle_pressure", {"P_F_start": x0.P_F, "P_E_start": x0.P_E, "max_step": min(st.pneumatics, 1e-3)}),
+        comp("muscle_force", {}),
+        comp("knee", {"theta_start": x0.theta, "dtheta_start": x0.dtheta, "max_step": min(st.mechanics, 1e-3)}),
     ]
     if setup.initial_modes != (True, True):
         raise PmexoError("the FMUs start in inflation mode on both sides; other initial modes are not exposed")

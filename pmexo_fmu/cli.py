@@ -35,7 +35,7 @@ def _ms(text: str) -> float:
     return _positive_float(text) / 1e3
 
 
-def _add_scenario_args(p, default_out: str | None = None) -> None:
+def _add_scenario_args(p) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="scenario parameter (repeatable); see 'pmexo scenarios'")
     p.add_argument("--stop-time", type=_positive_float, help="simulated time, s (overrides the scenario's)")

@@ -10,8 +10,6 @@ Standard library only: this module travels inside the FMUs.
 
 from __future__ import annotations
 
-import math
-
 
 class PmexoError(Exception):
     """Base class of every error raised by pmexo-fmu."""
@@ -74,10 +72,3 @@ class SimulationError(PmexoError, RuntimeError):
         super().__init__(
             f"{component}.{variable} = {value!r} at t = {time:.6g} s: {reason}"
         )
-
-
-def check_finite(component: str, variable: str, time: float, value: float) -> float:
-    """Return ``value`` if finite, else raise :class:`SimulationError`."""
-    if not math.isfinite(value):
-        raise SimulationError(component, variable, time, value, "value is not finite")
-    return value

@@ -188,12 +188,6 @@ class FmuInstance:
                 vals = [str(x) for x in vals]
             self._call(f"fmi2Set{typ}", fn, vrs, vals, time=time)
 
-    def set_real(self, vrs: Sequence[int], values: Sequence[float], time: float | None = None) -> None:
-        self._call("fmi2SetReal", self.slave.setReal, vrs, values, time=time)
-
-    def get_real(self, vrs: Sequence[int], time: float | None = None) -> list[float]:
-        return self._call("fmi2GetReal", self.slave.getReal, vrs, time=time)
-
     def get(self, names: Sequence[str]) -> dict:
         """Values by name (Real, Integer, Boolean, String)."""
         out = {}

@@ -132,13 +132,13 @@ def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: 
     bar = Progress(duration, progress, system.name)
     rec = None
     try:
-        from orchestration.master import Execution
+        from orchestration.master import exchanged_outputs
+        from orchestration.system import check_system
 
-        # The recorded columns are every output, known once the FMUs are described.
-        probe = Execution(system, algorithm)
-        columns = ("time",) + tuple(probe.index)
-        with CsvRecorder(os.path.join(out_dir, "results.csv"), columns) as rec:
-            result, warnings = run_system(system, algorithm, list(probe.index), record_step, rec, bar)
+        check_system(system)  # before describing the FMUs for the recorder's columns
+        signals = exchanged_outputs(system)
+        with CsvRecorder(os.path.join(out_dir, "results.csv"), ("time",) + tuple(signals)) as rec:
+            result, warnings = run_system(system, algorithm, signals, record_step, rec, bar)
     except (PmexoError, KeyboardInterrupt) as exc:
         bar.close()
         if rec is not None:
