@@ -69,3 +69,26 @@ def test_console_script_is_installed():
     if os.path.exists(script):  # installed into this interpreter's environment
         r = subprocess.run([script, "scenarios", "gait"], capture_output=True, text=True)
         assert r.returncode == 0 and "p0_schedule_kpa" in r.stdout
+
+
+def test_run_cosim_export_ssp_and_run_it_back(tmp_path, capsys, fmu_dir):
+    """The default engine, then the same system through an exported SSP: same numbers."""
+    fd = ["--fmu-dir", str(fmu_dir)]
+    assert main(["run", "gait", "--out", str(tmp_path / "cosim"), "--stop-time", "1"] + fd) == 0
+    assert json.loads((tmp_path / "cosim" / "summary.json").read_text())["engine"] == "cosim"
+    ssp = tmp_path / "gait.ssp"
+    assert main(["export-ssp", "gait", "--out", str(ssp), "--stop-time", "1"] + fd) == 0
+    assert main(["run", "--ssp", str(ssp), "--out", str(tmp_path / "ssp")]) == 0
+    import numpy as np
+
+    from pmexo_fmu.results import read_results
+
+    ca, da = read_results(str(tmp_path / "cosim" / "results.csv"))
+    cb, db = read_results(str(tmp_path / "ssp" / "results.csv"))
+    # the SSP run records every output at every base tick; compare at the controller's samples
+    for col in ("knee.theta", "muscle_pressure.P_F", "controller.A_F", "human.tau_h"):
+        a = da[:, ca.index(col)]
+        b = db[::10, cb.index(col)]
+        assert np.array_equal(a, b), col
+    s = json.loads((tmp_path / "ssp" / "summary.json").read_text())
+    assert s["rms_error_deg"] > 0 and s["step_sizes_s"]["controller"] == 0.01
