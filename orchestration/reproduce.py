@@ -199,7 +199,7 @@ def _mechanism_text(mech, what):
         return None
     return (f"{what} under the other readings: " + "; ".join(parts) + ". With the leg in the plant and TABLE I's "
             "model in the controller, the loop behaves as a spring of stiffness J*lam^2 against what it does not "
-            "model, whatever the pressure (MODEL-NOTES 18); the pressure matters only where it limits the torque "
+            "model, whatever the pressure (D18); the pressure matters only where it limits the torque "
             "the muscles can give.")
 
 
@@ -412,7 +412,7 @@ def report_markdown(report: dict, outcomes: Sequence[Outcome]) -> str:
             lines.append(f"| `{x.name}` | {params} | {x.metrics['rms_error_deg']:.2f} | "
                          f"{x.metrics['window_rms_error_deg']:.2f} | {x.metrics['phase_lag_pct']:.1f} |")
         lines.append("")
-    lines += ["## Subjects", "", "Leg segments from Winter's tables (MODEL-NOTES 17); the controller keeps "
+    lines += ["## Subjects", "", "Leg segments from Winter's tables (D17); the controller keeps "
               "TABLE I's J = 0.2 kg m^2 and G = 20 N m.", "", "| subject | sex | height (m) | mass (kg) |",
               "|---|---|---|---|"]
     for name, s in SUBJECTS.items():

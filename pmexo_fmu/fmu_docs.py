@@ -18,7 +18,7 @@ from .fmus import FMU_CLASSES, fmu_class
 
 EQUATIONS = {
     "ValveFlow": """\
-Per side, with the area saturated at ±A_max (eq 10-11, MODEL-NOTES 8):
+Per side, with the area saturated at ±A_max (eq 10-11, D8):
 
 - A > 0 connects the muscles to the supply, A < 0 to the atmosphere; the flow runs from
   the higher to the lower absolute pressure: ṁ = |A|·Λ(P_u, P_d), signed into the muscles.
@@ -35,7 +35,7 @@ States P_F, P_E (gauge), inputs held over each step (eq 2, 8, 9):
 
 Integrated with RK4 substeps of at most `max_step`.""",
     "MuscleForce": """\
-Per muscle, P in gauge bar (eq 4-6, MODEL-NOTES 2-5):
+Per muscle, P in gauge bar (eq 4-6, D2-D5):
 
 - L = F(P) + B(P)ẋ + K(P)x, L ≥ 0 if `cable_slack`
 - F = F0 + F1·P; K piecewise at `k_switch_bar` (or where the pieces meet, with
@@ -43,7 +43,7 @@ Per muscle, P in gauge bar (eq 4-6, MODEL-NOTES 2-5):
   the side's mass flow, the last mode kept while the flow is zero
 - τ = n·r·(L_F − L_E) (eq 7)""",
     "KneeLoad": """\
-States θ, θ̇, torques held over each step (eq 3, MODEL-NOTES 6):
+States θ, θ̇, torques held over each step (eq 3, D6):
 
 - J θ̈ = τ + τ_h − ξθ̇ − G sin(θ − θ_h)
 

@@ -88,7 +88,7 @@ COMMON = _specs(
               str, ACCELERATION_SOURCES),
     ParamSpec("k_switch", "paper", "K(P) piece switch: paper (2 bar, a jump) or continuous (~1.818 bar)",
               str, K_SWITCHES),
-    ParamSpec("supply_kpa", 606.0, "supply pressure, kPa gauge (TABLE I, MODEL-NOTES 7)"),
+    ParamSpec("supply_kpa", 606.0, "supply pressure, kPa gauge (TABLE I, D7)"),
     ParamSpec("harmonics", 6, "Fourier harmonics of the gait reference fit", int),
     ParamSpec("lam", 8.0, "SMC sliding-surface bandwidth lambda, 1/s"),
     ParamSpec("k1", 1.0e7, "SMC robust gain of sigma1, rad/s^3"),

@@ -73,7 +73,7 @@ def test_third_derivative_L_f3_plus_Lg_u_matches_the_plant_trajectory(state):
 
 
 def test_signs_of_the_decoupling_matrix():
-    """Eq 27-30 with MODEL-NOTES 2's signs: flexor pressure flexes, extensor extends."""
+    """Eq 27-30 with D2's signs: flexor pressure flexes, extensor extends."""
     for *x, mF, mE in STATES:
         t = model_terms(*x, mF, mE, MODEL)
         assert t.da_dP_F > 0 and t.da_dP_E < 0 and t.g_F > 0 and t.g_E > 0

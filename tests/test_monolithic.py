@@ -38,7 +38,7 @@ def test_tracks_a_strapped_leg_with_measured_acceleration(p0):
 
 def test_model_acceleration_yields_under_the_unmodelled_leg():
     """With theta'' from TABLE I's model, the closed loop's stiffness is ~J lam^2
-    (MODEL-NOTES 18): the leg's unmodelled weight pulls the knee short of the
+    (D18): the leg's unmodelled weight pulls the knee short of the
     reference, and a larger lam stiffens it."""
     s8 = build("compliance", {"subject": "fig3", "p0_kpa": 360})
     r8 = run_monolithic(s8)
@@ -71,7 +71,7 @@ def test_rk4_agrees_with_a_tight_solve_ivp():
     ref = run_monolithic(s, integrator="solve_ivp", rtol=1e-10)
     d1 = np.degrees(np.max(np.abs(run_monolithic(s, step=1e-3)["knee.theta"] - ref["knee.theta"])))
     d2 = np.degrees(np.max(np.abs(run_monolithic(s, step=2e-3)["knee.theta"] - ref["knee.theta"])))
-    assert d1 < 2e-4  # MODEL-NOTES 19: ~1e-5 deg in the smooth configuration
+    assert d1 < 2e-4  # D19: ~1e-5 deg in the smooth configuration
     assert d2 > d1
 
 

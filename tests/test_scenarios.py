@@ -16,7 +16,7 @@ def test_gait_is_fig3():
     leg = leg_segment(SUBJECTS["fig3"])
     assert s.plant.load.J == pytest.approx(0.2 + leg.inertia)
     assert s.plant.load.G == pytest.approx(20.0 + leg.gravity_torque)
-    # the controller keeps TABLE I's model (MODEL-NOTES 17)
+    # the controller keeps TABLE I's model (D17)
     assert (s.controller.model.load.J, s.controller.model.load.G) == (0.2, 20.0)
     assert s.human.mode == "relaxed" and s.controller.period == 0.01
 

@@ -15,7 +15,7 @@ def test_fourier_fit_of_the_normative_curve():
     pct, deg = read_normative_curve()
     err = [math.degrees(ref.at_phase(p / 100)) - d for p, d in zip(pct[:-1], deg[:-1])]
     rms = math.sqrt(sum(e * e for e in err) / len(err))
-    assert rms < 0.15  # MODEL-NOTES 15: ~0.1 deg with 6 harmonics
+    assert rms < 0.15  # D15: ~0.1 deg with 6 harmonics
     assert max(math.degrees(ref.at_phase(p / 200)) for p in range(200)) == pytest.approx(60.5, abs=0.5)
     assert min(math.degrees(ref.at_phase(p / 200)) for p in range(200)) == pytest.approx(4.0, abs=0.6)
     # fewer harmonics fit worse: the fit is a real least-squares fit, not a lookup

@@ -1,6 +1,6 @@
 """The model's parameters as FMU parameter ports, with units, ranges and sources.
 
-Start values are the parameter dataclasses' defaults (TABLE I and MODEL-NOTES),
+Start values are the parameter dataclasses' defaults (TABLE I and the decisions D1-D22 of docs/model.md),
 so the FMUs and the pure model share one set of values. Two string/choice
 fields become Booleans at the FMU boundary: ``ForceParams.k_switch`` is
 ``k_switch_continuous`` and ``ValveParams.model`` is ``deadband``.
@@ -28,13 +28,13 @@ def _p(name, unit, description, default, lo=None, hi=None, type_="Real"):
 GAS = (
     _p("gamma", "1", "ratio of specific heats of air (TABLE I)", _G.gamma, 1.0),
     _p("R", "J/(kg.K)", "specific gas constant of air (TABLE I)", _G.R, 0.0),
-    _p("T", "K", "gas temperature (MODEL-NOTES 8)", _G.T, 0.0),
+    _p("T", "K", "gas temperature (D8)", _G.T, 0.0),
     _p("P_atm", "Pa", "atmospheric pressure, absolute (TABLE I)", _G.P_atm, 0.0),
 )
 VALVE = (
     _p("A_max", "m2", "largest equivalent valve area (TABLE I)", _V.A_max, 0.0),
-    _p("P_s", "Pa", "supply pressure, gauge (TABLE I, MODEL-NOTES 7)", _V.P_s, 0.0),
-    _p("C_f", "1", "discharge coefficient (MODEL-NOTES 8)", _V.C_f, 0.0, 1.0),
+    _p("P_s", "Pa", "supply pressure, gauge (TABLE I, D7)", _V.P_s, 0.0),
+    _p("C_f", "1", "discharge coefficient (D8)", _V.C_f, 0.0, 1.0),
     _p("C_r", "1", "critical pressure ratio, choked below (TABLE I)", _V.C_r, 0.0, 1.0),
     _p("laminar_ratio", "1", "pressure ratio above which the flow is linearised to zero (eq 11 regularised)",
        _V.laminar_ratio, 0.0, 1.0),
@@ -71,15 +71,15 @@ FORCE = (
 LOAD = (
     _p("J", "kg.m2", "moment of inertia about the knee (TABLE I: the mechanism)", _L.J, 0.0),
     _p("xi", "N.m.s/rad", "viscous friction (neglected in the paper)", _L.xi, 0.0),
-    _p("G", "N.m", "largest gravity torque (TABLE I, MODEL-NOTES 6)", _L.G, 0.0),
+    _p("G", "N.m", "largest gravity torque (TABLE I, D6)", _L.G, 0.0),
     _p("theta_h", "rad", "thigh angle from the vertical (0 standing)", _L.theta_h),
 )
 CONTROLLER = (
-    _p("lam", "1/s", "sliding-surface bandwidth lambda (TABLE I, MODEL-NOTES 12)", _C.lam, 0.0),
+    _p("lam", "1/s", "sliding-surface bandwidth lambda (TABLE I, D12)", _C.lam, 0.0),
     _p("k1", "rad/s3", "robust gain of sigma1 (TABLE I)", _C.k1, 0.0),
     _p("phi1", "rad/s2", "boundary layer of sigma1 (TABLE I)", _C.phi1, 0.0),
-    _p("k2", "Pa/s", "robust gain of sigma2 (TABLE I, MODEL-NOTES 12)", _C.k2, 0.0),
-    _p("phi2", "Pa", "boundary layer of sigma2 (TABLE I, MODEL-NOTES 12)", _C.phi2, 0.0),
+    _p("k2", "Pa/s", "robust gain of sigma2 (TABLE I, D12)", _C.k2, 0.0),
+    _p("phi2", "Pa", "boundary layer of sigma2 (TABLE I, D12)", _C.phi2, 0.0),
     _p("period", "s", "sampling period (100 Hz, section IV)", _C.period, 0.0),
     _p("acceleration_measured", "", "use the input ddtheta in sigma1 instead of the model acceleration",
        _C.acceleration == "measured", type_="Boolean"),

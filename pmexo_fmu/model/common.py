@@ -1,9 +1,13 @@
 """Constants and parameters shared by several stages of the plant.
 
 Units are SI throughout: m, kg, s, rad, Pa, K. Pressures named ``P_*`` without
-qualification are **gauge** Pa (MODEL-NOTES 7); functions that need absolute
+qualification are **gauge** Pa (D7); functions that need absolute
 pressure say so in their argument names (``p_abs``). The force law alone works in
 gauge bar, as the paper's fit does (eq 6).
+
+``Dn`` in this package's docstrings and in the FMUs' descriptions names decision n
+of the model documentation (``docs/model.md``, section Decisions): each place
+where the project reads the paper's garbled or contradictory text, with its reason.
 
 Standard library only: this module travels inside the FMUs.
 """
@@ -38,14 +42,14 @@ def require_finite(obj) -> None:
 
 @dataclass(frozen=True)
 class GasParams:
-    """Air and ambient conditions (TABLE I, MODEL-NOTES 8)."""
+    """Air and ambient conditions (TABLE I, D8)."""
 
     gamma: float = 1.4
     """Ratio of specific heats, - (TABLE I)."""
     R: float = 287.0
     """Specific gas constant of air, J/(kg K) (TABLE I)."""
     T: float = 293.15
-    """Gas temperature, K (not in the paper: MODEL-NOTES 8)."""
+    """Gas temperature, K (not in the paper: D8)."""
     P_atm: float = 101.0e3
     """Atmospheric pressure, Pa absolute (TABLE I)."""
 
@@ -69,9 +73,9 @@ class MuscleGeometry:
     r: float = 0.03
     """Moment arm of the cables, m (TABLE I)."""
     theta_F0: float = 0.0
-    """Knee angle at which the flexor pair has no contraction, rad (TABLE I, MODEL-NOTES 1)."""
+    """Knee angle at which the flexor pair has no contraction, rad (TABLE I, D1)."""
     theta_E0: float = math.pi / 2.0
-    """Knee angle at which the extensor pair has no contraction, rad (TABLE I, MODEL-NOTES 1)."""
+    """Knee angle at which the extensor pair has no contraction, rad (TABLE I, D1)."""
     a1: float = -0.01172
     """Volume fit, m (eq 9, TABLE I)."""
     a2: float = 2.803e-3

@@ -1,4 +1,4 @@
-"""The MIMO sliding-mode controller (eq 12-51, MODEL-NOTES 10-13).
+"""The MIMO sliding-mode controller (eq 12-51, D10-D13).
 
 Outputs: knee angle ``y1 = theta`` and average pressure ``y2 = (P_F + P_E)/2``
 (eq 14). Sliding surfaces (eq 31-32):
@@ -6,7 +6,7 @@ Outputs: knee angle ``y1 = theta`` and average pressure ``y2 = (P_F + P_E)/2``
     sigma1 = lam^2 e + 2 lam e' + e''        e = theta - theta_ref
     sigma2 = (P_F + P_E)/2 - P0_ref
 
-Their derivatives (eq 34, with 2 lam where eq 34/37 print lam: MODEL-NOTES 11):
+Their derivatives (eq 34, with 2 lam where eq 34/37 print lam: D11):
 
     sigma1' = h1 + s1 + q1 mdot_F + q2 mdot_E
     sigma2' = h2 + s2 + q3 mdot_F + q4 mdot_E
@@ -21,11 +21,11 @@ with ``a = theta''`` the model acceleration (L_f^2 y1, eq 21) and
 where ``dP_i/dt = f_i + g_i mdot_i`` is eq 8 split into its drift
 ``f_i = -gamma P_i,abs V_i'/V_i`` and gain ``g_i = gamma R T / V_i``. Every
 partial derivative is taken of the plant as implemented here (eq 4-7 with the
-signs of MODEL-NOTES 2, the cable clip, gravity), not of the printed eq 17/26-27.
+signs of D2, the cable clip, gravity), not of the printed eq 17/26-27.
 
 The paper's inputs are the valve areas, but ``mdot_i = A_i Lambda_i`` and Lambda
 depends on the flow direction, i.e. on the sign of the command, as does B(P): the
-system is not affine in A (MODEL-NOTES 10). It is affine in the mass flows, so the
+system is not affine in A (D10). It is affine in the mass flows, so the
 law (eq 38-40, 50) is solved for them,
 
     mdot = Qm^-1 (u_eq + u_rob),  u_eq = -H - S,
@@ -60,7 +60,7 @@ ACCELERATION_SOURCES = ("model", "measured")
 
 @dataclass(frozen=True)
 class ControllerParams:
-    """Gains of the SMC (TABLE I as read in MODEL-NOTES 12) and its plant model."""
+    """Gains of the SMC (TABLE I as read in D12) and its plant model."""
 
     lam: float = 8.0
     """Sliding-surface bandwidth lambda, 1/s (TABLE I's 458 deg/s read as 8 rad/s)."""
@@ -69,9 +69,9 @@ class ControllerParams:
     phi1: float = 3.2e5
     """Boundary layer of sigma1, rad/s^2 (TABLE I; only k1/phi1 = 31.25 1/s matters)."""
     k2: float = 5.0e4
-    """Robust gain of sigma2, Pa/s (TABLE I, MODEL-NOTES 12)."""
+    """Robust gain of sigma2, Pa/s (TABLE I, D12)."""
     phi2: float = 8.0e3
-    """Boundary layer of sigma2, Pa (TABLE I's 8 read in kPa, MODEL-NOTES 12)."""
+    """Boundary layer of sigma2, Pa (TABLE I's 8 read in kPa, D12)."""
     period: float = 0.01
     """Sampling period, s (100 Hz, section IV)."""
     acceleration: str = "model"

@@ -1,15 +1,15 @@
 """Stage 3: force of the muscles and the net joint torque (eq 2, 4-7).
 
 Each muscle follows the modified Reynolds model fitted in the paper (eq 6), read
-as ``L = F(P) + B(P) dx/dt + K(P) x`` (MODEL-NOTES 2) with ``P`` in gauge bar,
+as ``L = F(P) + B(P) dx/dt + K(P) x`` (D2) with ``P`` in gauge bar,
 ``x`` the contraction (m) and ``L`` the cable force (N). The muscle mass term
 ``M x''`` of eq 4 is dropped, as the paper does (moving mass < 5 % of the shank).
 
 - ``K(P)`` is piecewise linear with a jump at 2 bar as printed, or switched at the
-  intersection of its pieces (~1.818 bar) where it is continuous (MODEL-NOTES 3).
+  intersection of its pieces (~1.818 bar) where it is continuous (D3).
 - ``B(P)`` uses the inflation or deflation coefficients by the side's flow
-  direction, keeping the last one while the flow is zero (MODEL-NOTES 5).
-- A cable cannot push: ``L >= 0`` (MODEL-NOTES 4).
+  direction, keeping the last one while the flow is zero (D5).
+- A cable cannot push: ``L >= 0`` (D4).
 
 Net torque (eq 7): ``tau = n r (L_F - L_E)`` with ``n`` muscles per side.
 
@@ -52,11 +52,11 @@ class ForceParams:
     """Damping per bar while deflating, N s/(m bar)."""
     k_switch: str = "paper"
     """Where K(P) changes piece: ``"paper"`` at ``k_switch_bar`` (2 bar, a jump of
-    ~4.7 kN/m), ``"continuous"`` where the pieces intersect (MODEL-NOTES 3)."""
+    ~4.7 kN/m), ``"continuous"`` where the pieces intersect (D3)."""
     k_switch_bar: float = 2.0
     """Switch pressure of the ``"paper"`` K(P), gauge bar (eq 6)."""
     cable_slack: bool = True
-    """Clip each muscle's force at >= 0: a cable cannot push (MODEL-NOTES 4)."""
+    """Clip each muscle's force at >= 0: a cable cannot push (D4)."""
 
     def __post_init__(self):
         require_finite(self)
@@ -134,7 +134,7 @@ def joint_torque(L_F: float, L_E: float, geo: MuscleGeometry) -> float:
 
 
 def flow_mode(mdot: float, previous: bool) -> bool:
-    """Hysteresis mode of one side: True while inflating (MODEL-NOTES 5).
+    """Hysteresis mode of one side: True while inflating (D5).
 
     Decided by the sign of the mass flow into the muscles; unchanged while the
     flow is exactly zero.

@@ -1,4 +1,4 @@
-"""Stage 4: load dynamics of the knee joint (eq 3, MODEL-NOTES 6).
+"""Stage 4: load dynamics of the knee joint (eq 3, D6).
 
 ``J theta'' = tau + tau_h - xi theta' - G sin(theta - theta_h)``
 
@@ -22,14 +22,14 @@ from .common import require, require_finite
 
 @dataclass(frozen=True)
 class LoadParams:
-    """Inertia, friction and gravity of the moving joint (TABLE I, MODEL-NOTES 6, 17)."""
+    """Inertia, friction and gravity of the moving joint (TABLE I, D6, D17)."""
 
     J: float = 0.2
     """Moment of inertia about the knee axis, kg m^2 (TABLE I: the mechanism alone)."""
     xi: float = 0.0
     """Viscous friction, N m s/rad (neglected in the paper)."""
     G: float = 20.0
-    """Largest gravity torque, N m (TABLE I, read as a torque: MODEL-NOTES 6)."""
+    """Largest gravity torque, N m (TABLE I, read as a torque: D6)."""
     theta_h: float = 0.0
     """Thigh angle from the vertical, rad (0 standing)."""
 

@@ -3,7 +3,7 @@
 The state is ``x = (theta, dtheta, P_F, P_E)`` (rad, rad/s, gauge Pa), as eq 12;
 the inputs are the commanded valve areas ``(A_F, A_E)`` (m^2, eq 13) and the
 human's torque ``tau_h`` (N m). The hysteresis modes (inflating or not, per side)
-are a discrete state carried between steps (MODEL-NOTES 5).
+are a discrete state carried between steps (D5).
 
 Standard library only: this module travels inside the FMUs.
 """

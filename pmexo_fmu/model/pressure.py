@@ -1,6 +1,6 @@
 """Stage 2: pressure dynamics of the muscles (eq 2, 8, 9).
 
-Contraction from the knee angle (eq 2, with MODEL-NOTES 1's angles):
+Contraction from the knee angle (eq 2, with D1's angles):
 ``x_F = r (theta - theta_F0)``, ``x_E = r (theta_E0 - theta)``.
 Volume of the two muscles of one side (eq 9): ``V = n (a1 x^2 + a2 x + a3)``.
 Adiabatic filling (eq 8): ``dP/dt = (gamma R T mdot - gamma P_abs dV/dt) / V``.

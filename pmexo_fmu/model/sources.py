@@ -1,5 +1,5 @@
 """Scenario sources: the gait reference, the average-pressure schedule, the human
-torque, and the subjects' leg segments (section IV, MODEL-NOTES 15-17).
+torque, and the subjects' leg segments (section IV, D15-D17).
 
 Standard library only: this module travels inside the FMUs.
 """
@@ -49,7 +49,7 @@ class GaitReference:
 
     ``theta(t) = c0 + sum_k a_k cos(k w t) + b_k sin(k w t)``, ``w = 2 pi f``, rad;
     ``t = 0`` is heel strike (0 % of the cycle). Derivatives are analytic, up to
-    the third, which sigma1' needs (MODEL-NOTES 15).
+    the third, which sigma1' needs (D15).
     """
 
     frequency: float = 0.2
@@ -194,7 +194,7 @@ class HumanTorque:
     ``"relaxed"``: zero. ``"obstruct"``: the subject resists the mechanism's
     flexion with ``magnitude`` N m from ``start`` to ``end`` of each gait cycle
     (fractions; the paper's window runs from the start of swing to maximum
-    flexion, ~60-72 %: MODEL-NOTES 16), rising and falling with cosine ramps of
+    flexion, ~60-72 %: D16), rising and falling with cosine ramps of
     ``ramp`` (fraction of the cycle) inside the window.
     """
 
@@ -255,7 +255,7 @@ class Subject:
 
 
 class LegSegment(NamedTuple):
-    """Shank and foot of a subject, about the knee (Winter's tables, MODEL-NOTES 17)."""
+    """Shank and foot of a subject, about the knee (Winter's tables, D17)."""
 
     mass: float
     """kg: 0.061 M."""

@@ -4,7 +4,7 @@ Each side of the antagonistic pair has one 3/5 proportional valve. Its signed
 equivalent area ``A`` connects the muscle to the supply (``A > 0``, inflation) or
 to the atmosphere (``A < 0``, deflation). The mass flow is compressible orifice
 flow, choked or unchoked by the pressure ratio (eq 11 in its standard form,
-MODEL-NOTES 8). Flow runs from the higher to the lower pressure whatever the
+D8). Flow runs from the higher to the lower pressure whatever the
 sign of ``A``, so reverse flow (muscle above supply, or below atmosphere) is
 handled by the same law.
 
@@ -24,26 +24,26 @@ VALVE_MODELS = ("ideal", "deadband")
 
 @dataclass(frozen=True)
 class ValveParams:
-    """Valve and supply constants (TABLE I, eq 51, MODEL-NOTES 7, 8, 13)."""
+    """Valve and supply constants (TABLE I, eq 51, D7, D8, D13)."""
 
     A_max: float = 2.84e-5
     """Largest equivalent orifice area, m^2 (TABLE I)."""
     P_s: float = 606.0e3
-    """Supply pressure, Pa **gauge** (TABLE I read as gauge: MODEL-NOTES 7)."""
+    """Supply pressure, Pa **gauge** (TABLE I read as gauge: D7)."""
     C_f: float = 0.7
-    """Discharge coefficient, - (not in the paper: MODEL-NOTES 8)."""
+    """Discharge coefficient, - (not in the paper: D8)."""
     C_r: float = 0.528
     """Critical pressure ratio between choked and unchoked flow, - (TABLE I)."""
     laminar_ratio: float = 0.999
     """Pressure ratio above which the unchoked law is replaced by its linear
     interpolation to zero flow at ratio 1. The printed law has an infinite slope
-    at ratio 1 (MODEL-NOTES 8), which makes the pressure ODE non-Lipschitz; the
+    at ratio 1 (D8), which makes the pressure ODE non-Lipschitz; the
     linear piece removes that with a flow change of < 0.1 % of the choked flow.
     Set to 1.0 for the printed law."""
     model: str = "ideal"
     """``"ideal"``: the plant takes the commanded area. ``"deadband"``: the area
     follows the voltage of eq 51 through its outer branches only, with no flow
-    between 4.745 V and 5.255 V (MODEL-NOTES 13)."""
+    between 4.745 V and 5.255 V (D13)."""
     U_slope: float = 178592.0
     """Slope of the outer branches of eq 51, V/m^2."""
     U_open: float = 5.255
@@ -57,9 +57,9 @@ class ValveParams:
     center_band: float = 0.02
     """Half-width of the centre branch of eq 51 as a fraction of ``A_max``."""
     U_min: float = 0.0
-    """Lowest valve voltage, V (MODEL-NOTES 13)."""
+    """Lowest valve voltage, V (D13)."""
     U_max: float = 10.0
-    """Highest valve voltage, V (MODEL-NOTES 13)."""
+    """Highest valve voltage, V (D13)."""
 
     def __post_init__(self):
         require_finite(self)
@@ -87,7 +87,7 @@ def _unchoked(ratio: float, p_up_abs: float, gas: GasParams, valve: ValveParams)
 
 
 def flow_function(p_up_abs: float, p_down_abs: float, gas: GasParams, valve: ValveParams) -> float:
-    """Mass flux per unit area Lambda(P_u, P_d), kg/(s m^2) (eq 11, MODEL-NOTES 8).
+    """Mass flux per unit area Lambda(P_u, P_d), kg/(s m^2) (eq 11, D8).
 
     ``p_up_abs >= p_down_abs > 0``, both absolute Pa.
     Choked (P_d/P_u <= C_r): C_f P_u sqrt(g/(RT)) (2/(g+1))^((g+1)/(2(g-1))).
@@ -150,7 +150,7 @@ def valve_voltage(A: float, valve: ValveParams) -> float:
     """Valve voltage for a commanded area, V (eq 51), clipped to [U_min, U_max].
 
     As printed, eq 51 jumps backwards at +-center_band*A_max and exceeds 10 V at
-    A_max (MODEL-NOTES 13); the clip keeps the voltage in the valve's range.
+    A_max (D13); the clip keeps the voltage in the valve's range.
     """
     band = valve.center_band * valve.A_max
     if A > band:
@@ -163,7 +163,7 @@ def valve_voltage(A: float, valve: ValveParams) -> float:
 
 
 def area_from_voltage(U: float, valve: ValveParams) -> float:
-    """Physical area of a dead-band valve at voltage U, m^2 (MODEL-NOTES 13).
+    """Physical area of a dead-band valve at voltage U, m^2 (D13).
 
     The outer branches of eq 51 inverted; no flow between ``U_exhaust`` and
     ``U_open``. Saturated at +-A_max.
