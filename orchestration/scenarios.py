@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from pmexo_fmu.errors import PmexoError
 from pmexo_fmu.fmus import fmu_class
-from pmexo_fmu.fmus.params import parameter_values
+from pmexo_fmu.fmus.params import parameter_values, sensor_values
 from pmexo_fmu.scenarios import ScenarioSetup
 from pmexo_fmu.signals import COMPONENTS
 
@@ -33,15 +33,18 @@ class StepSizes:
     """SlidingModeController and GaitReference; None: the controller's period."""
     base: float | None = None
     """The master's tick; None: the smallest of the others."""
+    sensors: float | None = None
+    """Sensors; None: the sensing period (1 kHz)."""
 
-    def resolved(self, period: float) -> "StepSizes":
+    def resolved(self, period: float, sensor_period: float = 1.0e-3) -> "StepSizes":
         ctrl = self.controller if self.controller is not None else period
-        base = self.base if self.base is not None else min(self.pneumatics, self.mechanics, ctrl)
-        return StepSizes(self.pneumatics, self.mechanics, ctrl, base)
+        sens = self.sensors if self.sensors is not None else sensor_period
+        base = self.base if self.base is not None else min(self.pneumatics, self.mechanics, ctrl, sens)
+        return StepSizes(self.pneumatics, self.mechanics, ctrl, base, sens)
 
 
 GROUPS = {
-    "reference": "controller", "controller": "controller",
+    "reference": "controller", "controller": "controller", "sensors": "sensors",
     "valve": "pneumatics", "muscle_pressure": "pneumatics",
     "muscle_force": "mechanics", "knee": "mechanics", "human": "mechanics",
 }
@@ -49,11 +52,13 @@ GROUPS = {
 CONNECTIONS = [
     *[(f"reference.{v}", f"controller.{v}") for v in
       ("theta_ref", "dtheta_ref", "ddtheta_ref", "dddtheta_ref", "P0_ref", "dP0_ref")],
-    *[(f"knee.{v}", f"{c}.{v}") for v in ("theta", "dtheta") for c in ("controller", "muscle_pressure",
+    *[(f"knee.{v}", f"{c}.{v}") for v in ("theta", "dtheta") for c in ("sensors", "muscle_pressure",
                                                                        "muscle_force")],
-    ("knee.ddtheta_meas", "controller.ddtheta"),
-    *[(f"muscle_pressure.{v}", f"{c}.{v}") for v in ("P_F", "P_E") for c in ("controller", "valve",
+    ("knee.ddtheta_meas", "sensors.ddtheta"),
+    *[(f"muscle_pressure.{v}", f"{c}.{v}") for v in ("P_F", "P_E") for c in ("sensors", "valve",
                                                                               "muscle_force")],
+    # the controller sees the plant only through the 1 kHz sensing stage (D21)
+    *[(f"sensors.{v}_meas", f"controller.{v}") for v in ("theta", "dtheta", "ddtheta", "P_F", "P_E")],
     ("controller.A_F", "valve.A_F"), ("controller.A_E", "valve.A_E"),
     *[(f"valve.{v}", f"{c}.{v}") for v in ("mdot_F", "mdot_E") for c in ("muscle_pressure", "muscle_force")],
     ("muscle_force.tau", "knee.tau"),
@@ -69,14 +74,14 @@ def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSize
                     stop_time: float | None = None) -> System:
     """The co-simulation system of a scenario (see :func:`pmexo_fmu.scenarios.build`)."""
     plant, cp = setup.plant, setup.controller
-    st = steps.resolved(cp.period)
+    st = steps.resolved(cp.period, setup.sensors.period)
     x0 = setup.initial_state
 
     def comp(name, extra):
         model = COMPONENTS[name]
         cls = fmu_class(model)
-        params = parameter_values(cls.PORTS, plant if name != "controller" else cp.model,
-                                  cp if name == "controller" else None)
+        params = {} if name == "sensors" else parameter_values(
+            cls.PORTS, plant if name != "controller" else cp.model, cp if name == "controller" else None)
         params.update(extra)
         return Component(name, fmu_path(fmu_dir, model), getattr(st, GROUPS[name]), params)
 
@@ -88,6 +93,7 @@ def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSize
         comp("human", {
             "obstruct": h.mode == "obstruct", "magnitude": h.magnitude, "window_start": h.start,
             "window_end": h.end, "ramp": h.ramp, "gait_frequency": h.frequency}),
+        comp("sensors", sensor_values(setup.sensors)),
         comp("controller", {}),
         comp("valve", {}),
         comp("muscle_pressure", {"P_F_start": x0.P_F, "P_E_start": x0.P_E, "max_step": min(st.pneumatics, 1e-3)}),

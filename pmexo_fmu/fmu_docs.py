@@ -45,20 +45,36 @@ Per muscle, P in gauge bar (eq 4-6, D2-D5):
     "KneeLoad": """\
 States θ, θ̇, torques held over each step (eq 3, D6):
 
-- J θ̈ = τ + τ_h − ξθ̇ − G sin(θ − θ_h)
+- J θ̈ = τ + τ_h − ξθ̇ − G sin(θ − θ_h) + τ_stop
+- end stops (D20): τ_stop = max(0, k_s(θ_ext − θ) − c_s θ̇) below `stop_extension`,
+  min(0, −k_s(θ − θ_flex) − c_s θ̇) above `stop_flexion`, 0 between (output `tau_stop`)
 
 Integrated with RK4 substeps of at most `max_step`.""",
     "SlidingModeController": """\
 Sampled every `period` (100 Hz) with zero-order hold (eq 31-51; derivation in
 [docs/model.md](../model.md)):
 
-- σ₁ = λ²e + 2λė + (θ̈ − θ̈_ref), e = θ − θ_ref, with θ̈ the model's (or the input `ddtheta`
-  with `acceleration_measured`); σ₂ = (P_F + P_E)/2 − P0_ref
+- σ₁ = λ²e + 2λė + (θ̈ − θ̈_ref), e = θ − θ_ref, with θ̈ the input `ddtheta` (the measured
+  acceleration, `acceleration_measured` = true, the default: D11) or the model's
+  acceleration (`acceleration_measured` = false); σ₂ = (P_F + P_E)/2 − P0_ref
 - mass flows ṁ = Q⁻¹(−H − S − [k₁ sat(σ₁/φ₁), k₂ sat(σ₂/φ₂)]), the flow directions resolved
   explicitly; areas A = ṁ/Λ saturated at ±A_max; voltages by eq 51, clipped to 0-10 V.
 
 Its outputs are direct feedthrough of its inputs at a sample instant: a master that
 orders the exchange by the declared dependencies applies the command without delay.""",
+    "Sensors": """\
+Sampled every `period` (1 kHz) with zero-order hold (section IV, D21):
+
+- ideal (`realistic` = false, the default): every output is its input at the sample.
+- realistic: θ_q = `angle_quantum`·round(θ/`angle_quantum`); P_meas = P + `pressure_noise`·n,
+  n standard normal, a pure function of (`seed`, sample, channel);
+  v_raw = (θ_q[k] − θ_q[k−1])/T, v = LP(v_raw; `velocity_cutoff`);
+  a_raw = (v[k] − v[k−1])/T, a = LP(a_raw; `acceleration_cutoff`), LP a second-order
+  Butterworth low-pass (bilinear, pre-warped). The first sample starts the filters settled
+  on the inputs `dtheta` and `ddtheta`.
+
+Direct feedthrough at a sample: a master that orders the exchange passes the reading to
+the controller at the same instant.""",
     "GaitReference": """\
 - θ_ref(t) = c₀ + Σₖ aₖ cos(kωt) + bₖ sin(kωt), ω = 2π·`gait_frequency`: a least-squares
   Fourier fit with `harmonics` terms of the normative knee-flexion curve carried in the FMU
@@ -96,6 +112,12 @@ REFERENCE_RUNS = {
                 "dddtheta_ref": lambda t: -1.6 * np.pi ** 3 * np.cos(2 * np.pi * t),
                 "P0_ref": lambda t: 300e3 + 0 * t, "dP0_ref": lambda t: 0 * t, "ddtheta": lambda t: 0 * t},
         outputs=["A_F", "A_E", "U_F", "U_E", "sigma1", "sigma2"], stop=1.0, step=0.01, start={}),
+    "Sensors": dict(
+        inputs={"theta": lambda t: 0.6 + 0.5 * np.sin(2 * np.pi * t), "dtheta": lambda t: np.pi * np.cos(2 * np.pi * t),
+                "ddtheta": lambda t: -2 * np.pi ** 2 * np.sin(2 * np.pi * t),
+                "P_F": lambda t: 300e3 + 0 * t, "P_E": lambda t: 250e3 + 0 * t},
+        outputs=["theta_meas", "dtheta_meas", "ddtheta_meas", "P_F_meas", "P_E_meas"], stop=1.0, step=1e-3,
+        start={"realistic": True}),
     "GaitReference": dict(
         inputs={}, outputs=["theta_ref", "dtheta_ref", "ddtheta_ref", "dddtheta_ref", "P0_ref", "dP0_ref"],
         stop=5.0, step=0.01, start={"p0_schedule": "0:200000,2:320000", "p0_ramp": 1.0}),

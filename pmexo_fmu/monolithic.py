@@ -24,6 +24,7 @@ import numpy as np
 from .errors import ModelDomainError, ScenarioError, SimulationError
 from .model.controller import Reference, smc_control
 from .model.plant import PlantState, plant_signals
+from .model.sensors import sense
 from .scenarios import ScenarioSetup
 from .signals import COLUMNS
 
@@ -63,24 +64,36 @@ def run_monolithic(
     """Simulate ``setup`` and return the recorded rows.
 
     ``integrator``: ``"rk4"`` (fixed step ``step``, s, a divisor of the controller
-    period) or ``"solve_ivp"`` (DOP853 with ``rtol`` and ``atol`` restarted at
+    period, and of the sensing period with realistic sensors) or ``"solve_ivp"`` (DOP853 with ``rtol`` and ``atol`` restarted at
     every sample). ``on_row`` receives every recorded row as it is made (a
     streaming recorder), ``progress`` the simulated time after every sample.
+
+    The sensing stage (D21) samples the plant every ``setup.sensors.period``; the
+    controller reads its latest reading. The acceleration a sensor sees at an
+    instant is the plant's under the command held over the interval that ends there.
     """
     if integrator not in INTEGRATORS:
         raise ScenarioError(f"unknown integrator {integrator!r}; choose one of {INTEGRATORS}")
     period = setup.controller.period
+    sp = setup.sensors
     if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0.0):
         raise ScenarioError(f"integration step {step!r} s must be > 0")
     n_samples = _ticks(setup.stop_time, period, "stop time", "controller period")
-    n_sub = _ticks(period, step, "controller period", "integration step") if integrator == "rk4" else 0
+    n_sense = _ticks(period, sp.period, "controller period", "sensor period")
+    # An ideal sensor's intermediate samples change nothing: integrate whole controller periods.
+    if sp.mode == "ideal":
+        n_sense = 1
+    interval = period / n_sense
+    n_sub = _ticks(interval, step, "sensor period" if n_sense > 1 else "controller period",
+                   "integration step") if integrator == "rk4" else 0
 
     plant, cp, ref_fn, sched, human = setup.plant, setup.controller, setup.reference, setup.schedule, setup.human
     measured = cp.acceleration == "measured"
     x = tuple(setup.initial_state)
     plant_modes = setup.initial_modes
     ctrl_modes = setup.initial_modes
-    u_prev = (0.0, 0.0)
+    held = (0.0, 0.0)
+    sensor_state = None
     rows: list[list[float]] = []
     t0 = _time.perf_counter()
 
@@ -90,6 +103,17 @@ def run_monolithic(
             raise SimulationError("human", "tau_h", t, tau_h, "input is not finite")
         s = plant_signals(PlantState(*y), A_F, A_E, tau_h, modes, plant)
         return y[1], s.ddtheta, s.dP_F, s.dP_E, s
+
+    def sample(t, state):
+        # The sensors see the state and the acceleration under the command held until t.
+        acc = plant_signals(PlantState(*x), held[0], held[1], human(t), plant_modes, plant).ddtheta
+        return sense(state, x[0], x[1], acc, x[2], x[3], sp)
+
+    def guard(fn, t, *args):
+        try:
+            return fn(*args)
+        except ModelDomainError as exc:
+            raise SimulationError(exc.component, exc.variable, t, exc.value, exc.requirement) from exc
 
     for k in range(n_samples + 1):
         t = k * period
@@ -101,21 +125,28 @@ def run_monolithic(
         P0, dP0 = sched(t)
         tau_h = human(t)
         ref = Reference(r.theta, r.dtheta, r.ddtheta, r.dddtheta, P0, dP0)
-        try:
-            acc = None
-            if measured:
-                acc = plant_signals(PlantState(*x), u_prev[0], u_prev[1], tau_h, plant_modes, plant).ddtheta
-            u = smc_control(x[0], x[1], x[2], x[3], ref, cp, ctrl_modes, acc)
-        except ModelDomainError as exc:
-            raise SimulationError(exc.component, exc.variable, t, exc.value, exc.requirement) from exc
+        m, sensor_state = guard(sample, t, t, sensor_state)
+        u = guard(smc_control, t, m.theta, m.dtheta, m.P_F, m.P_E, ref, cp, ctrl_modes,
+                  m.ddtheta if measured else None)
         ctrl_modes = (u.inflating_F, u.inflating_E)
-        try:
-            s = plant_signals(PlantState(*x), u.A_F, u.A_E, tau_h, plant_modes, plant)
-        except ModelDomainError as exc:
-            raise SimulationError(exc.component, exc.variable, t, exc.value, exc.requirement) from exc
-        row = [t, x[0], x[1], s.ddtheta, x[2], x[3], s.mdot_F, s.mdot_E, s.L_F, s.L_E, s.tau,
-               u.A_F, u.A_E, u.U_F, u.U_E, u.sigma1, u.sigma2,
-               r.theta, r.dtheta, r.ddtheta, r.dddtheta, P0, dP0, tau_h]
+        s = guard(plant_signals, t, PlantState(*x), u.A_F, u.A_E, tau_h, plant_modes, plant)
+        values = {
+            "time": t, "knee.theta": x[0], "knee.dtheta": x[1], "knee.ddtheta": s.ddtheta,
+            "knee.tau_stop": s.tau_stop, "muscle_pressure.P_F": x[2], "muscle_pressure.P_E": x[3],
+            "valve.mdot_F": s.mdot_F, "valve.mdot_E": s.mdot_E,
+            "muscle_force.F_F": s.L_F, "muscle_force.F_E": s.L_E, "muscle_force.tau": s.tau,
+            "sensors.theta_meas": m.theta, "sensors.dtheta_meas": m.dtheta, "sensors.ddtheta_meas": m.ddtheta,
+            "sensors.P_F_meas": m.P_F, "sensors.P_E_meas": m.P_E,
+            "controller.A_F": u.A_F, "controller.A_E": u.A_E, "controller.U_F": u.U_F, "controller.U_E": u.U_E,
+            "controller.sigma1": u.sigma1, "controller.sigma2": u.sigma2,
+            "reference.theta_ref": r.theta, "reference.dtheta_ref": r.dtheta, "reference.ddtheta_ref": r.ddtheta,
+            "reference.dddtheta_ref": r.dddtheta, "reference.P0_ref": P0, "reference.dP0_ref": dP0,
+            "human.tau_h": tau_h,
+        }
+        if k == 0 and set(values) != set(COLUMNS):
+            raise SimulationError("monolithic", "columns", t, sorted(set(values) ^ set(COLUMNS)),
+                                  "the recorded values do not match the signal table")
+        row = [values[c] for c in COLUMNS]
         rows.append(row)
         if on_row is not None:
             on_row(row)
@@ -123,15 +154,17 @@ def run_monolithic(
             progress(t)
         if k == n_samples:
             break
-        A_F, A_E = u.A_F, u.A_E
-        u_prev = (A_F, A_E)
-        try:
+        held = (u.A_F, u.A_E)
+        for j in range(n_sense):
+            tj = t + j * interval
             if integrator == "rk4":
-                x, plant_modes = _rk4_interval(deriv, t, x, A_F, A_E, plant_modes, step, n_sub)
+                x, plant_modes = guard(_rk4_interval, tj, deriv, tj, x, held[0], held[1], plant_modes,
+                                       interval / n_sub, n_sub)
             else:
-                x, plant_modes = _ivp_interval(deriv, t, t + period, x, A_F, A_E, plant_modes, rtol, atol)
-        except ModelDomainError as exc:
-            raise SimulationError(exc.component, exc.variable, t, exc.value, exc.requirement) from exc
+                x, plant_modes = guard(_ivp_interval, tj, deriv, tj, tj + interval, x, held[0], held[1],
+                                       plant_modes, rtol, atol)
+            if j < n_sense - 1:
+                _, sensor_state = guard(sample, tj + interval, tj + interval, sensor_state)
     wall = _time.perf_counter() - t0
     return RunResult(COLUMNS, np.asarray(rows, dtype=float), wall)
 

@@ -85,10 +85,10 @@ def run_scenario(
     else:
         from orchestration.scenarios import StepSizes
 
-        steps = (steps or StepSizes()).resolved(setup.controller.period)
+        steps = (steps or StepSizes()).resolved(setup.controller.period, setup.sensors.period)
         summary.update(algorithm=algorithm, step_sizes_s={
-            "pneumatics": steps.pneumatics, "mechanics": steps.mechanics, "controller": steps.controller,
-            "base": steps.base})
+            "pneumatics": steps.pneumatics, "mechanics": steps.mechanics, "sensors": steps.sensors,
+            "controller": steps.controller, "base": steps.base})
         from pmexo_fmu.build import ensure_fmus
 
         ensure_fmus(fmu_dir, log=(lambda m: print(f"pmexo: {m}", file=sys.stderr)) if progress else None)

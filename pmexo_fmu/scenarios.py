@@ -21,12 +21,14 @@ from .errors import ParameterError, ScenarioError
 from .model.controller import ACCELERATION_SOURCES, ControllerParams
 from .model.force import K_SWITCHES
 from .model.plant import PlantParams, PlantState, plant_signals
+from .model.sensors import SENSOR_MODES, SensorParams
 from .model.sources import (
     HUMAN_MODES, SUBJECTS, GaitReference, HumanTorque, PressureSchedule, leg_segment,
 )
 from .model.valve import VALVE_MODELS
 
 SUBJECT_CHOICES = ("none",) + tuple(SUBJECTS)
+_SENSORS = SensorParams()
 
 
 @dataclass(frozen=True)
@@ -84,8 +86,20 @@ COMMON = _specs(
     ParamSpec("obstruct_ramp", 0.02, "rise and fall of the obstruction, fraction of the gait cycle"),
     ParamSpec("valve", "ideal", "plant valve: ideal area, or deadband (eq 51 through a 4.745-5.255 V dead band)",
               str, VALVE_MODELS),
-    ParamSpec("acceleration", "model", "theta'' in sigma1: the controller's model value or the measured one",
+    ParamSpec("acceleration", ControllerParams().acceleration,
+              "theta'' in sigma1: the measured acceleration (eq 31, D11) or the controller's model value (eq 21)",
               str, ACCELERATION_SOURCES),
+    ParamSpec("sensors", _SENSORS.mode, "1 kHz sensing: ideal (the plant's own values) or realistic "
+              "(quantised angle, noisy pressures, filtered differences; D21)", str, SENSOR_MODES),
+    ParamSpec("angle_quantum_deg", round(math.degrees(_SENSORS.angle_quantum), 6),
+              "realistic sensing: encoder resolution, deg (assumed 12 bits per turn)"),
+    ParamSpec("pressure_noise_kpa", _SENSORS.pressure_noise / 1e3,
+              "realistic sensing: standard deviation of the pressure noise, kPa (assumed)"),
+    ParamSpec("velocity_cutoff_hz", _SENSORS.velocity_cutoff,
+              "realistic sensing: cutoff of the velocity filter, Hz (assumed)"),
+    ParamSpec("acceleration_cutoff_hz", _SENSORS.acceleration_cutoff,
+              "realistic sensing: cutoff of the acceleration filter, Hz (assumed)"),
+    ParamSpec("sensor_seed", _SENSORS.seed, "realistic sensing: seed of the pressure noise", int),
     ParamSpec("k_switch", "paper", "K(P) piece switch: paper (2 bar, a jump) or continuous (~1.818 bar)",
               str, K_SWITCHES),
     ParamSpec("supply_kpa", 606.0, "supply pressure, kPa gauge (TABLE I, D7)"),
@@ -163,6 +177,7 @@ class ScenarioSetup:
     values: dict[str, Any]
     plant: PlantParams
     controller: ControllerParams
+    sensors: SensorParams
     reference: GaitReference
     schedule: PressureSchedule
     human: HumanTorque
@@ -229,6 +244,15 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
             lam=v["lam"], k1=v["k1"], phi1=v["phi1"], k2=v["k2"], phi2=v["phi2"],
             period=1.0 / rate, acceleration=v["acceleration"], model=model,
         )
+        quantum = v["angle_quantum_deg"]
+        sensors = SensorParams(
+            mode=v["sensors"],
+            # the default quantum is the encoder's exact 2*pi/counts, not its rounded degrees
+            angle_quantum=_SENSORS.angle_quantum if quantum == COMMON["angle_quantum_deg"].default
+            else math.radians(quantum),
+            pressure_noise=v["pressure_noise_kpa"] * 1.0e3, velocity_cutoff=v["velocity_cutoff_hz"],
+            acceleration_cutoff=v["acceleration_cutoff_hz"], seed=v["sensor_seed"],
+        )
         reference = GaitReference.fit(f, v["harmonics"])
         human = HumanTorque(
             mode=v["human"], magnitude=v["obstruct_torque_nm"], start=v["obstruct_start"],
@@ -259,7 +283,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
     settle = _positive(name, v, "settle_cycles", strict=False) / f
     x0 = equilibrium_state(plant, reference, schedule(0.0)[0], name)
     return ScenarioSetup(
-        name=name, values=v, plant=plant, controller=controller, reference=reference,
+        name=name, values=v, plant=plant, controller=controller, sensors=sensors, reference=reference,
         schedule=schedule, human=human, stop_time=duration, metrics_start=min(settle, duration),
         initial_state=x0,
     )

@@ -97,20 +97,30 @@ def _rk4(x, h, A_F, A_E, modes, p):
     return [a + h / 6 * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
 
 
+@pytest.mark.parametrize("reading", ["measured", "model"])
 @pytest.mark.parametrize("phi1, k1", [(3.2e5, 1e7), (1.0, 31.25)])
 @pytest.mark.parametrize("p0_offset", [0.0, 3e3, -50e3, 80e3])
-def test_sliding_condition_on_the_nominal_model(phi1, k1, p0_offset):
+def test_sliding_condition_on_the_nominal_model(phi1, k1, p0_offset, reading):
     """On the nominal model (plant = controller model, no area limit) the law
-    gives sigma' = -k sat(sigma/phi) exactly, so sigma sigma' < 0 off the surface."""
+    gives sigma' = -k sat(sigma/phi) exactly, so sigma sigma' < 0 off the surface,
+    whether sigma1 takes the measured acceleration (the plant's own) or the model's."""
     p = MODEL.with_changes(valve={"A_max": 1.0})
-    cp = ControllerParams(k1=k1, phi1=phi1, model=p)
+    cp = ControllerParams(k1=k1, phi1=phi1, model=p, acceleration=reading)
     ref_fn = GaitReference.fit(0.3)
     t0 = 0.7
     x = [ref_fn(t0).theta + 0.05, ref_fn(t0).dtheta - 0.2, 330e3, 300e3]
     P0 = 0.5 * (x[2] + x[3]) - p0_offset
     P0_fn = lambda t: (P0 + 2e3 * (t - t0), 2e3)  # a ramp, so dP0 enters too
     r = ref_fn(t0)
-    u = smc_control(*x, Reference(*r, *P0_fn(t0)), cp)
+    ref = Reference(*r, *P0_fn(t0))
+    if reading == "model":
+        u = smc_control(*x, ref, cp)
+    else:
+        # the measured acceleration is the plant's under the flow directions the command sets
+        modes = (True, True)
+        for _ in range(4):
+            u = smc_control(*x, ref, cp, ddtheta_measured=model_terms(*x, *modes, p).a)
+            modes = (u.inflating_F, u.inflating_E)
     modes = (u.inflating_F, u.inflating_E)
     d = 1e-6
     xp = _rk4(x, d, u.A_F, u.A_E, modes, p)
@@ -132,7 +142,7 @@ def test_sliding_condition_on_the_nominal_model(phi1, k1, p0_offset):
 def test_flow_directions_are_resolved_consistently():
     """Whatever the previous modes, the command's flows have the signs assumed for them,
     and the areas give exactly the flows the law asks for."""
-    cp = ControllerParams()
+    cp = ControllerParams(acceleration="model")
     ref = Reference(0.5, 1.0, 0.0, 0.0, 300e3, 0.0)
     for prev in ((True, True), (False, False), (True, False), (False, True)):
         u = smc_control(0.45, 0.9, 320e3, 260e3, ref, cp, prev)
@@ -147,7 +157,7 @@ def test_flow_directions_are_resolved_consistently():
 
 
 def test_voltages_follow_eq51():
-    cp = ControllerParams()
+    cp = ControllerParams(acceleration="model")
     v = smc_control(0.45, 0.9, 320e3, 260e3, Reference(0.5, 1.0, 0.0, 0.0, 300e3, 0.0), cp)
     assert v.U_F == valve_voltage(v.A_F, cp.model.valve)
     assert v.U_E == valve_voltage(v.A_E, cp.model.valve)
@@ -155,7 +165,7 @@ def test_voltages_follow_eq51():
 
 
 def test_reported_modes_follow_the_commanded_flows():
-    cp = ControllerParams()
+    cp = ControllerParams(acceleration="model")
     # a state where the pressure loop saturates and the flexor flow sits near the B switch
     u = smc_control(0.3, 0.0, 50e3, 50e3, Reference(0.3, 0.0, 0.0, 0.0, 400e3, 0.0), cp)
     assert u.sigma2 == -350e3
@@ -187,7 +197,7 @@ def test_measured_acceleration_enters_sigma1():
 
 
 def test_model_acceleration_sigma1_uses_the_model():
-    cp = ControllerParams()
+    cp = ControllerParams(acceleration="model")
     ref = Reference(0.5, 1.0, 2.0, 0.0, 300e3, 0.0)
     u = smc_control(0.45, 0.9, 320e3, 260e3, ref, cp)
     a = model_terms(0.45, 0.9, 320e3, 260e3, u.inflating_F, u.inflating_E, cp.model).a

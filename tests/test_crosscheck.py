@@ -50,27 +50,38 @@ def test_crosscheck_report_says_which_master_is_closer(fmu_dir, tmp_path):
         assert (tmp_path / f).stat().st_size > 100
 
 
-def test_the_controller_fmu_closes_a_foreign_loop(fmu_dir):
+@pytest.mark.parametrize("acceleration", ["measured", "model"])
+def test_the_controller_fmu_closes_a_foreign_loop(fmu_dir, acceleration):
     """A plant written without the FMU stages (the pure plant functions, RK4 in a plain
-    loop) drives SlidingModeController.fmu through its documented ports only."""
-    setup = build("compliance", {"p0_kpa": 360})
+    loop) drives SlidingModeController.fmu through its documented ports only: with the
+    default measured acceleration fed to its ``ddtheta`` port, and with
+    ``acceleration_measured = false`` (the port left alone). Either tracks as the
+    co-simulation of the same reading does."""
+    setup = build("compliance", {"p0_kpa": 360, "acceleration": acceleration})
     plant, ref_fn, sched = setup.plant, setup.reference, setup.schedule
     x, modes = list(setup.initial_state), setup.initial_modes
     h, n_sub = 1e-3, 10
+    held = (0.0, 0.0)
     errors = []
     with FmuInstance(str(fmu_dir / "SlidingModeController.fmu"), "smc") as smc:
         smc.setup(0.0)
         smc.enter_initialization()
+        if acceleration == "model":
+            smc.set({"acceleration_measured": False})
         for k in range(int(round(setup.stop_time / 0.01)) + 1):
             t = k * 0.01
             r = ref_fn(t)
             P0, dP0 = sched(t)
-            smc.set({"theta": x[0], "dtheta": x[1], "P_F": x[2], "P_E": x[3], "theta_ref": r.theta,
-                     "dtheta_ref": r.dtheta, "ddtheta_ref": r.ddtheta, "dddtheta_ref": r.dddtheta,
-                     "P0_ref": P0, "dP0_ref": dP0})
+            inputs = {"theta": x[0], "dtheta": x[1], "P_F": x[2], "P_E": x[3], "theta_ref": r.theta,
+                      "dtheta_ref": r.dtheta, "ddtheta_ref": r.ddtheta, "dddtheta_ref": r.dddtheta,
+                      "P0_ref": P0, "dP0_ref": dP0}
+            if acceleration == "measured":  # the joint's acceleration under the command held until now
+                inputs["ddtheta"] = plant_signals(PlantState(*x), *held, 0.0, modes, plant).ddtheta
+            smc.set(inputs)
             if k == 0:
                 smc.exit_initialization()
             u = smc.get(["A_F", "A_E"])
+            held = (u["A_F"], u["A_E"])
             if t >= setup.metrics_start:
                 errors.append(math.degrees(x[0] - r.theta))
             smc.step(t, 0.01)
@@ -88,3 +99,5 @@ def test_the_controller_fmu_closes_a_foreign_loop(fmu_dir):
     m = cos["time"] >= setup.metrics_start
     rms_cosim = float(np.sqrt(np.mean(np.degrees(cos["knee.theta"] - cos["reference.theta_ref"])[m] ** 2)))
     assert rms_foreign == pytest.approx(rms_cosim, rel=0.02)
+    # the two readings are far apart (the model reading is the J*lam^2 spring against the leg)
+    assert (rms_cosim < 3.0) if acceleration == "measured" else (rms_cosim > 5.0)

@@ -131,8 +131,8 @@ def test_controller_fmu_reproduces_the_pure_controller(fmu_dir):
     the commands that run computed, sample for sample."""
     setup = build("gait", {"subject": "none"}, stop_time=3.0)
     res = run_monolithic(setup)
-    names = {"theta": "knee.theta", "dtheta": "knee.dtheta", "P_F": "muscle_pressure.P_F",
-             "P_E": "muscle_pressure.P_E", "theta_ref": "reference.theta_ref",
+    names = {"theta": "sensors.theta_meas", "dtheta": "sensors.dtheta_meas", "ddtheta": "sensors.ddtheta_meas",
+             "P_F": "sensors.P_F_meas", "P_E": "sensors.P_E_meas", "theta_ref": "reference.theta_ref",
              "dtheta_ref": "reference.dtheta_ref", "ddtheta_ref": "reference.ddtheta_ref",
              "dddtheta_ref": "reference.dddtheta_ref", "P0_ref": "reference.P0_ref", "dP0_ref": "reference.dP0_ref"}
     u = np.zeros(len(res["time"]), dtype=[("time", float)] + [(k, float) for k in names])

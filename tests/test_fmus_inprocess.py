@@ -140,7 +140,7 @@ def _controller_inputs(t=1.3):
     ref = RefModel.fit(0.2)(t)
     return dict(theta=ref.theta + 0.01, dtheta=ref.dtheta - 0.05, P_F=330e3, P_E=300e3,
                 theta_ref=ref.theta, dtheta_ref=ref.dtheta, ddtheta_ref=ref.ddtheta,
-                dddtheta_ref=ref.dddtheta, P0_ref=320e3, dP0_ref=0.0)
+                dddtheta_ref=ref.dddtheta, P0_ref=320e3, dP0_ref=0.0, ddtheta=1.3)
 
 
 def test_controller_outputs_are_the_pure_law():
@@ -149,7 +149,8 @@ def test_controller_outputs_are_the_pure_law():
     c.set(**u_in)
     ref = Reference(u_in["theta_ref"], u_in["dtheta_ref"], u_in["ddtheta_ref"], u_in["dddtheta_ref"],
                     u_in["P0_ref"], u_in["dP0_ref"])
-    u = smc_control(u_in["theta"], u_in["dtheta"], u_in["P_F"], u_in["P_E"], ref, ControllerParams())
+    u = smc_control(u_in["theta"], u_in["dtheta"], u_in["P_F"], u_in["P_E"], ref, ControllerParams(),
+                    ddtheta_measured=u_in["ddtheta"])
     assert c.get("A_F", "A_E", "U_F", "U_E", "sigma1", "sigma2") == list(u[:6])
 
 
@@ -168,11 +169,24 @@ def test_controller_holds_between_samples():
 
 
 def test_controller_measured_acceleration_switch():
-    c = InProcess(SlidingModeController, acceleration_measured=True)
-    c.set(**_controller_inputs(), ddtheta=5.0)
+    """The measured acceleration (the default) enters sigma1 one to one; with
+    acceleration_measured = false the input is ignored and the model's is used."""
+    c = InProcess(SlidingModeController)
+    c.set(**{**_controller_inputs(), "ddtheta": 5.0})
     s5 = c.get("sigma1")
     c.set(ddtheta=6.0)
     assert c.get("sigma1") == pytest.approx(s5 + 1.0, rel=1e-12)
+    m = InProcess(SlidingModeController, acceleration_measured=False)
+    u_in = _controller_inputs()
+    m.set(**u_in)
+    s_model = m.get("sigma1")
+    m.set(ddtheta=100.0)
+    assert m.get("sigma1") == s_model
+    ref = Reference(*(u_in[k] for k in ("theta_ref", "dtheta_ref", "ddtheta_ref", "dddtheta_ref", "P0_ref",
+                                        "dP0_ref")))
+    u = smc_control(u_in["theta"], u_in["dtheta"], u_in["P_F"], u_in["P_E"], ref,
+                    ControllerParams(acceleration="model"))
+    assert s_model == u.sigma1
 
 
 def test_controller_parameters_reach_the_law():
@@ -183,7 +197,8 @@ def test_controller_parameters_reach_the_law():
     cp = ControllerParams(lam=16.0, model=cp.model.with_changes(load={"J": 0.5}))
     ref = Reference(*(u_in[k] for k in ("theta_ref", "dtheta_ref", "ddtheta_ref", "dddtheta_ref", "P0_ref",
                                         "dP0_ref")))
-    u = smc_control(u_in["theta"], u_in["dtheta"], u_in["P_F"], u_in["P_E"], ref, cp)
+    u = smc_control(u_in["theta"], u_in["dtheta"], u_in["P_F"], u_in["P_E"], ref, cp,
+                    ddtheta_measured=u_in["ddtheta"])
     assert c.get("A_F") == u.A_F and c.get("sigma1") == u.sigma1
 
 

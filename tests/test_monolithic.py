@@ -40,10 +40,10 @@ def test_model_acceleration_yields_under_the_unmodelled_leg():
     """With theta'' from TABLE I's model, the closed loop's stiffness is ~J lam^2
     (D18): the leg's unmodelled weight pulls the knee short of the
     reference, and a larger lam stiffens it."""
-    s8 = build("compliance", {"subject": "fig3", "p0_kpa": 360})
+    s8 = build("compliance", {"subject": "fig3", "p0_kpa": 360, "acceleration": "model"})
     r8 = run_monolithic(s8)
     m8 = _metrics(s8, r8)
-    m16 = _metrics(*(lambda s: (s, run_monolithic(s)))(build("compliance", {"subject": "fig3", "p0_kpa": 360, "lam": 16})))
+    m16 = _metrics(*(lambda s: (s, run_monolithic(s)))(build("compliance", {"subject": "fig3", "p0_kpa": 360, "lam": 16, "acceleration": "model"})))
     assert m8["rms_error_deg"] > 5.0
     err = r8["knee.theta"] - r8["reference.theta_ref"]
     assert np.mean(err) < 0  # short of the reference: the leg's weight wins

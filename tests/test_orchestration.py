@@ -24,8 +24,10 @@ def gait_system(fmu_dir, stop=1.0, **overrides):
 
 def test_gauss_seidel_agrees_with_the_monolithic_engine(fmu_dir):
     """The acceptance of the default steps: knee-angle RMS difference <= 0.1 deg and
-    RMS tracking errors within 5 % of each other (12 s of gait, through the first pressure step)."""
-    setup = build("gait", stop_time=12.0)
+    RMS tracking errors within 5 % of each other, over the whole of ``pmexo run gait``
+    (30 s, both pressure steps). Most of the difference is made where both pressures
+    cross K(P)'s 2-bar jump (D3), which the two engines resolve up to a step apart."""
+    setup = build("gait")
     mono = run_monolithic(setup)
     cos = run_cosim(setup, str(fmu_dir), build=False)
     assert cos.columns == mono.columns and cos.data.shape == mono.data.shape
@@ -105,7 +107,8 @@ def test_identical_runs_give_identical_files(fmu_dir, tmp_path):
 def test_run_scenario_cosim_writes_the_same_files_as_monolithic(fmu_dir, tmp_path):
     s = run_scenario("compliance", str(tmp_path), {"human": "obstruct"}, stop_time=6.0, fmu_dir=str(fmu_dir))
     assert s["engine"] == "cosim" and s["algorithm"] == "gauss-seidel"
-    assert s["step_sizes_s"] == {"pneumatics": 1e-3, "mechanics": 1e-3, "controller": 0.01, "base": 1e-3}
+    assert s["step_sizes_s"] == {"pneumatics": 1e-3, "mechanics": 1e-3, "sensors": 1e-3, "controller": 0.01,
+                                 "base": 1e-3}
     cols, data = read_results(str(tmp_path / "results.csv"))
     assert cols[0] == "time" and "knee.theta" in cols and data.shape[0] == 601
     assert np.min(data[:, cols.index("human.tau_h")]) == pytest.approx(-15.0)

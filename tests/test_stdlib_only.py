@@ -13,9 +13,12 @@ def test_model_and_scenarios_need_only_the_standard_library():
         from pmexo_fmu.model.controller import ControllerParams, Reference, smc_control
         from pmexo_fmu.model.plant import PlantParams, PlantState, plant_signals
         from pmexo_fmu.model.sources import GaitReference
+        from pmexo_fmu.model.sensors import SensorParams, sense
         from pmexo_fmu.scenarios import build
         s = build("gait")
-        u = smc_control(*s.initial_state, Reference(*s.reference(0.0), 200e3, 0.0), s.controller)
+        m, _ = sense(None, *s.initial_state[:2], 0.1, *s.initial_state[2:], SensorParams(mode="realistic"))
+        u = smc_control(m.theta, m.dtheta, m.P_F, m.P_E, Reference(*s.reference(0.0), 200e3, 0.0), s.controller,
+                        ddtheta_measured=m.ddtheta)
         sig = plant_signals(s.initial_state, u.A_F, u.A_E, 0.0, (True, True), s.plant)
         print(abs(u.A_F) <= 2.84e-5, sig.mdot_F == sig.mdot_F)
     """)

@@ -10,6 +10,7 @@ FMU_CLASSES = {
     "MusclePressure": "stages",
     "MuscleForce": "stages",
     "KneeLoad": "stages",
+    "Sensors": "control",
     "SlidingModeController": "control",
     "GaitReference": "control",
     "HumanTorque": "control",

@@ -272,6 +272,64 @@ class PmexoSlave(Fmi2Slave):
         raise KeyError(name)
 
 
+class SampledSlave(PmexoSlave):
+    """A discrete-time stage sampled every :meth:`sample_period` s from the start time.
+
+    At a communication point on a sample instant the outputs are computed from the
+    inputs of that instant (direct feedthrough: a master that orders the exchange sees
+    no extra delay); between samples they hold (zero-order hold). The state the sample
+    produced is committed when the step from that instant is taken, so reading the
+    outputs several times never advances it. Subclasses implement:
+
+    1. ``sample_period()``: the period, s, from the configured parameters;
+    2. ``sample()``: set the outputs from the inputs and the committed state, and
+       return the state after this sample (anything; ``None`` if there is none);
+    3. ``commit(pending)``: make that state the committed one.
+    """
+
+    def __init__(self, **kwargs):
+        self._start = 0.0
+        self._computed_at = None
+        self._pending = None
+        super().__init__(**kwargs)
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        super().setup_experiment(start_time, stop_time, tolerance)
+        self._start = float(start_time)
+
+    def sample_period(self) -> float:
+        raise NotImplementedError
+
+    def sample(self):
+        raise NotImplementedError
+
+    def commit(self, pending) -> None:
+        """Make the state of the last sample the committed one."""
+
+    def _at_sample(self) -> bool:
+        n = (self.time - self._start) / self.sample_period()
+        return abs(n - round(n)) < 1e-6
+
+    def compute_outputs(self):
+        if not self._at_sample():
+            return  # zero-order hold between samples
+        self._pending = self.sample()
+        self._computed_at = self.time
+
+    def advance(self, t, h):
+        if self._at_sample():
+            if self._computed_at != self.time:
+                self.compute_outputs()  # a sample whose inputs the host did not set again
+            self.commit(self._pending)
+
+    def do_step(self, current_time, step_size):
+        ok = super().do_step(current_time, step_size)
+        # The outputs hold what the last sample computed: reading them after the step
+        # must not recompute them from inputs that belong to the previous instant.
+        self._dirty = False
+        return ok
+
+
 def rk4(f, y: list[float], t: float, h: float, n: int, names: tuple[str, ...] = ()) -> list[float]:
     """``n`` classical RK4 steps of ``y' = f(t, y)`` over [t, t + h].
 

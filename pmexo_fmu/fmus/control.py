@@ -10,11 +10,12 @@ from __future__ import annotations
 import math
 
 from ..model.controller import Reference, smc_control
+from ..model.sensors import sense
 from ..model.sources import GaitReference as _GaitReference
 from ..model.sources import HumanTorque as _HumanTorque
 from ..model.sources import PressureSchedule
 from . import params as P
-from .base import PmexoSlave, Port
+from .base import PmexoSlave, Port, SampledSlave
 
 _REFERENCE = (
     ("theta_ref", "rad", "knee angle reference", ()),
@@ -32,7 +33,8 @@ _CONTROLLER_INPUTS = (
     Port("P_F", "input", "Pa", "flexor pressure, gauge", 0.0, -1.0e5, 1.0e6),
     Port("P_E", "input", "Pa", "extensor pressure, gauge", 0.0, -1.0e5, 1.0e6),
     *(Port(n, "input", u, d, 0.0, *lim) for n, u, d, lim in _REFERENCE),
-    Port("ddtheta", "input", "rad/s2", "measured knee acceleration (used if acceleration_measured)", 0.0),
+    Port("ddtheta", "input", "rad/s2", "measured knee acceleration: required with acceleration_measured "
+         "(the default), unused otherwise", 0.0),
 )
 _CONTROLLER_OUTPUTS = (
     Port("A_F", "output", "m2", "flexor valve area (> 0 fills from supply, < 0 exhausts)", 0.0),
@@ -44,7 +46,7 @@ _CONTROLLER_OUTPUTS = (
 )
 
 
-class SlidingModeController(PmexoSlave):
+class SlidingModeController(SampledSlave):
     """MIMO sliding-mode controller of knee angle and average pressure (eq 31-51).
 
     Sampled with zero-order hold: at every communication point that falls on a
@@ -61,45 +63,75 @@ class SlidingModeController(PmexoSlave):
 
     def __init__(self, **kwargs):
         self._modes = (True, True)
-        self._pending_modes = (True, True)
-        self._start = 0.0
-        self._computed_at = None
         super().__init__(**kwargs)
-
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        super().setup_experiment(start_time, stop_time, tolerance)
-        self._start = float(start_time)
 
     def configure(self):
         self.params = P.controller_params(self)
 
-    def _at_sample(self) -> bool:
-        n = (self.time - self._start) / self.params.period
-        return abs(n - round(n)) < 1e-6
+    def sample_period(self):
+        return self.params.period
 
-    def compute_outputs(self):
-        if not self._at_sample():
-            return  # zero-order hold between samples
+    def sample(self):
         ref = Reference(self.theta_ref, self.dtheta_ref, self.ddtheta_ref, self.dddtheta_ref,
                         self.P0_ref, self.dP0_ref)
         u = smc_control(self.theta, self.dtheta, self.P_F, self.P_E, ref, self.params, self._modes,
                         self.ddtheta if self.params.acceleration == "measured" else None)
         self.A_F, self.A_E, self.U_F, self.U_E, self.sigma1, self.sigma2 = u[:6]
-        self._pending_modes = (u.inflating_F, u.inflating_E)
-        self._computed_at = self.time
+        return (u.inflating_F, u.inflating_E)
 
-    def advance(self, t, h):
-        if self._at_sample():
-            if self._computed_at != self.time:
-                self.compute_outputs()  # a sample whose inputs the host did not set again
-            self._modes = self._pending_modes  # commit the flow directions of this sample
+    def commit(self, pending):
+        if pending is not None:
+            self._modes = pending  # the flow directions of this sample
 
-    def do_step(self, current_time, step_size):
-        ok = super().do_step(current_time, step_size)
-        # The outputs hold what the last sample computed: reading them after the step
-        # must not recompute them from inputs that belong to the previous instant.
-        self._dirty = False
-        return ok
+
+class Sensors(SampledSlave):
+    """The 1 kHz sensing stage between the plant and the controller (section IV, D21).
+
+    Samples the knee angle, velocity and acceleration and both pressures every
+    ``period`` and gives what the controller receives: the plant's own values
+    (``realistic = false``, the default), or a quantised angle, noisy pressures from
+    a fixed seed and velocity and acceleration estimated by filtered differences of
+    the quantised angle. Direct feedthrough at each sample, held between samples.
+    """
+
+    DEFAULT_STEP = 1.0e-3
+    PORTS = (
+        Port("theta", "input", "rad", "knee flexion angle of the plant", 0.0, -3.0, 3.0),
+        Port("dtheta", "input", "rad/s", "knee angular velocity of the plant (used by the ideal sensor)",
+             0.0, -100.0, 100.0),
+        Port("ddtheta", "input", "rad/s2", "knee angular acceleration of the plant (used by the ideal sensor)",
+             0.0),
+        Port("P_F", "input", "Pa", "flexor pressure of the plant, gauge", 0.0, -1.0e5, 1.0e6),
+        Port("P_E", "input", "Pa", "extensor pressure of the plant, gauge", 0.0, -1.0e5, 1.0e6),
+        Port("theta_meas", "output", "rad", "knee angle (quantised if realistic)", 0.0),
+        Port("dtheta_meas", "output", "rad/s", "knee velocity (estimated if realistic)", 0.0),
+        Port("ddtheta_meas", "output", "rad/s2", "knee acceleration (estimated if realistic)", 0.0),
+        Port("P_F_meas", "output", "Pa", "flexor pressure, gauge (with noise if realistic)", 0.0),
+        Port("P_E_meas", "output", "Pa", "extensor pressure, gauge (with noise if realistic)", 0.0),
+    ) + P.SENSORS
+    DEPENDENCIES = {
+        "theta_meas": ("theta",), "dtheta_meas": ("theta", "dtheta"), "ddtheta_meas": ("theta", "ddtheta"),
+        "P_F_meas": ("P_F",), "P_E_meas": ("P_E",),
+    }
+
+    def __init__(self, **kwargs):
+        self._state = None
+        super().__init__(**kwargs)
+
+    def configure(self):
+        self.params = P.sensor_params(self)
+
+    def sample_period(self):
+        return self.params.period
+
+    def sample(self):
+        m, state = sense(self._state, self.theta, self.dtheta, self.ddtheta, self.P_F, self.P_E, self.params)
+        self.theta_meas, self.dtheta_meas, self.ddtheta_meas, self.P_F_meas, self.P_E_meas = m
+        return state
+
+    def commit(self, pending):
+        if pending is not None:
+            self._state = pending
 
 
 class GaitReference(PmexoSlave):

@@ -15,10 +15,12 @@ from ..model.controller import ControllerParams
 from ..model.force import ForceParams
 from ..model.load import LoadParams
 from ..model.plant import PlantParams
+from ..model.sensors import SensorParams
 from ..model.valve import ValveParams
 from .base import Port
 
 _G, _V, _M, _F, _L, _C = GasParams(), ValveParams(), MuscleGeometry(), ForceParams(), LoadParams(), ControllerParams()
+_S = SensorParams()
 
 
 def _p(name, unit, description, default, lo=None, hi=None, type_="Real"):
@@ -73,6 +75,10 @@ LOAD = (
     _p("xi", "N.m.s/rad", "viscous friction (neglected in the paper)", _L.xi, 0.0),
     _p("G", "N.m", "largest gravity torque (TABLE I, D6)", _L.G, 0.0),
     _p("theta_h", "rad", "thigh angle from the vertical (0 standing)", _L.theta_h),
+    _p("stop_extension", "rad", "end stop in extension (assumed: -5 deg, D20)", _L.stop_extension),
+    _p("stop_flexion", "rad", "end stop in flexion (assumed: 110 deg, D20)", _L.stop_flexion),
+    _p("stop_stiffness", "N.m/rad", "stiffness of the end stops (assumed, D20)", _L.stop_stiffness, 0.0),
+    _p("stop_damping", "N.m.s/rad", "damping of an engaged end stop (assumed, D20)", _L.stop_damping, 0.0),
 )
 CONTROLLER = (
     _p("lam", "1/s", "sliding-surface bandwidth lambda (TABLE I, D12)", _C.lam, 0.0),
@@ -81,8 +87,19 @@ CONTROLLER = (
     _p("k2", "Pa/s", "robust gain of sigma2 (TABLE I, D12)", _C.k2, 0.0),
     _p("phi2", "Pa", "boundary layer of sigma2 (TABLE I, D12)", _C.phi2, 0.0),
     _p("period", "s", "sampling period (100 Hz, section IV)", _C.period, 0.0),
-    _p("acceleration_measured", "", "use the input ddtheta in sigma1 instead of the model acceleration",
-       _C.acceleration == "measured", type_="Boolean"),
+    _p("acceleration_measured", "", "use the input ddtheta (measured) in sigma1; false: the model acceleration "
+       "(eq 21, D11)", _C.acceleration == "measured", type_="Boolean"),
+)
+SENSORS = (
+    _p("realistic", "", "quantise, add noise and estimate by filtered differences (else: the plant's own values)",
+       _S.mode == "realistic", type_="Boolean"),
+    _p("period", "s", "sampling period (1 kHz, section IV)", _S.period, 0.0),
+    _p("angle_quantum", "rad", "encoder resolution (assumed: 12 bits per turn, D21)", _S.angle_quantum, 0.0),
+    _p("pressure_noise", "Pa", "standard deviation of the pressure noise (assumed, D21)", _S.pressure_noise, 0.0),
+    _p("velocity_cutoff", "Hz", "cutoff of the velocity filter (assumed, D21)", _S.velocity_cutoff, 0.0),
+    _p("acceleration_cutoff", "Hz", "cutoff of the acceleration filter (assumed, D21)", _S.acceleration_cutoff,
+       0.0),
+    _p("seed", "", "seed of the pressure noise", _S.seed, 0, None, "Integer"),
 )
 
 
@@ -122,6 +139,14 @@ def load_params(slave) -> LoadParams:
     return _build(LoadParams, slave)
 
 
+def sensor_params(slave) -> SensorParams:
+    return SensorParams(
+        mode="realistic" if slave.realistic else "ideal", period=slave.period, angle_quantum=slave.angle_quantum,
+        pressure_noise=slave.pressure_noise, velocity_cutoff=slave.velocity_cutoff,
+        acceleration_cutoff=slave.acceleration_cutoff, seed=int(slave.seed),
+    )
+
+
 def plant_params(slave) -> PlantParams:
     return PlantParams(gas_params(slave), valve_params(slave), geometry_params(slave),
                        force_params(slave), load_params(slave))
@@ -132,6 +157,14 @@ def controller_params(slave) -> ControllerParams:
         lam=slave.lam, k1=slave.k1, phi1=slave.phi1, k2=slave.k2, phi2=slave.phi2, period=slave.period,
         acceleration="measured" if slave.acceleration_measured else "model", model=plant_params(slave),
     )
+
+
+def sensor_values(sensors: SensorParams) -> dict:
+    """Values of the Sensors FMU's parameters for ``sensors`` (the inverse of :func:`sensor_params`)."""
+    return {"realistic": sensors.mode == "realistic", "period": sensors.period,
+            "angle_quantum": sensors.angle_quantum, "pressure_noise": sensors.pressure_noise,
+            "velocity_cutoff": sensors.velocity_cutoff, "acceleration_cutoff": sensors.acceleration_cutoff,
+            "seed": sensors.seed}
 
 
 def parameter_values(ports, plant: PlantParams, controller: ControllerParams | None = None) -> dict:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 
 from ..model.force import flow_mode, joint_torque, muscle_forces
-from ..model.load import knee_acceleration
+from ..model.load import knee_acceleration, stop_torque
 from ..model.pressure import pressure_rates
 from ..model.valve import effective_area, valve_mass_flow
 from . import params as P
@@ -163,7 +163,7 @@ class MuscleForce(PmexoSlave):
 
 
 class KneeLoad(PmexoSlave):
-    """Load dynamics of the knee (eq 3); states theta, dtheta.
+    """Load dynamics of the knee (eq 3) with the joint's end stops (D20); states theta, dtheta.
 
     The muscle torque and the human torque are held over each communication step.
     """
@@ -177,6 +177,7 @@ class KneeLoad(PmexoSlave):
         _out("ddtheta", "rad/s2", "knee angular acceleration (derivative of dtheta)", derivative="dtheta"),
         _out("ddtheta_meas", "rad/s2", "acceleration sensor: the acceleration at the end of the last step, "
                                       "under the torque held over it (no direct feedthrough)"),
+        _out("tau_stop", "N.m", "torque of the end stops, positive flexing (D20)"),
         Port("theta_start", "parameter", "rad", "knee angle at the start", 0.0, -_THETA_LIM, _THETA_LIM),
         Port("dtheta_start", "parameter", "rad/s", "knee velocity at the start", 0.0, -_DTHETA_LIM, _DTHETA_LIM),
         _max_step(1.0e-3),
@@ -190,6 +191,7 @@ class KneeLoad(PmexoSlave):
 
     def compute_outputs(self):
         self.ddtheta = knee_acceleration(self.theta, self.dtheta, self.tau, self.tau_h, self.lp)
+        self.tau_stop = stop_torque(self.theta, self.dtheta, self.lp)
         if not self.stepped:
             self.ddtheta_meas = self.ddtheta
 

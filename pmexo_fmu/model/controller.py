@@ -11,7 +11,9 @@ Their derivatives (eq 34, with 2 lam where eq 34/37 print lam: D11):
     sigma1' = h1 + s1 + q1 mdot_F + q2 mdot_E
     sigma2' = h2 + s2 + q3 mdot_F + q4 mdot_E
 
-with ``a = theta''`` the model acceleration (L_f^2 y1, eq 21) and
+with ``a = theta''`` the knee's acceleration: by default the measured one (an input,
+from the 1 kHz sensing; eq 31 defines sigma1 on the actual tracking error, D11), or
+the model's L_f^2 y1 (eq 21, ``acceleration="model"``), and
 
     h1 = da/dtheta theta' + da/dtheta' a + da/dP_F f_F + da/dP_E f_E   (L_f^3 y1)
     s1 = lam^2 e' + 2 lam (a - theta_ref'') - theta_ref'''
@@ -55,7 +57,7 @@ from .plant import PlantParams
 from .pressure import contraction_rates, contractions, muscle_volume, volume_rate
 from .valve import flow_function, saturate_area, valve_voltage
 
-ACCELERATION_SOURCES = ("model", "measured")
+ACCELERATION_SOURCES = ("measured", "model")
 
 
 @dataclass(frozen=True)
@@ -74,8 +76,9 @@ class ControllerParams:
     """Boundary layer of sigma2, Pa (TABLE I's 8 read in kPa, D12)."""
     period: float = 0.01
     """Sampling period, s (100 Hz, section IV)."""
-    acceleration: str = "model"
-    """theta'' in sigma1: ``"model"`` (L_f^2 y1, eq 21) or ``"measured"`` (an input)."""
+    acceleration: str = "measured"
+    """theta'' in sigma1: ``"measured"`` (an input: eq 31 is defined on the actual tracking
+    error, D11) or ``"model"`` (L_f^2 y1, eq 21)."""
     model: PlantParams = field(default_factory=PlantParams)
     """The plant model the controller inverts: TABLE I's constants by default."""
 
@@ -244,7 +247,7 @@ def smc_control(
     v2_rob = -params.k2 * sat(sigma2 / params.phi2)
     measured = params.acceleration == "measured"
     if measured and ddtheta_measured is None:
-        raise ValueError("acceleration='measured' needs ddtheta_measured")
+        raise ValueError("acceleration='measured' needs ddtheta_measured (or ControllerParams(acceleration='model'))")
 
     candidates = [previous_modes]
     for c in ((True, True), (True, False), (False, True), (False, False)):

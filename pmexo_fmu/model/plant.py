@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 from .common import GasParams, MuscleGeometry
 from .force import ForceParams, flow_mode, joint_torque, muscle_forces
-from .load import LoadParams, knee_acceleration
+from .load import LoadParams, knee_acceleration, stop_torque
 from .pressure import pressure_rates
 from .valve import ValveParams, effective_area, valve_mass_flow
 
@@ -69,6 +69,8 @@ class PlantSignals(NamedTuple):
     """Cable force of one extensor muscle, N."""
     tau: float
     """Net muscle torque, N m."""
+    tau_stop: float
+    """Torque of the joint's end stops, N m (D20)."""
     ddtheta: float
     """Knee angular acceleration, rad/s^2."""
     inflating_F: bool
@@ -97,7 +99,8 @@ def plant_signals(
     L_F, L_E = muscle_forces(P_F, P_E, theta, dtheta, inf_F, inf_E, p.geometry, p.force)
     tau = joint_torque(L_F, L_E, p.geometry)
     ddtheta = knee_acceleration(theta, dtheta, tau, tau_h, p.load)
-    return PlantSignals(A_F, A_E, mdot_F, mdot_E, dP_F, dP_E, L_F, L_E, tau, ddtheta, inf_F, inf_E)
+    return PlantSignals(A_F, A_E, mdot_F, mdot_E, dP_F, dP_E, L_F, L_E, tau, stop_torque(theta, dtheta, p.load),
+                        ddtheta, inf_F, inf_E)
 
 
 def plant_derivatives(
