@@ -48,8 +48,10 @@ def run_metrics(setup: ScenarioSetup, result) -> dict:
     period = 1.0 / setup.reference.frequency
     lag = phase_lag(t[m], result["knee.theta"][m], result["reference.theta_ref"][m], period) \
         if np.count_nonzero(m) >= 20 else float("nan")
+    p_excess = (0.5 * (result["muscle_pressure.P_F"] + result["muscle_pressure.P_E"]) - result["reference.P0_ref"]) / 1e3
     return {
         "window_rms_error_deg": float(np.sqrt(np.mean(err[w] ** 2))) if w.any() else float("nan"),
+        "window_max_pressure_excess_kpa": float(np.max(p_excess[w])) if w.any() else float("nan"),
         "window_max_error_deg": float(np.max(np.abs(err[w]))) if w.any() else float("nan"),
         "window_mean_error_deg": float(np.mean(err[w])) if w.any() else float("nan"),
         "phase_lag_s": lag,

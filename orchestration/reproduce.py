@@ -1,13 +1,17 @@
 """The paper's experiments (section IV) as co-simulations, with figures, a report and
-the trends checked from the metrics.
+every trend judged from the metrics, over the conditions the paper leaves open.
 
 - Fig 3: the 178 cm / 75 kg subject, 5 s gait cycle, set point 200 -> 320 -> 360 kPa.
 - Fig 4: subjects S1-S5 at 360, 270, 180 kPa, relaxed and obstructing from the start of
-  swing to maximum flexion.
+  swing to maximum flexion (at the default 15 N m, for the figure).
+- The compliance map: the obstruction torque, which the paper does not give, swept from
+  0 to 50 N m at each pressure for S1-S5 (D20), with the torque authority each pressure
+  leaves (D18).
 - Fig 5: the Fig 3 subject at 360 kPa, gait frequency 0.2 to 0.7 Hz.
-- Mechanism runs: the same experiments under the other readings the model offers
-  (measured acceleration in sigma1, the dead-band valve, the mechanism without a leg),
-  so that a trend that does not appear can be traced to its cause. No parameter is tuned.
+- The same experiments under each other reading the model offers (model acceleration,
+  dead-band valve, realistic sensing, continuous K), so that every trend is judged under
+  every reading and one that does not appear can be traced to its cause. No parameter is
+  tuned.
 
 Every verdict in the report is computed from the metrics by :func:`trends`.
 """
@@ -22,43 +26,80 @@ from typing import Sequence
 
 import numpy as np
 
+from pmexo_fmu.model.plant import torque_authority
 from pmexo_fmu.model.sources import SUBJECTS
+from pmexo_fmu.scenarios import build
 
 from .sweep import Outcome, Task, json_safe, run_batch, trace_array, write_table
 
 PRESSURES = (360, 270, 180)
 FIG4_SUBJECTS = ("S1", "S2", "S3", "S4", "S5")
 FREQUENCIES = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
-MECHANISMS = {
-    "measured": ({"acceleration": "measured"}, "measured acceleration in sigma1"),
+FIG4_TORQUE = 15.0
+"""Obstruction torque of Fig 4's runs, N m: the scenario default (an assumption, D20)."""
+MAP_TORQUES = (0.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 50.0)
+"""Obstruction torques of the compliance map, N m (0: the relaxed run)."""
+READING_MAP_TORQUES = (0.0, 10.0, 30.0, 50.0)
+"""The map under the other readings: fewer torques, subject S1 (to bound the run time)."""
+READINGS = {
+    "default": ({}, "measured acceleration, ideal 1 kHz sensing (the default)"),
+    "model": ({"acceleration": "model"}, "model acceleration in sigma1 (eq 21)"),
     "deadband": ({"valve": "deadband"}, "dead-band valve (eq 51 through 4.745-5.255 V)"),
-    "noleg": ({"subject": "none"}, "the mechanism alone (no leg: plant = controller model)"),
+    "realistic": ({"sensors": "realistic"}, "realistic 1 kHz sensing (quantised angle, noisy pressures, "
+                                             "filtered differences)"),
+    "continuous": ({"k_switch": "continuous"}, "K(P) switched where its pieces meet (~1.818 bar)"),
 }
+"""Reading -> (scenario parameters, what it is)."""
 
 
-def experiments(stop_time: float | None = None) -> list[Task]:
-    """Every run of ``pmexo reproduce``, named ``fig3``, ``fig4-S1-360-relaxed``, ``fig5-0.2``,
-    ``mech-measured-S1-360-relaxed``, ``mech5-measured-0.2`` ..."""
-    tasks = [Task("fig3", "gait", {"subject": "fig3"}, stop_time, trace=True)]
-    for p in PRESSURES:
-        for s in FIG4_SUBJECTS:
-            for h in ("relaxed", "obstruct"):
-                tasks.append(Task(f"fig4-{s}-{p}-{h}", "compliance", {"subject": s, "p0_kpa": p, "human": h},
-                                  stop_time, trace=True))
-    for f in FREQUENCIES:
-        tasks.append(Task(f"fig5-{f:g}", "bandwidth", {"gait_frequency_hz": f, "subject": "fig3", "p0_kpa": 360},
-                          stop_time, trace=True))
-    for key, (ov, _) in MECHANISMS.items():
-        humans = ("relaxed", "obstruct")
+def prefix(reading: str) -> str:
+    """Run-name prefix of a reading: none for the default, ``"model:"`` ..."""
+    return "" if reading == "default" else f"{reading}:"
+
+
+def obstruct_name(pre: str, subject: str, p: int, torque: float) -> str:
+    """Name of the run of the compliance map at (subject, kPa, N m) under a reading's prefix."""
+    if torque == 0.0:
+        return f"{pre}fig4-{subject}-{p}-relaxed"
+    if torque == FIG4_TORQUE and pre == "":
+        return f"fig4-{subject}-{p}-obstruct"
+    return f"{pre}map-{subject}-{p}-{torque:g}"
+
+
+def map_layout(reading: str) -> tuple[tuple[str, ...], tuple[float, ...]]:
+    """Subjects and torques of a reading's compliance map."""
+    return (FIG4_SUBJECTS, MAP_TORQUES) if reading == "default" else (("S1",), READING_MAP_TORQUES)
+
+
+def experiments(stop_time: float | None = None, readings: Sequence[str] = tuple(READINGS)) -> list[Task]:
+    """Every run of ``pmexo reproduce``: ``fig3``, ``fig4-S1-360-relaxed``, ``map-S1-360-30``,
+    ``fig5-0.2`` for the default reading, the same prefixed ``model:`` ... for the others."""
+    tasks = []
+    for reading in readings:
+        ov, _ = READINGS[reading]
+        pre = prefix(reading)
+        tasks.append(Task(f"{pre}fig3", "gait", {"subject": "fig3", **ov}, stop_time, trace=reading == "default"))
         for p in PRESSURES:
-            for h in humans:
-                o = {"subject": "S1", "p0_kpa": p, "human": h}
-                o.update(ov)
-                tasks.append(Task(f"mech-{key}-{o['subject']}-{p}-{h}", "compliance", o, stop_time))
-    for f in FREQUENCIES:
-        tasks.append(Task(f"mech5-measured-{f:g}", "bandwidth",
-                          {"gait_frequency_hz": f, "subject": "fig3", "p0_kpa": 360, "acceleration": "measured"},
-                          stop_time))
+            for s in FIG4_SUBJECTS:
+                tasks.append(Task(f"{pre}fig4-{s}-{p}-relaxed", "compliance",
+                                  {"subject": s, "p0_kpa": p, "human": "relaxed", **ov}, stop_time,
+                                  trace=reading == "default"))
+                if reading == "default":
+                    tasks.append(Task(f"fig4-{s}-{p}-obstruct", "compliance",
+                                      {"subject": s, "p0_kpa": p, "human": "obstruct",
+                                       "obstruct_torque_nm": FIG4_TORQUE}, stop_time, trace=True))
+        subjects, torques = map_layout(reading)
+        for p in PRESSURES:
+            for s in subjects:
+                for T in torques:
+                    name = obstruct_name(pre, s, p, T)
+                    if name.startswith(f"{pre}map-"):
+                        tasks.append(Task(name, "compliance", {"subject": s, "p0_kpa": p, "human": "obstruct",
+                                                               "obstruct_torque_nm": T, **ov}, stop_time))
+        for f in FREQUENCIES:
+            tasks.append(Task(f"{pre}fig5-{f:g}", "bandwidth",
+                              {"gait_frequency_hz": f, "subject": "fig3", "p0_kpa": 360, **ov}, stop_time,
+                              trace=reading == "default"))
     return tasks
 
 
@@ -88,59 +129,138 @@ def _spearman(x, y):
     return float(np.corrcoef(rx, ry)[0, 1])
 
 
-def accuracy_by_pressure(outcomes, prefix="fig4", subjects=FIG4_SUBJECTS, human="relaxed"):
-    """Mean RMS knee error over subjects at 180, 270, 360 kPa (None where runs are missing)."""
-    return {p: _mean([_m(outcomes, f"{prefix}-{s}-{p}-{human}", "rms_error_deg") for s in subjects])
+def accuracy_by_pressure(outcomes, pre="", subjects=FIG4_SUBJECTS):
+    """Mean RMS knee error of the relaxed runs over subjects at 180, 270, 360 kPa (None where runs are missing)."""
+    return {p: _mean([_m(outcomes, f"{pre}fig4-{s}-{p}-relaxed", "rms_error_deg") for s in subjects])
             for p in (180, 270, 360)}
 
 
-def extra_deviation(outcomes, prefix="fig4", subjects=FIG4_SUBJECTS):
-    """Mean over subjects of the obstructed run's RMS error in the window minus the relaxed one's."""
-    out = {}
-    for p in (180, 270, 360):
-        d = []
-        for s in subjects:
-            a = _m(outcomes, f"{prefix}-{s}-{p}-obstruct", "window_rms_error_deg")
-            b = _m(outcomes, f"{prefix}-{s}-{p}-relaxed", "window_rms_error_deg")
-            d.append(None if a is None or b is None else a - b)
-        out[p] = _mean(d)
-    return out
+def compliance_map(outcomes, pre="", subjects=FIG4_SUBJECTS, torques=MAP_TORQUES):
+    """Extra RMS error in the obstruction window (obstructed - relaxed, deg) by kPa and torque:
+    ``{"mean": {p: {T: deg}}, "by_subject": {s: {p: {T: deg}}}}`` (None where runs are missing)."""
+    by_subject = {}
+    for s in subjects:
+        by_subject[s] = {}
+        for p in (180, 270, 360):
+            rel = _m(outcomes, obstruct_name(pre, s, p, 0.0), "window_rms_error_deg")
+            row = {}
+            for T in torques:
+                ob = _m(outcomes, obstruct_name(pre, s, p, T), "window_rms_error_deg")
+                row[T] = None if ob is None or rel is None else ob - rel
+            by_subject[s][p] = row
+    mean = {p: {T: _mean([by_subject[s][p][T] for s in subjects]) for T in torques} for p in (180, 270, 360)}
+    return {"mean": mean, "by_subject": by_subject}
 
 
-def frequency_table(outcomes, prefix="fig5"):
-    return {f: (_m(outcomes, f"{prefix}-{f:g}", "rms_error_deg"), _m(outcomes, f"{prefix}-{f:g}", "phase_lag_pct"))
+def ordering_torques(mean_map) -> tuple[list[float], list[float]]:
+    """Torques (> 0) at which the paper's ordering holds (deviation 180 > 270 > 360 kPa), and
+    those at which it was judged at all."""
+    judged, holds = [], []
+    for T in sorted(next(iter(mean_map.values()))):
+        if T == 0.0:
+            continue
+        d = [mean_map[p][T] for p in (180, 270, 360)]
+        if None in d:
+            continue
+        judged.append(T)
+        if _decreasing(d):
+            holds.append(T)
+    return holds, judged
+
+
+def frequency_table(outcomes, pre=""):
+    return {f: (_m(outcomes, f"{pre}fig5-{f:g}", "rms_error_deg"), _m(outcomes, f"{pre}fig5-{f:g}", "phase_lag_pct"))
             for f in FREQUENCIES}
 
 
-def trends(outcomes_list: Sequence[Outcome]) -> list[dict]:
-    """The paper's four trends, each with a verdict computed from the metrics, the numbers
-    behind it, and, where it does not appear, what the mechanism runs show."""
+def authority_table(subjects=FIG4_SUBJECTS, points: int = 25) -> dict:
+    """Flexion torque left to resist an obstruction at a held average pressure, N m: for
+    each pressure and subject, the least over the obstruction window of
+    :func:`~pmexo_fmu.model.plant.torque_authority` along the reference (D18)."""
+    out = {}
+    for p in (180, 270, 360):
+        row = {}
+        for s in subjects:
+            st = build("compliance", {"subject": s, "p0_kpa": p})
+            f, h = st.reference.frequency, st.human
+            ts = np.linspace(h.start / f, h.end / f, points)
+            row[s] = min(torque_authority(r.theta, r.dtheta, r.ddtheta, p * 1e3, st.plant)
+                         for r in (st.reference(t) for t in ts))
+        out[p] = {"by_subject": row, "mean": float(np.mean(list(row.values())))}
+    return out
+
+
+def _fmt_p(d, unit=""):
+    return ", ".join(f"{p} kPa {v:.2f}{unit}" if v is not None else f"{p} kPa n/a" for p, v in sorted(d.items()))
+
+
+def _trend(claim, verdict, numbers, text, mechanism=None):
+    return {"claim": claim, "verdict": verdict, "reproduced": {"reproduced": True, "not reproduced": False,
+                                                               "in part": False}.get(verdict),
+            "summary": text, "numbers": numbers, "mechanism": mechanism if verdict != "reproduced" else None}
+
+
+def _verdict(ok):
+    return "reproduced" if ok else ("not reproduced" if ok is False else "not enough runs")
+
+
+def _ranges(values: list[float], grid: list[float]) -> str:
+    """``[5, 10, 20]`` on grid ``[5, 10, 15, 20]`` -> ``"5-10, 20 N m"``."""
+    if not values:
+        return "none"
+    parts, run = [], [values[0]]
+    for v in values[1:]:
+        if grid.index(v) == grid.index(run[-1]) + 1:
+            run.append(v)
+        else:
+            parts.append(run)
+            run = [v]
+    parts.append(run)
+    return ", ".join(f"{r[0]:g}" if len(r) == 1 else f"{r[0]:g}-{r[-1]:g}" for r in parts) + " N m"
+
+
+CLAIMS = (
+    "accuracy falls as the average pressure falls (Fig 4, relaxed)",
+    "the deviation under obstruction grows as the average pressure falls (Fig 4)",
+    "the RMS error and the phase lag grow with the gait frequency (Fig 5)",
+    "the pressure steps are reached with a long rise and no overshoot (Fig 3)",
+    "the tracking accuracy increased as the average pressure increased (Fig 3)",
+)
+
+
+def trends(outcomes_list: Sequence[Outcome], reading: str = "default") -> list[dict]:
+    """The paper's five observations under one reading, each with a verdict computed from
+    the metrics and the numbers behind it."""
     o = {x.name: x for x in outcomes_list}
+    pre = prefix(reading)
     out = []
 
-    # 1. accuracy falls with average pressure (Fig 3, 4)
-    acc = accuracy_by_pressure(o)
+    acc = accuracy_by_pressure(o, pre)
     ok = None if None in acc.values() else _decreasing([acc[180], acc[270], acc[360]])
-    mech = {k: accuracy_by_pressure(o, f"mech-{k}", (_mech_subject(k),)) for k in MECHANISMS}
-    out.append(_trend(
-        "accuracy falls as the average pressure falls",
-        ok, {"mean_rms_error_deg_by_kpa": acc, "mechanism_runs_rms_error_deg_by_kpa": mech},
-        "RMS knee error (relaxed, mean of S1-S5): " + _fmt_p(acc),
-        _mechanism_text(mech, "RMS error")))
+    out.append(_trend(CLAIMS[0], _verdict(ok), {"mean_rms_error_deg_by_kpa": acc},
+                      "RMS error, mean of S1-S5: " + _fmt_p(acc, " deg"),
+                      "the worst pressure is not the lowest: see the torque-authority bound (D18)"))
 
-    # 2. deviation under obstruction grows as pressure falls (Fig 4)
-    dev = extra_deviation(o)
-    ok = None if None in dev.values() else (_decreasing([dev[180], dev[270], dev[360]]) and dev[360] > 0)
-    mech = {k: extra_deviation(o, f"mech-{k}", (_mech_subject(k),)) for k in MECHANISMS}
-    out.append(_trend(
-        "the deviation under obstruction grows as the average pressure falls",
-        ok, {"mean_extra_window_rms_deg_by_kpa": dev, "mechanism_runs_extra_window_rms_deg_by_kpa": mech},
-        "extra RMS error in the obstruction window (obstruct - relaxed, mean of S1-S5): " + _fmt_p(dev),
-        _mechanism_text(mech, "extra deviation")))
+    subjects, torques = map_layout(reading)
+    cmap = compliance_map(o, pre, subjects, torques)
+    holds, judged = ordering_torques(cmap["mean"])
+    if not judged:
+        verdict = "not enough runs"
+    else:
+        verdict = "reproduced" if holds == judged else ("in part" if holds else "not reproduced")
+    who = "mean of S1-S5" if len(subjects) > 1 else f"subject {subjects[0]}"
+    top = max(judged) if judged else None
+    text = ("ordering 180 > 270 > 360 kPa holds at " + _ranges(holds, judged) + f" of {_ranges(judged, judged)} "
+            f"({who})") if judged else "no obstruction runs"
+    if top is not None:
+        text += "; extra window RMS at " + f"{top:g} N m: " + _fmt_p({p: cmap['mean'][p][top] for p in (180, 270, 360)},
+                                                                       " deg")
+    out.append(_trend(CLAIMS[1], verdict, {"compliance_map": cmap, "ordering_holds_at_nm": holds,
+                                          "judged_at_nm": judged}, text,
+                      "the controller trades the average pressure for the trajectory (D18)"))
 
-    # 3. RMS error and phase lag grow with frequency (Fig 5)
-    ft = frequency_table(o)
-    vals = [v for v in ft.values()]
+    ft = frequency_table(o, pre)
+    vals = list(ft.values())
     if any(r is None or lag is None for r, lag in vals):
         ok, rho_e, rho_l = None, None, None
     else:
@@ -148,17 +268,18 @@ def trends(outcomes_list: Sequence[Outcome]) -> list[dict]:
         rho_e = _spearman(fs, [r for r, _ in vals])
         rho_l = _spearman(fs, [lag for _, lag in vals])
         ok = rho_e >= 0.9 and rho_l >= 0.9
-    ftm = frequency_table(o, "mech5-measured")
-    out.append(_trend(
-        "the RMS error and the phase lag grow with the gait frequency",
-        ok, {"rms_error_deg_and_lag_pct_by_hz": ft, "spearman_error": rho_e, "spearman_lag": rho_l,
-             "measured_acceleration_runs": ftm},
-        "RMS error (deg) / lag (% of cycle) by frequency: " + ", ".join(
-            f"{f:g} Hz {r:.2f}/{lag:.1f}" for f, (r, lag) in ft.items() if r is not None and lag is not None),
-        None if ok else _freq_mechanism(ftm)))
+    verdict = _verdict(ok)
+    if ok is False and (rho_e >= 0.9 or rho_l >= 0.9):
+        verdict = "in part"  # one of the two grows
+    out.append(_trend(CLAIMS[2], verdict, {"rms_error_deg_and_lag_pct_by_hz": ft, "spearman_error": rho_e,
+                                               "spearman_lag": rho_l},
+                      "RMS error (deg) / lag (% of cycle): " + ", ".join(
+                          f"{f:g} Hz {r:.2f}/{lag:.1f}" for f, (r, lag) in ft.items()
+                          if r is not None and lag is not None)
+                      + (f"; rank correlation with frequency: error {rho_e:.2f}, lag {rho_l:.2f} (grows: >= 0.9)"
+                         if rho_e is not None else "")))
 
-    # 4. pressure steps: long rise, no overshoot (Fig 3)
-    f3 = o.get("fig3")
+    f3 = o.get(f"{pre}fig3")
     segs = f3.metrics.get("segments", []) if f3 is not None and f3.status == "ok" else []
     steps = [s for s in segs if isinstance(s.get("rise_time_s"), float) and math.isfinite(s["rise_time_s"])]
     if steps:
@@ -167,53 +288,21 @@ def trends(outcomes_list: Sequence[Outcome]) -> list[dict]:
                          f"{s['overshoot_kpa']:.2f} kPa" for s in steps)
     else:
         ok, text = None, "no pressure step in the runs"
-    out.append(_trend("the pressure steps are reached with a long rise and no overshoot", ok,
-                      {"steps": steps}, text,
-                      None if ok is not False else "the robust gain k2 = 50 kPa/s sets the slope of the rise"))
+    out.append(_trend(CLAIMS[3], _verdict(ok), {"steps": steps}, text,
+                      "the robust gain k2 = 50 kPa/s sets the slope of the rise"))
+
+    per = sorted((s["p0_kpa"], s["rms_error_deg"]) for s in segs
+                 if isinstance(s.get("rms_error_deg"), float) and math.isfinite(s["rms_error_deg"]))
+    ok = None if len(per) < 2 else _decreasing([e for _, e in per])
+    out.append(_trend(CLAIMS[4], _verdict(ok), {"rms_error_deg_by_segment_kpa": dict(per)},
+                      "RMS error per set-point segment: " + (", ".join(f"{p:g} kPa {e:.2f} deg" for p, e in per)
+                                                            or "no segments")))
     return out
 
 
-def _mech_subject(key: str) -> str:
-    return MECHANISMS[key][0].get("subject", "S1")
-
-
-def _fmt_p(d):
-    return ", ".join(f"{p} kPa {v:.2f}" if v is not None else f"{p} kPa n/a" for p, v in sorted(d.items()))
-
-
-def _trend(claim, ok, numbers, text, mechanism):
-    verdict = "reproduced" if ok else ("not reproduced" if ok is False else "not enough runs")
-    return {"claim": claim, "verdict": verdict, "reproduced": ok, "summary": text, "numbers": numbers,
-            "mechanism": mechanism if ok is False else None}
-
-
-def _mechanism_text(mech, what):
-    parts = []
-    for k, d in mech.items():
-        if None in d.values():
-            continue
-        shows = _decreasing([d[180], d[270], d[360]])
-        parts.append(f"with {MECHANISMS[k][1]} ({_mech_subject(k)}): {_fmt_p(d)}, trend "
-                     f"{'appears' if shows else 'absent'}")
-    if not parts:
-        return None
-    return (f"{what} under the other readings: " + "; ".join(parts) + ". With the leg in the plant and TABLE I's "
-            "model in the controller, the loop behaves as a spring of stiffness J*lam^2 against what it does not "
-            "model, whatever the pressure (D18); the pressure matters only where it limits the torque "
-            "the muscles can give.")
-
-
-def _freq_mechanism(ftm):
-    if any(r is None or lag is None for r, lag in ftm.values()):
-        return None
-    fs = list(ftm)
-    rho_e = _spearman(fs, [r for r, _ in ftm.values()])
-    rho_l = _spearman(fs, [lag for _, lag in ftm.values()])
-    return ("with measured acceleration in sigma1 (RMS error / lag): " + ", ".join(
-        f"{f:g} Hz {r:.2f} deg/{lag:.1f} %" for f, (r, lag) in ftm.items())
-        + f"; the error {'grows' if rho_e >= 0.9 else 'does not grow'} with frequency (rank correlation "
-        f"{rho_e:.2f}), the lag {'grows' if rho_l >= 0.9 else 'does not grow'} ({rho_l:.2f}). With the model "
-        "acceleration, the error is dominated at every frequency by the unmodelled leg (see the first trend).")
+def reading_table(outcomes_list: Sequence[Outcome], readings: Sequence[str] = tuple(READINGS)) -> dict:
+    """Trend x reading -> the trend dict (verdict, summary, numbers)."""
+    return {r: trends(outcomes_list, r) for r in readings}
 
 
 # -- figures ----------------------------------------------------------------------------------
@@ -317,26 +406,76 @@ def figures(outcomes: Sequence[Outcome], out_dir: str) -> dict[str, list[str]]:
     return made
 
 
+def map_figure(cmap: dict, authority: dict, out_dir: str, torques=MAP_TORQUES) -> list[str]:
+    """The compliance map: extra window RMS error against obstruction torque, per pressure
+    (mean of the subjects thick, each subject thin), with each pressure's torque authority."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    colors = {360: "C0", 270: "C1", 180: "C3"}
+    for p in PRESSURES:
+        for s, rows in cmap["by_subject"].items():
+            ys = [rows[p][T] for T in torques]
+            if None not in ys:
+                ax.plot(torques, ys, color=colors[p], lw=0.7, alpha=0.35)
+        ys = [cmap["mean"][p][T] for T in torques]
+        a = authority[p]["mean"]
+        if None not in ys:
+            ax.plot(torques, ys, "o-", color=colors[p], lw=2.0, ms=4,
+                    label=f"{p} kPa, mean of S1-S5 (held-pressure authority {a:.1f} N m, dashed)")
+        if 0 < a < max(torques):
+            ax.axvline(a, color=colors[p], ls="--", lw=1)
+    ax.set_xlabel("obstruction torque (N m)")
+    ax.set_ylabel("extra RMS error in the window (deg)")
+    ax.set_title("Compliance map: deviation under obstruction against its torque (thin: each subject)",
+                 fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    paths = _save(fig, out_dir, "compliance_map")
+    plt.close(fig)
+    return paths
+
+
 # -- the whole thing ------------------------------------------------------------------------------
 
 def reproduce(out_dir: str, jobs: int | None = None, scheduler: str | None = None, fmu_dir: str = "fmus",
-              only: Sequence[str] | None = None, stop_time: float | None = None, progress=None) -> dict:
-    """Run the experiments (or those whose names start with one of ``only``); write the
-    table, figures, ``reproduce.json`` and ``report.md`` into ``out_dir``; return the report."""
-    tasks = experiments(stop_time)
+              only: Sequence[str] | None = None, stop_time: float | None = None, progress=None,
+              readings: Sequence[str] = tuple(READINGS)) -> dict:
+    """Run the experiments (or those whose names start with one of ``only``) under
+    ``readings``; write the table, figures, ``reproduce.json`` and ``report.md`` into
+    ``out_dir``; return the report."""
+    from pmexo_fmu.errors import PmexoError
+
+    unknown = [r for r in readings if r not in READINGS]
+    if unknown:
+        raise PmexoError(f"unknown reading(s) {unknown}; choose from {list(READINGS)}")
+    tasks = experiments(stop_time, readings)
     if only:
         tasks = [t for t in tasks if any(t.name.startswith(o) for o in only)]
+        if not tasks:
+            raise PmexoError(f"--only {','.join(only)} selects no run; run names start with "
+                             "fig3, fig4, map, fig5 or a reading's prefix (model:, deadband:, ...)")
     t0 = time.perf_counter()
     outcomes = run_batch(tasks, jobs, scheduler, fmu_dir, progress)
     wall = time.perf_counter() - t0
     os.makedirs(out_dir, exist_ok=True)
     write_table(outcomes, out_dir, "runs")
     figs = figures(outcomes, out_dir)
-    tr = trends(outcomes)
+    table = reading_table(outcomes, readings)
+    tr = table.get("default") or trends(outcomes)
+    authority = authority_table()
+    cmap = compliance_map({x.name: x for x in outcomes})
+    if any(v is not None for p in PRESSURES for v in cmap["mean"][p].values() if v != 0.0):
+        figs["compliance_map"] = map_figure(cmap, authority, out_dir)
     failed = [{"name": x.name, "error": x.error} for x in outcomes if x.status != "ok"]
     report = {"runs": len(outcomes), "failed": failed, "wall_time_s": wall, "jobs": jobs or os.cpu_count(),
-              "scheduler": scheduler, "trends": tr, "figures": {k: [os.path.basename(p) for p in v]
-                                                                  for k, v in figs.items()},
+              "scheduler": scheduler, "trends": tr, "readings": {k: READINGS[k][1] for k in readings},
+              "trends_by_reading": table, "torque_authority_nm": authority,
+              "figures": {k: [os.path.basename(p) for p in v] for k, v in figs.items()},
               "metrics": {x.name: {"parameters": x.overrides, "status": x.status, **{
                   k: v for k, v in x.metrics.items() if not isinstance(v, list)}} for x in outcomes}}
     with open(os.path.join(out_dir, "reproduce.json"), "w") as fh:
@@ -346,23 +485,40 @@ def reproduce(out_dir: str, jobs: int | None = None, scheduler: str | None = Non
     return report
 
 
+def _cell(t: dict) -> str:
+    return f"**{t['verdict']}**: {t['summary']}"
+
+
 def report_markdown(report: dict, outcomes: Sequence[Outcome]) -> str:
     o = {x.name: x for x in outcomes}
     lines = ["# The paper's experiments, reproduced by co-simulation", "",
-             f"{report['runs']} runs of the pmexo FMUs (Gauss-Seidel, 1 ms plant, 100 Hz controller) in "
+             f"{report['runs']} runs of the pmexo FMUs (Gauss-Seidel, 1 ms plant and sensing, 100 Hz controller) in "
              f"{report['wall_time_s']:.0f} s with {report['jobs']} worker(s). "
              "Every verdict below is computed from the metrics (`orchestration/reproduce.py: trends`); no parameter "
-             "was tuned to make a trend appear.", ""]
+             "was tuned to make a trend appear. `Dn` are the model's decisions in `docs/model.md`.", ""]
     if report["failed"]:
         lines += ["**Failed runs:** " + "; ".join(f"`{f['name']}`: {f['error']}" for f in report["failed"]), ""]
-    lines += ["## Trends", "", "| the paper reports | this model | numbers |", "|---|---|---|"]
+    lines += ["## Trends under the default reading", "",
+              f"Reading: {READINGS['default'][1]}.", "",
+              "| the paper reports | this model | numbers |", "|---|---|---|"]
     for t in report["trends"]:
         lines.append(f"| {t['claim']} | **{t['verdict']}** | {t['summary']} |")
     lines.append("")
-    for t in report["trends"]:
-        if t["mechanism"]:
-            lines += [f"- *{t['claim']}*: {t['mechanism']}"]
-    lines.append("")
+    table = report.get("trends_by_reading", {})
+    if len(table) > 1:
+        lines += ["## Every trend under every reading", "",
+                  "The same experiments under each reading the model offers (scenario parameters in brackets). "
+                  "The obstruction trend is judged over the swept torques: S1-S5 at "
+                  + ", ".join(f"{T:g}" for T in MAP_TORQUES[1:]) + " N m for the default reading, S1 at "
+                  + ", ".join(f"{T:g}" for T in READING_MAP_TORQUES[1:]) + " N m for the others.", ""]
+        head = "| trend | " + " | ".join(f"{k} ({', '.join(f'{a}={b}' for a, b in READINGS[k][0].items()) or 'defaults'})"
+                                        for k in table) + " |"
+        lines += [head, "|---|" + "---|" * len(table)]
+        for i, claim in enumerate(CLAIMS):
+            lines.append(f"| {claim} | " + " | ".join(_cell(table[k][i]) for k in table) + " |")
+        lines.append("")
+    lines += _mechanisms(report)
+    lines += _map_section(report, o)
     for key, title in (("fig3", "Fig 3: gait tracking and average-pressure steps"),
                        ("fig4", "Fig 4: compliance with five subjects"),
                        ("fig5", "Fig 5: bandwidth")):
@@ -380,38 +536,31 @@ def report_markdown(report: dict, outcomes: Sequence[Outcome]) -> str:
                              f"{s.get('overshoot_kpa', float('nan')):.2f} |")
             lines.append("")
         if key == "fig4":
-            lines += ["| subject | kPa | RMS relaxed (deg) | RMS obstructing (deg) | window RMS relaxed | "
-                      "window RMS obstructing | window mean error obstructing |", "|---|---|---|---|---|---|---|"]
+            rows = []
             for p in PRESSURES:
                 for s in FIG4_SUBJECTS:
                     a, b = o.get(f"fig4-{s}-{p}-relaxed"), o.get(f"fig4-{s}-{p}-obstruct")
                     if a is None or b is None or a.status != "ok" or b.status != "ok":
                         continue
-                    lines.append(f"| {s} | {p} | {a.metrics['rms_error_deg']:.2f} | {b.metrics['rms_error_deg']:.2f} | "
-                                 f"{a.metrics['window_rms_error_deg']:.2f} | {b.metrics['window_rms_error_deg']:.2f} | "
-                                 f"{b.metrics['window_mean_error_deg']:+.2f} |")
-            lines.append("")
+                    rows.append(f"| {s} | {p} | {a.metrics['rms_error_deg']:.2f} | {b.metrics['rms_error_deg']:.2f} | "
+                                f"{a.metrics['window_rms_error_deg']:.2f} | {b.metrics['window_rms_error_deg']:.2f} | "
+                                f"{b.metrics['window_mean_error_deg']:+.2f} |")
+            if rows:
+                lines += [f"Obstruction at {FIG4_TORQUE:g} N m (an assumption: the compliance map sweeps it).", "",
+                          "| subject | kPa | RMS relaxed (deg) | RMS obstructing (deg) | window RMS relaxed | "
+                          "window RMS obstructing | window mean error obstructing |", "|---|---|---|---|---|---|---|"]
+                lines += rows + [""]
         if key == "fig5":
-            lines += ["| frequency | RMS error (deg) | max error (deg) | phase lag (% of cycle) | lag (ms) |",
-                      "|---|---|---|---|---|"]
+            rows = []
             for f in FREQUENCIES:
                 x = o.get(f"fig5-{f:g}")
                 if x is not None and x.status == "ok":
                     m = x.metrics
-                    lines.append(f"| {f:g} Hz | {m['rms_error_deg']:.2f} | {m['max_error_deg']:.2f} | "
-                                 f"{m['phase_lag_pct']:.2f} | {1e3 * m['phase_lag_s']:.0f} |")
-            lines.append("")
-    mech = [x for x in outcomes if x.name.startswith("mech") and x.status == "ok"]
-    if mech:
-        lines += ["## Mechanism runs", "",
-                  "The same experiments under the other readings the model offers (scenario parameters; "
-                  "rerun any with `pmexo run compliance --set ...`).", "",
-                  "| run | parameters | RMS error (deg) | window RMS (deg) | lag (%) |", "|---|---|---|---|---|"]
-        for x in mech:
-            params = ", ".join(f"{k}={v}" for k, v in x.overrides.items())
-            lines.append(f"| `{x.name}` | {params} | {x.metrics['rms_error_deg']:.2f} | "
-                         f"{x.metrics['window_rms_error_deg']:.2f} | {x.metrics['phase_lag_pct']:.1f} |")
-        lines.append("")
+                    rows.append(f"| {f:g} Hz | {m['rms_error_deg']:.2f} | {m['max_error_deg']:.2f} | "
+                                f"{m['phase_lag_pct']:.2f} | {1e3 * m['phase_lag_s']:.0f} |")
+            if rows:
+                lines += ["| frequency | RMS error (deg) | max error (deg) | phase lag (% of cycle) | lag (ms) |",
+                          "|---|---|---|---|---|"] + rows + [""]
     lines += ["## Subjects", "", "Leg segments from Winter's tables (D17); the controller keeps "
               "TABLE I's J = 0.2 kg m^2 and G = 20 N m.", "", "| subject | sex | height (m) | mass (kg) |",
               "|---|---|---|---|"]
@@ -419,3 +568,95 @@ def report_markdown(report: dict, outcomes: Sequence[Outcome]) -> str:
         lines.append(f"| {name} | {s.sex} | {s.height:g} | {s.mass:g} |")
     lines += ["", "Files: `runs.csv`, `runs.json` (every run's metrics), `reproduce.json`, figures as PNG and SVG.", ""]
     return "\n".join(lines)
+
+
+def _map_section(report: dict, o: dict) -> list[str]:
+    if "compliance_map" not in report["figures"]:
+        return []
+    t = next(x for x in report["trends"] if x["claim"] == CLAIMS[1])
+    cmap = t["numbers"]["compliance_map"]
+    auth = report["torque_authority_nm"]
+    lines = ["## The compliance map", "",
+             "The paper gives no number for the subjects' obstruction (\"with great effort but without feeling any "
+             "discomfort\"), so the deviation is measured over a sweep of the obstruction torque (D20): the extra RMS "
+             "knee error in the obstruction window (60-72 % of the cycle) over the relaxed run's, mean of S1-S5.", "",
+             "![compliance map](compliance_map.png)", "",
+             "| torque (N m) | " + " | ".join(f"{p} kPa: extra RMS (deg) | {p} kPa: pressure rise (kPa)"
+                                             for p in PRESSURES) + " | ordering 180 > 270 > 360 |",
+             "|---|" + "---|---|" * len(PRESSURES) + "---|"]
+    for T in MAP_TORQUES:
+        cells = []
+        for p in PRESSURES:
+            d = cmap["mean"][p][T]
+            rise = _mean([_m(o, obstruct_name("", s, p, T), "window_max_pressure_excess_kpa") for s in FIG4_SUBJECTS])
+            cells.append(f"{d:.2f}" if d is not None else "n/a")
+            cells.append(f"{rise:+.0f}" if rise is not None else "n/a")
+        d = [cmap["mean"][p][T] for p in (180, 270, 360)]
+        order = "" if T == 0.0 or None in d else ("holds" if _decreasing(d) else "no")
+        lines.append(f"| {T:g} | " + " | ".join(cells) + f" | {order} |")
+    lines += ["", f"**The paper's ordering holds at:** {t['summary']}.", "",
+              "Torque authority (D18): the flexion torque the muscles can give beyond what the reference needs, at a "
+              "held average pressure (P_E >= 0, P_F <= P_s), least over the window along the reference, N m:", "",
+              "| pressure | " + " | ".join(FIG4_SUBJECTS) + " | mean |", "|---|" + "---|" * (len(FIG4_SUBJECTS) + 1)]
+    for p in PRESSURES:
+        a = auth[p]
+        lines.append(f"| {p} kPa | " + " | ".join(f"{a['by_subject'][s]:.1f}" for s in FIG4_SUBJECTS)
+                     + f" | {a['mean']:.1f} |")
+    lines += ["", "\"Pressure rise\" is the largest excess of the average pressure over its set point in the window "
+              "(mean of the subjects): where it is large, the controller has given up the set point to hold the "
+              "trajectory, so the set point no longer sets the joint's compliance and the held-pressure authority "
+              "no longer bounds the push it resists.", ""]
+    by_s = cmap["by_subject"]
+    lines += ["Per subject (extra window RMS, deg):", "",
+              "| subject | kPa | " + " | ".join(f"{T:g} N m" for T in MAP_TORQUES[1:]) + " |",
+              "|---|---|" + "---|" * (len(MAP_TORQUES) - 1)]
+    for s in by_s:
+        for p in PRESSURES:
+            lines.append(f"| {s} | {p} | " + " | ".join(
+                f"{by_s[s][p][T]:.2f}" if by_s[s][p][T] is not None else "n/a" for T in MAP_TORQUES[1:]) + " |")
+    lines.append("")
+    return lines
+
+
+def _mechanisms(report: dict) -> list[str]:
+    """What the readings say about each trend the default reading does not show."""
+    table = report.get("trends_by_reading", {})
+    default = report["trends"]
+    out = []
+    for i, t in enumerate(default):
+        if t["verdict"] == "reproduced":
+            continue
+        shown = [k for k in table if k != "default" and table[k][i]["verdict"] == "reproduced"]
+        part = [k for k in table if k != "default" and table[k][i]["verdict"] == "in part"]
+        where = []
+        if shown:
+            where.append("it appears under " + ", ".join(f"`{k}` ({READINGS[k][1]})" for k in shown))
+        if part:
+            where.append("in part under " + ", ".join(f"`{k}`" for k in part))
+        text = f"- *{t['claim']}* ({t['verdict']} by default): " + ("; ".join(where) if where else
+                                                                    "it appears under no reading") + ". "
+        text += MECHANISM_TEXT[i]
+        out.append(text)
+    if not out:
+        return []
+    return ["## Why a trend does not appear", "", *out, ""]
+
+
+MECHANISM_TEXT = (
+    "With the measured acceleration in sigma1 the controller inverts the muscles' pressure-dependent force "
+    "law (eq 6) through its model, so the closed loop's stiffness is set by lambda and k1/phi1, not by the "
+    "muscles' pressure: the average pressure shows only where it limits the torque (the torque authority "
+    "below, D18) or where the valve's dead band takes flow away at low pressures. With the model "
+    "acceleration the loop is a spring J*lambda^2 against the unmodelled leg at every pressure (D11).",
+    "Under a push the controller keeps the trajectory first: the average pressure rises above its set point "
+    "in the window (the 'pressure rise' column of the compliance map, largest at 180 kPa), so the set point "
+    "does not set the joint's compliance and the deviation is the sliding surface's, nearly the same at every "
+    "pressure. The held-pressure torque authority would order the pressures as the paper does; the controller "
+    "does not hold the pressure.",
+    "The RMS error grows with frequency because the reference's acceleration and jerk grow with its square "
+    "and cube and the 100 Hz law lags them; with the acceleration measured, the lag behind the reference "
+    "stays within about 1 % of the cycle, so it is not what makes the error grow.",
+    "The robust gain k2 = 50 kPa/s sets the slope of the rise; a valve that passes no flow in its dead band "
+    "lets the pressure loop overshoot.",
+    "The per-segment errors of Fig 3's run (one subject, one cycle pattern) are listed above.",
+)

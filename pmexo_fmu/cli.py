@@ -171,6 +171,9 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--out", default=os.path.join("results", "reproduce"), help="results/reproduce")
     rp.add_argument("--only", metavar="PREFIXES", help="run only these experiments, e.g. fig3,fig5")
     rp.add_argument("--stop-time", type=_positive_float, help="shorten every run (s), e.g. for a quick look")
+    rp.add_argument("--readings", metavar="NAMES", default="default,model,deadband,realistic,continuous",
+                    help="model readings to judge every trend under (default: all of "
+                         "default,model,deadband,realistic,continuous)")
     _add_batch_args(rp)
 
     args = ap.parse_args(argv)
@@ -234,7 +237,9 @@ def main(argv: list[str] | None = None) -> int:
             if args.jobs is not None and args.jobs < 1:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
             only = [s.strip() for s in args.only.split(",")] if args.only else None
-            rep = reproduce(out, args.jobs, args.scheduler, args.fmu_dir, only, args.stop_time, _batch_progress)
+            readings = [s.strip() for s in args.readings.split(",") if s.strip()]
+            rep = reproduce(out, args.jobs, args.scheduler, args.fmu_dir, only, args.stop_time, _batch_progress,
+                            readings)
             print(f"{rep['runs']} runs in {rep['wall_time_s']:.1f} s with {rep['jobs']} worker(s)")
             for t in rep["trends"]:
                 print(f"  {t['verdict']:16s} {t['claim']}: {t['summary']}")

@@ -7,7 +7,8 @@ import pytest
 from helpers import run_or_die
 
 from orchestration.reproduce import (
-    FIG4_SUBJECTS, FREQUENCIES, PRESSURES, experiments, reproduce, trends,
+    FIG4_SUBJECTS, FREQUENCIES, MAP_TORQUES, PRESSURES, READINGS, authority_table, experiments, obstruct_name,
+    reproduce, trends,
 )
 from orchestration.sweep import Outcome, Task, expand_grid, parse_grid, run_batch, sweep
 from pmexo_fmu.errors import PmexoError, ScenarioError
@@ -39,6 +40,22 @@ def test_the_experiments_are_the_papers():
             assert ob.schedule.levels == ((0.0, p * 1e3),) and ob.human.mode == "obstruct"
             assert (ob.human.start, ob.human.end) == (0.60, 0.72) and rel.human.mode == "relaxed"
             assert ob.plant.load.J == pytest.approx(0.2 + leg_segment(SUBJECTS[s]).inertia)
+    # the compliance map: every torque at every pressure for every subject, 0 being the relaxed run
+    for s in FIG4_SUBJECTS:
+        for p in PRESSURES:
+            for T in MAP_TORQUES:
+                st = build("compliance", tasks[obstruct_name("", s, p, T)].overrides)
+                assert st.human.magnitude == T or (T == 0 and st.human.mode == "relaxed")
+                assert st.schedule.levels == ((0.0, p * 1e3),) and st.values["subject"] == s
+    # every other reading runs the same experiments with its own parameters
+    for reading, (ov, _) in READINGS.items():
+        if reading == "default":
+            continue
+        for name in (f"{reading}:fig3", f"{reading}:fig4-S3-270-relaxed", f"{reading}:map-S1-180-30",
+                     f"{reading}:fig5-0.7"):
+            t = tasks[name]
+            assert all(t.overrides[k] == v for k, v in ov.items())
+            build(t.scenario, t.overrides)
     fig5 = sorted(build("bandwidth", tasks[f"fig5-{f:g}"].overrides).reference.frequency for f in FREQUENCIES)
     assert fig5 == [0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
     assert all(build("bandwidth", tasks[f"fig5-{f:g}"].overrides).schedule.levels == ((0.0, 360e3),)
@@ -49,39 +66,73 @@ def _fake(name, **metrics):
     return Outcome(name, "compliance", {}, "ok", metrics)
 
 
-def _fig4(rms, window):
-    """Outcomes with given mean RMS (by kPa) and window RMS (by kPa, human)."""
+def _fig4(rms, dev, relaxed_window=1.0):
+    """Outcomes of the default reading's Fig 4 and compliance-map runs: mean RMS by kPa,
+    and the extra window RMS error ``dev(p, T)`` of each obstruction torque."""
     out = []
     for s in FIG4_SUBJECTS:
         for p in PRESSURES:
-            for h in ("relaxed", "obstruct"):
-                out.append(_fake(f"fig4-{s}-{p}-{h}", rms_error_deg=rms[p], window_rms_error_deg=window[(p, h)]))
+            for T in MAP_TORQUES:
+                w = relaxed_window + (dev(p, T) if T else 0.0)
+                out.append(_fake(obstruct_name("", s, p, T), rms_error_deg=rms[p], window_rms_error_deg=w))
     return out
+
+
+def _fig3(steps_overshoot, segment_rms):
+    return Outcome("fig3", "gait", {}, "ok", {"segments": [
+        {"p0_kpa": 200, "rms_error_deg": segment_rms[0], "rise_time_s": float("nan")},
+        {"p0_kpa": 320, "rise_time_s": 1.9, "overshoot_kpa": steps_overshoot, "rms_error_deg": segment_rms[1]},
+        {"p0_kpa": 360, "rise_time_s": 0.7, "overshoot_kpa": 0.0, "rms_error_deg": segment_rms[2]}]})
 
 
 def test_trend_verdicts_are_computed_from_the_metrics():
     up = {180: 3.0, 270: 2.0, 360: 1.0}
-    window = {(p, "relaxed"): 1.0 for p in PRESSURES}
-    window.update({(180, "obstruct"): 4.0, (270, "obstruct"): 3.0, (360, "obstruct"): 1.5})
+    grows = lambda p, T: 0.1 * T * (1.0 + (360 - p) / 90)  # more deviation at lower pressure, any torque
     fig5 = [_fake(f"fig5-{f:g}", rms_error_deg=1 + f, phase_lag_pct=2 * f) for f in FREQUENCIES]
-    steps = Outcome("fig3", "gait", {}, "ok", {"segments": [
-        {"p0_kpa": 320, "rise_time_s": 1.9, "overshoot_kpa": 0.1}, {"p0_kpa": 360, "rise_time_s": 0.7,
-                                                                     "overshoot_kpa": 0.0}]})
-    t = trends(_fig4(up, window) + fig5 + [steps])
-    assert [x["verdict"] for x in t] == ["reproduced"] * 4
+    t = trends(_fig4(up, grows) + fig5 + [_fig3(0.1, (1.8, 1.4, 1.2))])
+    assert [x["verdict"] for x in t] == ["reproduced"] * 5
+    assert t[1]["numbers"]["ordering_holds_at_nm"] == list(MAP_TORQUES[1:])
+
+    # the ordering only beyond 30 N m: "in part", with the range said
+    late = lambda p, T: 0.1 * T * (1.0 + (360 - p) / 90 * (1 if T >= 30 else -1))
+    t = trends(_fig4(up, late) + fig5 + [_fig3(0.1, (1.8, 1.4, 1.2))])
+    assert t[1]["verdict"] == "in part" and t[1]["numbers"]["ordering_holds_at_nm"] == [30.0, 40.0, 50.0]
+    assert "30-50 N m" in t[1]["summary"]
+
     flat = {180: 1.0, 270: 2.0, 360: 3.0}
-    window[(180, "obstruct")] = 1.2
+    same = lambda p, T: 0.1 * T
     fig5[-1] = _fake("fig5-0.7", rms_error_deg=0.1, phase_lag_pct=0.1)
-    steps.metrics["segments"][0]["overshoot_kpa"] = 9.0
-    t = trends(_fig4(flat, window) + fig5 + [steps])
-    assert [x["verdict"] for x in t] == ["not reproduced"] * 4
+    t = trends(_fig4(flat, same) + fig5 + [_fig3(9.0, (1.0, 1.4, 1.2))])
+    assert [x["verdict"] for x in t] == ["not reproduced"] * 5
     assert t[0]["numbers"]["mean_rms_error_deg_by_kpa"] == {180: 1.0, 270: 2.0, 360: 3.0}
-    assert [x["verdict"] for x in trends([])] == ["not enough runs"] * 4
+    # error grows with frequency, lag does not: in part
+    fig5 = [_fake(f"fig5-{f:g}", rms_error_deg=1 + f, phase_lag_pct=1.0 - f) for f in FREQUENCIES]
+    assert trends(fig5)[2]["verdict"] == "in part"
+    assert [x["verdict"] for x in trends([])] == ["not enough runs"] * 5
+
+
+def test_a_reading_is_judged_on_its_own_runs():
+    """Trends under another reading read that reading's runs, not the default's."""
+    up = {180: 3.0, 270: 2.0, 360: 1.0}
+    runs = [_fake("model:" + o.name, **o.metrics) for o in _fig4(up, lambda p, T: T)]
+    assert trends(runs, "model")[0]["verdict"] == "reproduced"
+    assert trends(runs, "default")[0]["verdict"] == "not enough runs"
+
+
+def test_torque_authority_is_the_held_pressure_bound():
+    """More held pressure leaves more flexion torque in the swing window here, and 180 kPa
+    cannot even follow the reference there at a held pressure (the controller lets the
+    average rise instead)."""
+    a = authority_table(("S1", "S5"), points=5)
+    assert a[180]["mean"] < 0 < a[270]["mean"] < a[360]["mean"]
+    # the lighter subject's leg leaves more
+    assert a[360]["by_subject"]["S5"] > a[360]["by_subject"]["S1"]
 
 
 def test_a_small_reproduce_run(fmu_dir, tmp_path):
-    rep = reproduce(str(tmp_path), jobs=2, fmu_dir=str(fmu_dir), only=["fig3", "fig5-0.5"], stop_time=14.0)
-    assert rep["runs"] == 2 and rep["failed"] == []
+    rep = reproduce(str(tmp_path), jobs=2, fmu_dir=str(fmu_dir), only=["fig3", "fig5-0.5", "model:fig5-0.5"],
+                    stop_time=14.0, readings=("default", "model"))
+    assert rep["runs"] == 3 and rep["failed"] == []
     steps = rep["trends"][3]
     assert steps["verdict"] == "reproduced"  # 200 -> 320 kPa at 10 s: long rise, no overshoot
     assert steps["numbers"]["steps"][0]["rise_time_s"] > 1.0
@@ -90,6 +141,7 @@ def test_a_small_reproduce_run(fmu_dir, tmp_path):
         assert (tmp_path / f).stat().st_size > 200, f
     text = (tmp_path / "report.md").read_text()
     assert "![fig3](fig3.png)" in text and "| 0.5 Hz |" in text
+    assert "## Every trend under every reading" in text and "model (acceleration=model)" in text
     json.loads((tmp_path / "reproduce.json").read_text())
 
 
@@ -134,3 +186,11 @@ def test_tables_are_strict_json(tmp_path):
     csv_path, json_path = write_table(out, str(tmp_path))
     data = json.loads(open(json_path).read(), parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
     assert data[0]["metrics"] == {"rms_error_deg": None, "x": 1.5}
+
+
+def test_reproduce_refuses_a_selection_of_nothing_and_an_unknown_reading(tmp_path):
+    with pytest.raises(PmexoError, match="selects no run"):
+        reproduce(str(tmp_path), only=["nosuch"])
+    with pytest.raises(PmexoError, match="unknown reading"):
+        reproduce(str(tmp_path), readings=("default", "magic"))
+    assert not any(tmp_path.iterdir())  # refused before anything ran or was written

@@ -15,7 +15,8 @@ from typing import NamedTuple
 
 from .common import GasParams, MuscleGeometry
 from .force import ForceParams, flow_mode, joint_torque, muscle_forces
-from .load import LoadParams, knee_acceleration, stop_torque
+
+from .load import LoadParams, gravity_torque, knee_acceleration, stop_torque
 from .pressure import pressure_rates
 from .valve import ValveParams, effective_area, valve_mass_flow
 
@@ -110,3 +111,26 @@ def plant_derivatives(
     """dx/dt of the plant (eq 3, 8, 10): (dtheta, ddtheta, dP_F, dP_E)."""
     s = plant_signals(x, A_F, A_E, tau_h, modes, p)
     return x[1], s.ddtheta, s.dP_F, s.dP_E
+
+
+def torque_authority(theta: float, dtheta: float, ddtheta: float, P0: float, p: PlantParams,
+                     splits: int = 64) -> float:
+    """Flexion torque the muscles can give beyond what the motion needs, N m (D18).
+
+    At average pressure ``P0`` (gauge Pa) the split P_F = P0 + d, P_E = P0 - d is
+    bounded by 0 <= P_E (the extensors exhaust to the atmosphere) and P_F <= P_s
+    (the flexors fill from the supply): d <= min(P0, P_s - P0). The largest net
+    muscle torque over that range (flexors inflating, extensors deflating, searched
+    on ``splits`` points, since K(P) is not monotone across its switch) minus the
+    torque that follows (theta, dtheta, ddtheta) against inertia, friction and
+    gravity is what is left to resist an obstruction of the flexion.
+    """
+    d_max = max(0.0, min(P0, p.valve.P_s - P0))
+    best = -float("inf")
+    for i in range(splits + 1):
+        d = d_max * i / splits
+        L_F, L_E = muscle_forces(P0 + d, P0 - d, theta, dtheta, True, False, p.geometry, p.force)
+        best = max(best, joint_torque(L_F, L_E, p.geometry))
+    lp = p.load
+    needed = lp.J * ddtheta + lp.xi * dtheta - gravity_torque(theta, lp)
+    return best - needed
