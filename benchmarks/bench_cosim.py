@@ -5,6 +5,9 @@ on 10 s of the ``gait`` scenario (pneumatics and mechanics at 1 ms, controller
 and reference at 10 ms, records at 10 ms), best of ``--repeat``:
 
 - the orchestrator (``orchestration``, Gauss-Seidel, as ``pmexo run gait`` runs it);
+- the orchestrator on the same system with the Sensors stage cut out (the controller
+  wired to the plant's own outputs, which is what the ideal sensor passes on): the
+  cost of keeping the 1 kHz sensing stage in the loop;
 - a minimal hand-written fmpy loop stepping the same seven FMUs at the same rates
   with the same exchange and recording the same signals: the floor set by the FMI
   calls and pythonfmu;
@@ -27,13 +30,31 @@ from common import arguments, best_of
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from orchestration.run import run_cosim
+from orchestration.run import run_cosim, run_system
 from orchestration.scenarios import scenario_system
+from orchestration.system import Connection, System
 from pmexo_fmu.build import build_fmus
 from pmexo_fmu.fmi import unzipped
 from pmexo_fmu.monolithic import run_monolithic
 from pmexo_fmu.scenarios import build
 from pmexo_fmu.signals import SIGNALS
+
+
+def without_sensors(system: System) -> System:
+    """The same system with the Sensors component removed and the controller fed by the plant."""
+    plant_of = {}
+    for c in system.connections:
+        if c.target.startswith("sensors."):
+            plant_of[c.target.split(".", 1)[1]] = c.source
+    connections = []
+    for c in system.connections:
+        if c.target.startswith("sensors."):
+            continue
+        if c.source.startswith("sensors."):
+            c = Connection(plant_of[c.source.split(".", 1)[1].removesuffix("_meas")], c.target)
+        connections.append(c)
+    return System(system.name, [c for c in system.components if c.name != "sensors"], connections,
+                  system.experiment)
 
 
 def hand_loop(setup, fmu_dir: str) -> float:
@@ -61,7 +82,9 @@ def hand_loop(setup, fmu_dir: str) -> float:
     ctl_in = V("controller", "theta", "dtheta", "P_F", "P_E", "theta_ref", "dtheta_ref", "ddtheta_ref",
                "dddtheta_ref", "P0_ref", "dP0_ref", "ddtheta")
     ctl_out = V("controller", "A_F", "A_E", "U_F", "U_E", "sigma1", "sigma2")
-    knee_state, knee_acc = V("knee", "theta", "dtheta", "ddtheta_meas"), V("knee", "ddtheta")
+    sens_in = V("sensors", "theta", "dtheta", "ddtheta", "P_F", "P_E")
+    sens_out = V("sensors", "theta_meas", "dtheta_meas", "ddtheta_meas", "P_F_meas", "P_E_meas")
+    knee_state, knee_acc = V("knee", "theta", "dtheta", "ddtheta_meas", "tau_stop"), V("knee", "ddtheta")
     pres_out, valve_in, valve_out = V("muscle_pressure", "P_F", "P_E"), V("valve", "A_F", "A_E", "P_F", "P_E"), \
         V("valve", "mdot_F", "mdot_E")
     force_in, force_out = V("muscle_force", "P_F", "P_E", "theta", "dtheta", "mdot_F", "mdot_E"), \
@@ -77,13 +100,15 @@ def hand_loop(setup, fmu_dir: str) -> float:
     t0 = time.perf_counter()
     for k in range(n + 1):
         t = k * h
-        th, dth, acc_m = S["knee"].getReal(knee_state)
+        th, dth, acc_m, tau_stop = S["knee"].getReal(knee_state)
         pf, pe = S["muscle_pressure"].getReal(pres_out)
         tau_h, = S["human"].getReal(human_out)
+        S["sensors"].setReal(sens_in, [th, dth, acc_m, pf, pe])
+        meas = S["sensors"].getReal(sens_out)
         sample = k % 10 == 0
         if sample:
             ref = S["reference"].getReal(ref_out)
-            S["controller"].setReal(ctl_in, [th, dth, pf, pe, *ref, acc_m])
+            S["controller"].setReal(ctl_in, [meas[0], meas[1], meas[3], meas[4], *ref, meas[2]])
             ctl = S["controller"].getReal(ctl_out)
         S["valve"].setReal(valve_in, [ctl[0], ctl[1], pf, pe])
         mf, me = S["valve"].getReal(valve_out)
@@ -96,10 +121,10 @@ def hand_loop(setup, fmu_dir: str) -> float:
             for s in S.values():
                 s.exitInitializationMode()
         if sample:
-            rows.append([t, th, dth, acc, pf, pe, mf, me, ff, fe, tau, *ctl, *ref, tau_h])
+            rows.append([t, th, dth, acc, tau_stop, pf, pe, mf, me, ff, fe, tau, *meas, *ctl, *ref, tau_h])
         if k == n:
             break
-        for name in ("valve", "muscle_pressure", "muscle_force", "knee", "human"):
+        for name in ("sensors", "valve", "muscle_pressure", "muscle_force", "knee", "human"):
             S[name].doStep(currentCommunicationPoint=t, communicationStepSize=h)
         if sample:
             S["reference"].doStep(currentCommunicationPoint=t, communicationStepSize=hc)
@@ -136,6 +161,9 @@ def main() -> None:
         build_fmus(fmu_dir)
         setup = build("gait", stop_time=args.stop_time)
         orch = best_of(args.repeat, lambda: run_cosim(setup, fmu_dir, build=False).wall_time)
+        bare = without_sensors(scenario_system(setup, fmu_dir))
+        no_sensors = best_of(args.repeat, lambda: run_system(bare, signals=[
+            s for s in SIGNALS if not s.startswith("sensors.")], record_step=0.01)[0].wall_time)
         floor = best_of(args.repeat, lambda: hand_loop(setup, fmu_dir))
         mono = best_of(args.repeat, lambda: run_monolithic(setup).wall_time)
         mem60 = peak_memory(fmu_dir, 60.0)
@@ -143,10 +171,12 @@ def main() -> None:
     T = args.stop_time
     print(f"gait, {T:g} s simulated, best of {args.repeat}")
     print(f"  orchestrator (Gauss-Seidel)   {orch:7.3f} s   real-time factor {T / orch:6.1f}")
+    print(f"  orchestrator without Sensors  {no_sensors:7.3f} s   real-time factor {T / no_sensors:6.1f}")
     print(f"  hand-written fmpy loop        {floor:7.3f} s   real-time factor {T / floor:6.1f}")
     print(f"  monolithic engine (RK4 1 ms)  {mono:7.3f} s   real-time factor {T / mono:6.1f}")
     print(f"  orchestrator / hand loop      {orch / floor:7.2f}   (goal <= 1.25)")
     print(f"  orchestrator / monolithic     {orch / mono:7.2f}")
+    print(f"  with / without Sensors stage  {orch / no_sensors:7.2f}   (the cost of the 1 kHz sensing FMU)")
     print(f"  peak RSS, 60 s with every output at every tick: {mem60['maxrss_mb']:.0f} MB "
           f"({mem60['rows']} rows x {mem60['columns']} columns); 1 s: {mem1['maxrss_mb']:.0f} MB")
 

@@ -123,7 +123,9 @@ def main(argv: list[str] | None = None) -> int:
     _add_cosim_args(run)
     g = run.add_argument_group("monolithic engine")
     g.add_argument("--integrator", choices=("rk4", "solve_ivp"), help="plant integrator (rk4)")
-    g.add_argument("--step", type=_positive_float, help="RK4 step, s; must divide the controller period (0.001)")
+    g.add_argument("--step", type=_positive_float,
+                   help="RK4 step, s; must divide the controller period, and with sensors=realistic the 1 ms "
+                        "sensing period (0.001)")
     run.add_argument("--no-figure", action="store_true", help="do not draw tracking.png")
 
     sc = sub.add_parser("scenarios", help="list the scenarios and their parameters")

@@ -244,7 +244,13 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
             lam=v["lam"], k1=v["k1"], phi1=v["phi1"], k2=v["k2"], phi2=v["phi2"],
             period=1.0 / rate, acceleration=v["acceleration"], model=model,
         )
-        quantum = v["angle_quantum_deg"]
+        quantum = _positive(name, v, "angle_quantum_deg", strict=False)
+        _positive(name, v, "pressure_noise_kpa", strict=False)
+        nyquist = 0.5 / _SENSORS.period
+        for key in ("velocity_cutoff_hz", "acceleration_cutoff_hz"):
+            if not 0.0 < v[key] < nyquist:
+                raise ScenarioError(f"scenario {name!r}: parameter {key!r} = {v[key]!r} must be > 0 and below the "
+                                    f"Nyquist rate {nyquist:g} Hz of the {1.0 / _SENSORS.period:g} Hz sensing")
         sensors = SensorParams(
             mode=v["sensors"],
             # the default quantum is the encoder's exact 2*pi/counts, not its rounded degrees

@@ -29,6 +29,23 @@ def test_round_trip_keeps_the_system(gait, tmp_path):
     assert back.connections == gait.connections
 
 
+@pytest.mark.parametrize("sensors", ["ideal", "realistic"])
+def test_the_exported_ssp_senses_the_acceleration_for_the_controller(fmu_dir, tmp_path, sensors):
+    """Measured acceleration is the default in every exported system: the controller's
+    ddtheta is wired through the 1 kHz Sensors stage to the knee's acceleration, and the
+    stage's setting travels as a parameter."""
+    back = read_ssp(export_ssp(scenario_system(build("gait", {"sensors": sensors}, 1.0), str(fmu_dir)),
+                               tmp_path / "gait.ssp"))
+    wires = {(c.source, c.target) for c in back.connections}
+    assert ("knee.ddtheta_meas", "sensors.ddtheta") in wires
+    assert ("sensors.ddtheta_meas", "controller.ddtheta") in wires
+    assert not any(c.target.startswith("controller.") and c.source.split(".")[0] in ("knee", "muscle_pressure")
+                   for c in back.connections)  # the controller sees the plant only through the sensors
+    assert back.component("controller").parameters["acceleration_measured"] is True
+    assert back.component("sensors").parameters["realistic"] is (sensors == "realistic")
+    assert back.component("sensors").step == 1e-3
+
+
 def test_round_trip_runs_the_same(gait, tmp_path):
     back = read_ssp(export_ssp(gait, tmp_path / "gait.ssp"))
     a, _ = run_system(gait, signals=["knee.theta", "controller.A_F"])
