@@ -653,9 +653,11 @@ MECHANISM_TEXT = (
     "does not set the joint's compliance and the deviation is the sliding surface's, nearly the same at every "
     "pressure. The held-pressure torque authority would order the pressures as the paper does; the controller "
     "does not hold the pressure.",
-    "The RMS error grows with frequency because the reference's acceleration and jerk grow with its square "
-    "and cube and the 100 Hz law lags them; with the acceleration measured, the lag behind the reference "
-    "stays within about 1 % of the cycle, so it is not what makes the error grow.",
+    "At the higher frequencies the error is the knee swinging past the reference (Fig 5: the flexion peak "
+    "and the loading response), not lag, which stays within about 1 % of the cycle: the controller inverts "
+    "TABLE I's inertia and gravity, not those of the strapped leg (D17), and the mismatch weighs more as the "
+    "reference's acceleration grows with the square of the frequency. On the mechanism alone (subject=none, "
+    "plant = controller model) the error hardly grows with frequency (D18).",
     "The robust gain k2 = 50 kPa/s sets the slope of the rise; a valve that passes no flow in its dead band "
     "lets the pressure loop overshoot.",
     "The per-segment errors of Fig 3's run (one subject, one cycle pattern) are listed above.",
