@@ -30,11 +30,12 @@ from common import arguments, best_of
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from orchestration.run import run_cosim, run_system
-from orchestration.scenarios import scenario_system
+from orchestration.run import run_system
+from pmexo_fmu.cosim import run_cosim
+from pmexo_fmu.cosim import scenario_system
 from orchestration.system import Connection, System
-from pmexo_fmu.build import build_fmus
-from pmexo_fmu.fmi import unzipped
+from pmexo_fmu.fmu_build import build_fmus
+from orchestration.fmi import unzipped
 from pmexo_fmu.monolithic import run_monolithic
 from pmexo_fmu.scenarios import build
 from pmexo_fmu.signals import SIGNALS
@@ -140,7 +141,7 @@ def hand_loop(setup, fmu_dir: str) -> float:
 MEMORY_PROBE = """
 import json, resource, sys
 from orchestration.run import run_system
-from orchestration.scenarios import scenario_system
+from pmexo_fmu.cosim import scenario_system
 from pmexo_fmu.scenarios import build
 system = scenario_system(build("gait", stop_time=float(sys.argv[2])), sys.argv[1])
 res, _ = run_system(system)  # every output, every base tick

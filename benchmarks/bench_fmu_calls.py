@@ -13,8 +13,8 @@ import argparse
 import tempfile
 import time
 
-from pmexo_fmu.build import build_fmus
-from pmexo_fmu.fmi import FmuInstance
+from pmexo_fmu.fmu_build import build_fmus
+from orchestration.fmi import FmuInstance
 from pmexo_fmu.fmus import FMU_CLASSES, fmu_class
 
 

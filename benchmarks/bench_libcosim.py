@@ -13,11 +13,11 @@ import tempfile
 
 from common import arguments, best_of, wall
 
-from orchestration.crosscheck import run_libcosim
+from pmexo_fmu.crosscheck import run_libcosim
 from orchestration.run import run_system
-from orchestration.scenarios import scenario_system
+from pmexo_fmu.cosim import scenario_system
 from orchestration.ssp import export_ssp, read_ssp
-from pmexo_fmu.build import build_fmus
+from pmexo_fmu.fmu_build import build_fmus
 from pmexo_fmu.scenarios import build
 
 

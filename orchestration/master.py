@@ -27,22 +27,11 @@ import time as _time
 from dataclasses import dataclass
 from typing import Callable, Iterable, Sequence
 
-from pmexo_fmu.errors import PmexoError, SimulationError
-from pmexo_fmu.fmi import FmuCallError, FmuInstance
-
+from .errors import OrchestrationError, SimulationError
+from .fmi import FmuInstance, status_error
 from .system import (
     System, check_system, describe_fmu, inputs_of, outputs_of, variable_graph,
 )
-
-
-class CosimError(SimulationError):
-    """An FMU call failed during a co-simulation: names the component, the FMI
-    function, the time, and carries the FMU's own messages."""
-
-    def __init__(self, component: str, function: str, time: float, status: str, messages: Sequence[str]):
-        self.messages = list(messages)
-        detail = "; ".join(self.messages) if self.messages else "the FMU logged no message"
-        super().__init__(component, function, time, status, f"returned {status}: {detail}")
 
 
 # -- manipulators ---------------------------------------------------------------------
@@ -62,9 +51,9 @@ class TimeEvent:
 
     def __post_init__(self):
         if self.action not in ("override", "bias", "reset"):
-            raise PmexoError(f"time event on {self.target}: action {self.action!r} is not override, bias or reset")
+            raise OrchestrationError(f"time event on {self.target}: action {self.action!r} is not override, bias or reset")
         if not math.isfinite(self.time) or not math.isfinite(self.value):
-            raise PmexoError(f"time event on {self.target}: time and value must be finite")
+            raise OrchestrationError(f"time event on {self.target}: time and value must be finite")
 
 
 # -- observers ---------------------------------------------------------------------------
@@ -299,7 +288,7 @@ class Execution:
     def __init__(self, system: System, algorithm: str = "gauss-seidel",
                  observers: Sequence[Observer] = (), events: Sequence[TimeEvent] = ()):
         if algorithm not in ALGORITHMS:
-            raise PmexoError(f"unknown algorithm {algorithm!r}; choose one of {sorted(ALGORITHMS)}")
+            raise OrchestrationError(f"unknown algorithm {algorithm!r}; choose one of {sorted(ALGORITHMS)}")
         self.system = system
         self.warnings = check_system(system)
         ex = system.experiment
@@ -319,7 +308,7 @@ class Execution:
             comp, _, var = e.target.partition(".")
             v = self.infos.get(comp, {}).get(var)
             if v is None or v.causality != "input":
-                raise PmexoError(f"time event at t = {e.time:g} s: {e.target} is not an input of the system")
+                raise OrchestrationError(f"time event at t = {e.time:g} s: {e.target} is not an input of the system")
         self.events = sorted(events, key=lambda e: e.time)
         self.observers = list(observers)
         self.algorithm = ALGORITHMS[algorithm]()
@@ -406,34 +395,20 @@ class Execution:
                               self.decimation[c.name] * self.base_step))
         return calls
 
-    def raise_fmu_error(self, comp: str, function: str, t: float, exc: Exception):
-        from fmpy.fmi1 import FMICallException
-
+    def raise_fmu_error(self, comp: str, function: str, t: float, exc: BaseException):
         inst = self.instances.get(comp)
-        if isinstance(exc, FMICallException):
-            labels = ("ok", "warning", "discard", "error", "fatal", "pending")
-            status = labels[exc.status] if 0 <= exc.status < len(labels) else str(exc.status)
-            if exc.status == 4 and inst is not None:
-                inst._fatal = True
-            log = inst.log if inst else []
-            bad = [r.message for r in log[-20:] if r.status in ("warning", "discard", "error", "fatal")]
-            msgs = bad[-5:] if bad else [r.message for r in log[-3:]]
-            raise CosimError(comp, function, t, status, msgs) from None
-        if isinstance(exc, (SimulationError, KeyboardInterrupt)):
-            raise exc
-        raise CosimError(comp, function, t, "exception", [repr(exc)]) from exc
+        if inst is not None and getattr(exc, "status", None) == 4:
+            inst._fatal = True
+        raise status_error(comp, function, t, exc, inst.log if inst else []) from None
 
     # -- life cycle ------------------------------------------------------------------------------
     def _instantiate(self) -> None:
         for c in self.system.components:
             inst = FmuInstance(c.fmu, c.name)
             self.instances[c.name] = inst
-            try:
-                if c.parameters:
-                    inst.set(c.parameters)
-                inst.setup(self.start_time, self.start_time + self.n_ticks * self.base_step)
-            except FmuCallError as exc:
-                raise CosimError(c.name, exc.function, self.start_time, exc.status, exc.messages) from None
+            if c.parameters:
+                inst.set(c.parameters, time=self.start_time)
+            inst.setup(self.start_time, self.start_time + self.n_ticks * self.base_step)
 
     def free(self) -> None:
         for inst in self.instances.values():
@@ -455,7 +430,7 @@ class Execution:
     def run(self, progress: Callable[[float], None] | None = None) -> None:
         """Initialize, run every tick to the stop time, terminate; free on every path."""
         if self._ran:
-            raise PmexoError("an Execution runs once; make a new one to run the system again")
+            raise OrchestrationError("an Execution runs once; make a new one to run the system again")
         self._ran = True
         t0 = _time.perf_counter()
         try:
@@ -465,17 +440,10 @@ class Execution:
             self._apply_events(self.start_time)
             alg.compile()
             for c in self.system.components:
-                inst = self.instances[c.name]
-                try:
-                    inst.enter_initialization()
-                except FmuCallError as exc:
-                    raise CosimError(c.name, exc.function, self.start_time, exc.status, exc.messages) from None
+                self.instances[c.name].enter_initialization(self.start_time)
             alg.initialize(self.start_time)
             for c in self.system.components:
-                try:
-                    self.instances[c.name].exit_initialization()
-                except FmuCallError as exc:
-                    raise CosimError(c.name, exc.function, self.start_time, exc.status, exc.messages) from None
+                self.instances[c.name].exit_initialization(self.start_time)
             for ob in self.observers:
                 ob.start(self)
             obs = [(ob, max(1, ob.every)) for ob in self.observers]
@@ -504,6 +472,6 @@ class Execution:
             for ob in self.observers:
                 try:
                     ob.stop()
-                except Exception:
-                    pass
+                except Exception as exc:  # the run's own outcome stands; the observer's failure is kept
+                    self.warnings.append(f"observer {type(ob).__name__} failed to stop: {exc!r}")
             self.free()

@@ -1,20 +1,29 @@
-"""Run a system or a scenario with the co-simulation master and record it."""
+"""Run a system with the co-simulation master and record it."""
 
 from __future__ import annotations
 
 from array import array
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
 
-from pmexo_fmu.errors import PmexoError
-from pmexo_fmu.monolithic import RunResult
-from pmexo_fmu.scenarios import ScenarioSetup
-from pmexo_fmu.signals import SIGNALS
-
+from .errors import OrchestrationError
 from .master import Execution, Observer, TimeEvent
-from .scenarios import StepSizes, scenario_system
 from .system import System
+
+
+@dataclass
+class RunResult:
+    """Recorded signals of one run: ``time`` then one column per signal, a row per record."""
+
+    columns: tuple[str, ...]
+    data: np.ndarray
+    wall_time: float
+    """Wall-clock time of the simulation loop, s."""
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[:, self.columns.index(name)]
 
 
 class Recorder(Observer):
@@ -33,7 +42,7 @@ class Recorder(Observer):
             self.signals = list(execution.index)
         unknown = [s for s in self.signals if s not in execution.index]
         if unknown:
-            raise PmexoError(f"cannot record {unknown}: not outputs of the system "
+            raise OrchestrationError(f"cannot record {unknown}: not outputs of the system "
                              f"(outputs are {sorted(execution.index)})")
         self._idx = [execution.index[s] for s in self.signals]
 
@@ -64,21 +73,8 @@ def run_system(system: System, algorithm: str = "gauss-seidel", signals: Sequenc
     base = system.experiment.base_step
     every = 1 if record_step is None else int(round(record_step / base))
     if record_step is not None and (every < 1 or abs(every * base - record_step) > 1e-9 * record_step):
-        raise PmexoError(f"record step {record_step!r} s is not a whole multiple of the base step {base!r} s")
+        raise OrchestrationError(f"record step {record_step!r} s is not a whole multiple of the base step {base!r} s")
     rec = Recorder(signals, every, on_row)
     ex = Execution(system, algorithm, observers=[rec], events=events)
     ex.run(progress)
     return RunResult(rec.columns, rec.data(), ex.wall_time), ex.warnings
-
-
-def run_cosim(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSizes = StepSizes(),
-              algorithm: str = "gauss-seidel", on_row=None, progress=None,
-              events: Sequence[TimeEvent] = (), build: bool = True) -> RunResult:
-    """Co-simulate a scenario; record the monolithic engine's signals at the controller's rate."""
-    if build:
-        from pmexo_fmu.build import ensure_fmus
-
-        ensure_fmus(fmu_dir)
-    system = scenario_system(setup, fmu_dir, steps)
-    result, _ = run_system(system, algorithm, list(SIGNALS), setup.controller.period, on_row, progress, events)
-    return result

@@ -24,9 +24,11 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
-from pmexo_fmu.errors import PmexoError
+from defusedxml import ElementTree as DET
+from defusedxml.common import DefusedXmlException
 
-from .system import Component, Connection, Experiment, System, describe_fmu
+from .errors import OrchestrationError
+from .system import Component, Connection, Experiment, System, describe_fmu, unit_definitions
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -39,7 +41,7 @@ MAX_ARCHIVE_BYTES = 2 * 1024 ** 3
 """Largest total uncompressed size of an .ssp archive that is extracted."""
 
 
-class SspError(PmexoError):
+class SspError(OrchestrationError, ValueError):
     """An SSP file could not be read or written; says which file and why."""
 
 
@@ -65,6 +67,9 @@ def system_to_ssd(system: System, sources: dict[str, str]) -> bytes:
         connected.setdefault(conn.src[0], set()).add(conn.src[1])
         connected.setdefault(conn.dst[0], set()).add(conn.dst[1])
     used_units = set()
+    defined: dict[str, tuple[dict[str, int], float, float]] = {}
+    for c in system.components:
+        defined.update(unit_definitions(c.fmu))
     for c in system.components:
         info = describe_fmu(c.fmu)
         comp = ET.SubElement(elements, _q("ssd", "Component"),
@@ -74,7 +79,7 @@ def system_to_ssd(system: System, sources: dict[str, str]) -> bytes:
             v = info[name]
             con = ET.SubElement(conns, _q("ssd", "Connector"), {"name": name, "kind": v.causality})
             attrs = {}
-            if v.type == "Real" and v.unit:
+            if v.type == "Real" and v.unit in defined:  # a unit the FMUs define, with its SI base
                 attrs["unit"] = v.unit
                 used_units.add(v.unit)
             ET.SubElement(con, _q("ssc", v.type if v.type in ("Real", "Integer", "Boolean", "String") else "Real"),
@@ -107,15 +112,15 @@ def system_to_ssd(system: System, sources: dict[str, str]) -> bytes:
             ET.SubElement(el, _q("ssc", "LinearTransformation"),
                           {"factor": _fmt(conn.factor), "offset": _fmt(conn.offset)})
     if used_units:
-        from pmexo_fmu.build import UNITS
-
         units = ET.SubElement(root, _q("ssd", "Units"))
         for name in sorted(used_units):
             u = ET.SubElement(units, _q("ssc", "Unit"), {"name": name})
-            exps, factor, _ = UNITS.get(name, ({}, 1.0, {}))
+            exps, factor, offset = defined[name]
             base = {k: str(v) for k, v in exps.items()}
             if factor != 1.0:
                 base["factor"] = _fmt(factor)
+            if offset != 0.0:
+                base["offset"] = _fmt(offset)
             ET.SubElement(u, _q("ssc", "BaseUnit"), base)
     ex = system.experiment
     de = ET.SubElement(root, _q("ssd", "DefaultExperiment"), {"startTime": _fmt(ex.start), "stopTime": _fmt(ex.stop)})
@@ -199,8 +204,6 @@ def _safe_extract(archive: Path) -> Path:
 
 
 def _parse(path: Path):
-    from defusedxml import ElementTree as DET
-    from defusedxml.common import DefusedXmlException
 
     try:
         return DET.parse(str(path)).getroot()

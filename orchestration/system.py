@@ -12,7 +12,9 @@ import os
 from dataclasses import dataclass, field
 from typing import Any
 
-from pmexo_fmu.errors import SystemDefinitionError
+from fmpy import read_model_description
+
+from .errors import SystemDefinitionError
 
 
 @dataclass
@@ -91,8 +93,6 @@ _MD_CACHE: dict[tuple[str, float], dict[str, VariableInfo]] = {}
 
 def describe_fmu(path: str) -> dict[str, VariableInfo]:
     """The variables of an FMU (FMI 2.0 co-simulation), read from its model description."""
-    from fmpy import read_model_description
-
     key = (os.path.abspath(path), os.path.getmtime(path))
     if key in _MD_CACHE:
         return _MD_CACHE[key]
@@ -112,6 +112,25 @@ def describe_fmu(path: str) -> dict[str, VariableInfo]:
             info[u.variable.name].dependencies = [d.name for d in u.dependencies]
     _MD_CACHE[key] = info
     return info
+
+
+def unit_definitions(path: str) -> dict[str, tuple[dict[str, int], float, float]]:
+    """The units an FMU defines (its ``UnitDefinitions``): name -> (SI base-unit exponents,
+    factor, offset), as the FMI standard defines them."""
+    md = read_model_description(path)
+    out = {}
+    for u in md.unitDefinitions:
+        b = u.baseUnit
+        exps = {}
+        factor, offset = 1.0, 0.0
+        if b is not None:
+            for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
+                e = getattr(b, k, 0)
+                if e:
+                    exps[k] = int(e)
+            factor, offset = float(getattr(b, "factor", 1.0)), float(getattr(b, "offset", 0.0))
+        out[u.name] = (exps, factor, offset)
+    return out
 
 
 def inputs_of(info: dict[str, VariableInfo]) -> list[str]:

@@ -8,7 +8,22 @@ import math
 import os
 import sys
 
-from .errors import PmexoError, SimulationError
+from orchestration.errors import CosimError, SimulationError
+from orchestration.master import ALGORITHMS
+from orchestration.ssp import export_ssp
+from orchestration.system import check_system
+
+from .converge import run_study
+from .cosim import StepSizes, scenario_system
+from .crosscheck import crosscheck
+from .errors import PmexoError
+from .fmu_build import build_fmus, ensure_fmus
+from .monolithic import INTEGRATORS
+from .reproduce import READINGS, reproduce
+from .runner import ENGINES, USER_ERRORS, run_scenario, run_ssp
+from .scenarios import SCENARIOS, build, describe
+from .sweep import parse_grid, sweep
+from .validate import validate
 
 
 def _parse_sets(items: list[str]) -> dict[str, str]:
@@ -43,7 +58,7 @@ def _add_scenario_args(p) -> None:
 
 def _add_cosim_args(p) -> None:
     g = p.add_argument_group("co-simulation")
-    g.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
+    g.add_argument("--algorithm", choices=tuple(ALGORITHMS), default="gauss-seidel",
                    help="exchange: dependency-ordered (default) or libcosim's Jacobi")
     g.add_argument("--pneumatics-step", type=_ms, metavar="MS", help="ValveFlow, MusclePressure step, ms (1)")
     g.add_argument("--mechanics-step", type=_ms, metavar="MS", help="MuscleForce, KneeLoad, HumanTorque step, ms (1)")
@@ -62,7 +77,6 @@ def _batch_progress(outcome, done, total):
 
 
 def _steps(args):
-    from orchestration.scenarios import StepSizes
 
     d = StepSizes()
     return StepSizes(args.pneumatics_step or d.pneumatics, args.mechanics_step or d.mechanics)
@@ -85,7 +99,6 @@ def _print_summary(summary: dict, out: str, figure: bool) -> None:
 
 
 def _validate(paths: list[str]) -> int:
-    from .validate import validate
 
     if not paths:
         folder = "fmus"
@@ -104,8 +117,6 @@ def _validate(paths: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .runner import ENGINES
-    from .scenarios import SCENARIOS
 
     ap = argparse.ArgumentParser(
         prog="pmexo",
@@ -122,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     _add_scenario_args(run)
     _add_cosim_args(run)
     g = run.add_argument_group("monolithic engine")
-    g.add_argument("--integrator", choices=("rk4", "solve_ivp"), help="plant integrator (rk4)")
+    g.add_argument("--integrator", choices=INTEGRATORS, help="plant integrator (rk4)")
     g.add_argument("--step", type=_positive_float,
                    help="RK4 step, s; must divide the controller period, and with sensors=realistic the 1 ms "
                         "sensing period (0.001)")
@@ -152,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="knee-angle RMS difference to stay under, deg (0.1)")
     cv.add_argument("--steps", default="0.25,0.5,1,2,5", help="step sizes to try, ms (0.25,0.5,1,2,5)")
     cv.add_argument("--window", metavar="START:END", help="compare only over this time window, s")
-    cv.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
+    cv.add_argument("--algorithm", choices=tuple(ALGORITHMS), default="gauss-seidel",
+                    help="exchange of the co-simulation under study (gauss-seidel)")
     cv.add_argument("--fmu-dir", default="fmus")
 
     xc = sub.add_parser("crosscheck", help="run a scenario's exported SSP in libcosim and in this master; compare")
@@ -173,16 +185,14 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--out", default=os.path.join("results", "reproduce"), help="results/reproduce")
     rp.add_argument("--only", metavar="PREFIXES", help="run only these experiments, e.g. fig3,fig5")
     rp.add_argument("--stop-time", type=_positive_float, help="shorten every run (s), e.g. for a quick look")
-    rp.add_argument("--readings", metavar="NAMES", default="default,model,deadband,realistic,continuous",
-                    help="model readings to judge every trend under (default: all of "
-                         "default,model,deadband,realistic,continuous)")
+    rp.add_argument("--readings", metavar="NAMES", default=",".join(READINGS),
+                    help=f"model readings to judge every trend under (default: all of {','.join(READINGS)})")
     _add_batch_args(rp)
 
     args = ap.parse_args(argv)
     out = getattr(args, "out", None)
     try:
         if args.command == "build":
-            from .build import build_fmus
 
             for path in build_fmus(args.out, args.names or None):
                 print(f"built {path}")
@@ -190,7 +200,6 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "validate":
             return _validate(args.fmus)
         if args.command == "scenarios":
-            from .scenarios import describe
 
             names = [args.name] if args.name else list(SCENARIOS)
             for n in names:
@@ -200,23 +209,17 @@ def main(argv: list[str] | None = None) -> int:
                 print()
             return 0
         if args.command == "export-ssp":
-            from orchestration.scenarios import scenario_system
-            from orchestration.ssp import export_ssp
 
-            from .build import ensure_fmus
-            from .scenarios import build
 
             setup = build(args.scenario, _parse_sets(args.set), args.stop_time)
             ensure_fmus(args.fmu_dir)
             system = scenario_system(setup, args.fmu_dir, _steps(args))
-            from orchestration.system import check_system
 
             for w in check_system(system):
                 print(f"warning: {w}", file=sys.stderr)
             print(f"wrote {export_ssp(system, args.out)}")
             return 0
         if args.command == "sweep":
-            from orchestration.sweep import parse_grid, sweep
 
             out = out or os.path.join("results", f"sweep-{args.scenario}")
             if args.jobs is not None and args.jobs < 1:
@@ -234,7 +237,6 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"  {x.name:40s} FAILED: {x.error}")
             return 1 if bad else 0
         if args.command == "reproduce":
-            from orchestration.reproduce import reproduce
 
             if args.jobs is not None and args.jobs < 1:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
@@ -250,14 +252,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {out}/report.md, reproduce.json, runs.csv, figures")
             return 1 if rep["failed"] else 0
         if args.command == "crosscheck":
-            from orchestration.crosscheck import crosscheck
 
             out = out or os.path.join("results", f"crosscheck-{args.scenario}")
             crosscheck(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, args.fmu_dir, verbose=True)
             print(f"wrote {out}/crosscheck.json, crosscheck.md, crosscheck.png")
             return 0
         if args.command == "converge":
-            from orchestration.converge import run_study
 
             out = out or os.path.join("results", f"converge-{args.scenario}")
             try:
@@ -271,7 +271,6 @@ def main(argv: list[str] | None = None) -> int:
                       args.algorithm, args.fmu_dir, verbose=True, window=window)
             return 0
         # run
-        from .runner import run_scenario, run_ssp
 
         if args.ssp:
             if args.scenario:
@@ -291,7 +290,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.step or 1.0e-3, figure=not args.no_figure, progress=True, steps=_steps(args),
                 algorithm=args.algorithm, fmu_dir=args.fmu_dir,
             )
-    except SimulationError as exc:
+    except (SimulationError, CosimError) as exc:
         print(f"pmexo: run failed: {exc}", file=sys.stderr)
         if out:
             print(f"pmexo: what was recorded before the failure is in {out}/results.csv", file=sys.stderr)
@@ -299,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"\npmexo: interrupted; what was recorded is in {out}/results.csv", file=sys.stderr)
         return 130
-    except PmexoError as exc:
+    except USER_ERRORS as exc:
         print(f"pmexo: error: {exc}", file=sys.stderr)
         return 2
     _print_summary(summary, out, not args.no_figure)

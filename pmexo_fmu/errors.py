@@ -5,6 +5,10 @@ subclasses also derive from the built-in exception a caller would expect
 (``ValueError`` for bad input, ``RuntimeError`` for a failed run), so that
 ``except ValueError`` keeps working for code that does not know this package.
 
+The co-simulation master's own errors (an invalid system, a failed FMU call, a
+signal gone bad in a run) are in :mod:`orchestration.errors`; the monolithic
+engine raises the same :class:`orchestration.errors.SimulationError`.
+
 Standard library only: this module travels inside the FMUs.
 """
 
@@ -43,32 +47,3 @@ class ModelDomainError(PmexoError, ValueError):
         self.value = value
         self.requirement = requirement
         super().__init__(f"{component}.{variable} = {value!r} is outside the model's range: {requirement}")
-
-
-class SystemDefinitionError(PmexoError, ValueError):
-    """A co-simulation system (components, connections, experiment) is not valid.
-
-    ``problems`` lists every problem found, each naming what is wrong.
-    """
-
-    def __init__(self, problems):
-        self.problems = list(problems)
-        super().__init__("invalid system:\n  - " + "\n  - ".join(self.problems))
-
-
-class SimulationError(PmexoError, RuntimeError):
-    """A run stopped because a signal became invalid.
-
-    Attributes name the component, the variable, the simulation time and the
-    offending value, so that the message can say exactly what went wrong.
-    """
-
-    def __init__(self, component: str, variable: str, time: float, value, reason: str):
-        self.component = component
-        self.variable = variable
-        self.time = time
-        self.value = value
-        self.reason = reason
-        super().__init__(
-            f"{component}.{variable} = {value!r} at t = {time:.6g} s: {reason}"
-        )

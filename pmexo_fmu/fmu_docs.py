@@ -13,7 +13,9 @@ import sys
 import tempfile
 
 import numpy as np
+from fmpy import simulate_fmu
 
+from .fmu_build import build_fmus
 from .fmus import FMU_CLASSES, fmu_class
 
 EQUATIONS = {
@@ -128,8 +130,6 @@ REFERENCE_RUNS = {
 
 def reference_result(fmu_path: str, name: str) -> np.ndarray:
     """Run an FMU on its reference input with fmpy and return the recorded outputs."""
-    from fmpy import simulate_fmu
-
     spec = REFERENCE_RUNS[name]
     inp = None
     if spec["inputs"]:
@@ -224,8 +224,6 @@ def write_docs(docs_dir: str, fmu_dir: str) -> None:
 
 
 def main(argv=None) -> int:
-    from .build import build_fmus
-
     argv = sys.argv[1:] if argv is None else argv
     docs_dir = argv[0] if argv else os.path.join("docs", "fmus")
     with tempfile.TemporaryDirectory() as tmp:

@@ -16,12 +16,15 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+from scipy.integrate import solve_ivp
 
-from .errors import ModelDomainError, ScenarioError, SimulationError
+from orchestration.errors import SimulationError
+from orchestration.run import RunResult
+
+from .errors import ModelDomainError, ScenarioError
 from .model.controller import Reference, smc_control
 from .model.plant import PlantState, plant_signals
 from .model.sensors import sense
@@ -30,19 +33,6 @@ from .signals import COLUMNS
 
 INTEGRATORS = ("rk4", "solve_ivp")
 _STATE_COMPONENT = (("knee", "theta"), ("knee", "dtheta"), ("muscle_pressure", "P_F"), ("muscle_pressure", "P_E"))
-
-
-@dataclass
-class RunResult:
-    """Recorded signals of one run, one row per controller sample."""
-
-    columns: tuple[str, ...]
-    data: np.ndarray
-    wall_time: float
-    """Wall-clock time of the simulation loop, s."""
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.data[:, self.columns.index(name)]
 
 
 def _ticks(duration: float, unit: float, what: str, unit_name: str) -> int:
@@ -193,8 +183,6 @@ def _rk4_interval(deriv, t, x, A_F, A_E, modes, h, n):
 
 def _ivp_interval(deriv, t0, t1, x, A_F, A_E, modes, rtol, atol):
     """One hold interval with DOP853; the modes are those of the interval's flows."""
-    from scipy.integrate import solve_ivp
-
     if atol is None:
         atol = [1e-12, 1e-10, 1e-4, 1e-4]
     sol = solve_ivp(

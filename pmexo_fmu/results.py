@@ -13,6 +13,7 @@ import os
 from typing import Any, Sequence
 
 import numpy as np
+from matplotlib.figure import Figure
 
 from . import signals as sig
 
@@ -154,17 +155,14 @@ def plot_tracking(
 
     Intervals where the human torque is non-zero are shaded. Returns ``path``.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     t = _col(columns, data, "time")
     th = np.degrees(_col(columns, data, sig.THETA))
     th_ref = np.degrees(_col(columns, data, sig.THETA_REF))
     p_avg = 0.5 * (_col(columns, data, sig.P_F) + _col(columns, data, sig.P_E)) / 1e3
     p_ref = _col(columns, data, sig.P0_REF) / 1e3
-    fig, ax = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True,
+    fig = Figure(figsize=(9, 7.5), layout="tight")
+    ax = fig.subplots(3, 1, sharex=True,
                            gridspec_kw={"height_ratios": [3, 1.3, 2]})
     ax[0].plot(t, th_ref, "k--", lw=1.2, label="reference")
     ax[0].plot(t, th, "C0", lw=1.4, label="knee angle")
@@ -190,7 +188,5 @@ def plot_tracking(
         axis.grid(alpha=0.3)
     if title:
         ax[0].set_title(title, fontsize=10)
-    fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path

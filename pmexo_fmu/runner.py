@@ -7,14 +7,26 @@ import os
 import sys
 from typing import Any
 
+from tqdm import tqdm
+
+from orchestration.errors import OrchestrationError
+from orchestration.master import exchanged_outputs
+from orchestration.run import run_system
+from orchestration.ssp import read_ssp
+from orchestration.system import check_system
+
 from . import __version__
+from .cosim import StepSizes, run_cosim
 from .errors import PmexoError
+from .fmu_build import ensure_fmus
 from .monolithic import INTEGRATORS, run_monolithic
 from .results import CsvRecorder, plot_tracking, tracking_metrics, write_summary
 from .scenarios import ScenarioSetup, build
 from .signals import COLUMNS, P0_REF, THETA, THETA_REF
 
 ENGINES = ("cosim", "monolithic")
+USER_ERRORS = (PmexoError, OrchestrationError)
+"""What a run refuses or stops with for a reason a user can act on: reported, never a traceback."""
 
 
 class Progress:
@@ -24,8 +36,6 @@ class Progress:
         self.bar = None
         self.last = 0.0
         if enabled and sys.stderr.isatty():
-            from tqdm import tqdm
-
             self.bar = tqdm(total=round(stop_time, 6), unit="s", desc=label, leave=False,
                             bar_format="{desc} {l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
 
@@ -65,7 +75,7 @@ def run_scenario(
     """Run one scenario and write its files into ``out_dir``; return the summary.
 
     ``engine="cosim"`` co-simulates the FMUs (built into ``fmu_dir`` if missing or
-    stale) with per-group ``steps`` (:class:`orchestration.scenarios.StepSizes`)
+    stale) with per-group ``steps`` (:class:`pmexo_fmu.cosim.StepSizes`)
     and ``algorithm``; ``"monolithic"`` integrates the whole loop as one model
     (``integrator``, ``step``). If the run fails, ``results.csv`` keeps every row
     recorded before the failure and ``summary.json`` says ``"status": "failed"``
@@ -83,14 +93,10 @@ def run_scenario(
     if engine == "monolithic":
         summary.update(integrator=integrator, step_s=step if integrator == "rk4" else None)
     else:
-        from orchestration.scenarios import StepSizes
-
         steps = (steps or StepSizes()).resolved(setup.controller.period, setup.sensors.period)
         summary.update(algorithm=algorithm, step_sizes_s={
             "pneumatics": steps.pneumatics, "mechanics": steps.mechanics, "sensors": steps.sensors,
             "controller": steps.controller, "base": steps.base})
-        from pmexo_fmu.build import ensure_fmus
-
         ensure_fmus(fmu_dir, log=(lambda m: print(f"pmexo: {m}", file=sys.stderr)) if progress else None)
     os.makedirs(out_dir, exist_ok=True)
     bar = Progress(setup.stop_time, progress, name)
@@ -99,10 +105,8 @@ def run_scenario(
             if engine == "monolithic":
                 result = run_monolithic(setup, integrator=integrator, step=step, on_row=rec, progress=bar)
             else:
-                from orchestration.run import run_cosim
-
                 result = run_cosim(setup, fmu_dir, steps, algorithm, on_row=rec, progress=bar, build=False)
-        except (PmexoError, KeyboardInterrupt) as exc:
+        except (*USER_ERRORS, KeyboardInterrupt) as exc:
             bar.close()
             _failed(out_dir, summary, rec, exc)
             raise
@@ -116,9 +120,6 @@ def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: 
             record_step: float | None = None, figure: bool = True, progress: bool = False) -> dict[str, Any]:
     """Co-simulate any SSP system and record every output; tracking metrics and the
     figure are added when the system has the pmexo signals (``*.theta`` ...)."""
-    from orchestration.run import run_system
-    from orchestration.ssp import read_ssp
-
     system = read_ssp(path)
     if stop_time is not None:
         system.experiment.stop = system.experiment.start + stop_time
@@ -132,14 +133,11 @@ def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: 
     bar = Progress(duration, progress, system.name)
     rec = None
     try:
-        from orchestration.master import exchanged_outputs
-        from orchestration.system import check_system
-
         check_system(system)  # before describing the FMUs for the recorder's columns
         signals = exchanged_outputs(system)
         with CsvRecorder(os.path.join(out_dir, "results.csv"), ("time",) + tuple(signals)) as rec:
             result, warnings = run_system(system, algorithm, signals, record_step, rec, bar)
-    except (PmexoError, KeyboardInterrupt) as exc:
+    except (*USER_ERRORS, KeyboardInterrupt) as exc:
         bar.close()
         if rec is not None:
             _failed(out_dir, summary, rec, exc)

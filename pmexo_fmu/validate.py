@@ -15,6 +15,8 @@ import os
 import xml.etree.ElementTree as ET
 import zipfile
 
+from fmpy.validation import validate_fmu
+
 
 def project_checks(fmu_path: str) -> list[str]:
     """Problems found by the project's own checks (empty if none)."""
@@ -52,8 +54,6 @@ def project_checks(fmu_path: str) -> list[str]:
 
 def validate(fmu_path: str) -> list[str]:
     """fmpy's validation problems followed by the project's, for one FMU."""
-    from fmpy.validation import validate_fmu
-
     if not os.path.isfile(fmu_path):
         return [f"{fmu_path}: no such file"]
     try:

@@ -7,13 +7,13 @@ import pytest
 
 pytest.importorskip("libcosimpy")
 
-from orchestration.crosscheck import crosscheck, run_libcosim  # noqa: E402
+from pmexo_fmu.crosscheck import crosscheck, run_libcosim  # noqa: E402
 from orchestration.run import run_system  # noqa: E402
-from orchestration.scenarios import scenario_system  # noqa: E402
+from pmexo_fmu.cosim import scenario_system  # noqa: E402
 from orchestration.ssp import export_ssp, read_ssp  # noqa: E402
-from pmexo_fmu.fmi import FmuInstance  # noqa: E402
+from orchestration.fmi import FmuInstance  # noqa: E402
 from pmexo_fmu.model.plant import PlantState, plant_derivatives, plant_signals  # noqa: E402
-from orchestration.run import run_cosim  # noqa: E402
+from pmexo_fmu.cosim import run_cosim  # noqa: E402
 from pmexo_fmu.scenarios import build  # noqa: E402
 from pmexo_fmu.signals import SIGNALS  # noqa: E402
 

@@ -10,7 +10,8 @@ import pytest
 from fmpy import simulate_fmu
 from scipy.integrate import solve_ivp
 
-from pmexo_fmu.fmi import FmuCallError, FmuInstance
+from orchestration.errors import CosimError
+from orchestration.fmi import FmuInstance
 from pmexo_fmu.fmus import FMU_CLASSES
 from pmexo_fmu.model.common import GasParams, MuscleGeometry
 from pmexo_fmu.model.force import ForceParams, flow_mode, joint_torque, muscle_forces
@@ -194,7 +195,7 @@ def test_bad_input_through_fmi_is_a_discard_with_a_message(fmu_dir, fmu, values,
         inst.enter_initialization()
         inst.exit_initialization()
         inst.set(values)  # setReal itself succeeds: the host is not crashed
-        with pytest.raises(FmuCallError) as info:
+        with pytest.raises(CosimError) as info:
             inst.step(0.0, 1e-3)
         assert info.value.status == "discard"
         assert any(expected in m and f"{fmu} 'probe'" in m for m in info.value.messages)

@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from pmexo_fmu.errors import ScenarioError, SimulationError
+from orchestration.errors import SimulationError
+from pmexo_fmu.errors import ScenarioError
 from pmexo_fmu.monolithic import run_monolithic
 from pmexo_fmu.results import read_results, tracking_metrics
 from pmexo_fmu.runner import run_scenario

@@ -7,11 +7,13 @@ import json
 import numpy as np
 import pytest
 
-from orchestration.master import CosimError, Execution, Observer, TimeEvent
-from orchestration.run import run_cosim, run_system
-from orchestration.scenarios import StepSizes, scenario_system
+from orchestration.errors import CosimError, OrchestrationError, SimulationError, SystemDefinitionError
+from orchestration.master import Execution, Observer, TimeEvent
+from orchestration.run import run_system
+from pmexo_fmu.cosim import run_cosim
+from pmexo_fmu.cosim import StepSizes, scenario_system
 from orchestration.system import Component, Connection, Experiment, System, check_system
-from pmexo_fmu.errors import PmexoError, SimulationError, SystemDefinitionError
+from pmexo_fmu.errors import PmexoError
 from pmexo_fmu.monolithic import run_monolithic
 from pmexo_fmu.results import read_results
 from pmexo_fmu.runner import run_scenario
@@ -198,7 +200,7 @@ def test_time_events_override_bias_and_reset_an_input(fmu_dir):
     assert np.array_equal(base["knee.theta"][before], mod["knee.theta"][before])
     assert mod["knee.theta"][np.searchsorted(t, 0.8)] < base["knee.theta"][np.searchsorted(t, 0.8)] - 1e-3
     assert np.array_equal(mod["human.tau_h"], base["human.tau_h"])  # the source is untouched
-    with pytest.raises(PmexoError, match="not an input"):
+    with pytest.raises(OrchestrationError, match="not an input"):
         Execution(gait_system(fmu_dir), events=[TimeEvent(0.1, "knee.theta", "override", 1.0)])
 
 
@@ -223,18 +225,20 @@ def _probe_system(probe_fmu, fmu_dir, **params):
                   [Connection("h.tau_h", "p.u")], Experiment(0.0, 1.0, 1e-3))
 
 
-@pytest.mark.parametrize("params, component, match", [
-    ({"nan_at": 0.25}, "p", r"p\.y = nan at t = 0\.25 s: output is not finite"),
-    ({"discard_at": 0.5}, "p", r"p\.fmi2DoStep = 'discard' at t = 0\.5 s: returned discard: probe discards"),
-    ({"raise_at": 0.4}, "p", r"p\.fmi2DoStep = 'fatal' at t = 0\.4 s: returned fatal"),
+@pytest.mark.parametrize("params, error, match", [
+    ({"nan_at": 0.25}, SimulationError, r"p\.y = nan at t = 0\.25 s: output is not finite"),
+    ({"discard_at": 0.5}, CosimError, r"p: fmi2DoStep at t = 0\.5 s returned discard: probe discards"),
+    ({"raise_at": 0.4}, CosimError, r"p: fmi2DoStep at t = 0\.4 s returned fatal"),
 ])
 def test_fmu_faults_stop_the_run_with_a_clear_message_and_free_everything(fmu_dir, probe_fmu, params,
-                                                                           component, match):
+                                                                           error, match):
     spy = _Spy()
     ex = Execution(_probe_system(probe_fmu, fmu_dir, **params), observers=[spy])
-    with pytest.raises(SimulationError, match=match) as info:
+    with pytest.raises(error, match=match) as info:
         ex.run()
-    assert info.value.component == component
+    assert info.value.component == "p"
+    if error is CosimError:  # the function and the status in their own fields, not in a variable's
+        assert info.value.function == "fmi2DoStep" and info.value.status in ("discard", "fatal")
     assert all(inst._freed for inst in ex.instances.values())
 
 
@@ -244,7 +248,7 @@ def test_a_bad_parameter_discards_at_the_first_step(fmu_dir):
         if c.name == "knee":
             c.parameters["J"] = -1.0
     ex = Execution(system)
-    with pytest.raises(CosimError, match=r"knee\.fmi2DoStep = 'discard' at t = 0 s.*LoadParams\.J = -1\.0") as info:
+    with pytest.raises(CosimError, match=r"knee: fmi2DoStep at t = 0 s returned discard: .*LoadParams\.J = -1\.0") as info:
         ex.run()
     assert any("LoadParams.J" in m for m in info.value.messages)
     assert all(inst._freed for inst in ex.instances.values())
@@ -271,7 +275,7 @@ def test_ctrl_c_frees_every_instance_and_keeps_the_rows(fmu_dir, tmp_path, monke
 
 
 def test_the_convergence_study(fmu_dir, tmp_path):
-    from orchestration.converge import run_study
+    from pmexo_fmu.converge import run_study
 
     rep = run_study("gait", str(tmp_path), {"k_switch": "continuous"}, stop_time=1.0, steps=(5e-4, 1e-3),
                     tolerance=0.1, fmu_dir=str(fmu_dir))

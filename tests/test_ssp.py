@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from orchestration.run import run_system
-from orchestration.scenarios import scenario_system
+from pmexo_fmu.cosim import scenario_system
 from orchestration.ssp import SspError, export_ssp, read_ssp
 from pmexo_fmu.scenarios import build
 

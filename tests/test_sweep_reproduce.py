@@ -6,11 +6,11 @@ import math
 import pytest
 from helpers import run_or_die
 
-from orchestration.reproduce import (
+from pmexo_fmu.reproduce import (
     FIG4_SUBJECTS, FREQUENCIES, MAP_TORQUES, PRESSURES, READINGS, authority_table, experiments, obstruct_name,
     reproduce, trends,
 )
-from orchestration.sweep import Outcome, Task, expand_grid, parse_grid, run_batch, sweep
+from pmexo_fmu.sweep import Outcome, Task, expand_grid, parse_grid, run_batch, sweep
 from pmexo_fmu.errors import PmexoError, ScenarioError
 from pmexo_fmu.model.sources import SUBJECTS, leg_segment
 from pmexo_fmu.scenarios import build
@@ -180,7 +180,7 @@ def test_a_sweep_checks_its_grid_before_running(fmu_dir, tmp_path):
 
 
 def test_tables_are_strict_json(tmp_path):
-    from orchestration.sweep import write_table
+    from pmexo_fmu.sweep import write_table
 
     out = [Outcome("a", "gait", {"p0_kpa": 1}, "ok", {"rms_error_deg": float("nan"), "x": 1.5})]
     csv_path, json_path = write_table(out, str(tmp_path))

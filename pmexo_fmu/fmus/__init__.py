@@ -5,6 +5,8 @@ Importing this package needs pythonfmu (every built FMU carries a copy of it)
 and the standard library only.
 """
 
+import importlib
+
 FMU_CLASSES = {
     "ValveFlow": "stages",
     "MusclePressure": "stages",
@@ -20,8 +22,6 @@ FMU_CLASSES = {
 
 def fmu_class(name: str):
     """The slave class of an FMU by its model name."""
-    import importlib
-
     if name not in FMU_CLASSES:
         raise KeyError(f"unknown FMU {name!r}; the pmexo FMUs are {sorted(FMU_CLASSES)}")
     return getattr(importlib.import_module(f"{__name__}.{FMU_CLASSES[name]}"), name)

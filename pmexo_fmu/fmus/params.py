@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import fields, replace
 
+from ..errors import ParameterError
 from ..model.common import GasParams, MuscleGeometry
 from ..model.controller import ControllerParams
 from ..model.force import ForceParams
@@ -105,8 +106,6 @@ SENSORS = (
 
 def require_positive(slave, name: str) -> None:
     """A step-like parameter must be a finite number > 0."""
-    from ..errors import ParameterError
-
     v = getattr(slave, name)
     if not (isinstance(v, (int, float)) and v > 0 and v != float("inf")):
         raise ParameterError(type(slave).__name__, name, v, "must be > 0")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pmexo_fmu.scenarios import ScenarioSetup
+from .scenarios import ScenarioSetup
 
 
 def window_mask(t: np.ndarray, setup: ScenarioSetup) -> np.ndarray:

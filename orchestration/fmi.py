@@ -2,8 +2,8 @@
 
 :class:`FmuInstance` looks variables up by name (never a hard-coded value
 reference), instantiates with logging on and a logger that collects the FMU's
-messages, turns a failed FMI call into :class:`FmuCallError` carrying those
-messages, and frees the instance exactly once on every path (``with`` or
+messages, turns a failed FMI call into :class:`~orchestration.errors.CosimError`
+carrying those messages (:func:`status_error`, the one place that does it), and frees the instance exactly once on every path (``with`` or
 :meth:`FmuInstance.free`), without calling ``fmi2Terminate`` after a fatal status.
 
 Unzipped FMUs are kept for the life of the process: pythonfmu FMUs in one
@@ -17,9 +17,17 @@ import atexit
 import os
 import shutil
 import tempfile
+from ctypes import byref
 from typing import Iterable, Sequence
 
-from .errors import PmexoError
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException, calloc, free
+from fmpy.fmi2 import (
+    FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+
+from .errors import CosimError, OrchestrationError
 
 _UNZIPPED: dict[tuple[str, float], str] = {}
 _ROOT: list[str] = []
@@ -32,8 +40,6 @@ def _cleanup() -> None:
 
 def unzipped(fmu_path: str) -> str:
     """The folder an FMU is extracted to, extracting it once per process and file version."""
-    from fmpy import extract
-
     path = os.path.abspath(fmu_path)
     key = (path, os.path.getmtime(path))
     if key not in _UNZIPPED:
@@ -60,37 +66,66 @@ class LogRecord(tuple):
         return self[3]
 
 
-_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
+STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
+"""fmi2Status values by number."""
 
 
-class FmuCallError(PmexoError):
-    """An FMI call on an instance returned discard, error or fatal."""
+def status_label(status: int) -> str:
+    return STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
 
-    def __init__(self, instance: str, function: str, status: str, time: float | None, messages: Sequence[str]):
-        self.instance = instance
-        self.function = function
-        self.status = status
-        self.time = time
-        self.messages = list(messages)
-        at = f" at t = {time:.6g} s" if time is not None else ""
-        detail = ("; ".join(self.messages)) if self.messages else "the FMU logged no message"
-        super().__init__(f"{instance}: {function}{at} returned {status}: {detail}")
+
+def status_error(component: str, function: str, time: float | None, exc: BaseException,
+                 log: Sequence["LogRecord"] = ()) -> BaseException:
+    """The error to raise for a failed FMI call: the one translation of an FMI status
+    (or an exception inside the call) into a :class:`CosimError` that names the
+    component, the function, the status, the time and the FMU's last messages.
+
+    ``log`` is what the instance logged since the call began, or its whole log (the
+    last warnings and errors are taken). Errors of this package and interrupts are
+    returned unchanged.
+    """
+    if isinstance(exc, (OrchestrationError, KeyboardInterrupt)):
+        return exc
+    if isinstance(exc, FMICallException):
+        bad = [r.message for r in log[-20:] if r.status in ("warning", "discard", "error", "fatal")]
+        msgs = bad[-5:] if bad else [r.message for r in log[-3:]]
+        return CosimError(component, function, status_label(exc.status), time, msgs)
+    return CosimError(component, function, "exception", time, [repr(exc)])
+
+
+_LIVE: dict[str, "FmuInstance"] = {}
+"""Instances of this process by instance name, for the logger to find the one a message is for."""
+
+
+def _dispatch(component, instance, status, category, message) -> None:
+    """The one logger of every instance: fmpy's logger proxy formats the variadic message
+    process-wide and calls back whichever instance registered last, so each message is
+    delivered by the instance name the FMU gives, not by the callback that fired."""
+    name = instance.decode("utf-8", "replace") if instance else ""
+    record = LogRecord((name, status_label(status), category.decode("utf-8", "replace") if category else "",
+                        message.decode("utf-8", "replace") if message else ""))
+    target = _LIVE.get(name)
+    if target is not None:
+        target.log.append(record)
+    else:
+        _ORPHANS.append(record)
+
+
+_ORPHANS: list[LogRecord] = []
+"""Messages whose instance name matches no live instance (kept, never dropped)."""
 
 
 class FmuInstance:
     """One instance of an FMI 2.0 co-simulation FMU."""
 
     def __init__(self, fmu_path: str, instance_name: str, logging_on: bool = True):
-        from fmpy import read_model_description
-        from fmpy.fmi2 import FMU2Slave
-
         if not os.path.isfile(fmu_path):
-            raise PmexoError(f"{instance_name}: FMU file {fmu_path!r} does not exist")
+            raise OrchestrationError(f"{instance_name}: FMU file {fmu_path!r} does not exist")
         self.path = fmu_path
         self.name = instance_name
         self.md = read_model_description(fmu_path)
         if self.md.coSimulation is None:
-            raise PmexoError(f"{instance_name}: {fmu_path} is not a co-simulation FMU")
+            raise OrchestrationError(f"{instance_name}: {fmu_path} is not a co-simulation FMU")
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.log: list[LogRecord] = []
         self._fatal = False
@@ -101,75 +136,59 @@ class FmuInstance:
             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name,
         )
         self._callbacks = self._make_callbacks()
+        _LIVE[instance_name] = self
         try:
             self.slave.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
         except Exception as exc:
             self.slave.freeLibrary()
             self._freed = True
-            raise PmexoError(f"{instance_name}: could not instantiate {fmu_path}: {exc}") from exc
+            _LIVE.pop(instance_name, None)
+            raise OrchestrationError(f"{instance_name}: could not instantiate {fmu_path}: {exc}") from exc
         self._instantiated = True
 
     def _make_callbacks(self):
-        from ctypes import byref
-
-        from fmpy.fmi2 import (
-            fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-        )
-        from fmpy.fmi1 import calloc, free
-
-        def logger(component, instance, status, category, message):
-            label = _LABELS[status] if 0 <= status < len(_LABELS) else str(status)
-            self.log.append(LogRecord((instance.decode("utf-8", "replace") if instance else self.name, label,
-                                       category.decode("utf-8", "replace") if category else "",
-                                       message.decode("utf-8", "replace") if message else "")))
-
         cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.logger = fmi2CallbackLoggerTYPE(_dispatch)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         try:
-            from fmpy.logging import addLoggerProxy
+            from fmpy.logging import addLoggerProxy  # compiled with fmpy; absent from some builds
 
             addLoggerProxy(byref(cb))
-        except Exception:  # without the proxy, messages arrive unformatted
+        except ImportError:  # without the proxy, messages arrive unformatted
             pass
-        self._logger_ref = logger
         return cb
 
     # -- calls ------------------------------------------------------------------------
 
     def _call(self, function: str, fn, *args, time: float | None = None):
-        from fmpy.fmi1 import FMICallException
-
         mark = len(self.log)
         try:
             return fn(*args)
         except FMICallException as exc:
-            status = _LABELS[exc.status] if 0 <= exc.status < len(_LABELS) else str(exc.status)
             if exc.status == 4:
                 self._fatal = True
-            msgs = [r.message for r in self.log[mark:] if r.status in ("warning", "discard", "error", "fatal")]
-            raise FmuCallError(self.name, function, status, time, msgs) from None
+            raise status_error(self.name, function, time, exc, self.log[mark:]) from None
 
     def vrs(self, names: Iterable[str]) -> list[int]:
         out = []
         for n in names:
             v = self.variables.get(n)
             if v is None:
-                raise PmexoError(f"{self.name}: no variable {n!r} in {os.path.basename(self.path)}; "
+                raise OrchestrationError(f"{self.name}: no variable {n!r} in {os.path.basename(self.path)}; "
                                  f"it has {sorted(self.variables)}")
             out.append(v.valueReference)
         return out
 
     def setup(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
-        self._call("fmi2SetupExperiment", lambda: self.slave.setupExperiment(startTime=start_time, stopTime=stop_time))
+        self._call("fmi2SetupExperiment", lambda: self.slave.setupExperiment(startTime=start_time, stopTime=stop_time),
+                   time=start_time)
 
-    def enter_initialization(self) -> None:
-        self._call("fmi2EnterInitializationMode", self.slave.enterInitializationMode)
+    def enter_initialization(self, time: float | None = None) -> None:
+        self._call("fmi2EnterInitializationMode", self.slave.enterInitializationMode, time=time)
 
-    def exit_initialization(self) -> None:
-        self._call("fmi2ExitInitializationMode", self.slave.exitInitializationMode)
+    def exit_initialization(self, time: float | None = None) -> None:
+        self._call("fmi2ExitInitializationMode", self.slave.exitInitializationMode, time=time)
 
     def set(self, values: dict, time: float | None = None) -> None:
         """Set variables by name; the type is taken from the model description."""
@@ -204,22 +223,23 @@ class FmuInstance:
     # -- end of life --------------------------------------------------------------------
 
     def free(self) -> None:
-        """Terminate (unless the instance went fatal) and free; safe to call twice."""
+        """Terminate (unless the instance went fatal) and free; safe to call twice.
+
+        Freeing never raises: a terminate that fails after an error is expected, and
+        what failed is added to :attr:`log` (as the host's own record) so it is not lost.
+        """
         if self._freed:
             return
         self._freed = True
-        if not self._instantiated:
-            return
-        try:
-            if self._fatal:
-                return  # FMI 2.0: after fmi2Fatal no further call is allowed
+        if _LIVE.get(self.name) is self:
+            del _LIVE[self.name]
+        if not self._instantiated or self._fatal:
+            return  # FMI 2.0: after fmi2Fatal no further call is allowed
+        for function, call in (("fmi2Terminate", self.slave.terminate), ("fmi2FreeInstance", self.slave.freeInstance)):
             try:
-                self.slave.terminate()
-            except Exception:
-                pass  # terminate may fail after an error; freeing must still happen
-            self.slave.freeInstance()
-        except Exception:
-            pass
+                call()
+            except Exception as exc:  # freeing must go on; the failure is recorded
+                self.log.append(LogRecord((self.name, "error", "host", f"{function} failed while freeing: {exc!r}")))
 
     def __enter__(self) -> "FmuInstance":
         return self

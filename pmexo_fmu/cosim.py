@@ -1,4 +1,4 @@
-"""The paper's scenarios as co-simulation systems of the pmexo FMUs.
+"""The paper's scenarios as co-simulation systems of the pmexo FMUs, and their runs.
 
 Each scenario (the same names and parameters as the monolithic engine) expands
 to a :class:`~orchestration.system.System` that is complete as FMUs plus
@@ -11,14 +11,18 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import Sequence
 
-from pmexo_fmu.errors import PmexoError
-from pmexo_fmu.fmus import fmu_class
-from pmexo_fmu.fmus.params import parameter_values, sensor_values
-from pmexo_fmu.scenarios import ScenarioSetup
-from pmexo_fmu.signals import COMPONENTS
+from orchestration.master import TimeEvent
+from orchestration.run import RunResult, run_system
+from orchestration.system import Component, Connection, Experiment, System
 
-from .system import Component, Connection, Experiment, System
+from .errors import PmexoError
+from .fmu_build import ensure_fmus
+from .fmus import fmu_class
+from .fmus.params import parameter_values, sensor_values
+from .scenarios import ScenarioSetup
+from .signals import COMPONENTS, SIGNALS
 
 
 @dataclass(frozen=True)
@@ -105,3 +109,14 @@ def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSize
     connections = [Connection(s, t) for s, t in CONNECTIONS]
     stop = setup.stop_time if stop_time is None else stop_time
     return System(setup.name, components, connections, Experiment(0.0, stop, st.base))
+
+
+def run_cosim(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSizes = StepSizes(),
+              algorithm: str = "gauss-seidel", on_row=None, progress=None,
+              events: Sequence[TimeEvent] = (), build: bool = True) -> RunResult:
+    """Co-simulate a scenario; record the monolithic engine's signals at the controller's rate."""
+    if build:
+        ensure_fmus(fmu_dir)
+    system = scenario_system(setup, fmu_dir, steps)
+    result, _ = run_system(system, algorithm, list(SIGNALS), setup.controller.period, on_row, progress, events)
+    return result

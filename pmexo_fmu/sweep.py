@@ -28,7 +28,13 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from pmexo_fmu.errors import PmexoError
+from .cosim import run_cosim
+from .errors import PmexoError
+from .fmu_build import ensure_fmus
+from .metrics import run_metrics
+from .monolithic import run_monolithic
+from .results import tracking_metrics
+from .scenarios import build, resolve
 
 
 @dataclass
@@ -106,23 +112,14 @@ def _materialize_fmus(bundle: dict[str, bytes]) -> str:
 
 def run_task(task: Task, fmu_dir: str | None = None, fmu_bundle: dict[str, bytes] | None = None) -> Outcome:
     """Run one task and return its outcome; never raises for a failed run."""
-    from pmexo_fmu.results import tracking_metrics
-    from pmexo_fmu.scenarios import build
-
-    from .metrics import run_metrics
-
     t0 = time.perf_counter()
     try:
         if fmu_bundle is not None:
             fmu_dir = _materialize_fmus(fmu_bundle)
         setup = build(task.scenario, task.overrides, task.stop_time)
         if task.engine == "monolithic":
-            from pmexo_fmu.monolithic import run_monolithic
-
             result = run_monolithic(setup)
         else:
-            from .run import run_cosim
-
             result = run_cosim(setup, fmu_dir or "fmus", build=fmu_bundle is None)
         metrics = tracking_metrics(result.columns, result.data, setup.metrics_start, setup.schedule.levels)
         metrics.update(run_metrics(setup, result))
@@ -155,8 +152,6 @@ def run_batch(tasks: Sequence[Task], jobs: int | None = None, scheduler: str | N
     otherwise on ``jobs`` local processes (default: all cores). ``runner(task,
     fmu_dir, fmu_bundle=None)`` runs one task (default :func:`run_task`).
     """
-    from pmexo_fmu.build import ensure_fmus
-
     names = [t.name for t in tasks]
     if len(set(names)) != len(names):
         raise PmexoError("task names must be unique")
@@ -211,7 +206,7 @@ def _run_local(tasks, jobs, fmu_dir, progress, runner=run_task) -> list[Outcome]
 
 
 def _run_dask(tasks, scheduler, fmu_dir, progress, client=None, runner=run_task) -> list[Outcome]:
-    try:
+    try:  # dask.distributed is optional (the dask extra)
         from distributed import Client, as_completed
     except ImportError as exc:
         raise PmexoError("a Dask scheduler needs dask.distributed: pip install 'pmexo-fmu[dask]'") from exc
@@ -296,8 +291,6 @@ def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dic
           stop_time: float | None = None, engine: str = "cosim", jobs: int | None = None,
           scheduler: str | None = None, fmu_dir: str = "fmus", progress=None) -> list[Outcome]:
     """Run a scenario over the cartesian product of ``grid``; write ``sweep.csv`` and ``sweep.json``."""
-    from pmexo_fmu.scenarios import resolve
-
     points = expand_grid(grid)
     tasks = []
     for p in points:

@@ -14,7 +14,9 @@ derivatives and the initial unknowns, a ``DefaultExperiment``, and metadata.
 
 from __future__ import annotations
 
+import hashlib
 import io
+import json
 import os
 import re
 import shutil
@@ -23,6 +25,9 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+from pythonfmu.builder import FmuBuilder
+
+from . import __version__
 from .errors import PmexoError
 from .fmus import FMU_CLASSES, fmu_class
 
@@ -195,8 +200,6 @@ def _stage_package(dest: Path) -> Path:
 def source_digest() -> str:
     """A digest of everything a built FMU carries from this package: FMUs built from
     other sources are stale."""
-    import hashlib
-
     h = hashlib.sha256()
     for name in _BUNDLED:
         src = PACKAGE_DIR / name
@@ -210,8 +213,6 @@ def source_digest() -> str:
 
 def built_digest(fmu_path: str | os.PathLike) -> str | None:
     """The source digest recorded in a built FMU, or None if it has none or cannot be read."""
-    import json
-
     try:
         with zipfile.ZipFile(fmu_path) as z:
             return json.loads(z.read("resources/pmexo_build.json"))["digest"]
@@ -237,12 +238,6 @@ def _snake(name: str) -> str:
 
 def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None) -> Path:
     """Build one FMU into ``out_dir/<name>.fmu`` and return its path."""
-    import json
-
-    from pythonfmu.builder import FmuBuilder
-
-    from . import __version__
-
     digest = source_digest()
     cls = fmu_class(name)
     out_dir = Path(out_dir)

@@ -17,20 +17,22 @@ import time
 from typing import Sequence
 
 import numpy as np
+from matplotlib.figure import Figure
 
-from pmexo_fmu.errors import PmexoError
-from pmexo_fmu.monolithic import RunResult, run_monolithic
-from pmexo_fmu.scenarios import build
-from pmexo_fmu.signals import SIGNALS
+from orchestration.run import RunResult, run_system
+from orchestration.ssp import export_ssp, read_ssp
 
-from .run import run_system
-from .scenarios import StepSizes, scenario_system
-from .ssp import export_ssp, read_ssp
+from .cosim import StepSizes, scenario_system
+from .errors import PmexoError
+from .fmu_build import ensure_fmus
+from .monolithic import run_monolithic
+from .scenarios import build
+from .signals import SIGNALS
 
 
 def run_libcosim(ssp_path: str, signals: Sequence[str], stop_time: float) -> RunResult:
     """Run an SSP in libcosim and return the signals at every base step (time, then signals)."""
-    try:
+    try:  # libcosimpy is optional (the crosscheck extra)
         from libcosimpy.CosimEnums import CosimVariableType
         from libcosimpy.CosimExecution import CosimExecution
         from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -92,8 +94,6 @@ def _diff(a: RunResult, b: RunResult, name: str, stride_a: int = 1, stride_b: in
 def crosscheck(name: str, out_dir: str, overrides=None, stop_time: float = 10.0, fmu_dir: str = "fmus",
                steps: StepSizes = StepSizes(), figure: bool = True, verbose: bool = False) -> dict:
     """Run the cross-check; write ``crosscheck.json``, ``crosscheck.md`` (and ``.png``); return the report."""
-    from pmexo_fmu.build import ensure_fmus
-
     say = print if verbose else (lambda *a, **k: None)
     setup = build(name, overrides, stop_time)
     ensure_fmus(fmu_dir)
@@ -170,12 +170,9 @@ def crosscheck(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
 
 
 def _plot(mono, gs, lc, every, path, name):
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    fig = Figure(figsize=(9, 6), layout="tight")
+    ax = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
     t = mono["time"]
     ax[0].plot(t, np.degrees(mono["reference.theta_ref"]), "k--", lw=1, label="reference")
     ax[0].plot(t, np.degrees(mono["knee.theta"]), "C0", lw=1.5, label="monolithic")
@@ -195,6 +192,4 @@ def _plot(mono, gs, lc, every, path, name):
     for a in ax:
         a.grid(alpha=0.3)
     ax[0].set_title(f"{name}: the same SSP in libcosim and in this master", fontsize=10)
-    fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)

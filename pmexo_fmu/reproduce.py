@@ -25,11 +25,12 @@ import time
 from typing import Sequence
 
 import numpy as np
+from matplotlib.figure import Figure
 
-from pmexo_fmu.model.plant import torque_authority
-from pmexo_fmu.model.sources import SUBJECTS
-from pmexo_fmu.scenarios import build
-
+from .errors import PmexoError
+from .model.plant import torque_authority
+from .model.sources import SUBJECTS
+from .scenarios import build
 from .sweep import Outcome, Task, json_safe, run_batch, trace_array, write_table
 
 PRESSURES = (360, 270, 180)
@@ -326,17 +327,14 @@ def _last_cycle(o: Outcome, f: float):
 
 
 def figures(outcomes: Sequence[Outcome], out_dir: str) -> dict[str, list[str]]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     o = {x.name: x for x in outcomes if x.status == "ok" and x.trace}
     made = {}
     if "fig3" in o:
         x = o["fig3"]
         t = trace_array(x, "time")
-        fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+        fig = Figure(figsize=(9, 6), layout="tight")
+        ax = fig.subplots(2, 1, sharex=True)
         ax[0].plot(t, np.degrees(trace_array(x, "reference.theta_ref")), "k--", lw=1, label="reference")
         ax[0].plot(t, np.degrees(trace_array(x, "knee.theta")), "C0", lw=1.4, label="knee angle")
         ax[0].set_ylabel("knee angle (deg)")
@@ -351,11 +349,10 @@ def figures(outcomes: Sequence[Outcome], out_dir: str) -> dict[str, list[str]]:
             a.grid(alpha=0.3)
         ax[0].set_title(f"Fig 3: gait tracking with average-pressure steps (RMS error "
                         f"{x.metrics['rms_error_deg']:.2f} deg)", fontsize=10)
-        fig.tight_layout()
         made["fig3"] = _save(fig, out_dir, "fig3")
-        plt.close(fig)
     if any(k.startswith("fig4-") for k in o):
-        fig, axes = plt.subplots(3, 2, figsize=(10, 9), sharex=True, sharey=True)
+        fig = Figure(figsize=(10, 9), layout="tight")
+        axes = fig.subplots(3, 2, sharex=True, sharey=True)
         for r, p in enumerate(PRESSURES):
             for c, h in enumerate(("relaxed", "obstruct")):
                 ax = axes[r, c]
@@ -379,11 +376,10 @@ def figures(outcomes: Sequence[Outcome], out_dir: str) -> dict[str, list[str]]:
                     ax.set_xlabel("gait cycle (%)")
         axes[0, 0].legend(fontsize=7, loc="upper left")
         fig.suptitle("Fig 4: subjects S1-S5, relaxed and obstructing (window shaded)", fontsize=10)
-        fig.tight_layout()
         made["fig4"] = _save(fig, out_dir, "fig4")
-        plt.close(fig)
     if any(k.startswith("fig5-") for k in o):
-        fig, axes = plt.subplots(2, 3, figsize=(11, 6), sharex=True, sharey=True)
+        fig = Figure(figsize=(11, 6), layout="tight")
+        axes = fig.subplots(2, 3, sharex=True, sharey=True)
         for ax, f in zip(axes.flat, FREQUENCIES):
             x = o.get(f"fig5-{f:g}")
             if x is None:
@@ -400,21 +396,16 @@ def figures(outcomes: Sequence[Outcome], out_dir: str) -> dict[str, list[str]]:
         for ax in axes[:, 0]:
             ax.set_ylabel("knee angle (deg)")
         fig.suptitle("Fig 5: gait frequency 0.2-0.7 Hz at 360 kPa", fontsize=10)
-        fig.tight_layout()
         made["fig5"] = _save(fig, out_dir, "fig5")
-        plt.close(fig)
     return made
 
 
 def map_figure(cmap: dict, authority: dict, out_dir: str, torques=MAP_TORQUES) -> list[str]:
     """The compliance map: extra window RMS error against obstruction torque, per pressure
     (mean of the subjects thick, each subject thin), with each pressure's torque authority."""
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig = Figure(figsize=(8, 5), layout="tight")
+    ax = fig.subplots()
     colors = {360: "C0", 270: "C1", 180: "C3"}
     for p in PRESSURES:
         for s, rows in cmap["by_subject"].items():
@@ -434,9 +425,7 @@ def map_figure(cmap: dict, authority: dict, out_dir: str, torques=MAP_TORQUES) -
                  fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
-    fig.tight_layout()
     paths = _save(fig, out_dir, "compliance_map")
-    plt.close(fig)
     return paths
 
 
@@ -448,8 +437,6 @@ def reproduce(out_dir: str, jobs: int | None = None, scheduler: str | None = Non
     """Run the experiments (or those whose names start with one of ``only``) under
     ``readings``; write the table, figures, ``reproduce.json`` and ``report.md`` into
     ``out_dir``; return the report."""
-    from pmexo_fmu.errors import PmexoError
-
     unknown = [r for r in readings if r not in READINGS]
     if unknown:
         raise PmexoError(f"unknown reading(s) {unknown}; choose from {list(READINGS)}")
@@ -494,7 +481,7 @@ def report_markdown(report: dict, outcomes: Sequence[Outcome]) -> str:
     lines = ["# The paper's experiments, reproduced by co-simulation", "",
              f"{report['runs']} runs of the pmexo FMUs (Gauss-Seidel, 1 ms plant and sensing, 100 Hz controller) in "
              f"{report['wall_time_s']:.0f} s with {report['jobs']} worker(s). "
-             "Every verdict below is computed from the metrics (`orchestration/reproduce.py: trends`); no parameter "
+             "Every verdict below is computed from the metrics (`pmexo_fmu/reproduce.py: trends`); no parameter "
              "was tuned to make a trend appear. `Dn` are the model's decisions in `docs/model.md`.", ""]
     if report["failed"]:
         lines += ["**Failed runs:** " + "; ".join(f"`{f['name']}`: {f['error']}" for f in report["failed"]), ""]

@@ -21,13 +21,13 @@ import os
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from matplotlib.figure import Figure
 
-from pmexo_fmu.errors import PmexoError
-from pmexo_fmu.monolithic import run_monolithic
-from pmexo_fmu.scenarios import build
-
-from .run import run_cosim
-from .scenarios import StepSizes
+from .cosim import StepSizes, run_cosim
+from .errors import PmexoError
+from .fmu_build import ensure_fmus
+from .monolithic import run_monolithic
+from .scenarios import build
 
 
 @dataclass
@@ -73,8 +73,6 @@ def run_study(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
               algorithm: str = "gauss-seidel", fmu_dir: str = "fmus", verbose: bool = False,
               window: tuple[float, float] | None = None) -> dict:
     """Run the study, write ``converge.json``, ``converge.csv`` and ``converge.png``; return the report."""
-    from pmexo_fmu.build import ensure_fmus
-
     say = print if verbose else (lambda *a, **k: None)
     setup = build(name, overrides, stop_time)
     period = setup.controller.period
@@ -153,12 +151,8 @@ def run_study(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
 
 
 def _plot(report: dict, path: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig = Figure(figsize=(7, 4.5), layout="tight")
+    ax = fig.subplots()
     for sweep, key, style in (("pneumatics", "pneumatics_ms", "o-"), ("mechanics", "mechanics_ms", "s-"),
                               ("together", "pneumatics_ms", "^-")):
         pts = sorted((p for p in report["points"] if p["sweep"] == sweep), key=lambda p: p[key])
@@ -171,6 +165,4 @@ def _plot(report: dict, path: str) -> None:
     ax.set_title(f"{report['scenario']}: co-simulation ({report['algorithm']}) vs monolithic", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
