@@ -21,3 +21,15 @@ def probe_fmu(tmp_path_factory):
     out = tmp_path_factory.mktemp("probe")
     src = os.path.join(os.path.dirname(__file__), "fmu_sources", "pmexo_test_probe.py")
     return str(FmuBuilder.build_FMU(src, dest=out))
+
+
+@pytest.fixture(scope="session")
+def integrator_fmu(tmp_path_factory):
+    """A second generic pythonfmu FMU with a state (dx/dt = u), from no package of this project."""
+    import os
+
+    from pythonfmu.builder import FmuBuilder
+
+    out = tmp_path_factory.mktemp("integrator")
+    src = os.path.join(os.path.dirname(__file__), "fmu_sources", "pmexo_test_integrator.py")
+    return str(FmuBuilder.build_FMU(src, dest=out))

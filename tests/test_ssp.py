@@ -46,6 +46,34 @@ def test_the_exported_ssp_senses_the_acceleration_for_the_controller(fmu_dir, tm
     assert back.component("sensors").step == 1e-3
 
 
+def test_units_come_from_the_fmus_own_definitions(gait, tmp_path, probe_fmu):
+    """Every unit on a connector is defined with the SI base its FMU gives it; a unit no
+    FMU defines is not written as dimensionless."""
+    import xml.etree.ElementTree as ET
+
+    from orchestration.system import Component, Connection, Experiment, System, unit_definitions
+
+    ssd = zipfile.ZipFile(export_ssp(gait, tmp_path / "gait.ssp")).read("SystemStructure.ssd")
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+          "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon"}
+    root = ET.fromstring(ssd)
+    units = {u.get("name"): u.find("ssc:BaseUnit", ns).attrib for u in root.iterfind("ssd:Units/ssc:Unit", ns)}
+    assert units["Pa"] == {"kg": "1", "m": "-1", "s": "-2"}
+    assert units["rad/s2"] == {"s": "-2", "rad": "1"}
+    used = {c.find("ssc:Real", ns).get("unit") for c in root.iterfind(".//ssd:Connector", ns)
+            if c.find("ssc:Real", ns) is not None} - {None}
+    assert used <= set(units)
+    defined = unit_definitions(gait.component("knee").fmu)
+    assert defined["N.m"] == ({"kg": 1, "m": 2, "s": -2}, 1.0, 0.0)
+    # the probe (pythonfmu, no unit definitions): its connectors carry no unit
+    plain = System("p", [Component("a", probe_fmu, 1e-3), Component("b", probe_fmu, 1e-3)],
+                   [Connection("a.y", "b.u")], Experiment(0.0, 0.01, 1e-3))
+    root = ET.fromstring(zipfile.ZipFile(export_ssp(plain, tmp_path / "p.ssp")).read("SystemStructure.ssd"))
+    assert root.find("ssd:Units", ns) is None
+    assert all(c.find("ssc:Real", ns).get("unit") is None for c in root.iterfind(".//ssd:Connector", ns)
+               if c.find("ssc:Real", ns) is not None)
+
+
 def test_round_trip_runs_the_same(gait, tmp_path):
     back = read_ssp(export_ssp(gait, tmp_path / "gait.ssp"))
     a, _ = run_system(gait, signals=["knee.theta", "controller.A_F"])
