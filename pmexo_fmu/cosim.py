@@ -20,7 +20,8 @@ from orchestration.system import Component, Connection, Experiment, System
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .fmus import fmu_class
-from .fmus.params import parameter_values, sensor_values
+from .fmus import params as P
+from .fmus.base import Port
 from .scenarios import ScenarioSetup
 from .signals import COMPONENTS, SIGNALS
 
@@ -53,21 +54,47 @@ GROUPS = {
     "muscle_force": "mechanics", "knee": "mechanics", "human": "mechanics",
 }
 
-CONNECTIONS = [
-    *[(f"reference.{v}", f"controller.{v}") for v in
-      ("theta_ref", "dtheta_ref", "ddtheta_ref", "dddtheta_ref", "P0_ref", "dP0_ref")],
-    *[(f"knee.{v}", f"{c}.{v}") for v in ("theta", "dtheta") for c in ("sensors", "muscle_pressure",
-                                                                       "muscle_force")],
-    ("knee.ddtheta_meas", "sensors.ddtheta"),
-    *[(f"muscle_pressure.{v}", f"{c}.{v}") for v in ("P_F", "P_E") for c in ("sensors", "valve",
-                                                                              "muscle_force")],
+WIRING_EXCEPTIONS = {
+    # the knee's acceleration at the end of its last step, not its feedthrough ddtheta: no algebraic loop
+    "sensors.ddtheta": "knee.ddtheta_meas",
     # the controller sees the plant only through the 1 kHz sensing stage (D21)
-    *[(f"sensors.{v}_meas", f"controller.{v}") for v in ("theta", "dtheta", "ddtheta", "P_F", "P_E")],
-    ("controller.A_F", "valve.A_F"), ("controller.A_E", "valve.A_E"),
-    *[(f"valve.{v}", f"{c}.{v}") for v in ("mdot_F", "mdot_E") for c in ("muscle_pressure", "muscle_force")],
-    ("muscle_force.tau", "knee.tau"),
-    ("human.tau_h", "knee.tau_h"),
-]
+    **{f"controller.{v}": f"sensors.{v}_meas" for v in ("theta", "dtheta", "ddtheta", "P_F", "P_E")},
+}
+"""The inputs not driven by the output of the same name."""
+
+
+def wire_by_name(ports: dict[str, Sequence[Port]], exceptions: dict[str, str]) -> list[tuple[str, str]]:
+    """Connections of components given by name -> ports: every input is driven by the
+    one output of another component with the same name, or as ``exceptions`` says.
+
+    An input whose name two other components give as an output must be listed in
+    ``exceptions`` (it would be ambiguous); one no component gives stays unconnected.
+    """
+    outputs: dict[str, list[str]] = {}
+    for comp, ps in ports.items():
+        for p in ps:
+            if p.causality == "output":
+                outputs.setdefault(p.name, []).append(comp)
+    wires = []
+    for comp, ps in ports.items():
+        for p in ps:
+            if p.causality != "input":
+                continue
+            target = f"{comp}.{p.name}"
+            if target in exceptions:
+                wires.append((exceptions[target], target))
+                continue
+            sources = [c for c in outputs.get(p.name, ()) if c != comp]
+            if len(sources) > 1:
+                raise PmexoError(f"input {target} could be driven by {', '.join(f'{c}.{p.name}' for c in sources)}: "
+                                 "list it in the wiring exceptions")
+            if sources:
+                wires.append((f"{sources[0]}.{p.name}", target))
+    return wires
+
+
+CONNECTIONS = wire_by_name({name: fmu_class(model).PORTS for name, model in COMPONENTS.items()}, WIRING_EXCEPTIONS)
+"""The closed loop's connections, by port name (see :func:`wire_by_name`)."""
 
 
 def fmu_path(fmu_dir: str, model: str) -> str:
@@ -81,28 +108,24 @@ def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSize
     st = steps.resolved(cp.period, setup.sensors.period)
     x0 = setup.initial_state
 
-    def comp(name, extra):
+    def comp(name, *values):
+        params = {}
+        for v in values:
+            params.update(v)
         model = COMPONENTS[name]
-        cls = fmu_class(model)
-        params = {} if name == "sensors" else parameter_values(
-            cls.PORTS, plant if name != "controller" else cp.model, cp if name == "controller" else None)
-        params.update(extra)
         return Component(name, fmu_path(fmu_dir, model), getattr(st, GROUPS[name]), params)
 
-    h = setup.human
     components = [
-        comp("reference", {
-            "gait_frequency": setup.reference.frequency, "harmonics": len(setup.reference.a),
-            "p0_schedule": setup.schedule.to_text(), "p0_ramp": setup.schedule.ramp}),
-        comp("human", {
-            "obstruct": h.mode == "obstruct", "magnitude": h.magnitude, "window_start": h.start,
-            "window_end": h.end, "ramp": h.ramp, "gait_frequency": h.frequency}),
-        comp("sensors", sensor_values(setup.sensors)),
-        comp("controller", {}),
-        comp("valve", {}),
-        comp("muscle_pressure", {"P_F_start": x0.P_F, "P_E_start": x0.P_E, "max_step": min(st.pneumatics, 1e-3)}),
-        comp("muscle_force", {}),
-        comp("knee", {"theta_start": x0.theta, "dtheta_start": x0.dtheta, "max_step": min(st.mechanics, 1e-3)}),
+        comp("reference", P.REFERENCE.values(setup.reference), P.SCHEDULE.values(setup.schedule)),
+        comp("human", P.HUMAN.values(setup.human)),
+        comp("sensors", P.SENSORS.values(setup.sensors)),
+        comp("controller", P.CONTROLLER.values(cp), P.model_values(cp.model)),
+        comp("valve", P.GAS.values(plant.gas), P.VALVE_FLOW.values(plant.valve)),
+        comp("muscle_pressure", P.GAS.values(plant.gas), P.GEOMETRY.values(plant.geometry),
+             {"P_F_start": x0.P_F, "P_E_start": x0.P_E, "max_step": min(st.pneumatics, 1e-3)}),
+        comp("muscle_force", P.GEOMETRY.values(plant.geometry), P.FORCE.values(plant.force)),
+        comp("knee", P.LOAD.values(plant.load),
+             {"theta_start": x0.theta, "dtheta_start": x0.dtheta, "max_step": min(st.mechanics, 1e-3)}),
     ]
     if setup.initial_modes != (True, True):
         raise PmexoError("the FMUs start in inflation mode on both sides; other initial modes are not exposed")

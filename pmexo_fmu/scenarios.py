@@ -19,16 +19,17 @@ from typing import Any
 
 from .errors import ParameterError, ScenarioError
 from .model.controller import ACCELERATION_SOURCES, ControllerParams
-from .model.force import K_SWITCHES
+from .model.force import K_SWITCHES, ForceParams
 from .model.plant import PlantParams, PlantState, plant_signals
 from .model.sensors import SENSOR_MODES, SensorParams
 from .model.sources import (
-    HUMAN_MODES, SUBJECTS, GaitReference, HumanTorque, PressureSchedule, leg_segment,
+    HARMONICS, HUMAN_MODES, SUBJECTS, GaitReference, HumanTorque, PressureSchedule, leg_segment,
 )
-from .model.valve import VALVE_MODELS
+from .model.valve import VALVE_MODELS, ValveParams
 
 SUBJECT_CHOICES = ("none",) + tuple(SUBJECTS)
-_SENSORS = SensorParams()
+_SENSORS, _HUMAN, _CTRL, _VALVE, _FORCE = SensorParams(), HumanTorque(), ControllerParams(), ValveParams(), ForceParams()
+"""Defaults of the model: the scenario parameters restate none of them."""
 
 
 @dataclass(frozen=True)
@@ -75,18 +76,18 @@ def _specs(*specs: ParamSpec) -> dict[str, ParamSpec]:
 
 
 COMMON = _specs(
-    ParamSpec("gait_frequency_hz", 0.2, "gait-cycle frequency, Hz (Fig 3: 0.2)"),
+    ParamSpec("gait_frequency_hz", GaitReference().frequency, "gait-cycle frequency, Hz (Fig 3: 0.2)"),
     ParamSpec("subject", "fig3", "subject whose leg is strapped to the joint (none: the mechanism alone)",
               str, SUBJECT_CHOICES),
-    ParamSpec("human", "relaxed", "relaxed, or obstruct the flexion during a window of each cycle",
+    ParamSpec("human", _HUMAN.mode, "relaxed, or obstruct the flexion during a window of each cycle",
               str, HUMAN_MODES),
-    ParamSpec("obstruct_torque_nm", 15.0, "resisting torque at full effort, N m (assumed: the paper gives none)"),
-    ParamSpec("obstruct_start", 0.60, "obstruction window start, fraction of the gait cycle (start of swing)"),
-    ParamSpec("obstruct_end", 0.72, "obstruction window end, fraction of the gait cycle (maximum flexion)"),
-    ParamSpec("obstruct_ramp", 0.02, "rise and fall of the obstruction, fraction of the gait cycle"),
-    ParamSpec("valve", "ideal", "plant valve: ideal area, or deadband (eq 51 through a 4.745-5.255 V dead band)",
+    ParamSpec("obstruct_torque_nm", _HUMAN.magnitude, "resisting torque at full effort, N m (assumed: the paper gives none)"),
+    ParamSpec("obstruct_start", _HUMAN.start, "obstruction window start, fraction of the gait cycle (start of swing)"),
+    ParamSpec("obstruct_end", _HUMAN.end, "obstruction window end, fraction of the gait cycle (maximum flexion)"),
+    ParamSpec("obstruct_ramp", _HUMAN.ramp, "rise and fall of the obstruction, fraction of the gait cycle"),
+    ParamSpec("valve", _VALVE.model, "plant valve: ideal area, or deadband (eq 51 through a 4.745-5.255 V dead band)",
               str, VALVE_MODELS),
-    ParamSpec("acceleration", ControllerParams().acceleration,
+    ParamSpec("acceleration", _CTRL.acceleration,
               "theta'' in sigma1: the measured acceleration (eq 31, D11) or the controller's model value (eq 21)",
               str, ACCELERATION_SOURCES),
     ParamSpec("sensors", _SENSORS.mode, "1 kHz sensing: ideal (the plant's own values) or realistic "
@@ -100,16 +101,16 @@ COMMON = _specs(
     ParamSpec("acceleration_cutoff_hz", _SENSORS.acceleration_cutoff,
               "realistic sensing: cutoff of the acceleration filter, Hz (assumed)"),
     ParamSpec("sensor_seed", _SENSORS.seed, "realistic sensing: seed of the pressure noise", int),
-    ParamSpec("k_switch", "paper", "K(P) piece switch: paper (2 bar, a jump) or continuous (~1.818 bar)",
+    ParamSpec("k_switch", _FORCE.k_switch, "K(P) piece switch: paper (2 bar, a jump) or continuous (~1.818 bar)",
               str, K_SWITCHES),
-    ParamSpec("supply_kpa", 606.0, "supply pressure, kPa gauge (TABLE I, D7)"),
-    ParamSpec("harmonics", 6, "Fourier harmonics of the gait reference fit", int),
-    ParamSpec("lam", 8.0, "SMC sliding-surface bandwidth lambda, 1/s"),
-    ParamSpec("k1", 1.0e7, "SMC robust gain of sigma1, rad/s^3"),
-    ParamSpec("phi1", 3.2e5, "SMC boundary layer of sigma1, rad/s^2"),
-    ParamSpec("k2", 5.0e4, "SMC robust gain of sigma2, Pa/s"),
-    ParamSpec("phi2", 8.0e3, "SMC boundary layer of sigma2, Pa"),
-    ParamSpec("controller_rate_hz", 100.0, "controller sampling rate, Hz"),
+    ParamSpec("supply_kpa", _VALVE.P_s / 1e3, "supply pressure, kPa gauge (TABLE I, D7)"),
+    ParamSpec("harmonics", HARMONICS, "Fourier harmonics of the gait reference fit", int),
+    ParamSpec("lam", _CTRL.lam, "SMC sliding-surface bandwidth lambda, 1/s"),
+    ParamSpec("k1", _CTRL.k1, "SMC robust gain of sigma1, rad/s^3"),
+    ParamSpec("phi1", _CTRL.phi1, "SMC boundary layer of sigma1, rad/s^2"),
+    ParamSpec("k2", _CTRL.k2, "SMC robust gain of sigma2, Pa/s"),
+    ParamSpec("phi2", _CTRL.phi2, "SMC boundary layer of sigma2, Pa"),
+    ParamSpec("controller_rate_hz", 1.0 / _CTRL.period, "controller sampling rate, Hz"),
 )
 
 

@@ -85,3 +85,28 @@ def test_both_engines_record_every_signal_alike(fmu_dir):
     for x, y in (("muscle_force.F_F", "muscle_force.F_E"), ("valve.mdot_F", "valve.mdot_E"),
                  ("muscle_pressure.P_F", "muscle_pressure.P_E"), ("controller.A_F", "controller.A_E")):
         assert np.sqrt(np.mean((mono[x] - mono[y]) ** 2)) > 0.5 * np.sqrt(np.mean(mono[x] ** 2)), (x, y)
+
+
+def test_wiring_by_name_and_its_exceptions():
+    from pmexo_fmu.cosim import CONNECTIONS, WIRING_EXCEPTIONS, wire_by_name
+    from pmexo_fmu.errors import PmexoError
+    from pmexo_fmu.fmus.base import Port
+
+    def ports(*spec):
+        return tuple(Port(n, c, "1", "") for n, c in spec)
+
+    wires = wire_by_name({"a": ports(("x", "output")), "b": ports(("x", "input"), ("y", "input"))}, {})
+    assert wires == [("a.x", "b.x")]  # y: no source, left unconnected
+    with pytest.raises(PmexoError, match="b.x could be driven by a.x, c.x"):
+        wire_by_name({"a": ports(("x", "output")), "c": ports(("x", "output")), "b": ports(("x", "input"))}, {})
+    assert wire_by_name({"a": ports(("x", "output")), "c": ports(("x", "output")), "b": ports(("x", "input"))},
+                        {"b.x": "c.x"}) == [("c.x", "b.x")]
+    # in the closed loop: every input of every FMU is driven, the controller only by the sensors
+    targets = [t for _, t in CONNECTIONS]
+    assert len(targets) == len(set(targets))
+    assert all(s.startswith(("sensors.", "reference.")) for s, t in CONNECTIONS if t.startswith("controller."))
+    assert set(WIRING_EXCEPTIONS.items()) <= set((t, s) for s, t in CONNECTIONS)
+    for name, model in COMPONENTS.items():
+        for p in fmu_class(model).PORTS:
+            if p.causality == "input":
+                assert f"{name}.{p.name}" in targets, p.name

@@ -11,9 +11,6 @@ import math
 
 from ..model.controller import Reference, smc_control
 from ..model.sensors import sense
-from ..model.sources import GaitReference as _GaitReference
-from ..model.sources import HumanTorque as _HumanTorque
-from ..model.sources import PressureSchedule
 from . import params as P
 from .base import PmexoSlave, Port, SampledSlave
 
@@ -57,8 +54,8 @@ class SlidingModeController(SampledSlave):
     """
 
     DEFAULT_STEP = 0.01
-    PORTS = _CONTROLLER_INPUTS + _CONTROLLER_OUTPUTS + P.CONTROLLER + P.LOAD + P.GEOMETRY + P.FORCE \
-        + P.GAS + P.VALVE
+    PORTS = _CONTROLLER_INPUTS + _CONTROLLER_OUTPUTS + P.CONTROLLER.ports + P.LOAD.ports + P.GEOMETRY.ports \
+        + P.FORCE.ports + P.GAS.ports + P.VALVE.ports
     DEPENDENCIES = {p.name: tuple(i.name for i in _CONTROLLER_INPUTS) for p in _CONTROLLER_OUTPUTS}
 
     def __init__(self, **kwargs):
@@ -66,7 +63,7 @@ class SlidingModeController(SampledSlave):
         super().__init__(**kwargs)
 
     def configure(self):
-        self.params = P.controller_params(self)
+        self.params = P.CONTROLLER.build(self, model=P.model_params(self))
 
     def sample_period(self):
         return self.params.period
@@ -108,7 +105,7 @@ class Sensors(SampledSlave):
         Port("ddtheta_meas", "output", "rad/s2", "knee acceleration (estimated if realistic)", 0.0),
         Port("P_F_meas", "output", "Pa", "flexor pressure, gauge (with noise if realistic)", 0.0),
         Port("P_E_meas", "output", "Pa", "extensor pressure, gauge (with noise if realistic)", 0.0),
-    ) + P.SENSORS
+    ) + P.SENSORS.ports
     DEPENDENCIES = {
         "theta_meas": ("theta",), "dtheta_meas": ("theta", "dtheta"), "ddtheta_meas": ("theta", "ddtheta"),
         "P_F_meas": ("P_F",), "P_E_meas": ("P_E",),
@@ -119,7 +116,7 @@ class Sensors(SampledSlave):
         super().__init__(**kwargs)
 
     def configure(self):
-        self.params = P.sensor_params(self)
+        self.params = P.SENSORS.build(self)
 
     def sample_period(self):
         return self.params.period
@@ -146,16 +143,11 @@ class GaitReference(PmexoSlave):
     DEFAULT_STEP = 0.01
     PORTS = (
         *(Port(n, "output", u, d, 0.0) for n, u, d, _ in _REFERENCE),
-        Port("gait_frequency", "parameter", "Hz", "gait-cycle frequency (Fig 3: 0.2 Hz)", 0.2, 0.0),
-        Port("harmonics", "parameter", "", "Fourier harmonics of the fit", 6, 1, 24, "Integer"),
-        Port("p0_schedule", "parameter", "", "set points as TIME_S:PA pairs, comma separated",
-             "0:360000", type="String"),
-        Port("p0_ramp", "parameter", "s", "duration of each set-point change (0: a step)", 0.0, 0.0),
-    )
+    ) + P.REFERENCE.ports + P.SCHEDULE.ports
 
     def configure(self):
-        self.reference = _GaitReference.fit(self.gait_frequency, int(self.harmonics))
-        self.schedule = PressureSchedule(PressureSchedule.parse_levels(self.p0_schedule), self.p0_ramp)
+        self.reference = P.REFERENCE.build(self)
+        self.schedule = P.SCHEDULE.build(self)
 
     def compute_outputs(self):
         r = self.reference(self.time)
@@ -170,20 +162,10 @@ class HumanTorque(PmexoSlave):
     DEFAULT_STEP = 1.0e-3
     PORTS = (
         Port("tau_h", "output", "N.m", "torque of the human on the knee, positive flexing", 0.0),
-        Port("obstruct", "parameter", "", "obstruct the flexion in the window (else relaxed)", False,
-             type="Boolean"),
-        Port("magnitude", "parameter", "N.m", "resisting torque at full effort", 15.0, 0.0),
-        Port("window_start", "parameter", "1", "window start, fraction of the gait cycle", 0.60, 0.0, 1.0),
-        Port("window_end", "parameter", "1", "window end, fraction of the gait cycle", 0.72, 0.0, 1.0),
-        Port("ramp", "parameter", "1", "rise and fall, fraction of the gait cycle", 0.02, 0.0, 0.5),
-        Port("gait_frequency", "parameter", "Hz", "gait-cycle frequency", 0.2, 0.0),
-    )
+    ) + P.HUMAN.ports
 
     def configure(self):
-        self.human = _HumanTorque(
-            mode="obstruct" if self.obstruct else "relaxed", magnitude=self.magnitude,
-            start=self.window_start, end=self.window_end, ramp=self.ramp, frequency=self.gait_frequency,
-        )
+        self.human = P.HUMAN.build(self)
 
     def compute_outputs(self):
         self.tau_h = self.human(self.time)

@@ -1,14 +1,20 @@
-"""The model's parameters as FMU parameter ports, with units, ranges and sources.
+"""The model's parameters as FMU parameter ports, each bound to the dataclass field it sets.
 
-Start values are the parameter dataclasses' defaults (TABLE I and the decisions D1-D22 of docs/model.md),
-so the FMUs and the pure model share one set of values. Two string/choice
-fields become Booleans at the FMU boundary: ``ForceParams.k_switch`` is
-``k_switch_continuous`` and ``ValveParams.model`` is ``deadband``.
+A :class:`Group` declares, once, which FMU parameter sets which field of one model
+dataclass (with a unit, a range, a description and its source), and derives from
+that one declaration the ports (start values: the dataclass defaults, TABLE I and
+the decisions D1-D22 of docs/model.md), the object an FMU builds from its
+parameters (:meth:`Group.build`), and the parameter values that give a host's
+object (:meth:`Group.values`). A field whose FMU form differs says how both ways:
+the choices ``ValveParams.model``, ``ForceParams.k_switch``,
+``ControllerParams.acceleration``, ``SensorParams.mode`` and ``HumanTorque.mode``
+become Booleans, a set-point schedule becomes text.
 """
 
 from __future__ import annotations
 
-from dataclasses import fields, replace
+from dataclasses import dataclass, fields
+from typing import Any, Callable
 
 from ..errors import ParameterError
 from ..model.common import GasParams, MuscleGeometry
@@ -17,90 +23,194 @@ from ..model.force import ForceParams
 from ..model.load import LoadParams
 from ..model.plant import PlantParams
 from ..model.sensors import SensorParams
+from ..model.sources import HARMONICS, GaitReference, HumanTorque, PressureSchedule
 from ..model.valve import ValveParams
 from .base import Port
 
-_G, _V, _M, _F, _L, _C = GasParams(), ValveParams(), MuscleGeometry(), ForceParams(), LoadParams(), ControllerParams()
-_S = SensorParams()
+
+def _same(v):
+    return v
 
 
-def _p(name, unit, description, default, lo=None, hi=None, type_="Real"):
-    return Port(name, "parameter", unit if type_ == "Real" else "", description, default, lo, hi, type_)
+@dataclass(frozen=True)
+class Binding:
+    """One FMU parameter bound to one field of a model dataclass."""
+
+    port: Port
+    field: str
+    encode: Callable[[Any], Any] = _same
+    """Field value -> FMU value."""
+    decode: Callable[[Any], Any] = _same
+    """FMU value -> field value."""
 
 
-GAS = (
-    _p("gamma", "1", "ratio of specific heats of air (TABLE I)", _G.gamma, 1.0),
-    _p("R", "J/(kg.K)", "specific gas constant of air (TABLE I)", _G.R, 0.0),
-    _p("T", "K", "gas temperature (D8)", _G.T, 0.0),
-    _p("P_atm", "Pa", "atmospheric pressure, absolute (TABLE I)", _G.P_atm, 0.0),
+@dataclass(frozen=True)
+class Group:
+    """The FMU parameters of one model dataclass (see the module docstring)."""
+
+    cls: type
+    bindings: tuple[Binding, ...]
+    factory: Callable[..., Any] | None = None
+    """Builds the object from the decoded fields (default: ``cls`` itself)."""
+
+    @property
+    def ports(self) -> tuple[Port, ...]:
+        return tuple(b.port for b in self.bindings)
+
+    def build(self, slave, **extra):
+        """The model object from a slave's parameter attributes (fields not bound keep their defaults)."""
+        kw = {b.field: b.decode(getattr(slave, b.port.name)) for b in self.bindings}
+        kw.update(extra)
+        return (self.factory or self.cls)(**kw)
+
+    def values(self, obj) -> dict[str, Any]:
+        """The FMU parameter values that give ``obj``."""
+        return {b.port.name: b.encode(getattr(obj, b.field)) for b in self.bindings}
+
+    def __add__(self, other: "Group") -> "Group":
+        """The same dataclass with more bound fields."""
+        assert other.cls is self.cls
+        return Group(self.cls, self.bindings + other.bindings, self.factory or other.factory)
+
+
+def _defaults(cls) -> dict[str, Any]:
+    obj = cls()
+    return {f.name: getattr(obj, f.name) for f in fields(cls)}
+
+
+def group(cls, *specs, factory=None, defaults=None) -> Group:
+    """A :class:`Group` of ``cls`` from ``(field, unit, description, lo, hi)`` specs, or
+    ``(field, unit, description, lo, hi, dict(port=, type=, encode=, decode=))``."""
+    d = defaults if defaults is not None else _defaults(cls)
+    out = []
+    for spec in specs:
+        name, unit, description, lo, hi, *rest = spec
+        opt = rest[0] if rest else {}
+        encode, decode = opt.get("encode", _same), opt.get("decode", _same)
+        typ = opt.get("type", "Real")
+        port = Port(opt.get("port", name), "parameter", unit if typ == "Real" else "", description,
+                    encode(d[name]), lo, hi, typ)
+        out.append(Binding(port, name, encode, decode))
+    return Group(cls, tuple(out), factory)
+
+
+def _choice(true_value: str, false_value: str) -> dict:
+    """A two-way choice of a dataclass as a Boolean port."""
+    return dict(type="Boolean", encode=lambda v: v == true_value,
+                decode=lambda b: true_value if b else false_value)
+
+
+_BOOL = dict(type="Boolean", encode=bool, decode=bool)
+_INT = dict(type="Integer", encode=int, decode=int)
+
+GAS = group(
+    GasParams,
+    ("gamma", "1", "ratio of specific heats of air (TABLE I)", 1.0, None),
+    ("R", "J/(kg.K)", "specific gas constant of air (TABLE I)", 0.0, None),
+    ("T", "K", "gas temperature (D8)", 0.0, None),
+    ("P_atm", "Pa", "atmospheric pressure, absolute (TABLE I)", 0.0, None),
 )
-VALVE = (
-    _p("A_max", "m2", "largest equivalent valve area (TABLE I)", _V.A_max, 0.0),
-    _p("P_s", "Pa", "supply pressure, gauge (TABLE I, D7)", _V.P_s, 0.0),
-    _p("C_f", "1", "discharge coefficient (D8)", _V.C_f, 0.0, 1.0),
-    _p("C_r", "1", "critical pressure ratio, choked below (TABLE I)", _V.C_r, 0.0, 1.0),
-    _p("laminar_ratio", "1", "pressure ratio above which the flow is linearised to zero (eq 11 regularised)",
-       _V.laminar_ratio, 0.0, 1.0),
+VALVE = group(
+    ValveParams,
+    ("A_max", "m2", "largest equivalent valve area (TABLE I)", 0.0, None),
+    ("P_s", "Pa", "supply pressure, gauge (TABLE I, D7)", 0.0, None),
+    ("C_f", "1", "discharge coefficient (D8)", 0.0, 1.0),
+    ("C_r", "1", "critical pressure ratio, choked below (TABLE I)", 0.0, 1.0),
+    ("laminar_ratio", "1", "pressure ratio above which the flow is linearised to zero (eq 11 regularised)", 0.0, 1.0),
 )
-VALVE_MODEL = (
-    _p("deadband", "", "valve opens by the voltage of eq 51 with a 4.745-5.255 V dead band (else: ideal area)",
-       _V.model == "deadband", type_="Boolean"),
+"""The valve as the controller's model knows it: an ideal valve."""
+VALVE_FLOW = VALVE + group(
+    ValveParams,
+    ("model", "", "valve opens by the voltage of eq 51 with a 4.745-5.255 V dead band (else: ideal area)", None, None,
+     dict(port="deadband", **_choice("deadband", "ideal"))),
 )
-GEOMETRY = (
-    _p("r", "m", "cable moment arm (TABLE I)", _M.r, 0.0),
-    _p("theta_F0", "rad", "knee angle of zero flexor contraction (TABLE I)", _M.theta_F0),
-    _p("theta_E0", "rad", "knee angle of zero extensor contraction (TABLE I)", _M.theta_E0),
-    _p("a1", "m", "volume fit coefficient (eq 9, TABLE I)", _M.a1),
-    _p("a2", "m2", "volume fit coefficient (eq 9, TABLE I)", _M.a2),
-    _p("a3", "m3", "volume fit coefficient (eq 9, TABLE I)", _M.a3, 0.0),
-    _p("muscles_per_side", "", "muscles in parallel on each side", _M.muscles_per_side, 1, None, "Integer"),
+"""The plant's valve: ideal or with a dead band (D13)."""
+GEOMETRY = group(
+    MuscleGeometry,
+    ("r", "m", "cable moment arm (TABLE I)", 0.0, None),
+    ("theta_F0", "rad", "knee angle of zero flexor contraction (TABLE I)", None, None),
+    ("theta_E0", "rad", "knee angle of zero extensor contraction (TABLE I)", None, None),
+    ("a1", "m", "volume fit coefficient (eq 9, TABLE I)", None, None),
+    ("a2", "m2", "volume fit coefficient (eq 9, TABLE I)", None, None),
+    ("a3", "m3", "volume fit coefficient (eq 9, TABLE I)", 0.0, None),
+    ("muscles_per_side", "", "muscles in parallel on each side", 1, None, _INT),
 )
-FORCE = (
-    _p("F0", "N", "force law: force at zero contraction and pressure (eq 6)", _F.F0),
-    _p("F1", "N/bar", "force law: force per gauge bar (eq 6)", _F.F1),
-    _p("K0_low", "N/m", "force law: stiffness, low-pressure piece (eq 6)", _F.K0_low),
-    _p("K1_low", "N/(m.bar)", "force law: stiffness per bar, low-pressure piece (eq 6)", _F.K1_low),
-    _p("K0_high", "N/m", "force law: stiffness, high-pressure piece (eq 6)", _F.K0_high),
-    _p("K1_high", "N/(m.bar)", "force law: stiffness per bar, high-pressure piece (eq 6)", _F.K1_high),
-    _p("B0_inflation", "N.s/m", "force law: damping while inflating (eq 6)", _F.B0_inflation),
-    _p("B1_inflation", "N.s/(m.bar)", "force law: damping per bar while inflating (eq 6)", _F.B1_inflation),
-    _p("B0_deflation", "N.s/m", "force law: damping while deflating (eq 6)", _F.B0_deflation),
-    _p("B1_deflation", "N.s/(m.bar)", "force law: damping per bar while deflating (eq 6)", _F.B1_deflation),
-    _p("k_switch_bar", "bar", "gauge pressure of the K(P) switch as printed (eq 6)", _F.k_switch_bar),
-    _p("k_switch_continuous", "", "switch K(P) where its pieces meet (~1.818 bar) instead of at k_switch_bar",
-       _F.k_switch == "continuous", type_="Boolean"),
-    _p("cable_slack", "", "clip each muscle's force at >= 0 (a cable cannot push)", _F.cable_slack, type_="Boolean"),
+FORCE = group(
+    ForceParams,
+    ("F0", "N", "force law: force at zero contraction and pressure (eq 6)", None, None),
+    ("F1", "N/bar", "force law: force per gauge bar (eq 6)", None, None),
+    ("K0_low", "N/m", "force law: stiffness, low-pressure piece (eq 6)", None, None),
+    ("K1_low", "N/(m.bar)", "force law: stiffness per bar, low-pressure piece (eq 6)", None, None),
+    ("K0_high", "N/m", "force law: stiffness, high-pressure piece (eq 6)", None, None),
+    ("K1_high", "N/(m.bar)", "force law: stiffness per bar, high-pressure piece (eq 6)", None, None),
+    ("B0_inflation", "N.s/m", "force law: damping while inflating (eq 6)", None, None),
+    ("B1_inflation", "N.s/(m.bar)", "force law: damping per bar while inflating (eq 6)", None, None),
+    ("B0_deflation", "N.s/m", "force law: damping while deflating (eq 6)", None, None),
+    ("B1_deflation", "N.s/(m.bar)", "force law: damping per bar while deflating (eq 6)", None, None),
+    ("k_switch_bar", "bar", "gauge pressure of the K(P) switch as printed (eq 6)", None, None),
+    ("k_switch", "", "switch K(P) where its pieces meet (~1.818 bar) instead of at k_switch_bar", None, None,
+     dict(port="k_switch_continuous", **_choice("continuous", "paper"))),
+    ("cable_slack", "", "clip each muscle's force at >= 0 (a cable cannot push)", None, None, _BOOL),
 )
-LOAD = (
-    _p("J", "kg.m2", "moment of inertia about the knee (TABLE I: the mechanism)", _L.J, 0.0),
-    _p("xi", "N.m.s/rad", "viscous friction (neglected in the paper)", _L.xi, 0.0),
-    _p("G", "N.m", "largest gravity torque (TABLE I, D6)", _L.G, 0.0),
-    _p("theta_h", "rad", "thigh angle from the vertical (0 standing)", _L.theta_h),
-    _p("stop_extension", "rad", "end stop in extension (assumed: -5 deg, D20)", _L.stop_extension),
-    _p("stop_flexion", "rad", "end stop in flexion (assumed: 110 deg, D20)", _L.stop_flexion),
-    _p("stop_stiffness", "N.m/rad", "stiffness of the end stops (assumed, D20)", _L.stop_stiffness, 0.0),
-    _p("stop_damping", "N.m.s/rad", "damping of an engaged end stop (assumed, D20)", _L.stop_damping, 0.0),
+LOAD = group(
+    LoadParams,
+    ("J", "kg.m2", "moment of inertia about the knee (TABLE I: the mechanism)", 0.0, None),
+    ("xi", "N.m.s/rad", "viscous friction (neglected in the paper)", 0.0, None),
+    ("G", "N.m", "largest gravity torque (TABLE I, D6)", 0.0, None),
+    ("theta_h", "rad", "thigh angle from the vertical (0 standing)", None, None),
+    ("stop_extension", "rad", "end stop in extension (assumed: -5 deg, D20)", None, None),
+    ("stop_flexion", "rad", "end stop in flexion (assumed: 110 deg, D20)", None, None),
+    ("stop_stiffness", "N.m/rad", "stiffness of the end stops (assumed, D20)", 0.0, None),
+    ("stop_damping", "N.m.s/rad", "damping of an engaged end stop (assumed, D20)", 0.0, None),
 )
-CONTROLLER = (
-    _p("lam", "1/s", "sliding-surface bandwidth lambda (TABLE I, D12)", _C.lam, 0.0),
-    _p("k1", "rad/s3", "robust gain of sigma1 (TABLE I)", _C.k1, 0.0),
-    _p("phi1", "rad/s2", "boundary layer of sigma1 (TABLE I)", _C.phi1, 0.0),
-    _p("k2", "Pa/s", "robust gain of sigma2 (TABLE I, D12)", _C.k2, 0.0),
-    _p("phi2", "Pa", "boundary layer of sigma2 (TABLE I, D12)", _C.phi2, 0.0),
-    _p("period", "s", "sampling period (100 Hz, section IV)", _C.period, 0.0),
-    _p("acceleration_measured", "", "use the input ddtheta (measured) in sigma1; false: the model acceleration "
-       "(eq 21, D11)", _C.acceleration == "measured", type_="Boolean"),
+CONTROLLER = group(
+    ControllerParams,
+    ("lam", "1/s", "sliding-surface bandwidth lambda (TABLE I, D12)", 0.0, None),
+    ("k1", "rad/s3", "robust gain of sigma1 (TABLE I)", 0.0, None),
+    ("phi1", "rad/s2", "boundary layer of sigma1 (TABLE I)", 0.0, None),
+    ("k2", "Pa/s", "robust gain of sigma2 (TABLE I, D12)", 0.0, None),
+    ("phi2", "Pa", "boundary layer of sigma2 (TABLE I, D12)", 0.0, None),
+    ("period", "s", "sampling period (100 Hz, section IV)", 0.0, None),
+    ("acceleration", "", "use the input ddtheta (measured) in sigma1; false: the model acceleration (eq 21, D11)",
+     None, None, dict(port="acceleration_measured", **_choice("measured", "model"))),
 )
-SENSORS = (
-    _p("realistic", "", "quantise, add noise and estimate by filtered differences (else: the plant's own values)",
-       _S.mode == "realistic", type_="Boolean"),
-    _p("period", "s", "sampling period (1 kHz, section IV)", _S.period, 0.0),
-    _p("angle_quantum", "rad", "encoder resolution (assumed: 12 bits per turn, D21)", _S.angle_quantum, 0.0),
-    _p("pressure_noise", "Pa", "standard deviation of the pressure noise (assumed, D21)", _S.pressure_noise, 0.0),
-    _p("velocity_cutoff", "Hz", "cutoff of the velocity filter (assumed, D21)", _S.velocity_cutoff, 0.0),
-    _p("acceleration_cutoff", "Hz", "cutoff of the acceleration filter (assumed, D21)", _S.acceleration_cutoff,
-       0.0),
-    _p("seed", "", "seed of the pressure noise", _S.seed, 0, None, "Integer"),
+"""The controller's gains; its plant model comes from the model groups (:data:`MODEL`)."""
+MODEL = {"gas": GAS, "valve": VALVE, "geometry": GEOMETRY, "force": FORCE, "load": LOAD}
+"""The controller's plant model: each :class:`PlantParams` group by its attribute name."""
+SENSORS = group(
+    SensorParams,
+    ("mode", "", "quantise, add noise and estimate by filtered differences (else: the plant's own values)",
+     None, None, dict(port="realistic", **_choice("realistic", "ideal"))),
+    ("period", "s", "sampling period (1 kHz, section IV)", 0.0, None),
+    ("angle_quantum", "rad", "encoder resolution (assumed: 12 bits per turn, D21)", 0.0, None),
+    ("pressure_noise", "Pa", "standard deviation of the pressure noise (assumed, D21)", 0.0, None),
+    ("velocity_cutoff", "Hz", "cutoff of the velocity filter (assumed, D21)", 0.0, None),
+    ("acceleration_cutoff", "Hz", "cutoff of the acceleration filter (assumed, D21)", 0.0, None),
+    ("seed", "", "seed of the pressure noise", 0, None, _INT),
+)
+HUMAN = group(
+    HumanTorque,
+    ("mode", "", "obstruct the flexion in the window (else relaxed)", None, None,
+     dict(port="obstruct", **_choice("obstruct", "relaxed"))),
+    ("magnitude", "N.m", "resisting torque at full effort", 0.0, None),
+    ("start", "1", "window start, fraction of the gait cycle", 0.0, 1.0, dict(port="window_start")),
+    ("end", "1", "window end, fraction of the gait cycle", 0.0, 1.0, dict(port="window_end")),
+    ("ramp", "1", "rise and fall, fraction of the gait cycle", 0.0, 0.5),
+    ("frequency", "Hz", "gait-cycle frequency", 0.0, None, dict(port="gait_frequency")),
+)
+REFERENCE = group(
+    GaitReference,
+    ("frequency", "Hz", "gait-cycle frequency (Fig 3: 0.2 Hz)", 0.0, None, dict(port="gait_frequency")),
+    ("harmonics", "", "Fourier harmonics of the fit", 1, 24, _INT),
+    factory=GaitReference.fit, defaults={"frequency": GaitReference().frequency, "harmonics": HARMONICS},
+)
+"""The gait reference, fitted in the FMU to the curve it carries (D15)."""
+SCHEDULE = group(
+    PressureSchedule,
+    ("levels", "", "set points as TIME_S:PA pairs, comma separated", None, None,
+     dict(port="p0_schedule", type="String", encode=PressureSchedule.levels_text,
+          decode=PressureSchedule.parse_levels)),
+    ("ramp", "s", "duration of each set-point change (0: a step)", 0.0, None, dict(port="p0_ramp")),
 )
 
 
@@ -111,84 +221,14 @@ def require_positive(slave, name: str) -> None:
         raise ParameterError(type(slave).__name__, name, v, "must be > 0")
 
 
-def _build(cls, slave):
-    """``cls`` from the slave's attributes named as its fields (absent ones keep their defaults)."""
-    return cls(**{f.name: getattr(slave, f.name) for f in fields(cls) if hasattr(slave, f.name)})
+def model_params(slave) -> PlantParams:
+    """The controller's plant model from its parameters."""
+    return PlantParams(**{name: g.build(slave) for name, g in MODEL.items()})
 
 
-def gas_params(slave) -> GasParams:
-    return _build(GasParams, slave)
-
-
-def valve_params(slave) -> ValveParams:
-    v = _build(ValveParams, slave)
-    return replace(v, model="deadband") if getattr(slave, "deadband", False) else v
-
-
-def geometry_params(slave) -> MuscleGeometry:
-    return _build(MuscleGeometry, slave)
-
-
-def force_params(slave) -> ForceParams:
-    f = _build(ForceParams, slave)
-    return replace(f, k_switch="continuous" if slave.k_switch_continuous else "paper")
-
-
-def load_params(slave) -> LoadParams:
-    return _build(LoadParams, slave)
-
-
-def sensor_params(slave) -> SensorParams:
-    return SensorParams(
-        mode="realistic" if slave.realistic else "ideal", period=slave.period, angle_quantum=slave.angle_quantum,
-        pressure_noise=slave.pressure_noise, velocity_cutoff=slave.velocity_cutoff,
-        acceleration_cutoff=slave.acceleration_cutoff, seed=int(slave.seed),
-    )
-
-
-def plant_params(slave) -> PlantParams:
-    return PlantParams(gas_params(slave), valve_params(slave), geometry_params(slave),
-                       force_params(slave), load_params(slave))
-
-
-def controller_params(slave) -> ControllerParams:
-    return ControllerParams(
-        lam=slave.lam, k1=slave.k1, phi1=slave.phi1, k2=slave.k2, phi2=slave.phi2, period=slave.period,
-        acceleration="measured" if slave.acceleration_measured else "model", model=plant_params(slave),
-    )
-
-
-def sensor_values(sensors: SensorParams) -> dict:
-    """Values of the Sensors FMU's parameters for ``sensors`` (the inverse of :func:`sensor_params`)."""
-    return {"realistic": sensors.mode == "realistic", "period": sensors.period,
-            "angle_quantum": sensors.angle_quantum, "pressure_noise": sensors.pressure_noise,
-            "velocity_cutoff": sensors.velocity_cutoff, "acceleration_cutoff": sensors.acceleration_cutoff,
-            "seed": sensors.seed}
-
-
-def parameter_values(ports, plant: PlantParams, controller: ControllerParams | None = None) -> dict:
-    """Values of an FMU's model parameters (by port name) for given parameter objects.
-
-    The inverse of the ``*_params(slave)`` builders: every parameter port that is a
-    field of one of the plant's (or the controller's) dataclasses gets that field's
-    value; the three Booleans follow their string fields.
-    """
-    sources = [plant.gas, plant.valve, plant.geometry, plant.force, plant.load]
-    if controller is not None:
-        sources.insert(0, controller)
+def model_values(model: PlantParams) -> dict[str, Any]:
+    """The parameter values that give the controller the plant model ``model``."""
     out = {}
-    for p in ports:
-        if p.causality != "parameter":
-            continue
-        if p.name == "deadband":
-            out[p.name] = plant.valve.model == "deadband"
-        elif p.name == "k_switch_continuous":
-            out[p.name] = plant.force.k_switch == "continuous"
-        elif p.name == "acceleration_measured" and controller is not None:
-            out[p.name] = controller.acceleration == "measured"
-        else:
-            for src in sources:
-                if p.name in {f.name for f in fields(src)}:
-                    out[p.name] = getattr(src, p.name)
-                    break
+    for name, g in MODEL.items():
+        out.update(g.values(getattr(model, name)))
     return out

@@ -56,15 +56,15 @@ class ValveFlow(PmexoSlave):
         _out("mdot_E", "kg/s", "mass flow into the extensors"),
         _out("A_F_eff", "m2", "flexor area the valve opens (differs from A_F with deadband)"),
         _out("A_E_eff", "m2", "extensor area the valve opens"),
-    ) + P.GAS + P.VALVE + P.VALVE_MODEL
+    ) + P.GAS.ports + P.VALVE_FLOW.ports
     DEPENDENCIES = {
         "mdot_F": ("A_F", "P_F"), "mdot_E": ("A_E", "P_E"),
         "A_F_eff": ("A_F",), "A_E_eff": ("A_E",),
     }
 
     def configure(self):
-        self.gas = P.gas_params(self)
-        self.valve = P.valve_params(self)
+        self.gas = P.GAS.build(self)
+        self.valve = P.VALVE_FLOW.build(self)
 
     def compute_outputs(self):
         for name in ("A_F", "A_E"):
@@ -97,13 +97,13 @@ class MusclePressure(PmexoSlave):
         Port("P_F_start", "parameter", "Pa", "flexor pressure at the start, gauge", 200.0e3, _PA_MIN, _PA_MAX),
         Port("P_E_start", "parameter", "Pa", "extensor pressure at the start, gauge", 200.0e3, _PA_MIN, _PA_MAX),
         _max_step(1.0e-3),
-    ) + P.GAS + P.GEOMETRY
+    ) + P.GAS.ports + P.GEOMETRY.ports
     DEPENDENCIES = {"dP_F": ("mdot_F", "theta", "dtheta"), "dP_E": ("mdot_E", "theta", "dtheta")}
     STATES = {"P_F": "P_F_start", "P_E": "P_E_start"}
 
     def configure(self):
-        self.gas = P.gas_params(self)
-        self.geo = P.geometry_params(self)
+        self.gas = P.GAS.build(self)
+        self.geo = P.GEOMETRY.build(self)
         P.require_positive(self, "max_step")
 
     def compute_outputs(self):
@@ -134,7 +134,7 @@ class MuscleForce(PmexoSlave):
         _out("F_F", "N", "cable force of one flexor muscle"),
         _out("F_E", "N", "cable force of one extensor muscle"),
         _out("tau", "N.m", "net muscle torque on the knee, positive flexing"),
-    ) + P.GEOMETRY + P.FORCE
+    ) + P.GEOMETRY.ports + P.FORCE.ports
     _ALL = ("P_F", "P_E", "theta", "dtheta", "mdot_F", "mdot_E")
     DEPENDENCIES = {
         "F_F": ("P_F", "theta", "dtheta", "mdot_F"),
@@ -147,8 +147,8 @@ class MuscleForce(PmexoSlave):
         super().__init__(**kwargs)
 
     def configure(self):
-        self.geo = P.geometry_params(self)
-        self.fp = P.force_params(self)
+        self.geo = P.GEOMETRY.build(self)
+        self.fp = P.FORCE.build(self)
 
     def _current_modes(self):
         return flow_mode(self.mdot_F, self._modes[0]), flow_mode(self.mdot_E, self._modes[1])
@@ -181,12 +181,12 @@ class KneeLoad(PmexoSlave):
         Port("theta_start", "parameter", "rad", "knee angle at the start", 0.0, -_THETA_LIM, _THETA_LIM),
         Port("dtheta_start", "parameter", "rad/s", "knee velocity at the start", 0.0, -_DTHETA_LIM, _DTHETA_LIM),
         _max_step(1.0e-3),
-    ) + P.LOAD
+    ) + P.LOAD.ports
     DEPENDENCIES = {"ddtheta": ("tau", "tau_h")}
     STATES = {"theta": "theta_start", "dtheta": "dtheta_start"}
 
     def configure(self):
-        self.lp = P.load_params(self)
+        self.lp = P.LOAD.build(self)
         P.require_positive(self, "max_step")
 
     def compute_outputs(self):

@@ -19,6 +19,10 @@ NORMATIVE_CSV = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__f
 """Public normative knee-flexion curve (Schwartz et al. 2008), shipped with the package."""
 
 
+HARMONICS = 6
+"""Harmonics of the reference's Fourier fit: 0.099 deg RMS from the normative curve (D15)."""
+
+
 def read_normative_curve(path: str = NORMATIVE_CSV) -> tuple[list[float], list[float]]:
     """(gait-cycle percent, knee flexion deg) rows of a two-column CSV; ``#`` lines are comments."""
     pct, deg = [], []
@@ -68,7 +72,7 @@ class GaitReference:
                 "needs as many sine as cosine coefficients")
 
     @classmethod
-    def fit(cls, frequency: float = 0.2, harmonics: int = 6, path: str = NORMATIVE_CSV) -> "GaitReference":
+    def fit(cls, frequency: float = 0.2, harmonics: int = HARMONICS, path: str = NORMATIVE_CSV) -> "GaitReference":
         """Least-squares Fourier fit of a normative curve sampled evenly over one cycle.
 
         The last row is dropped when it lies at 100 % (it repeats 0 %). On evenly
@@ -91,6 +95,11 @@ class GaitReference:
             a.append(2.0 / n * sum(yj * math.cos(2 * math.pi * k * j / n) for j, yj in enumerate(y)))
             b.append(2.0 / n * sum(yj * math.sin(2 * math.pi * k * j / n) for j, yj in enumerate(y)))
         return cls(frequency=frequency, c0=c0, a=tuple(a), b=tuple(b))
+
+    @property
+    def harmonics(self) -> int:
+        """Number of harmonics of the series."""
+        return len(self.a)
 
     def at_phase(self, phase: float) -> float:
         """Angle (rad) at a gait-cycle fraction ``phase`` (0 = heel strike, 1 = the next)."""
@@ -164,7 +173,13 @@ class PressureSchedule:
 
     def to_text(self, pressure_unit: float = 1.0) -> str:
         """Inverse of :meth:`parse_levels`."""
-        return ",".join(f"{t!r}:{p / pressure_unit!r}" for t, p in self.levels)
+        return self.levels_text(self.levels, pressure_unit)
+
+    @staticmethod
+    def levels_text(levels, pressure_unit: float = 1.0) -> str:
+        """``((0.0, 200e3), (10.0, 320e3))`` -> ``"0.0:200000.0,10.0:320000.0"`` (the inverse of
+        :meth:`parse_levels`)."""
+        return ",".join(f"{t!r}:{p / pressure_unit!r}" for t, p in levels)
 
     @classmethod
     def constant(cls, P0: float) -> "PressureSchedule":
