@@ -36,6 +36,32 @@ from .system import (
 
 # -- manipulators ---------------------------------------------------------------------
 
+class Manipulator:
+    """Writes the system's inputs; never reads its outputs (libcosim's manipulator role).
+
+    Contract for implementers:
+
+    1. ``start(execution)`` is called once before initialization; check the targets
+       there (:meth:`Execution.check_input`) so that a bad one is refused before a run.
+    2. ``next_time()`` is the earliest time at which it acts next, s (``inf``: never
+       again). The execution asks it after every action.
+    3. ``act(t, writer)`` is called at the first instant ``t >= next_time()``, before
+       the values of ``t`` are exchanged; it writes through ``writer.override(target,
+       value)``, ``writer.bias(target, value)`` and ``writer.reset(target)`` (targets
+       ``component.variable``, inputs of the system), which act from ``t`` on.
+    """
+
+    def start(self, execution: "Execution") -> None: ...
+
+    def next_time(self) -> float:
+        return math.inf
+
+    def act(self, t: float, writer: "Execution") -> None: ...
+
+
+ACTIONS = ("override", "bias", "reset")
+
+
 @dataclass(frozen=True)
 class TimeEvent:
     """At ``time``, ``action`` an input ``target`` (``component.variable``).
@@ -50,10 +76,29 @@ class TimeEvent:
     value: float = 0.0
 
     def __post_init__(self):
-        if self.action not in ("override", "bias", "reset"):
-            raise OrchestrationError(f"time event on {self.target}: action {self.action!r} is not override, bias or reset")
+        if self.action not in ACTIONS:
+            raise OrchestrationError(f"time event on {self.target}: action {self.action!r} is not one of {ACTIONS}")
         if not math.isfinite(self.time) or not math.isfinite(self.value):
             raise OrchestrationError(f"time event on {self.target}: time and value must be finite")
+
+
+class TimeEvents(Manipulator):
+    """A scenario as data: :class:`TimeEvent`\\ s applied in time order."""
+
+    def __init__(self, events: Sequence[TimeEvent]):
+        self.events = sorted(events, key=lambda e: e.time)
+
+    def start(self, execution: "Execution") -> None:
+        for e in self.events:
+            execution.check_input(e.target, f"time event at t = {e.time:g} s")
+
+    def next_time(self) -> float:
+        return self.events[0].time if self.events else math.inf
+
+    def act(self, t: float, writer: "Execution") -> None:
+        while self.events and self.events[0].time <= t + 1e-12:
+            e = self.events.pop(0)
+            getattr(writer, e.action)(e.target, *(() if e.action == "reset" else (e.value,)))
 
 
 # -- observers ---------------------------------------------------------------------------
@@ -83,16 +128,43 @@ class _Op:
                  "simple", "real")
 
 
-class _Algorithm:
-    """Shared machinery: per-variable buffer indices, compiled per-tick plans."""
+class Algorithm:
+    """Steps the components of an :class:`Execution` and exchanges their values.
 
-    name = "base"
+    Contract for implementers (the execution calls these, in this order):
+
+    1. ``setup(execution)`` once the instances exist (before initialization mode).
+    2. ``compile()`` builds the per-tick plans from the execution's wiring queries
+       (:meth:`Execution.dependency_order`, :meth:`Execution.input_source`,
+       :meth:`Execution.step_calls`, ...). It is called again whenever a manipulator
+       has changed what drives an input.
+    3. ``initialize(t0)`` exchanges values inside initialization mode, so that every
+       input has its first value before the first step.
+    4. At every tick ``k`` (``t = start + k * base_step``): ``resolve(k, t)`` makes
+       the values of instant ``t`` current in ``execution.values`` (observers then
+       read them); unless ``t`` is the stop time, ``step(k, t)`` advances the
+       components due at ``k`` from ``t`` by their own step.
+    5. An algorithm that transfers values after the step (for the next instant) asks
+       the execution to apply the manipulators of that instant first
+       (:meth:`Execution.manipulate`) and recompiles if they changed anything.
+    6. A failed FMI call goes through :meth:`Execution.raise_fmu_error`; a value that
+       is not finite raises :class:`~orchestration.errors.SimulationError` naming it.
+    """
 
     def __init__(self):
         self.ex: Execution | None = None
 
     def setup(self, ex: "Execution") -> None:
         self.ex = ex
+
+    def compile(self) -> None:
+        raise NotImplementedError
+
+    def resolve(self, tick: int, t: float) -> None:
+        raise NotImplementedError
+
+    def step(self, tick: int, t: float) -> None:
+        raise NotImplementedError
 
     # compile -----------------------------------------------------------------------
     def _op(self, kind: str, comp: str, names: list[str]) -> _Op:
@@ -189,10 +261,8 @@ class _Algorithm:
             self.ex.raise_fmu_error(comp, "fmi2DoStep", t, exc)
 
 
-class GaussSeidel(_Algorithm):
+class GaussSeidel(Algorithm):
     """Resolve each instant in dependency order, then step the due components."""
-
-    name = "gauss-seidel"
 
     def compile(self) -> None:
         ex = self.ex
@@ -211,7 +281,7 @@ class GaussSeidel(_Algorithm):
         self._step(self.plans[tick % self.ex.period][1], t)
 
 
-class Jacobi(_Algorithm):
+class Jacobi(Algorithm):
     """libcosim's fixed-step algorithm, one for one.
 
     At tick k the due components step, each from its inputs as last transferred.
@@ -220,8 +290,6 @@ class Jacobi(_Algorithm):
     k + 1 transfers its value to the target's input. Initialization propagates
     values through the whole graph, as libcosim's initial iterations do.
     """
-
-    name = "jacobi"
 
     def compile(self) -> None:
         ex = self.ex
@@ -255,24 +323,25 @@ class Jacobi(_Algorithm):
         self._step(steps, t)
         t_end = t + ex.base_step
         self._run_ops(gets, t_end)
-        # Time events of the next instant act on the inputs transferred now, so that
-        # an event at t reaches the components stepping from t.
-        if ex.events and ex.events[0].time <= t_end + 1e-12 and ex._apply_events(t_end):
+        # Manipulators of the next instant act on the inputs transferred now, so that
+        # an event at t reaches the components stepping from t (contract item 5).
+        if ex.manipulate(t_end):
             self.compile()
         self._run_ops(self.plans[tick % ex.period][2], t_end)
 
 
-ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
+ALGORITHMS: dict[str, type[Algorithm]] = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
+"""The algorithms by name."""
 
 
 # -- execution --------------------------------------------------------------------------------
 
-def exchanged_outputs(system: System) -> list[str]:
+def exchanged_outputs(system: System, describe: Callable[[str], dict] = describe_fmu) -> list[str]:
     """Every output the master reads (Real, Integer, Enumeration, Boolean), as
     ``component.variable`` in component order: the signals a run can record."""
     out = []
     for c in system.components:
-        for name, v in describe_fmu(c.fmu).items():
+        for name, v in describe(c.fmu).items():
             if v.causality == "output" and v.type in _CTYPE:
                 out.append(f"{c.name}.{name}")
     return out
@@ -281,41 +350,94 @@ def exchanged_outputs(system: System) -> list[str]:
 class Execution:
     """Runs a :class:`~orchestration.system.System` from start to stop, once.
 
-    :meth:`run` frees every instance on every path (success, FMU failure,
-    non-finite value, Ctrl-C).
+    The execution owns time (an integer tick count) and the instances; its
+    ``algorithm`` (:class:`Algorithm`) steps them and exchanges values; its observers
+    (:class:`Observer`) only read, its manipulators (:class:`Manipulator`, e.g.
+    :class:`TimeEvents` from ``events``) only write, through :meth:`override`,
+    :meth:`bias` and :meth:`reset`. :meth:`run` frees every instance on every path
+    (success, FMU failure, non-finite value, Ctrl-C).
+
+    ``instantiate(component)`` and ``describe(fmu)`` make the instances and read their
+    variables: an :class:`~orchestration.fmi.FmuInstance` and the FMU's model
+    description by default, a mock in tests of an algorithm.
     """
 
-    def __init__(self, system: System, algorithm: str = "gauss-seidel",
-                 observers: Sequence[Observer] = (), events: Sequence[TimeEvent] = ()):
-        if algorithm not in ALGORITHMS:
+    def __init__(self, system: System, algorithm: str | Algorithm = "gauss-seidel",
+                 observers: Sequence[Observer] = (), events: Sequence[TimeEvent] = (),
+                 manipulators: Sequence[Manipulator] = (),
+                 instantiate: Callable | None = None, describe: Callable[[str], dict] = describe_fmu):
+        if isinstance(algorithm, str) and algorithm not in ALGORITHMS:
             raise OrchestrationError(f"unknown algorithm {algorithm!r}; choose one of {sorted(ALGORITHMS)}")
         self.system = system
-        self.warnings = check_system(system)
+        self.warnings = check_system(system, describe)
         ex = system.experiment
         self.base_step = ex.base_step
         self.start_time = ex.start
         self.n_ticks = int(round((ex.stop - ex.start) / ex.base_step))
         self.decimation = {c.name: int(round(c.step / ex.base_step)) for c in system.components}
         self.period = math.lcm(*self.decimation.values()) if self.decimation else 1
-        self.infos = {c.name: describe_fmu(c.fmu) for c in system.components}
-        self.index = {name: i for i, name in enumerate(exchanged_outputs(system))}
+        self.infos = {c.name: describe(c.fmu) for c in system.components}
+        self.index = {name: i for i, name in enumerate(exchanged_outputs(system, describe))}
         self.values: list[float] = [0.0] * len(self.index)
         self._driver = {(conn.dst): conn for conn in system.connections}
         self._manip: dict[tuple[str, str], tuple[str, float]] = {}
         self.ever_manipulated: set[tuple[str, str]] = set()
         self._ran = False
-        for e in events:
-            comp, _, var = e.target.partition(".")
-            v = self.infos.get(comp, {}).get(var)
-            if v is None or v.causality != "input":
-                raise OrchestrationError(f"time event at t = {e.time:g} s: {e.target} is not an input of the system")
-        self.events = sorted(events, key=lambda e: e.time)
+        self.manipulators = list(manipulators) + ([TimeEvents(events)] if events else [])
+        for m in self.manipulators:
+            m.start(self)
+        self._next_manip = min((m.next_time() for m in self.manipulators), default=math.inf)
         self.observers = list(observers)
-        self.algorithm = ALGORITHMS[algorithm]()
-        self.instances: dict[str, FmuInstance] = {}
+        self.algorithm = ALGORITHMS[algorithm]() if isinstance(algorithm, str) else algorithm
+        self._instantiate_one = instantiate or (lambda c: FmuInstance(c.fmu, c.name))
+        self.instances: dict = {}
         self.tick = 0
         self.time = ex.start
         self.wall_time = 0.0
+
+    # -- the manipulators' interface ------------------------------------------------------------
+    def check_input(self, target: str, who: str = "a manipulator") -> tuple[str, str]:
+        """``(component, variable)`` of an input of the system, or an error naming ``who``."""
+        comp, _, var = target.partition(".")
+        v = self.infos.get(comp, {}).get(var)
+        if v is None or v.causality != "input":
+            raise OrchestrationError(f"{who}: {target} is not an input of the system")
+        return comp, var
+
+    def override(self, target: str, value: float) -> None:
+        """From now on the input takes ``value`` instead of what drives it."""
+        self._write(target, ("override", float(value)))
+
+    def bias(self, target: str, value: float) -> None:
+        """From now on ``value`` is added to what drives the input."""
+        self._write(target, ("bias", float(value)))
+
+    def reset(self, target: str) -> None:
+        """The input is driven by its connection (or start value) again."""
+        self._write(target, None)
+
+    def _write(self, target: str, action) -> None:
+        key = self.check_input(target)
+        self.ever_manipulated.add(key)
+        if action is None:
+            self._manip.pop(key, None)
+        else:
+            self._manip[key] = action
+        self._changed = True
+
+    def manipulate(self, t: float) -> bool:
+        """Let every manipulator due at ``t`` act; True if any input changed."""
+        if t < self._next_manip - 1e-12:
+            return False
+        self._changed = False
+        for m in self.manipulators:
+            while m.next_time() <= t + 1e-12:
+                before = m.next_time()
+                m.act(t, self)
+                if m.next_time() <= before:
+                    raise OrchestrationError(f"manipulator {type(m).__name__} did not advance past t = {t:g} s")
+        self._next_manip = min((m.next_time() for m in self.manipulators), default=math.inf)
+        return self._changed
 
     # -- wiring queries used by the algorithms ------------------------------------------------
     def input_source(self, comp: str, var: str) -> tuple[int | None, float, float]:
@@ -404,7 +526,7 @@ class Execution:
     # -- life cycle ------------------------------------------------------------------------------
     def _instantiate(self) -> None:
         for c in self.system.components:
-            inst = FmuInstance(c.fmu, c.name)
+            inst = self._instantiate_one(c)
             self.instances[c.name] = inst
             if c.parameters:
                 inst.set(c.parameters, time=self.start_time)
@@ -413,19 +535,6 @@ class Execution:
     def free(self) -> None:
         for inst in self.instances.values():
             inst.free()
-
-    def _apply_events(self, t_next: float) -> bool:
-        changed = False
-        while self.events and self.events[0].time <= t_next + 1e-12:
-            e = self.events.pop(0)
-            comp, _, var = e.target.partition(".")
-            self.ever_manipulated.add((comp, var))
-            if e.action == "reset":
-                self._manip.pop((comp, var), None)
-            else:
-                self._manip[(comp, var)] = (e.action, e.value)
-            changed = True
-        return changed
 
     def run(self, progress: Callable[[float], None] | None = None) -> None:
         """Initialize, run every tick to the stop time, terminate; free on every path."""
@@ -437,7 +546,7 @@ class Execution:
             self._instantiate()
             alg = self.algorithm
             alg.setup(self)
-            self._apply_events(self.start_time)
+            self.manipulate(self.start_time)
             alg.compile()
             for c in self.system.components:
                 self.instances[c.name].enter_initialization(self.start_time)
@@ -453,9 +562,8 @@ class Execution:
             for k in range(n + 1):
                 t = start + k * h
                 self.tick, self.time = k, t
-                if self.events and self.events[0].time <= t + 1e-12:
-                    if self._apply_events(t):
-                        alg.compile()
+                if self.manipulate(t):
+                    alg.compile()
                 alg.resolve(k, t)
                 for ob, every in obs:
                     if k % every == 0:

@@ -155,14 +155,15 @@ def _multiple(value: float, base: float) -> int | None:
     return None
 
 
-def check_system(system: System) -> list[str]:
+def check_system(system: System, describe=describe_fmu) -> list[str]:
     """Validate a system; return warnings, raise :class:`SystemDefinitionError` on errors.
 
     Errors: duplicate or unknown components, missing FMU files, unknown variables,
     wrong causality, type or unit mismatch, an input driven twice, a parameter that
     is not settable, a step size (or stop time) that is not a whole multiple of the
     base step, a cycle of direct feedthrough (an algebraic loop, named).
-    Warnings: unconnected inputs that keep their start value.
+    Warnings: unconnected inputs that keep their start value. ``describe(fmu)`` reads a
+    component's variables (its model description by default).
     """
     errors: list[str] = []
     warnings: list[str] = []
@@ -188,11 +189,11 @@ def check_system(system: System) -> list[str]:
         seen.add(c.name)
         if "." in c.name or not c.name:
             errors.append(f"component name {c.name!r} must be non-empty and contain no '.'")
-        if not os.path.isfile(c.fmu):
+        if describe is describe_fmu and not os.path.isfile(c.fmu):
             errors.append(f"component {c.name!r}: FMU file {c.fmu!r} does not exist")
             continue
         try:
-            infos[c.name] = describe_fmu(c.fmu)
+            infos[c.name] = describe(c.fmu)
         except SystemDefinitionError as exc:
             errors.extend(f"component {c.name!r}: {p}" for p in exc.problems)
             continue

@@ -46,3 +46,91 @@ def run_or_die(task, fmu_dir=None, fmu_bundle=None):
     if task.name.startswith("die"):
         os._exit(13)
     return run_task(task, fmu_dir, fmu_bundle)
+
+
+class MockModel:
+    """A slave written in Python for testing the master's algorithms without FMUs.
+
+    ``variables``: name -> (causality, type, start, dependencies or None). Subclasses
+    set outputs in ``refresh`` (from the inputs of the instant: feedthrough) and
+    advance in ``step``; ``self.v`` holds every value by name.
+    """
+
+    variables: dict = {}
+
+    def __init__(self):
+        self.v = {n: spec[2] for n, spec in self.variables.items()}
+        self.time = 0.0
+
+    def refresh(self) -> None: ...
+
+    def step(self, t: float, h: float) -> None:
+        self.time = t + h
+
+
+class MockInstance:
+    """What the master needs of an instance (as :class:`orchestration.fmi.FmuInstance`), over
+    a :class:`MockModel`; every FMI call is appended to ``calls`` as (function, component, detail)."""
+
+    def __init__(self, component, model: MockModel, calls: list):
+        from types import SimpleNamespace
+
+        self.name = component.name
+        self.model = model
+        self.calls = calls
+        self.names = list(model.variables)
+        self.variables = {n: SimpleNamespace(name=n, type=spec[1], start=spec[2], valueReference=i)
+                          for i, (n, spec) in enumerate(model.variables.items())}
+        self.log = []
+        self._fatal = False
+        self._freed = False
+        self.slave = SimpleNamespace(component=self.name, fmi2DoStep=self._do_step)
+        for typ in ("Real", "Integer", "Boolean"):
+            setattr(self.slave, f"fmi2Set{typ}", self._setter)
+            setattr(self.slave, f"fmi2Get{typ}", self._getter)
+
+    def _setter(self, handle, vr, n, buf):
+        for i in range(n):
+            self.model.v[self.names[vr[i]]] = buf[i]
+        self.calls.append(("set", self.name, tuple(self.names[vr[i]] for i in range(n))))
+
+    def _getter(self, handle, vr, n, buf):
+        self.model.refresh()
+        for i in range(n):
+            buf[i] = self.model.v[self.names[vr[i]]]
+        self.calls.append(("get", self.name, tuple(self.names[vr[i]] for i in range(n))))
+
+    def _do_step(self, handle, t, h, flag):
+        self.model.step(t, h)
+        self.calls.append(("step", self.name, (round(t, 12), round(h, 12))))
+
+    def vrs(self, names):
+        return [self.variables[n].valueReference for n in names]
+
+    def set(self, values, time=None):
+        self.model.v.update(values)
+
+    def setup(self, start, stop=None):
+        self.model.time = start
+
+    def enter_initialization(self, time=None): ...
+
+    def exit_initialization(self, time=None): ...
+
+    def free(self):
+        self._freed = True
+
+
+def mock_backend(models: dict, calls: list):
+    """``(instantiate, describe)`` for :class:`orchestration.master.Execution` over mock
+    models: a component's ``fmu`` names its model class in ``models``."""
+    from orchestration.system import VariableInfo
+
+    def describe(fmu):
+        return {n: VariableInfo(n, spec[0], spec[1], None, "discrete" if spec[1] != "Real" else "continuous",
+                                spec[3]) for n, spec in models[fmu].variables.items()}
+
+    def instantiate(component):
+        return MockInstance(component, models[component.fmu](), calls)
+
+    return instantiate, describe

@@ -1,0 +1,117 @@
+"""The master's algorithms against mock slaves (no FMU), as libcosim tests its own:
+what each component sees, at which instant, and in which order the calls come."""
+
+import pytest
+from helpers import MockModel, mock_backend
+
+from orchestration.master import ALGORITHMS, Algorithm, Execution, GaussSeidel, Manipulator, Observer
+from orchestration.system import Component, Connection, Experiment, System
+
+
+class Clock(MockModel):
+    """y is the time at the end of its last step (a state: no input)."""
+
+    variables = {"y": ("output", "Real", 0.0, [])}
+
+    def step(self, t, h):
+        super().step(t, h)
+        self.v["y"] = t + h
+
+
+class Gain(MockModel):
+    """y = 2 u at the same instant (direct feedthrough, declared)."""
+
+    variables = {"u": ("input", "Real", 0.0, None), "y": ("output", "Real", 0.0, ["u"])}
+
+    def refresh(self):
+        self.v["y"] = 2.0 * self.v["u"]
+
+
+MODELS = {"clock": Clock, "gain": Gain}
+
+
+class Rec(Observer):
+    def __init__(self):
+        self.rows = []
+
+    def observe(self, tick, t, values):
+        self.rows.append((round(t, 12), list(values)))
+
+
+def run(algorithm, clock_step=0.01, gain_step=0.01, stop=0.05, manipulators=()):
+    calls = []
+    instantiate, describe = mock_backend(MODELS, calls)
+    base = min(clock_step, gain_step)
+    system = System("m", [Component("c", "clock", clock_step), Component("g", "gain", gain_step)],
+                    [Connection("c.y", "g.u")], Experiment(0.0, stop, base))
+    rec = Rec()
+    ex = Execution(system, algorithm, observers=[rec], manipulators=manipulators, instantiate=instantiate,
+                   describe=describe)
+    ex.run()
+    gy = ex.index["g.y"]
+    return {t: v[gy] for t, v in rec.rows}, calls, ex
+
+
+def test_gauss_seidel_gives_a_feedthrough_the_value_of_the_same_instant():
+    y, _, _ = run("gauss-seidel")
+    assert y == {t: pytest.approx(2 * t) for t in (0.0, 0.01, 0.02, 0.03, 0.04, 0.05)}
+
+
+def test_jacobi_delays_every_edge_by_one_step_of_its_source():
+    y, _, _ = run("jacobi")
+    assert y == {0.0: 0.0, 0.01: 0.0, 0.02: pytest.approx(0.02), 0.03: pytest.approx(0.04),
+                 0.04: pytest.approx(0.06), 0.05: pytest.approx(0.08)}
+
+
+def test_a_fast_component_holds_a_slow_ones_output_between_its_steps():
+    y, calls, _ = run("gauss-seidel", clock_step=0.02, gain_step=0.01, stop=0.06)
+    assert y == {0.0: 0.0, 0.01: 0.0, 0.02: pytest.approx(0.04), 0.03: pytest.approx(0.04),
+                 0.04: pytest.approx(0.08), 0.05: pytest.approx(0.08), 0.06: pytest.approx(0.12)}
+    steps = [(c, d) for f, c, d in calls if f == "step"]
+    assert [d for c, d in steps if c == "c"] == [(0.0, 0.02), (0.02, 0.02), (0.04, 0.02)]
+    assert [d[0] for c, d in steps if c == "g"] == [0.0, 0.01, 0.02, 0.03, 0.04, 0.05]
+
+
+def test_gauss_seidel_sets_before_it_reads_and_reads_before_it_steps():
+    """Contract: within a tick every input is set before the outputs that depend on it
+    are read, and every value of the instant is resolved before any component steps."""
+    _, calls, _ = run("gauss-seidel", stop=0.02)
+    run_calls = calls[calls.index(("step", "c", (0.0, 0.01))) - 3:]
+    tick = run_calls[:run_calls.index(("step", "g", (0.0, 0.01))) + 1]
+    order = [(f, c) for f, c, _ in tick]
+    assert order.index(("get", "c")) < order.index(("set", "g")) < order.index(("get", "g"))
+    assert max(order.index(x) for x in order if x[0] != "step") < order.index(("step", "c"))
+
+
+def test_an_algorithm_and_a_manipulator_of_ones_own_plug_in():
+    class Counting(GaussSeidel):
+        resolved = 0
+
+        def resolve(self, tick, t):
+            Counting.resolved += 1
+            super().resolve(tick, t)
+
+    class KickAt(Manipulator):
+        def __init__(self):
+            self.done = False
+
+        def next_time(self):
+            return float("inf") if self.done else 0.02
+
+        def act(self, t, writer):
+            writer.override("g.u", 10.0)
+            self.done = True
+
+    assert issubclass(Counting, Algorithm) and set(ALGORITHMS) == {"gauss-seidel", "jacobi"}
+    y, _, _ = run(Counting(), manipulators=[KickAt()])
+    assert Counting.resolved == 6
+    assert y[0.01] == pytest.approx(0.02) and y[0.02] == 20.0 and y[0.05] == 20.0
+
+
+def test_a_manipulator_must_name_an_input():
+    class Bad(Manipulator):
+        def start(self, execution):
+            execution.check_input("c.y", "bad manipulator")
+
+    with pytest.raises(Exception, match="bad manipulator: c.y is not an input of the system"):
+        run("gauss-seidel", manipulators=[Bad()])
