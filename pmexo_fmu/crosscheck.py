@@ -103,11 +103,12 @@ def crosscheck(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
     say(f"libcosim: {ssp}")
     lc = run_libcosim(str(ssp), signals, stop_time)
     say("this master, Jacobi and Gauss-Seidel, on the same file")
-    jac, _ = run_system(read_ssp(ssp), "jacobi", signals)
-    gs, _ = run_system(read_ssp(ssp), "gauss-seidel", signals)
+    system = read_ssp(ssp)  # read once: an Execution never changes the system it runs
+    jac, _ = run_system(system, "jacobi", signals)
+    gs, _ = run_system(system, "gauss-seidel", signals)
     say("monolithic engine (RK4 1 ms)")
     mono = run_monolithic(setup)
-    base = read_ssp(ssp).experiment.base_step
+    base = system.experiment.base_step
     every = int(round(setup.controller.period / base))
     per_signal = {}
     for s in signals:

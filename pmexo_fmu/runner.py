@@ -107,7 +107,6 @@ def run_scenario(
             else:
                 result = run_cosim(setup, fmu_dir, steps, algorithm, on_row=rec, progress=bar, build=False)
         except (*USER_ERRORS, KeyboardInterrupt) as exc:
-            bar.close()
             _failed(out_dir, summary, rec, exc)
             raise
         finally:
@@ -138,7 +137,6 @@ def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: 
         with CsvRecorder(os.path.join(out_dir, "results.csv"), ("time",) + tuple(signals)) as rec:
             result, warnings = run_system(system, algorithm, signals, record_step, rec, bar)
     except (*USER_ERRORS, KeyboardInterrupt) as exc:
-        bar.close()
         if rec is not None:
             _failed(out_dir, summary, rec, exc)
         raise

@@ -66,9 +66,9 @@ def test_console_script_is_installed():
     (ep,) = [e for e in entry_points(group="console_scripts") if e.name == "pmexo"]
     assert ep.value == "pmexo_fmu.cli:main"
     script = os.path.join(os.path.dirname(sys.executable), "pmexo")
-    if os.path.exists(script):  # installed into this interpreter's environment
-        r = subprocess.run([script, "scenarios", "gait"], capture_output=True, text=True)
-        assert r.returncode == 0 and "p0_schedule_kpa" in r.stdout
+    assert os.path.exists(script), f"no pmexo script beside {sys.executable}: install the package (pip install -e .)"
+    r = subprocess.run([script, "scenarios", "gait"], capture_output=True, text=True)
+    assert r.returncode == 0 and "p0_schedule_kpa" in r.stdout
 
 
 def test_run_cosim_export_ssp_and_run_it_back(tmp_path, capsys, fmu_dir):

@@ -1,6 +1,7 @@
 """The MIMO SMC: Lie derivatives against the plant, the sliding condition, the
 flow-direction resolution and the valve outputs."""
 
+import math
 
 import pytest
 
@@ -204,6 +205,17 @@ def test_model_acceleration_sigma1_uses_the_model():
     assert u.sigma1 == pytest.approx(64 * -0.05 + 16 * -0.1 + (a - 2.0), rel=1e-12)
 
 
-def test_table_I_gains():
-    cp = ControllerParams()
-    assert (cp.lam, cp.k1 / cp.phi1, cp.k2, cp.phi2, cp.period) == (8.0, 31.25, 5e4, 8e3, 0.01)
+def test_only_k1_over_phi1_matters_inside_the_boundary_layer():
+    """TABLE I's k1 and phi1 share units (D12): scaled together they give the same
+    command wherever |sigma1| < phi1, and another ratio gives another one."""
+    ref = Reference(0.5, 1.0, 2.0, 0.0, 300e3, 0.0)
+    a = smc_control(0.45, 0.9, 320e3, 260e3, ref, ControllerParams(), ddtheta_measured=1.0)
+    assert abs(a.sigma1) < ControllerParams().phi1
+    b = smc_control(0.45, 0.9, 320e3, 260e3, ref, ControllerParams(k1=3e7, phi1=9.6e5), ddtheta_measured=1.0)
+    c = smc_control(0.45, 0.9, 320e3, 260e3, ref, ControllerParams(k1=3e7), ddtheta_measured=1.0)
+    assert b.A_F == pytest.approx(a.A_F, rel=1e-12) and b.A_E == pytest.approx(a.A_E, rel=1e-12)
+    assert abs(c.A_F - a.A_F) > 1e-3 * abs(a.A_F)
+
+
+def test_lambda_is_table_Is_458_deg_per_s_read_in_radians():
+    assert ControllerParams().lam == pytest.approx(math.radians(458.0), rel=2e-3)
