@@ -23,7 +23,7 @@ from .fmus import fmu_class
 from .fmus import params as P
 from .fmus.base import Port
 from .scenarios import ScenarioSetup
-from .signals import COMPONENTS, SIGNALS
+from .signals import COMPONENTS, SIGNALS, STEP_GROUPS
 
 
 @dataclass(frozen=True)
@@ -47,12 +47,6 @@ class StepSizes:
         base = self.base if self.base is not None else min(self.pneumatics, self.mechanics, ctrl, sens)
         return StepSizes(self.pneumatics, self.mechanics, ctrl, base, sens)
 
-
-GROUPS = {
-    "reference": "controller", "controller": "controller", "sensors": "sensors",
-    "valve": "pneumatics", "muscle_pressure": "pneumatics",
-    "muscle_force": "mechanics", "knee": "mechanics", "human": "mechanics",
-}
 
 WIRING_EXCEPTIONS = {
     # the knee's acceleration at the end of its last step, not its feedthrough ddtheta: no algebraic loop
@@ -113,7 +107,7 @@ def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSize
         for v in values:
             params.update(v)
         model = COMPONENTS[name]
-        return Component(name, fmu_path(fmu_dir, model), getattr(st, GROUPS[name]), params)
+        return Component(name, fmu_path(fmu_dir, model), getattr(st, STEP_GROUPS[name]), params)
 
     components = [
         comp("reference", P.REFERENCE.values(setup.reference), P.SCHEDULE.values(setup.schedule)),

@@ -18,6 +18,13 @@ COMPONENTS = {
 }
 """Instance name -> FMU model name of each component of the closed loop."""
 
+STEP_GROUPS = {
+    "reference": "controller", "controller": "controller", "sensors": "sensors",
+    "valve": "pneumatics", "muscle_pressure": "pneumatics",
+    "muscle_force": "mechanics", "knee": "mechanics", "human": "mechanics",
+}
+"""Instance name -> the group whose communication step it takes (:class:`pmexo_fmu.cosim.StepSizes`)."""
+
 SIGNALS = {
     "knee.theta": ("rad", "knee flexion angle"),
     "knee.dtheta": ("rad/s", "knee angular velocity"),

@@ -5,6 +5,7 @@ import math
 
 import pytest
 
+from pmexo_fmu.errors import ParameterError
 from pmexo_fmu.model.controller import (
     ControllerParams, Reference, area_for_flow, model_terms, sat, smc_control,
 )
@@ -193,7 +194,7 @@ def test_measured_acceleration_enters_sigma1():
     u = smc_control(0.45, 0.9, 320e3, 260e3, ref, cp, ddtheta_measured=7.0)
     expected = 64 * (0.45 - 0.5) + 16 * (0.9 - 1.0) + (7.0 - 2.0)
     assert u.sigma1 == pytest.approx(expected, rel=1e-12)
-    with pytest.raises(ValueError, match="ddtheta_measured"):
+    with pytest.raises(ParameterError, match="ddtheta_measured"):
         smc_control(0.45, 0.9, 320e3, 260e3, ref, cp)
 
 

@@ -257,7 +257,7 @@ def test_bad_parameter_is_a_fault_naming_it():
     assert any("MusclePressure.max_step = 0.0 is invalid" in msg for msg in m.messages)
     g = InProcess(GaitReference, p0_schedule="0:200000,junk")
     assert g.step(0.01) is False
-    assert any("'junk' is not TIME_S:PRESSURE" in msg for msg in g.messages)
+    assert any("PressureSchedule.levels = 'junk' is invalid: must be TIME_S:PRESSURE" in msg for msg in g.messages)
 
 
 def test_a_state_that_blows_up_is_reported():

@@ -59,7 +59,7 @@ def test_start_is_on_the_reference_in_torque_balance(name):
     ("gait", {"subject": "S9"}, None, "'subject' = 'S9' is not one of"),
     ("gait", {"p0_schedule_kpa": "0:200,5:700"}, None, "700 kPa .* not below the supply pressure 606 kPa"),
     ("compliance", {"p0_kpa": "650"}, None, "650 kPa .* not below the supply"),
-    ("gait", {"p0_schedule_kpa": "0:200,x"}, None, "schedule item 'x' is not TIME_S:PRESSURE"),
+    ("gait", {"p0_schedule_kpa": "0:200,x"}, None, "p0_schedule_kpa: PressureSchedule.levels = 'x' is invalid: must be TIME_S:PRESSURE"),
     ("gait", {"gait_frequency_hz": "-0.2"}, None, "'gait_frequency_hz' = -0.2 must be > 0"),
     ("gait", {"lam": "-8"}, None, r"ControllerParams.lam = -8.0 is invalid"),
     ("gait", {"lam": "nan"}, None, "'lam' = nan must be finite"),

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+from ..errors import ModelDomainError
 from ..model.controller import Reference, smc_control
 from ..model.sensors import sense
 from . import params as P
@@ -170,4 +171,4 @@ class HumanTorque(PmexoSlave):
     def compute_outputs(self):
         self.tau_h = self.human(self.time)
         if not math.isfinite(self.tau_h):
-            raise ValueError(f"tau_h = {self.tau_h!r}")
+            raise ModelDomainError("tau_h", self.tau_h, "is not finite", "HumanTorque")

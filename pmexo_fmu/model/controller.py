@@ -49,7 +49,7 @@ import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from ..errors import ModelDomainError
+from ..errors import ModelDomainError, ParameterError
 from .common import PA_PER_BAR, require, require_finite
 from .force import damping, flow_mode, force_law, force_law_dP, stiffness
 from .load import gravity_torque
@@ -247,7 +247,8 @@ def smc_control(
     v2_rob = -params.k2 * sat(sigma2 / params.phi2)
     measured = params.acceleration == "measured"
     if measured and ddtheta_measured is None:
-        raise ValueError("acceleration='measured' needs ddtheta_measured (or ControllerParams(acceleration='model'))")
+        raise ParameterError("smc_control", "ddtheta_measured", None,
+                             "is required with acceleration='measured' (or use ControllerParams(acceleration='model'))")
 
     candidates = [previous_modes]
     for c in ((True, True), (True, False), (False, True), (False, False)):

@@ -12,6 +12,7 @@ import os
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from ..errors import ParameterError
 from .common import G_ACCEL, require, require_finite
 
 NORMATIVE_CSV = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
@@ -30,7 +31,7 @@ def read_normative_curve(path: str = NORMATIVE_CSV) -> tuple[list[float], list[f
         rows = csv.reader(line for line in fh if not line.lstrip().startswith("#"))
         header = next(rows)
         if len(header) < 2:
-            raise ValueError(f"{path}: expected two columns, got header {header!r}")
+            raise ParameterError("GaitReference", "path", path, f"expected two columns, got header {header!r}")
         for row in rows:
             if row:
                 pct.append(float(row[0]))
@@ -87,7 +88,8 @@ class GaitReference:
                 f"must be an integer in [1, {(n - 1) // 2}] for {n} samples")
         step = 100.0 / n
         if any(abs(p - i * step) > 1e-6 for i, p in enumerate(pct)):
-            raise ValueError(f"{path}: samples must be evenly spaced from 0 % in steps of {step} %")
+            raise ParameterError("GaitReference", "path", path,
+                                 f"samples must be evenly spaced from 0 % in steps of {step} %")
         y = [math.radians(d) for d in deg]
         c0 = sum(y) / n
         a, b = [], []
@@ -168,7 +170,7 @@ class PressureSchedule:
                     raise ValueError(item)
                 levels.append((float(t), float(p) * pressure_unit))
             except ValueError:
-                raise ValueError(f"schedule item {item.strip()!r} is not TIME_S:PRESSURE") from None
+                raise ParameterError("PressureSchedule", "levels", item.strip(), "must be TIME_S:PRESSURE") from None
         return tuple(levels)
 
     def to_text(self, pressure_unit: float = 1.0) -> str:
