@@ -139,14 +139,15 @@ def hand_loop(setup, fmu_dir: str) -> float:
 
 
 MEMORY_PROBE = """
-import json, resource, sys
+import json, sys
 from orchestration.run import run_system
 from pmexo_fmu.cosim import scenario_system
 from pmexo_fmu.scenarios import build
 system = scenario_system(build("gait", stop_time=float(sys.argv[2])), sys.argv[1])
 res, _ = run_system(system)  # every output, every base tick
-print(json.dumps({"rows": res.data.shape[0], "columns": res.data.shape[1],
-                  "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+# VmHWM is this process image's own peak (ru_maxrss would also count the parent it forked from)
+hwm = [line for line in open("/proc/self/status") if line.startswith("VmHWM")][0].split()[1]
+print(json.dumps({"rows": res.data.shape[0], "columns": res.data.shape[1], "maxrss_mb": int(hwm) / 1024}))
 """
 
 
