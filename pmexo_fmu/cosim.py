@@ -95,8 +95,7 @@ def fmu_path(fmu_dir: str, model: str) -> str:
     return os.path.join(fmu_dir, f"{model}.fmu")
 
 
-def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSizes = StepSizes(),
-                    stop_time: float | None = None) -> System:
+def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSizes = StepSizes()) -> System:
     """The co-simulation system of a scenario (see :func:`pmexo_fmu.scenarios.build`)."""
     plant, cp = setup.plant, setup.controller
     st = steps.resolved(cp.period, setup.sensors.period)
@@ -124,7 +123,7 @@ def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSize
     if setup.initial_modes != (True, True):
         raise PmexoError("the FMUs start in inflation mode on both sides; other initial modes are not exposed")
     connections = [Connection(s, t) for s, t in CONNECTIONS]
-    stop = setup.stop_time if stop_time is None else stop_time
+    stop = setup.stop_time
     return System(setup.name, components, connections, Experiment(0.0, stop, st.base))
 
 
