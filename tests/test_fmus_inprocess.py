@@ -251,7 +251,7 @@ def test_bad_input_is_a_fault_that_discards_the_step(cls, name, value, expected)
 def test_bad_parameter_is_a_fault_naming_it():
     k = InProcess(KneeLoad, J=-1.0)
     assert k.step(1e-3) is False
-    assert any("LoadParams.J = -1.0 is invalid" in m for m in k.messages)
+    assert any("KneeLoad 'under_test': parameter J = -1.0 is outside its range [0.0, inf] kg.m2" in m for m in k.messages)
     m = InProcess(MusclePressure, max_step=0.0)
     assert m.step(1e-3) is False
     assert any("MusclePressure.max_step = 0.0 is invalid" in msg for msg in m.messages)

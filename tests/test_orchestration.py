@@ -248,9 +248,10 @@ def test_a_bad_parameter_discards_at_the_first_step(fmu_dir):
         if c.name == "knee":
             c.parameters["J"] = -1.0
     ex = Execution(system)
-    with pytest.raises(CosimError, match=r"knee: fmi2DoStep at t = 0 s returned discard: .*LoadParams\.J = -1\.0") as info:
+    with pytest.raises(CosimError, match=r"knee: fmi2DoStep at t = 0 s returned discard: "
+                                         r".*parameter J = -1\.0 is outside its range") as info:
         ex.run()
-    assert any("LoadParams.J" in m for m in info.value.messages)
+    assert any("KneeLoad 'knee': parameter J = -1.0" in m for m in info.value.messages)
     assert all(inst._freed for inst in ex.instances.values())
 
 

@@ -97,6 +97,8 @@ class PmexoSlave(Fmi2Slave):
         self._warned: set[str] = set()
         self._dirty = True
         self._configured = False
+        self._mode = "instantiated"
+        """FMI state: instantiated, initialization, stepping, terminated."""
         self.stepped = False
         """True once a step has succeeded: the states no longer follow their start parameters."""
         for p in self.PORTS:
@@ -151,8 +153,17 @@ class PmexoSlave(Fmi2Slave):
     def _parameter_setter(self, p: Port):
         def setter(value):
             try:
+                if self._mode in ("stepping", "terminated"):
+                    self._fault(p.name, f"parameter {p.name} is fixed: it can be set before initialization ends, "
+                                        f"not at t = {fmt_time(self.time)} s (value {value!r} ignored)")
+                    return
                 if p.type == "Real":
                     value = float(value)
+                    lo, hi = p.min, p.max
+                    if not math.isfinite(value) or (lo is not None and value < lo) or (hi is not None and value > hi):
+                        bounds = f"[{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}] {p.unit}"
+                        self._fault(p.name, f"parameter {p.name} = {value!r} is outside its range {bounds}")
+                        return
                 elif p.type == "Integer":
                     value = int(value)
                 elif p.type == "Boolean":
@@ -221,12 +232,35 @@ class PmexoSlave(Fmi2Slave):
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.time = float(start_time)
 
+    def enter_initialization_mode(self):
+        self._mode = "initialization"
+
     def exit_initialization_mode(self):
+        self._mode = "stepping"
         self._configure_safely()
         self._dirty = True
 
+    def terminate(self):
+        self._mode = "terminated"
+
+    def _misuse(self, current_time, step_size) -> str | None:
+        """Why a doStep cannot be taken, or None."""
+        if self._mode != "stepping":
+            return (f"fmi2DoStep called {'after fmi2Terminate' if self._mode == 'terminated' else 'before'} "
+                    f"{'' if self._mode == 'terminated' else 'fmi2ExitInitializationMode'}").strip()
+        if not (isinstance(step_size, (int, float)) and math.isfinite(step_size) and step_size > 0.0):
+            return f"communication step {step_size!r} s at t = {fmt_time(current_time)} s must be a finite number > 0"
+        if not (math.isfinite(current_time) and abs(current_time - self.time) <= 1e-9 * max(1.0, abs(self.time))):
+            return (f"doStep from t = {current_time!r} s, but this instance is at t = {self.time!r} s "
+                    "(a co-simulation FMU cannot jump in time)")
+        return None
+
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
+            misuse = self._misuse(current_time, step_size)
+            if misuse:
+                self._log(Fmi2Status.error, misuse + ": step refused")
+                return False
             if self._dirty:
                 self._refresh()
             if self._faults:
@@ -241,6 +275,46 @@ class PmexoSlave(Fmi2Slave):
         except Exception as exc:
             self._fault("step", f"step at t = {fmt_time(current_time)} s failed: {exc}")
             return False
+
+    # -- value references: an unknown one is a logged fault, never an exception ------------------
+
+    def _checked(self, vrs, kind: str, typ) -> bool:
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if var is None or not isinstance(var, typ):
+                what = "no variable" if var is None else f"variable {var.name!r} is not {kind}"
+                self._fault("value_reference", f"fmi2Get/Set{kind} with value reference {vr}: {what} "
+                                               f"(at t = {fmt_time(self.time)} s)")
+                return False
+        return True
+
+    def get_real(self, vrs):
+        return super().get_real(vrs) if self._checked(vrs, "Real", Real) else [math.nan] * len(vrs)
+
+    def get_integer(self, vrs):
+        return super().get_integer(vrs) if self._checked(vrs, "Integer", Integer) else [0] * len(vrs)
+
+    def get_boolean(self, vrs):
+        return super().get_boolean(vrs) if self._checked(vrs, "Boolean", Boolean) else [False] * len(vrs)
+
+    def get_string(self, vrs):
+        return super().get_string(vrs) if self._checked(vrs, "String", String) else [""] * len(vrs)
+
+    def set_real(self, vrs, values):
+        if self._checked(vrs, "Real", Real):
+            super().set_real(vrs, values)
+
+    def set_integer(self, vrs, values):
+        if self._checked(vrs, "Integer", Integer):
+            super().set_integer(vrs, values)
+
+    def set_boolean(self, vrs, values):
+        if self._checked(vrs, "Boolean", Boolean):
+            super().set_boolean(vrs, values)
+
+    def set_string(self, vrs, values):
+        if self._checked(vrs, "String", String):
+            super().set_string(vrs, values)
 
     # -- subclass hooks -----------------------------------------------------------
 
@@ -355,6 +429,14 @@ def rk4(f, y: list[float], t: float, h: float, n: int, names: tuple[str, ...] = 
     return y
 
 
+MAX_SUBSTEPS = 1_000_000
+"""The most RK4 substeps one doStep may take: a step that needs more is refused."""
+
+
 def substeps(h: float, max_step: float) -> int:
-    """Number of equal substeps of at most ``max_step`` in ``h``."""
-    return max(1, int(math.ceil(h / max_step - 1e-9)))
+    """Number of equal substeps of at most ``max_step`` in ``h`` (at most :data:`MAX_SUBSTEPS`)."""
+    n = h / max_step
+    if not n <= MAX_SUBSTEPS:
+        raise ModelDomainError("max_step", max_step, f"a step of {h!r} s would take {n:.3g} RK4 substeps, more than "
+                               f"{MAX_SUBSTEPS}: take shorter communication steps or a larger max_step", "step")
+    return max(1, int(math.ceil(n - 1e-9)))
