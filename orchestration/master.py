@@ -27,7 +27,7 @@ import time as _time
 from dataclasses import dataclass
 from typing import Callable, Iterable, Sequence
 
-from .errors import OrchestrationError, SimulationError
+from .errors import OrchestrationError, SimulationError, SystemDefinitionError
 from .fmi import FmuInstance, status_error
 from .system import (
     System, check_system, describe_fmu, inputs_of, outputs_of, variable_graph,
@@ -347,6 +347,14 @@ def exchanged_outputs(system: System, describe: Callable[[str], dict] = describe
     return out
 
 
+MAX_TICKS = 100_000_000
+"""The most base steps a run may take (about three hours of this machine at 100 us a tick):
+a longer run is refused before it starts (``max_ticks`` overrides)."""
+MAX_PLANS = 100_000
+"""The most distinct per-tick plans (the least common multiple of the component steps
+over the base step): a system of more is refused before any plan is made."""
+
+
 class Execution:
     """Runs a :class:`~orchestration.system.System` from start to stop, once.
 
@@ -365,11 +373,10 @@ class Execution:
     def __init__(self, system: System, algorithm: str | Algorithm = "gauss-seidel",
                  observers: Sequence[Observer] = (), events: Sequence[TimeEvent] = (),
                  manipulators: Sequence[Manipulator] = (),
-                 instantiate: Callable | None = None, describe: Callable[[str], dict] = describe_fmu):
-        if isinstance(algorithm, str) and algorithm not in ALGORITHMS:
-            raise OrchestrationError(f"unknown algorithm {algorithm!r}; choose one of {sorted(ALGORITHMS)}")
+                 instantiate: Callable | None = None, describe: Callable[[str], dict] = describe_fmu,
+                 max_ticks: int = MAX_TICKS):
         self.system = system
-        self.warnings = check_system(system, describe)
+        self.warnings = self.check(system, algorithm, describe, max_ticks)
         ex = system.experiment
         self.base_step = ex.base_step
         self.start_time = ex.start
@@ -394,6 +401,31 @@ class Execution:
         self.tick = 0
         self.time = ex.start
         self.wall_time = 0.0
+
+    @staticmethod
+    def check(system: System, algorithm: str | Algorithm = "gauss-seidel", describe=describe_fmu,
+              max_ticks: int = MAX_TICKS) -> list[str]:
+        """Everything that can be known before a run: the system (:func:`check_system`),
+        the algorithm, and the work bounded (:data:`MAX_TICKS`, :data:`MAX_PLANS`).
+        Returns the system's warnings; raises on the first problem."""
+        if isinstance(algorithm, str) and algorithm not in ALGORITHMS:
+            raise OrchestrationError(f"unknown algorithm {algorithm!r}; choose one of {sorted(ALGORITHMS)}")
+        warnings = check_system(system, describe)
+        ex = system.experiment
+        ticks = (ex.stop - ex.start) / ex.base_step
+        if not ticks <= max_ticks:
+            raise SystemDefinitionError([
+                f"experiment: {ex.stop - ex.start:g} s at a base step of {ex.base_step:g} s is {ticks:.3g} ticks, "
+                f"more than the limit of {max_ticks:.3g}: shorten the run or lengthen the steps"])
+        period = 1
+        for c in system.components:
+            period = math.lcm(period, int(round(c.step / ex.base_step)))
+            if period > MAX_PLANS:
+                raise SystemDefinitionError([
+                    f"the component steps repeat their pattern only every {period} or more base steps "
+                    f"(their least common multiple), more than {MAX_PLANS} plans: choose steps that are "
+                    f"multiples of each other"])
+        return warnings
 
     # -- the manipulators' interface ------------------------------------------------------------
     def check_input(self, target: str, who: str = "a manipulator") -> tuple[str, str]:

@@ -20,6 +20,7 @@ from .errors import PmexoError
 from .fmu_build import build_fmus, ensure_fmus
 from .monolithic import INTEGRATORS
 from .reproduce import READINGS, reproduce
+from .rundir import Interrupted, StopRequest
 from .runner import ENGINES, USER_ERRORS, run_scenario, run_ssp
 from .scenarios import SCENARIOS, build, describe
 from .sweep import parse_grid, sweep
@@ -122,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         prog="pmexo",
         description="Co-simulate the pneumatic-muscle knee exoskeleton and its MIMO sliding-mode controller.",
     )
+    ap.add_argument("--debug", action="store_true", help="show the Python traceback of an error")
     sub = ap.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="run a scenario (or an SSP system) and write results.csv, summary.json, a figure")
@@ -190,6 +192,30 @@ def main(argv: list[str] | None = None) -> int:
     _add_batch_args(rp)
 
     args = ap.parse_args(argv)
+    try:
+        with StopRequest():
+            return _run(args)
+    except Interrupted as exc:
+        out = getattr(args, "out", None)
+        print(f"\npmexo: {exc}" + (f"; what was recorded is in {out}" if out else ""), file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("\npmexo: interrupted", file=sys.stderr)
+        return 130
+    except (*USER_ERRORS, OSError) as exc:
+        if args.debug:
+            raise
+        if isinstance(exc, OSError):
+            where = f" {exc.filename!r}" if exc.filename else ""
+            print(f"pmexo: error: cannot use{where}: {exc.strerror or exc}", file=sys.stderr)
+        else:
+            print(f"pmexo: error: {exc}", file=sys.stderr)
+        for note in getattr(exc, "__notes__", ()):
+            print(f"pmexo:   {note}", file=sys.stderr)
+        return 2
+
+
+def _run(args) -> int:
     out = getattr(args, "out", None)
     try:
         if args.command == "build":
@@ -291,16 +317,12 @@ def main(argv: list[str] | None = None) -> int:
                 algorithm=args.algorithm, fmu_dir=args.fmu_dir,
             )
     except (SimulationError, CosimError) as exc:
+        if args.debug:
+            raise
         print(f"pmexo: run failed: {exc}", file=sys.stderr)
         if out:
             print(f"pmexo: what was recorded before the failure is in {out}/results.csv", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print(f"\npmexo: interrupted; what was recorded is in {out}/results.csv", file=sys.stderr)
-        return 130
-    except USER_ERRORS as exc:
-        print(f"pmexo: error: {exc}", file=sys.stderr)
-        return 2
     _print_summary(summary, out, not args.no_figure)
     return 0
 

@@ -222,6 +222,8 @@ def built_digest(fmu_path: str | os.PathLike) -> str | None:
 
 def ensure_fmus(fmu_dir: str | os.PathLike = "fmus", names=None, log=None) -> list[Path]:
     """Build the FMUs that are missing from ``fmu_dir`` or were built from other sources."""
+    if os.path.exists(fmu_dir) and not os.path.isdir(fmu_dir):
+        raise BuildError(f"the FMU folder {os.fspath(fmu_dir)!r} is a file: give --fmu-dir a folder")
     names = list(names or FMU_CLASSES)
     digest = source_digest()
     stale = [n for n in names if built_digest(Path(fmu_dir) / f"{n}.fmu") != digest]

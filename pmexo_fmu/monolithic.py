@@ -42,6 +42,33 @@ def _ticks(duration: float, unit: float, what: str, unit_name: str) -> int:
     return n
 
 
+MAX_STEPS = 100_000_000
+"""The most integration steps a monolithic run may take: a longer one is refused before it starts."""
+
+
+def check_monolithic(setup: ScenarioSetup, integrator: str = "rk4", step: float = 1.0e-3) -> tuple[int, int, int]:
+    """Check a monolithic run before it starts; return (controller samples, sensor samples
+    per controller period, RK4 steps per sensor sample)."""
+    if integrator not in INTEGRATORS:
+        raise ScenarioError(f"unknown integrator {integrator!r}; choose one of {INTEGRATORS}")
+    period = setup.controller.period
+    sp = setup.sensors
+    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0.0):
+        raise ScenarioError(f"integration step {step!r} s must be > 0")
+    n = setup.stop_time / (step if integrator == "rk4" else sp.period)
+    if not n <= MAX_STEPS:
+        raise ScenarioError(f"stop time {setup.stop_time:g} s is {n:.3g} integration steps, more than the limit of "
+                            f"{MAX_STEPS:.3g}: shorten the run")
+    n_samples = _ticks(setup.stop_time, period, "stop time", "controller period")
+    n_sense = _ticks(period, sp.period, "controller period", "sensor period")
+    # An ideal sensor's intermediate samples change nothing: integrate whole controller periods.
+    if sp.mode == "ideal":
+        n_sense = 1
+    n_sub = _ticks(period / n_sense, step, "sensor period" if n_sense > 1 else "controller period",
+                   "integration step") if integrator == "rk4" else 0
+    return n_samples, n_sense, n_sub
+
+
 def run_monolithic(
     setup: ScenarioSetup,
     integrator: str = "rk4",
@@ -62,20 +89,10 @@ def run_monolithic(
     controller reads its latest reading. The acceleration a sensor sees at an
     instant is the plant's under the command held over the interval that ends there.
     """
-    if integrator not in INTEGRATORS:
-        raise ScenarioError(f"unknown integrator {integrator!r}; choose one of {INTEGRATORS}")
+    n_samples, n_sense, n_sub = check_monolithic(setup, integrator, step)
     period = setup.controller.period
     sp = setup.sensors
-    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0.0):
-        raise ScenarioError(f"integration step {step!r} s must be > 0")
-    n_samples = _ticks(setup.stop_time, period, "stop time", "controller period")
-    n_sense = _ticks(period, sp.period, "controller period", "sensor period")
-    # An ideal sensor's intermediate samples change nothing: integrate whole controller periods.
-    if sp.mode == "ideal":
-        n_sense = 1
     interval = period / n_sense
-    n_sub = _ticks(interval, step, "sensor period" if n_sense > 1 else "controller period",
-                   "integration step") if integrator == "rk4" else 0
 
     plant, cp, ref_fn, sched, human = setup.plant, setup.controller, setup.reference, setup.schedule, setup.human
     measured = cp.acceleration == "measured"
@@ -137,6 +154,10 @@ def run_monolithic(
             raise SimulationError("monolithic", "columns", t, sorted(set(values) ^ set(COLUMNS)),
                                   "the recorded values do not match the signal table")
         row = [values[c] for c in COLUMNS]
+        for c, v in zip(COLUMNS, row):
+            if not math.isfinite(v):
+                comp, _, var = c.partition(".")
+                raise SimulationError(comp, var, t, v, "is not finite")
         rows.append(row)
         if on_row is not None:
             on_row(row)

@@ -16,6 +16,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from . import signals as sig
+from .errors import PmexoError
 
 
 class CsvRecorder:
@@ -23,34 +24,66 @@ class CsvRecorder:
     leaves on disk everything recorded before the failure.
 
     Values are written with ``repr`` (shortest round-trip form): two runs with
-    the same inputs give byte-identical files. Use as a context manager.
+    the same inputs give byte-identical files. Rows go to the file in whole lines,
+    ``flush_every`` at a time, each batch in one write: a run that is killed leaves
+    whole rows, and a write that fails (a full disk) is cut back to the last whole
+    row and reported. Use as a context manager.
     """
 
     def __init__(self, path: str, columns: Sequence[str], flush_every: int = 200):
-        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
         self.path = path
-        self._fh = open(path, "w", newline="")
-        self._writer = csv.writer(self._fh)
-        self._writer.writerow(columns)
+        try:
+            self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        except OSError as exc:
+            raise PmexoError(f"cannot write {path}: {exc.strerror or exc}") from None
+        self._size = 0
+        self._lines: list[str] = []
         self._flush_every = flush_every
-        self._pending = 0
         self.rows = 0
+        """Rows on disk."""
+        self._pending_rows = 0
         self.last_time: float | None = None
-        """Time (first column) of the last row written."""
+        """Time (first column) of the last row on disk."""
+        self._pending_time: float | None = None
+        self._lines.append(",".join(columns) + "\n")
+        self._write()
 
     def __call__(self, row: Sequence[float]) -> None:
-        self._writer.writerow([repr(float(v)) for v in row])
-        self.last_time = float(row[0])
-        self.rows += 1
-        self._pending += 1
-        if self._pending >= self._flush_every:
-            self._fh.flush()
-            self._pending = 0
+        self._lines.append(",".join(repr(float(v)) for v in row) + "\n")
+        self._pending_rows += 1
+        self._pending_time = float(row[0])
+        if self._pending_rows >= self._flush_every:
+            self._write()
+
+    def _write(self) -> None:
+        data = "".join(self._lines).encode()
+        self._lines.clear()
+        view = memoryview(data)
+        try:
+            while view:
+                n = os.write(self._fd, view)
+                view = view[n:]
+        except OSError as exc:
+            os.ftruncate(self._fd, self._size)  # back to the last whole row
+            self._pending_rows = 0
+            where = f"up to t = {self.last_time:.6g} s" if self.last_time is not None else "none"
+            raise PmexoError(f"cannot write {self.path}: {exc.strerror or exc}; it keeps {self.rows} whole "
+                             f"rows ({where})") from None
+        self._size += len(data)
+        self.rows += self._pending_rows
+        if self._pending_time is not None:
+            self.last_time = self._pending_time
+        self._pending_rows = 0
 
     def close(self) -> None:
-        if not self._fh.closed:
-            self._fh.flush()
-            self._fh.close()
+        if self._fd is None:
+            return
+        try:
+            if self._lines:
+                self._write()
+        finally:
+            os.close(self._fd)
+            self._fd = None
 
     def __enter__(self) -> "CsvRecorder":
         return self
@@ -140,12 +173,6 @@ def step_response(t: np.ndarray, y: np.ndarray, y0: float, y1: float) -> dict[st
     t90 = t[np.argmax(u >= 0.9)] if (u >= 0.9).any() else math.nan
     over = float(max(0.0, np.max((y - y1) * np.sign(span)))) / 1e3
     return {"rise_time_s": float(t90 - t10), "overshoot_kpa": over}
-
-
-def write_summary(path: str, summary: dict[str, Any]) -> None:
-    with open(path, "w") as fh:
-        json.dump(summary, fh, indent=2, sort_keys=False)
-        fh.write("\n")
 
 
 def plot_tracking(

@@ -10,17 +10,17 @@ from typing import Any
 from tqdm import tqdm
 
 from orchestration.errors import OrchestrationError
-from orchestration.master import exchanged_outputs
+from orchestration.master import Execution, exchanged_outputs
 from orchestration.run import run_system
 from orchestration.ssp import read_ssp
-from orchestration.system import check_system
 
 from . import __version__
-from .cosim import StepSizes, run_cosim
+from .cosim import StepSizes, run_cosim, scenario_system
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
-from .monolithic import INTEGRATORS, run_monolithic
-from .results import CsvRecorder, plot_tracking, tracking_metrics, write_summary
+from .monolithic import INTEGRATORS, check_monolithic, run_monolithic
+from .results import CsvRecorder, plot_tracking, tracking_metrics
+from .rundir import Interrupted, RunFolder, StopRequest
 from .scenarios import ScenarioSetup, build
 from .signals import COLUMNS, P0_REF, THETA, THETA_REF
 
@@ -40,6 +40,7 @@ class Progress:
                             bar_format="{desc} {l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
 
     def __call__(self, t: float) -> None:
+        StopRequest.check()  # between FMI calls: an interrupt never lands inside an FMU
         if self.bar is not None and t > self.last:
             self.bar.update(t - self.last)
             self.last = t
@@ -49,13 +50,24 @@ class Progress:
             self.bar.close()
 
 
-def _failed(out_dir: str, summary: dict, rec: CsvRecorder, exc: BaseException) -> None:
-    rec.close()
-    message = str(exc) or type(exc).__name__
+def _failed(folder: RunFolder, rec: CsvRecorder | None, exc: BaseException) -> None:
+    """Say in summary.json how the run ended, with what it kept (never raises over ``exc``)."""
+    if rec is not None:
+        try:
+            rec.close()
+        except PmexoError as close_exc:  # the disk refused the last rows: say so, keep the first error
+            exc.add_note(str(close_exc))
+    rows = rec.rows if rec is not None else 0
+    last = rec.last_time if rec is not None else None
     if isinstance(exc, KeyboardInterrupt):
-        message = f"interrupted at t = {rec.last_time:.6g} s" if rec.last_time is not None else "interrupted"
-    summary.update(status="failed", error=message, rows_recorded=rec.rows, last_time_s=rec.last_time)
-    write_summary(os.path.join(out_dir, "summary.json"), summary)
+        by = exc.signal_name if isinstance(exc, Interrupted) else "SIGINT"
+        status, message = "interrupted", f"interrupted by {by}" + (f" at t = {last:.6g} s" if last is not None else "")
+    else:
+        status, message = "failed", str(exc) or type(exc).__name__
+    try:
+        folder.write_summary(status=status, error=message, rows_recorded=rows, last_time_s=last)
+    except OSError as write_exc:
+        exc.add_note(f"summary.json could not be written: {write_exc}")
 
 
 def run_scenario(
@@ -77,9 +89,11 @@ def run_scenario(
     ``engine="cosim"`` co-simulates the FMUs (built into ``fmu_dir`` if missing or
     stale) with per-group ``steps`` (:class:`pmexo_fmu.cosim.StepSizes`)
     and ``algorithm``; ``"monolithic"`` integrates the whole loop as one model
-    (``integrator``, ``step``). If the run fails, ``results.csv`` keeps every row
-    recorded before the failure and ``summary.json`` says ``"status": "failed"``
-    with the error; the exception is then re-raised.
+    (``integrator``, ``step``). Every option and the system are checked before the
+    folder is touched; the folder is then this run's alone (:class:`RunFolder`). If
+    the run fails or is interrupted, ``results.csv`` keeps every whole row recorded
+    before and ``summary.json`` says ``"status": "failed"`` or ``"interrupted"`` with
+    the error; the exception is then re-raised.
     """
     if engine not in ENGINES:
         raise PmexoError(f"unknown engine {engine!r}; choose one of {ENGINES}")
@@ -92,27 +106,31 @@ def run_scenario(
     }
     if engine == "monolithic":
         summary.update(integrator=integrator, step_s=step if integrator == "rk4" else None)
+        check_monolithic(setup, integrator, step)
     else:
         steps = (steps or StepSizes()).resolved(setup.controller.period, setup.sensors.period)
         summary.update(algorithm=algorithm, step_sizes_s={
             "pneumatics": steps.pneumatics, "mechanics": steps.mechanics, "sensors": steps.sensors,
             "controller": steps.controller, "base": steps.base})
         ensure_fmus(fmu_dir, log=(lambda m: print(f"pmexo: {m}", file=sys.stderr)) if progress else None)
-    os.makedirs(out_dir, exist_ok=True)
-    bar = Progress(setup.stop_time, progress, name)
-    with CsvRecorder(os.path.join(out_dir, "results.csv"), COLUMNS) as rec:
+        Execution.check(scenario_system(setup, fmu_dir, steps), algorithm)  # before any file is touched
+    with RunFolder(out_dir, summary) as folder:
+        bar = Progress(setup.stop_time, progress, name)
+        rec = None
         try:
+            rec = CsvRecorder(folder.file("results.csv"), COLUMNS)
             if engine == "monolithic":
                 result = run_monolithic(setup, integrator=integrator, step=step, on_row=rec, progress=bar)
             else:
                 result = run_cosim(setup, fmu_dir, steps, algorithm, on_row=rec, progress=bar, build=False)
+            rec.close()
         except (*USER_ERRORS, KeyboardInterrupt) as exc:
-            _failed(out_dir, summary, rec, exc)
+            _failed(folder, rec, exc)
             raise
         finally:
             bar.close()
-    summary.update(summarise(setup, result.columns, result.data, result.wall_time))
-    return _finish(out_dir, summary, result, figure, f"{name} ({engine})")
+        summary.update(summarise(setup, result.columns, result.data, result.wall_time))
+        return _finish(folder, summary, result, figure, f"{name} ({engine})")
 
 
 def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: str = "gauss-seidel",
@@ -128,38 +146,38 @@ def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: 
         "version": __version__, "stop_time_s": duration, "base_step_s": system.experiment.base_step,
         "step_sizes_s": {c.name: c.step for c in system.components},
     }
-    os.makedirs(out_dir, exist_ok=True)
-    bar = Progress(duration, progress, system.name)
-    rec = None
-    try:
-        check_system(system)  # before describing the FMUs for the recorder's columns
-        signals = exchanged_outputs(system)
-        with CsvRecorder(os.path.join(out_dir, "results.csv"), ("time",) + tuple(signals)) as rec:
+    Execution.check(system, algorithm)  # before the folder is touched
+    signals = exchanged_outputs(system)
+    with RunFolder(out_dir, summary) as folder:
+        bar = Progress(duration, progress, system.name)
+        rec = None
+        try:
+            rec = CsvRecorder(folder.file("results.csv"), ("time",) + tuple(signals))
             result, warnings = run_system(system, algorithm, signals, record_step, rec, bar)
-    except (*USER_ERRORS, KeyboardInterrupt) as exc:
-        if rec is not None:
-            _failed(out_dir, summary, rec, exc)
-        raise
-    finally:
-        bar.close()
-    summary.update(status="ok", warnings=warnings, wall_time_s=result.wall_time,
-                   real_time_factor=duration / result.wall_time if result.wall_time > 0 else float("inf"),
-                   rows=int(result.data.shape[0]))
-    has = lambda name: any(c == name or c.endswith("." + name.split(".")[-1]) for c in result.columns)
-    if all(has(n) for n in (THETA, THETA_REF, P0_REF)):
-        summary.update(tracking_metrics(result.columns, result.data))
-    else:
-        figure = False
-    return _finish(out_dir, summary, result, figure, f"{system.name} (ssp)")
+            rec.close()
+        except (*USER_ERRORS, KeyboardInterrupt) as exc:
+            _failed(folder, rec, exc)
+            raise
+        finally:
+            bar.close()
+        summary.update(status="ok", warnings=warnings, wall_time_s=result.wall_time,
+                       real_time_factor=duration / result.wall_time if result.wall_time > 0 else float("inf"),
+                       rows=int(result.data.shape[0]))
+        has = lambda name: any(c == name or c.endswith("." + name.split(".")[-1]) for c in result.columns)
+        if all(has(n) for n in (THETA, THETA_REF, P0_REF)):
+            summary.update(tracking_metrics(result.columns, result.data))
+        else:
+            figure = False
+        return _finish(folder, summary, result, figure, f"{system.name} (ssp)")
 
 
-def _finish(out_dir: str, summary: dict, result, figure: bool, label: str) -> dict:
+def _finish(folder: RunFolder, summary: dict, result, figure: bool, label: str) -> dict:
     summary["files"] = {"results": "results.csv"}
     if figure:
         title = f"{label}: RMS knee error {summary['rms_error_deg']:.3f} deg"
-        plot_tracking(result.columns, result.data, os.path.join(out_dir, "tracking.png"), title)
+        plot_tracking(result.columns, result.data, folder.file("tracking.png"), title)
         summary["files"]["figure"] = "tracking.png"
-    write_summary(os.path.join(out_dir, "summary.json"), summary)
+    folder.write_summary()
     return summary
 
 

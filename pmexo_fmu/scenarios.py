@@ -28,6 +28,9 @@ from .model.sources import (
 from .model.valve import VALVE_MODELS, ValveParams
 
 SUBJECT_CHOICES = ("none",) + tuple(SUBJECTS)
+MIN_METRICS_WINDOW = 1.0
+"""Shortest stretch after the settling cycles, s, that error metrics are computed over (100
+controller samples); a run without settling is measured whole, however short."""
 _SENSORS, _HUMAN, _CTRL, _VALVE, _FORCE = SensorParams(), HumanTorque(), ControllerParams(), ValveParams(), ForceParams()
 """Defaults of the model: the scenario parameters restate none of them."""
 
@@ -288,6 +291,11 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
     if not (math.isfinite(duration) and duration > 0.0):
         raise ScenarioError(f"scenario {name!r}: stop time {duration!r} s must be > 0")
     settle = _positive(name, v, "settle_cycles", strict=False) / f
+    if settle > 0.0 and duration - settle < MIN_METRICS_WINDOW:
+        raise ScenarioError(
+            f"scenario {name!r}: settle_cycles = {v['settle_cycles']!r} leaves {max(duration - settle, 0.0):g} s of "
+            f"the {duration:g} s run to measure; the error metrics need at least {MIN_METRICS_WINDOW:g} s after the "
+            "settling (run longer, or --set settle_cycles=0)")
     x0 = equilibrium_state(plant, reference, schedule(0.0)[0], name)
     return ScenarioSetup(
         name=name, values=v, plant=plant, controller=controller, sensors=sensors, reference=reference,

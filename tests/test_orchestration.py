@@ -272,7 +272,8 @@ def test_ctrl_c_frees_every_instance_and_keeps_the_rows(fmu_dir, tmp_path, monke
     cols, data = read_results(str(tmp_path / "results.csv"))
     assert data[-1, 0] == pytest.approx(0.3) and data.shape[0] == 31
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["status"] == "failed" and summary["error"] == "interrupted at t = 0.3 s"
+    assert summary["status"] == "interrupted" and summary["error"] == "interrupted by SIGINT at t = 0.3 s"
+    assert summary["rows_recorded"] == 31
 
 
 def test_the_convergence_study(fmu_dir, tmp_path):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 from ..errors import ModelDomainError
+from ..model.common import P_GAUGE_MAX, P_GAUGE_MIN
 from ..model.controller import Reference, smc_control
 from ..model.sensors import sense
 from . import params as P
@@ -20,7 +21,7 @@ _REFERENCE = (
     ("dtheta_ref", "rad/s", "first derivative of the reference", ()),
     ("ddtheta_ref", "rad/s2", "second derivative of the reference", ()),
     ("dddtheta_ref", "rad/s3", "third derivative of the reference", ()),
-    ("P0_ref", "Pa", "average-pressure set point, gauge", (0.0, 1.0e6)),
+    ("P0_ref", "Pa", "average-pressure set point, gauge", (0.0, P_GAUGE_MAX)),
     ("dP0_ref", "Pa/s", "derivative of the set point", ()),
 )
 """The reference signals: outputs of GaitReference, inputs of the controller."""
@@ -28,8 +29,8 @@ _REFERENCE = (
 _CONTROLLER_INPUTS = (
     Port("theta", "input", "rad", "knee flexion angle", 0.0, -3.0, 3.0),
     Port("dtheta", "input", "rad/s", "knee angular velocity", 0.0, -100.0, 100.0),
-    Port("P_F", "input", "Pa", "flexor pressure, gauge", 0.0, -1.0e5, 1.0e6),
-    Port("P_E", "input", "Pa", "extensor pressure, gauge", 0.0, -1.0e5, 1.0e6),
+    Port("P_F", "input", "Pa", "flexor pressure, gauge", 0.0, P_GAUGE_MIN, P_GAUGE_MAX),
+    Port("P_E", "input", "Pa", "extensor pressure, gauge", 0.0, P_GAUGE_MIN, P_GAUGE_MAX),
     *(Port(n, "input", u, d, 0.0, *lim) for n, u, d, lim in _REFERENCE),
     Port("ddtheta", "input", "rad/s2", "measured knee acceleration: required with acceleration_measured "
          "(the default), unused otherwise", 0.0),
@@ -99,8 +100,8 @@ class Sensors(SampledSlave):
              0.0, -100.0, 100.0),
         Port("ddtheta", "input", "rad/s2", "knee angular acceleration of the plant (used by the ideal sensor)",
              0.0),
-        Port("P_F", "input", "Pa", "flexor pressure of the plant, gauge", 0.0, -1.0e5, 1.0e6),
-        Port("P_E", "input", "Pa", "extensor pressure of the plant, gauge", 0.0, -1.0e5, 1.0e6),
+        Port("P_F", "input", "Pa", "flexor pressure of the plant, gauge", 0.0, P_GAUGE_MIN, P_GAUGE_MAX),
+        Port("P_E", "input", "Pa", "extensor pressure of the plant, gauge", 0.0, P_GAUGE_MIN, P_GAUGE_MAX),
         Port("theta_meas", "output", "rad", "knee angle (quantised if realistic)", 0.0),
         Port("dtheta_meas", "output", "rad/s", "knee velocity (estimated if realistic)", 0.0),
         Port("ddtheta_meas", "output", "rad/s2", "knee acceleration (estimated if realistic)", 0.0),

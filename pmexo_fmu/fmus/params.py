@@ -17,7 +17,7 @@ from dataclasses import dataclass, fields
 from typing import Any, Callable
 
 from ..errors import ParameterError
-from ..model.common import GasParams, MuscleGeometry
+from ..model.common import P_GAUGE_MAX, GasParams, MuscleGeometry
 from ..model.controller import ControllerParams
 from ..model.force import ForceParams
 from ..model.load import LoadParams
@@ -113,7 +113,7 @@ GAS = group(
 VALVE = group(
     ValveParams,
     ("A_max", "m2", "largest equivalent valve area (TABLE I)", 0.0, None),
-    ("P_s", "Pa", "supply pressure, gauge (TABLE I, D7)", 0.0, None),
+    ("P_s", "Pa", "supply pressure, gauge (TABLE I, D7)", 0.0, P_GAUGE_MAX),
     ("C_f", "1", "discharge coefficient (D8)", 0.0, 1.0),
     ("C_r", "1", "critical pressure ratio, choked below (TABLE I)", 0.0, 1.0),
     ("laminar_ratio", "1", "pressure ratio above which the flow is linearised to zero (eq 11 regularised)", 0.0, 1.0),

@@ -9,6 +9,7 @@ instant; stateful stages (MusclePressure, KneeLoad) integrate their states insid
 from __future__ import annotations
 
 
+from ..model.common import P_GAUGE_MAX, P_GAUGE_MIN
 from ..model.force import flow_mode, joint_torque, muscle_forces
 from ..model.load import knee_acceleration, stop_torque
 from ..model.pressure import pressure_rates
@@ -16,8 +17,7 @@ from ..model.valve import effective_area, valve_mass_flow
 from . import params as P
 from .base import PmexoSlave, Port
 
-_PA_MIN = -1.0e5   # 1 kPa absolute: below it the gas laws of eq 8-11 break down
-_PA_MAX = 1.0e6    # 10 bar gauge: far above supply; the force fit stops at 6 bar
+_PA_MIN, _PA_MAX = P_GAUGE_MIN, P_GAUGE_MAX
 _THETA_LIM = 3.0   # rad: beyond +-172 deg the geometry of eq 2/9 is meaningless
 _DTHETA_LIM = 100.0  # rad/s
 

@@ -22,6 +22,11 @@ from ..errors import ParameterError
 PA_PER_BAR = 1.0e5
 """Pa in one bar: the force law (eq 6) is fitted in gauge bar."""
 
+P_GAUGE_MIN = -1.0e5
+"""Lowest gauge pressure the models take, Pa (1 kPa absolute: below it the gas laws of eq 8-11 break down)."""
+P_GAUGE_MAX = 1.0e6
+"""Highest gauge pressure the models take, Pa (10 bar: far above the supply; the force fit stops at 6 bar)."""
+
 G_ACCEL = 9.81
 """Standard gravity, m/s^2 (used only for the subjects' leg weight)."""
 

@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 
 from ..errors import ModelDomainError
-from .common import GasParams, require, require_finite
+from .common import P_GAUGE_MAX, GasParams, require, require_finite
 
 VALVE_MODELS = ("ideal", "deadband")
 
@@ -65,7 +65,8 @@ class ValveParams:
         require_finite(self)
         o = "ValveParams"
         require(o, "A_max", self.A_max, self.A_max > 0.0, "must be > 0 m^2")
-        require(o, "P_s", self.P_s, self.P_s > 0.0, "must be > 0 Pa gauge")
+        require(o, "P_s", self.P_s, 0.0 < self.P_s <= P_GAUGE_MAX,
+                f"must be > 0 and at most {P_GAUGE_MAX:g} Pa gauge (the models' pressure range)")
         require(o, "C_f", self.C_f, 0.0 < self.C_f <= 1.0, "must be in (0, 1]")
         require(o, "C_r", self.C_r, 0.0 < self.C_r < 1.0, "must be in (0, 1)")
         require(
