@@ -14,6 +14,7 @@ SIGINT stops at once.
 from __future__ import annotations
 
 import errno
+import math
 import fcntl
 import json
 import os
@@ -25,6 +26,19 @@ from .errors import PmexoError
 RUN_FILES = ("results.csv", "summary.json", "tracking.png", "columns.json")
 """What a run writes into its folder: removed from the folder before a run starts."""
 LOCK = ".pmexo.lock"
+
+
+def json_safe(value):
+    """A copy with non-finite floats as None (JSON has no NaN) and unknown objects as text."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if value is None or isinstance(value, (str, int, bool)):
+        return value
+    return str(value)
 
 
 class RunFolder:
@@ -75,7 +89,7 @@ class RunFolder:
         self.summary.update(fields)
         tmp = self.file("summary.json.tmp")
         with open(tmp, "w") as fh:
-            json.dump(self.summary, fh, indent=2, allow_nan=False, default=str)
+            json.dump(json_safe(self.summary), fh, indent=2, allow_nan=False)
             fh.write("\n")
         os.replace(tmp, self.file("summary.json"))
 

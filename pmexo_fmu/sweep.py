@@ -34,6 +34,7 @@ from .fmu_build import ensure_fmus
 from .metrics import run_metrics
 from .monolithic import run_monolithic
 from .results import tracking_metrics
+from .rundir import json_safe
 from .scenarios import build, resolve
 
 
@@ -272,19 +273,6 @@ def write_table(outcomes: Sequence[Outcome], out_dir: str, stem: str = "sweep") 
         json.dump([json_safe({k: v for k, v in asdict(o).items() if k != "trace"}) for o in outcomes], fh,
                   indent=2, allow_nan=False)
     return csv_path, json_path
-
-
-def json_safe(value):
-    """A copy with non-finite floats as None (JSON has no NaN) and unknown objects as text."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if value is None or isinstance(value, (str, int, bool)):
-        return value
-    return str(value)
 
 
 def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dict[str, Any] | None = None,

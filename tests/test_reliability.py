@@ -1,0 +1,160 @@
+"""Nothing lost, nothing silent: run folders, interrupts, bounded work and faults named
+by the FMU that raised them, run as a user runs them (real processes where it matters)."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from orchestration.errors import CosimError, SystemDefinitionError
+from orchestration.master import MAX_PLANS, Execution
+from orchestration.system import Component, Experiment, System
+from pmexo_fmu.cosim import run_cosim
+from pmexo_fmu.errors import ScenarioError
+from pmexo_fmu.scenarios import build
+
+PMEXO = os.path.join(os.path.dirname(sys.executable), "pmexo")
+
+
+def pmexo(*args, **kw):
+    return subprocess.run([PMEXO, *args], capture_output=True, text=True, timeout=300, **kw)
+
+
+def whole_rows(path):
+    lines = open(path).read().splitlines()
+    n = len(lines[0].split(","))
+    assert all(len(line.split(",")) == n for line in lines[1:])
+    assert open(path).read().endswith("\n")
+    return len(lines) - 1
+
+
+def test_a_fault_is_named_by_the_fmu_that_raised_it(fmu_dir):
+    """Every instance's messages reach that instance (fmpy's logger is process-wide)."""
+    setup = build("gait", {"human": "obstruct", "obstruct_torque_nm": 1e6}, stop_time=5.0)
+    with pytest.raises(CosimError) as info:
+        run_cosim(setup, str(fmu_dir), build=False)
+    e = info.value
+    assert e.component == "sensors" and e.function == "fmi2DoStep" and e.status == "discard"
+    assert e.messages and all("Sensors 'sensors'" in m for m in e.messages)
+    assert "input dtheta" in str(e)
+
+
+def test_two_runs_into_one_folder_the_second_is_refused(fmu_dir, tmp_path):
+    out = tmp_path / "run"
+    first = subprocess.Popen([PMEXO, "run", "gait", "--stop-time", "10", "--out", str(out), "--fmu-dir",
+                              str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 60
+        while not (out / ".pmexo.lock").exists() and time.time() < deadline:
+            time.sleep(0.05)
+        second = pmexo("run", "gait", "--stop-time", "1", "--out", str(out), "--fmu-dir", str(fmu_dir))
+        assert second.returncode == 2
+        assert "is being written by another run" in second.stderr and "Traceback" not in second.stderr
+    finally:
+        stdout, stderr = first.communicate(timeout=120)
+    assert first.returncode == 0, stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "ok" and summary["stop_time_s"] == 10.0
+    assert whole_rows(out / "results.csv") == summary["rows"] == 1001
+    assert not (out / ".pmexo.lock").exists()
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_stops_the_run_and_the_folder_says_so(fmu_dir, tmp_path, sig, code):
+    out = tmp_path / "run"
+    # an earlier, complete run in the same folder, with other parameters
+    assert pmexo("run", "gait", "--stop-time", "1", "--set", "lam=9", "--out", str(out), "--fmu-dir",
+                 str(fmu_dir)).returncode == 0
+    proc = subprocess.Popen([PMEXO, "run", "gait", "--out", str(out), "--fmu-dir", str(fmu_dir)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        s = json.loads((out / "summary.json").read_text()) if (out / "summary.json").exists() else {}
+        if s.get("status") == "running" and (out / "results.csv").exists() and \
+                (out / "results.csv").stat().st_size > 20000:
+            break
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == code, stderr
+    assert "Traceback" not in stderr and "interrupted by" in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["error"].startswith(f"interrupted by {sig.name} at t = ")
+    assert summary["parameters"]["lam"] == 8.0  # this run's, not the earlier run's
+    rows = whole_rows(out / "results.csv")
+    assert rows == summary["rows_recorded"] > 0
+    assert not (out / "tracking.png").exists()  # the earlier run's figure is gone
+
+
+def test_a_refused_run_touches_no_file_and_no_figure_clears_a_stale_one(fmu_dir, tmp_path):
+    out = tmp_path / "run"
+    assert pmexo("run", "gait", "--stop-time", "1", "--out", str(out), "--fmu-dir", str(fmu_dir)).returncode == 0
+    before = {f: (out / f).read_bytes() for f in ("results.csv", "summary.json", "tracking.png")}
+    bad = pmexo("run", "gait", "--stop-time", "1", "--set", "lam=-1", "--out", str(out), "--fmu-dir", str(fmu_dir))
+    assert bad.returncode == 2 and "lam" in bad.stderr
+    assert {f: (out / f).read_bytes() for f in before} == before
+    assert pmexo("run", "gait", "--stop-time", "1", "--no-figure", "--out", str(out), "--fmu-dir",
+                 str(fmu_dir)).returncode == 0
+    assert not (out / "tracking.png").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--stop-time", "1e300"), "more than the limit of 1e+08"),
+    (("--mechanics-step", "1e-6"), "more than the limit of 1e+08"),
+    (("--engine", "monolithic", "--stop-time", "1e300"), "more than the limit of 1e+08"),
+    (("--out", "/proc/pmexo"), "cannot create the output folder"),
+    (("--engine", "monolithic", "--set", "settle_cycles=1000"), "settle_cycles = 1000"),
+    (("--set", "supply_kpa=1e5"), "ValveParams.P_s"),
+])
+def test_bad_runs_end_in_one_line_that_names_what_to_change(fmu_dir, tmp_path, args, message):
+    r = pmexo("run", "compliance" if "settle_cycles=1000" in args else "gait", "--fmu-dir", str(fmu_dir),
+              *(() if "--out" in args else ("--out", str(tmp_path / "x"))), *args)
+    assert r.returncode == 2, r.stderr
+    assert message in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "x").exists()
+
+
+def test_garbage_is_a_failure_in_the_monolithic_engine_too(tmp_path):
+    r = pmexo("run", "gait", "--engine", "monolithic", "--set", "lam=1e308", "--stop-time", "1", "--out",
+              str(tmp_path / "m"))
+    assert r.returncode == 1 and "is not finite" in r.stderr
+    assert json.loads((tmp_path / "m" / "summary.json").read_text())["status"] == "failed"
+
+
+def test_a_step_pattern_with_a_huge_least_common_multiple_is_refused_at_once(probe_fmu):
+    """Checked before a plan is made, in a process that could not even hold the plans."""
+    code = f"""
+import resource, sys
+resource.setrlimit(resource.RLIMIT_AS, (1 << 30, 1 << 30))
+from orchestration.master import Execution
+from orchestration.system import Component, Experiment, System
+s = System("lcm", [Component("a", {probe_fmu!r}, 0.997), Component("b", {probe_fmu!r}, 0.991)], [],
+           Experiment(0.0, 988.027, 0.001))
+try:
+    Execution(s)
+except Exception as exc:
+    print(type(exc).__name__, exc)
+"""
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert time.perf_counter() - t0 < 30
+    assert "SystemDefinitionError" in r.stdout and f"more than {MAX_PLANS} plans" in r.stdout, r.stderr
+
+
+def test_the_step_pattern_bound_counts_the_least_common_multiple(probe_fmu):
+    ok = System("ok", [Component("a", probe_fmu, 0.01), Component("b", probe_fmu, 0.025)], [],
+                Experiment(0.0, 1.0, 0.005))
+    Execution.check(ok)
+    with pytest.raises(SystemDefinitionError, match="least common multiple"):
+        Execution.check(System("bad", [Component("a", probe_fmu, 0.997), Component("b", probe_fmu, 0.991)], [],
+                               Experiment(0.0, 988.027, 0.001)))
+
+
+def test_settling_that_leaves_nothing_to_measure_is_refused():
+    with pytest.raises(ScenarioError, match="settle_cycles = 1000"):
+        build("compliance", {"settle_cycles": 1000})
+    assert build("gait", stop_time=0.2).metrics_start == 0.0  # a short run without settling is measured whole
