@@ -38,13 +38,34 @@ def _cleanup() -> None:
         shutil.rmtree(d, ignore_errors=True)
 
 
+def private_tempdir(kind: str = "fmus") -> str:
+    """A fresh private folder (mode 0700) ``pmexo_<kind>_<pid>_*`` named after this process;
+    folders of the same kind left by processes that no longer run (killed before they
+    could clean up) are removed first."""
+    root = tempfile.gettempdir()
+    prefix = f"pmexo_{kind}_"
+    for name in os.listdir(root):
+        if not name.startswith(prefix):
+            continue
+        pid = name[len(prefix):].split("_", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(os.path.join(root, name), ignore_errors=True)
+        except PermissionError:
+            pass  # another user's process: alive, and not ours to clean
+    return tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}_")
+
+
 def unzipped(fmu_path: str) -> str:
     """The folder an FMU is extracted to, extracting it once per process and file version."""
     path = os.path.abspath(fmu_path)
     key = (path, os.path.getmtime(path))
     if key not in _UNZIPPED:
         if not _ROOT:
-            _ROOT.append(tempfile.mkdtemp(prefix="pmexo_fmus_"))
+            _ROOT.append(private_tempdir())
             atexit.register(_cleanup)
         _UNZIPPED[key] = extract(path, unzipdir=tempfile.mkdtemp(dir=_ROOT[0]))
     return _UNZIPPED[key]

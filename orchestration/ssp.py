@@ -19,7 +19,6 @@ import math
 import os
 import shutil
 import stat
-import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -28,6 +27,7 @@ from defusedxml import ElementTree as DET
 from defusedxml.common import DefusedXmlException
 
 from .errors import OrchestrationError
+from .fmi import private_tempdir
 from .system import Component, Connection, Experiment, System, describe_fmu, unit_definitions
 
 NS = {
@@ -182,7 +182,7 @@ def _safe_extract(archive: Path) -> Path:
             total += info.file_size
             if total > MAX_ARCHIVE_BYTES:
                 raise SspError(f"{archive}: more than {MAX_ARCHIVE_BYTES} bytes uncompressed; refused")
-        dest = Path(tempfile.mkdtemp(prefix="pmexo_ssp_"))
+        dest = Path(private_tempdir("ssp"))
         if not _EXTRACTED:
             atexit.register(_cleanup)
         _EXTRACTED.append(str(dest))

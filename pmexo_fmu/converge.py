@@ -75,6 +75,8 @@ def run_study(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
     """Run the study, write ``converge.json``, ``converge.csv`` and ``converge.png``; return the report."""
     say = print if verbose else (lambda *a, **k: None)
     setup = build(name, overrides, stop_time)
+    if window is not None and not (0.0 <= window[0] < window[1] <= setup.stop_time + 1e-12):
+        raise PmexoError(f"--window {window[0]:g}:{window[1]:g} s is not inside the run (0 to {setup.stop_time:g} s)")
     period = setup.controller.period
     steps = sorted(set(steps))
     for h in steps:

@@ -21,12 +21,13 @@ import json
 import math
 import multiprocessing as mp
 import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Sequence
 
 import numpy as np
+
+from orchestration.fmi import private_tempdir
 
 from .cosim import run_cosim
 from .errors import PmexoError
@@ -34,7 +35,7 @@ from .fmu_build import ensure_fmus
 from .metrics import run_metrics
 from .monolithic import run_monolithic
 from .results import tracking_metrics
-from .rundir import json_safe
+from .rundir import StopRequest, json_safe
 from .scenarios import build, resolve
 
 
@@ -101,7 +102,7 @@ def _materialize_fmus(bundle: dict[str, bytes]) -> str:
     digest = h.hexdigest()
     folder = _MATERIALIZED.get(digest)
     if folder is None or not os.path.isdir(folder):
-        folder = tempfile.mkdtemp(prefix="pmexo_fmus_")  # mode 0700, a fresh name
+        folder = private_tempdir("shipped")  # mode 0700, a fresh name
         for name, data in bundle.items():
             if os.path.basename(name) != name or not name.endswith(".fmu"):
                 raise PmexoError(f"shipped FMU name {name!r} is not a plain .fmu file name")
@@ -177,7 +178,8 @@ def _run_local(tasks, jobs, fmu_dir, progress, runner=run_task) -> list[Outcome]
                 child.close()
                 running[i] = (proc, parent, task)
             done = mp.connection.wait([r[1] for r in running.values()] + [r[0].sentinel for r in running.values()],
-                                      timeout=1.0)
+                                      timeout=0.2)
+            StopRequest.check()  # Ctrl-C or SIGTERM: the running workers are killed below
             for i, (proc, conn, task) in list(running.items()):
                 if conn in done or proc.sentinel in done:
                     outcome = None
@@ -213,7 +215,11 @@ def _run_dask(tasks, scheduler, fmu_dir, progress, client=None, runner=run_task)
         raise PmexoError("a Dask scheduler needs dask.distributed: pip install 'pmexo-fmu[dask]'") from exc
     own = client is None
     if own:
-        client = Client(scheduler)
+        try:
+            client = Client(scheduler, timeout=30)
+        except (OSError, TimeoutError, ValueError, TypeError) as exc:
+            raise PmexoError(f"cannot reach the Dask scheduler {scheduler!r}: {exc} "
+                             "(give --scheduler tcp://HOST:PORT of a running scheduler)") from None
     try:
         bundle = {}
         for name in sorted(os.listdir(fmu_dir)):
@@ -275,10 +281,36 @@ def write_table(outcomes: Sequence[Outcome], out_dir: str, stem: str = "sweep") 
     return csv_path, json_path
 
 
+class _Rows:
+    """``sweep.csv`` growing by one whole row as each run ends."""
+
+    def __init__(self, path: str):
+        self.path = path
+        self.fh = None
+        self.writer = None
+
+    def add(self, outcome: Outcome) -> None:
+        row = _flat(outcome)
+        if self.writer is None:
+            self.fh = open(self.path, "w", newline="")
+            self.writer = csv.DictWriter(self.fh, fieldnames=list(row), extrasaction="ignore", restval="")
+            self.writer.writeheader()
+        self.writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
+        self.fh.flush()
+
+    def close(self) -> None:
+        if self.fh is not None:
+            self.fh.close()
+
+
 def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dict[str, Any] | None = None,
           stop_time: float | None = None, engine: str = "cosim", jobs: int | None = None,
           scheduler: str | None = None, fmu_dir: str = "fmus", progress=None) -> list[Outcome]:
-    """Run a scenario over the cartesian product of ``grid``; write ``sweep.csv`` and ``sweep.json``."""
+    """Run a scenario over the cartesian product of ``grid``; write ``sweep.csv`` and ``sweep.json``.
+
+    ``sweep.csv`` grows by a row as each run ends; when the batch is interrupted, the
+    runs that finished stay in both files and the interrupt is then re-raised.
+    """
     points = expand_grid(grid)
     tasks = []
     for p in points:
@@ -287,7 +319,27 @@ def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dic
         resolve(scenario, overrides)  # a bad key or value fails before anything runs
         label = ",".join(f"{k}={v}" for k, v in p.items()) or scenario
         tasks.append(Task(label, scenario, overrides, stop_time, engine))
-    outcomes = run_batch(tasks, jobs, scheduler, fmu_dir, progress)
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as exc:
+        raise PmexoError(f"cannot create the output folder {out_dir!r}: {exc.strerror or exc}") from None
+    rows = _Rows(os.path.join(out_dir, "sweep.csv"))
+    finished: dict[str, Outcome] = {}
+
+    def on_outcome(outcome, done, total):
+        finished[outcome.name] = outcome
+        rows.add(outcome)
+        if progress:
+            progress(outcome, done, total)
+
+    try:
+        outcomes = run_batch(tasks, jobs, scheduler, fmu_dir, on_outcome)
+    except KeyboardInterrupt:
+        rows.close()
+        write_table([finished[t.name] for t in tasks if t.name in finished], out_dir)
+        raise
+    finally:
+        rows.close()
     write_table(outcomes, out_dir)
     return outcomes
 

@@ -158,3 +158,59 @@ def test_settling_that_leaves_nothing_to_measure_is_refused():
     with pytest.raises(ScenarioError, match="settle_cycles = 1000"):
         build("compliance", {"settle_cycles": 1000})
     assert build("gait", stop_time=0.2).metrics_start == 0.0  # a short run without settling is measured whole
+
+
+@pytest.mark.parametrize("args, message", [
+    (("converge", "gait", "--window", "50:60"), "--window 50:60 s is not inside the run"),
+    (("sweep", "compliance", "--grid", "p0_kpa=180", "--scheduler", "nonsense"),
+     "cannot reach the Dask scheduler 'nonsense'"),
+])
+def test_study_options_that_cannot_work_are_refused_in_one_line(fmu_dir, tmp_path, args, message):
+    r = pmexo(*args, "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "s"))
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_an_interrupted_sweep_keeps_the_runs_that_finished(fmu_dir, tmp_path):
+    out = tmp_path / "sweep"
+    proc = subprocess.Popen([PMEXO, "sweep", "compliance", "--grid", "p0_kpa=180,200,220,240,260,280,300,320",
+                             "--set", "cycles=1", "--set", "settle_cycles=0", "--jobs", "1", "--out", str(out),
+                             "--fmu-dir", str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if (out / "sweep.csv").exists() and len((out / "sweep.csv").read_text().splitlines()) >= 3:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    kept = json.loads((out / "sweep.json").read_text())
+    assert 2 <= len(kept) < 8 and all(k["status"] == "ok" for k in kept)
+    assert whole_rows(out / "sweep.csv") == len(kept)
+    # no worker is left behind, and no private folder of a dead process outlives the next start
+    import glob
+    import tempfile
+
+    from orchestration.fmi import private_tempdir
+
+    fresh = private_tempdir()
+    pids = [os.path.basename(d).split("_")[2] for d in glob.glob(os.path.join(tempfile.gettempdir(), "pmexo_fmus_*"))]
+    for pid in pids:
+        if pid.isdigit() and int(pid) != os.getpid():
+            os.kill(int(pid), 0)  # each belongs to a live process
+    os.rmdir(fresh)
+
+
+def test_the_private_folders_of_a_killed_process_are_removed_at_the_next_start(tmp_path):
+    import tempfile
+
+    from orchestration.fmi import private_tempdir
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    left = tempfile.mkdtemp(prefix=f"pmexo_fmus_{dead.pid}_")
+    open(os.path.join(left, "KneeLoad.fmu"), "w").close()
+    mine = private_tempdir()
+    assert not os.path.exists(left) and os.path.isdir(mine)
+    assert os.path.basename(mine).startswith(f"pmexo_fmus_{os.getpid()}_")
+    os.rmdir(mine)
