@@ -214,3 +214,21 @@ def test_the_private_folders_of_a_killed_process_are_removed_at_the_next_start(t
     assert not os.path.exists(left) and os.path.isdir(mine)
     assert os.path.basename(mine).startswith(f"pmexo_fmus_{os.getpid()}_")
     os.rmdir(mine)
+
+
+def test_a_full_disk_keeps_whole_rows_and_says_so(tmp_path):
+    disk = tmp_path / "small"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=300k", "tmpfs", str(disk)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a small tmpfs here")
+    try:
+        r = pmexo("run", "gait", "--engine", "monolithic", "--out", str(disk / "run"))
+        assert r.returncode == 2 and "No space left on device" in r.stderr and "whole rows" in r.stderr
+        assert "Traceback" not in r.stderr
+        rows = whole_rows(disk / "run" / "results.csv")
+        summary = json.loads((disk / "run" / "summary.json").read_text())
+        assert summary["status"] == "failed" and summary["rows_recorded"] == rows > 0
+        assert "No space left on device" in summary["error"]
+    finally:
+        subprocess.run(["umount", str(disk)], capture_output=True)
