@@ -9,7 +9,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .errors import OrchestrationError
-from .master import Execution, Observer, TimeEvent
+from .master import MAX_TICKS, Execution, Observer, TimeEvent
 from .system import System
 
 
@@ -63,7 +63,7 @@ class Recorder(Observer):
 
 def run_system(system: System, algorithm: str = "gauss-seidel", signals: Sequence[str] | None = None,
                record_step: float | None = None, on_row=None, progress=None,
-               events: Sequence[TimeEvent] = ()) -> tuple[RunResult, list[str]]:
+               events: Sequence[TimeEvent] = (), max_ticks: int = MAX_TICKS) -> tuple[RunResult, list[str]]:
     """Co-simulate a system; return the recorded result and the validation warnings.
 
     ``record_step`` (s, a multiple of the base step; default the base step)
@@ -75,6 +75,6 @@ def run_system(system: System, algorithm: str = "gauss-seidel", signals: Sequenc
     if record_step is not None and (every < 1 or abs(every * base - record_step) > 1e-9 * record_step):
         raise OrchestrationError(f"record step {record_step!r} s is not a whole multiple of the base step {base!r} s")
     rec = Recorder(signals, every, on_row)
-    ex = Execution(system, algorithm, observers=[rec], events=events)
+    ex = Execution(system, algorithm, observers=[rec], events=events, max_ticks=max_ticks)
     ex.run(progress)
     return RunResult(rec.columns, rec.data(), ex.wall_time), ex.warnings

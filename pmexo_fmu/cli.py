@@ -9,7 +9,7 @@ import os
 import sys
 
 from orchestration.errors import CosimError, SimulationError
-from orchestration.master import ALGORITHMS
+from orchestration.master import ALGORITHMS, MAX_TICKS
 from orchestration.ssp import export_ssp
 from orchestration.system import check_system
 
@@ -134,6 +134,8 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--out", help="output directory (default: results/SCENARIO)")
     _add_scenario_args(run)
     _add_cosim_args(run)
+    run.add_argument("--max-ticks", type=int, default=MAX_TICKS, metavar="N",
+                     help=f"refuse a co-simulation of more base steps than this before it starts ({MAX_TICKS:.0e})")
     g = run.add_argument_group("monolithic engine")
     g.add_argument("--integrator", choices=INTEGRATORS, help="plant integrator (rk4)")
     g.add_argument("--step", type=_positive_float,
@@ -303,7 +305,7 @@ def _run(args) -> int:
                 raise PmexoError("give a scenario or --ssp FILE, not both")
             out = out or os.path.join("results", os.path.splitext(os.path.basename(args.ssp.rstrip("/")))[0])
             summary = run_ssp(args.ssp, out, args.stop_time, args.algorithm, figure=not args.no_figure,
-                              progress=True)
+                              progress=True, max_ticks=args.max_ticks)
         else:
             if not args.scenario:
                 raise PmexoError("give a scenario (one of: " + ", ".join(SCENARIOS) + ") or --ssp FILE")
@@ -314,7 +316,7 @@ def _run(args) -> int:
             summary = run_scenario(
                 args.scenario, out, _parse_sets(args.set), args.stop_time, args.engine, args.integrator or "rk4",
                 args.step or 1.0e-3, figure=not args.no_figure, progress=True, steps=_steps(args),
-                algorithm=args.algorithm, fmu_dir=args.fmu_dir,
+                algorithm=args.algorithm, fmu_dir=args.fmu_dir, max_ticks=args.max_ticks,
             )
     except (SimulationError, CosimError) as exc:
         if args.debug:

@@ -13,7 +13,7 @@ import os
 from dataclasses import dataclass
 from typing import Sequence
 
-from orchestration.master import TimeEvent
+from orchestration.master import MAX_TICKS, TimeEvent
 from orchestration.run import RunResult, run_system
 from orchestration.system import Component, Connection, Experiment, System
 
@@ -129,10 +129,11 @@ def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSize
 
 def run_cosim(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSizes = StepSizes(),
               algorithm: str = "gauss-seidel", on_row=None, progress=None,
-              events: Sequence[TimeEvent] = (), build: bool = True) -> RunResult:
+              events: Sequence[TimeEvent] = (), build: bool = True, max_ticks: int = MAX_TICKS) -> RunResult:
     """Co-simulate a scenario; record the monolithic engine's signals at the controller's rate."""
     if build:
         ensure_fmus(fmu_dir)
     system = scenario_system(setup, fmu_dir, steps)
-    result, _ = run_system(system, algorithm, list(SIGNALS), setup.controller.period, on_row, progress, events)
+    result, _ = run_system(system, algorithm, list(SIGNALS), setup.controller.period, on_row, progress, events,
+                           max_ticks)
     return result

@@ -10,7 +10,7 @@ from typing import Any
 from tqdm import tqdm
 
 from orchestration.errors import OrchestrationError
-from orchestration.master import Execution, exchanged_outputs
+from orchestration.master import MAX_TICKS, Execution, exchanged_outputs
 from orchestration.run import run_system
 from orchestration.ssp import read_ssp
 
@@ -83,6 +83,7 @@ def run_scenario(
     steps=None,
     algorithm: str = "gauss-seidel",
     fmu_dir: str = "fmus",
+    max_ticks: int = MAX_TICKS,
 ) -> dict[str, Any]:
     """Run one scenario and write its files into ``out_dir``; return the summary.
 
@@ -113,7 +114,7 @@ def run_scenario(
             "pneumatics": steps.pneumatics, "mechanics": steps.mechanics, "sensors": steps.sensors,
             "controller": steps.controller, "base": steps.base})
         ensure_fmus(fmu_dir, log=(lambda m: print(f"pmexo: {m}", file=sys.stderr)) if progress else None)
-        Execution.check(scenario_system(setup, fmu_dir, steps), algorithm)  # before any file is touched
+        Execution.check(scenario_system(setup, fmu_dir, steps), algorithm, max_ticks=max_ticks)  # before any file
     with RunFolder(out_dir, summary) as folder:
         bar = Progress(setup.stop_time, progress, name)
         rec = None
@@ -122,7 +123,8 @@ def run_scenario(
             if engine == "monolithic":
                 result = run_monolithic(setup, integrator=integrator, step=step, on_row=rec, progress=bar)
             else:
-                result = run_cosim(setup, fmu_dir, steps, algorithm, on_row=rec, progress=bar, build=False)
+                result = run_cosim(setup, fmu_dir, steps, algorithm, on_row=rec, progress=bar, build=False,
+                                   max_ticks=max_ticks)
             rec.close()
         except (*USER_ERRORS, KeyboardInterrupt) as exc:
             _failed(folder, rec, exc)
@@ -134,7 +136,8 @@ def run_scenario(
 
 
 def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: str = "gauss-seidel",
-            record_step: float | None = None, figure: bool = True, progress: bool = False) -> dict[str, Any]:
+            record_step: float | None = None, figure: bool = True, progress: bool = False,
+            max_ticks: int = MAX_TICKS) -> dict[str, Any]:
     """Co-simulate any SSP system and record every output; tracking metrics and the
     figure are added when the system has the pmexo signals (``*.theta`` ...)."""
     system = read_ssp(path)
@@ -146,14 +149,14 @@ def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: 
         "version": __version__, "stop_time_s": duration, "base_step_s": system.experiment.base_step,
         "step_sizes_s": {c.name: c.step for c in system.components},
     }
-    Execution.check(system, algorithm)  # before the folder is touched
+    Execution.check(system, algorithm, max_ticks=max_ticks)  # before the folder is touched
     signals = exchanged_outputs(system)
     with RunFolder(out_dir, summary) as folder:
         bar = Progress(duration, progress, system.name)
         rec = None
         try:
             rec = CsvRecorder(folder.file("results.csv"), ("time",) + tuple(signals))
-            result, warnings = run_system(system, algorithm, signals, record_step, rec, bar)
+            result, warnings = run_system(system, algorithm, signals, record_step, rec, bar, max_ticks=max_ticks)
             rec.close()
         except (*USER_ERRORS, KeyboardInterrupt) as exc:
             _failed(folder, rec, exc)

@@ -104,6 +104,7 @@ def test_a_refused_run_touches_no_file_and_no_figure_clears_a_stale_one(fmu_dir,
 
 @pytest.mark.parametrize("args, message", [
     (("--stop-time", "1e300"), "more than the limit of 1e+08"),
+    (("--stop-time", "2", "--max-ticks", "1000"), "more than the limit of 1e+03"),
     (("--mechanics-step", "1e-6"), "more than the limit of 1e+08"),
     (("--engine", "monolithic", "--stop-time", "1e300"), "more than the limit of 1e+08"),
     (("--out", "/proc/pmexo"), "cannot create the output folder"),
