@@ -61,6 +61,11 @@ class Recorder(Observer):
         return np.frombuffer(self._data, dtype=float).reshape(-1, n).copy() if n else np.zeros((0, 0))
 
 
+MAX_RECORD_BYTES = 2 ** 30
+"""The most memory the in-memory copy of a run's records may take (1 GiB): a run that would
+need more is refused before it starts."""
+
+
 def run_system(system: System, algorithm: str = "gauss-seidel", signals: Sequence[str] | None = None,
                record_step: float | None = None, on_row=None, progress=None,
                events: Sequence[TimeEvent] = (), max_ticks: int = MAX_TICKS) -> tuple[RunResult, list[str]]:
@@ -76,5 +81,11 @@ def run_system(system: System, algorithm: str = "gauss-seidel", signals: Sequenc
         raise OrchestrationError(f"record step {record_step!r} s is not a whole multiple of the base step {base!r} s")
     rec = Recorder(signals, every, on_row)
     ex = Execution(system, algorithm, observers=[rec], events=events, max_ticks=max_ticks)
+    n_bytes = (ex.n_ticks // every + 1) * (1 + (len(signals) if signals is not None else len(ex.index))) * 8
+    if n_bytes > MAX_RECORD_BYTES:
+        raise OrchestrationError(
+            f"recording {n_bytes / 2 ** 30:.3g} GiB in memory is more than the limit of "
+            f"{MAX_RECORD_BYTES / 2 ** 30:g} GiB: record fewer signals, less often (a longer record step), "
+            "or a shorter run")
     ex.run(progress)
     return RunResult(rec.columns, rec.data(), ex.wall_time), ex.warnings

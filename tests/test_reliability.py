@@ -233,3 +233,15 @@ def test_a_full_disk_keeps_whole_rows_and_says_so(tmp_path):
         assert "No space left on device" in summary["error"]
     finally:
         subprocess.run(["umount", str(disk)], capture_output=True)
+
+
+def test_a_recording_too_large_for_memory_is_refused_before_it_starts(probe_fmu):
+    from orchestration.errors import OrchestrationError
+    from orchestration.run import run_system
+
+    s = System("long", [Component("a", probe_fmu, 1e-3)], [], Experiment(0.0, 5e4, 1e-3))
+    t0 = time.perf_counter()
+    with pytest.raises(OrchestrationError, match="GiB in memory is more than the limit of 1 GiB"):
+        run_system(s)
+    assert time.perf_counter() - t0 < 5
+    run_system(System("short", [Component("a", probe_fmu, 1e-3)], [], Experiment(0.0, 0.01, 1e-3)))
