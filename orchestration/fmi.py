@@ -17,6 +17,7 @@ import atexit
 import os
 import shutil
 import tempfile
+import time
 from ctypes import byref
 from typing import Iterable, Sequence
 
@@ -38,6 +39,14 @@ def _cleanup() -> None:
         shutil.rmtree(d, ignore_errors=True)
 
 
+def remove_private_tempdirs(pid: int) -> None:
+    """Remove the private folders of a process known to have ended (e.g. a killed worker)."""
+    root = tempfile.gettempdir()
+    for name in os.listdir(root):
+        if name.startswith("pmexo_") and name.split("_")[2:3] == [str(pid)]:
+            shutil.rmtree(os.path.join(root, name), ignore_errors=True)
+
+
 def private_tempdir(kind: str = "fmus") -> str:
     """A fresh private folder (mode 0700) ``pmexo_<kind>_<pid>_*`` named after this process;
     folders of the same kind left by processes that no longer run (killed before they
@@ -50,10 +59,14 @@ def private_tempdir(kind: str = "fmus") -> str:
         pid = name[len(prefix):].split("_", 1)[0]
         if not pid.isdigit() or int(pid) == os.getpid():
             continue
+        path = os.path.join(root, name)
         try:
             os.kill(int(pid), 0)
         except ProcessLookupError:
-            shutil.rmtree(os.path.join(root, name), ignore_errors=True)
+            # an hour old as well: a process of another PID namespace sharing this folder may
+            # carry the same number and still run
+            if time.time() - os.path.getmtime(path) > 3600:
+                shutil.rmtree(path, ignore_errors=True)
         except PermissionError:
             pass  # another user's process: alive, and not ours to clean
     return tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}_")
@@ -81,6 +94,10 @@ class LogRecord(tuple):
     @property
     def status(self) -> str:
         return self[1]
+
+    @property
+    def category(self) -> str:
+        return self[2]
 
     @property
     def message(self) -> str:
@@ -126,14 +143,16 @@ def _dispatch(component, instance, status, category, message) -> None:
     record = LogRecord((name, status_label(status), category.decode("utf-8", "replace") if category else "",
                         message.decode("utf-8", "replace") if message else ""))
     target = _LIVE.get(name)
-    if target is not None:
-        target.log.append(record)
-    else:
-        _ORPHANS.append(record)
+    log = target.log if target is not None else _ORPHANS
+    log.append(record)
+    if len(log) > MAX_LOG:  # a chatty FMU: keep the newest half
+        del log[:MAX_LOG // 2]
 
 
 _ORPHANS: list[LogRecord] = []
-"""Messages whose instance name matches no live instance (kept, never dropped)."""
+"""Messages whose instance name matches no live instance (the newest :data:`MAX_LOG`)."""
+MAX_LOG = 20_000
+"""The most log records kept per instance."""
 
 
 class FmuInstance:
@@ -150,12 +169,16 @@ class FmuInstance:
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.log: list[LogRecord] = []
         self._fatal = False
+        self._error = False
         self._freed = False
         self._instantiated = False
-        self.slave = FMU2Slave(
-            guid=self.md.guid, unzipDirectory=unzipped(fmu_path),
-            modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name,
-        )
+        try:
+            self.slave = FMU2Slave(
+                guid=self.md.guid, unzipDirectory=unzipped(fmu_path),
+                modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name,
+            )
+        except Exception as exc:  # fmpy raises a bare Exception when the binary for this platform is missing
+            raise OrchestrationError(f"{instance_name}: cannot load {fmu_path}: {exc}") from None
         self._callbacks = self._make_callbacks()
         _LIVE[instance_name] = self
         try:
@@ -189,7 +212,9 @@ class FmuInstance:
         except FMICallException as exc:
             if exc.status == 4:
                 self._fatal = True
-            raise status_error(self.name, function, time, exc, self.log[mark:]) from None
+            elif exc.status == 3:
+                self._error = True
+            raise status_error(self.name, function, time, exc, self.log[mark:] or _ORPHANS[-5:]) from None
 
     def vrs(self, names: Iterable[str]) -> list[int]:
         out = []
@@ -256,7 +281,10 @@ class FmuInstance:
             del _LIVE[self.name]
         if not self._instantiated or self._fatal:
             return  # FMI 2.0: after fmi2Fatal no further call is allowed
-        for function, call in (("fmi2Terminate", self.slave.terminate), ("fmi2FreeInstance", self.slave.freeInstance)):
+        calls = [("fmi2FreeInstance", self.slave.freeInstance)]
+        if not self._error:  # FMI 2.0: after fmi2Error only fmi2Reset or fmi2FreeInstance
+            calls.insert(0, ("fmi2Terminate", self.slave.terminate))
+        for function, call in calls:
             try:
                 call()
             except Exception as exc:  # freeing must go on; the failure is recorded

@@ -565,8 +565,11 @@ class Execution:
             inst.setup(self.start_time, self.start_time + self.n_ticks * self.base_step)
 
     def free(self) -> None:
-        for inst in self.instances.values():
+        for name, inst in self.instances.items():
             inst.free()
+            for r in getattr(inst, "log", ())[-5:]:
+                if getattr(r, "category", "") == "host":  # what failed while freeing, said
+                    self.warnings.append(f"{name}: {r.message}")
 
     def run(self, progress: Callable[[float], None] | None = None) -> None:
         """Initialize, run every tick to the stop time, terminate; free on every path."""
@@ -590,7 +593,7 @@ class Execution:
             obs = [(ob, max(1, ob.every)) for ob in self.observers]
             values = self.values
             h, start, n = self.base_step, self.start_time, self.n_ticks
-            progress_every = max(1, n // 200)
+            progress_every = max(1, min(n // 200, 1000))  # also how often a stop request is seen
             for k in range(n + 1):
                 t = start + k * h
                 self.tick, self.time = k, t

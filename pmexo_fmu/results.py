@@ -46,7 +46,12 @@ class CsvRecorder:
         """Time (first column) of the last row on disk."""
         self._pending_time: float | None = None
         self._lines.append(",".join(columns) + "\n")
-        self._write()
+        try:
+            self._write()
+        except PmexoError:
+            os.close(self._fd)
+            self._fd = None
+            raise
 
     def __call__(self, row: Sequence[float]) -> None:
         self._lines.append(",".join(repr(float(v)) for v in row) + "\n")
@@ -64,7 +69,10 @@ class CsvRecorder:
                 n = os.write(self._fd, view)
                 view = view[n:]
         except OSError as exc:
-            os.ftruncate(self._fd, self._size)  # back to the last whole row
+            try:
+                os.ftruncate(self._fd, self._size)  # back to the last whole row
+            except OSError:
+                pass  # the file keeps a torn last line; the error below says where the whole rows end
             self._pending_rows = 0
             where = f"up to t = {self.last_time:.6g} s" if self.last_time is not None else "none"
             raise PmexoError(f"cannot write {self.path}: {exc.strerror or exc}; it keeps {self.rows} whole "

@@ -74,14 +74,19 @@ class RunFolder:
                     from None
             raise
         self._fd = fd
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
-        for name in RUN_FILES:
-            try:
-                os.remove(self.file(name))
-            except FileNotFoundError:
-                pass
-        self.write_summary(status="running")
+        try:
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+            for name in RUN_FILES:
+                try:
+                    os.remove(self.file(name))
+                except FileNotFoundError:
+                    pass
+            self.write_summary(status="running")
+        except OSError as exc:
+            self._release()
+            raise PmexoError(f"cannot prepare the output folder {self.path!r}: {exc.strerror or exc}"
+                             f"{f' ({exc.filename})' if exc.filename else ''}") from None
         return self
 
     def write_summary(self, **fields) -> None:
@@ -93,12 +98,20 @@ class RunFolder:
             fh.write("\n")
         os.replace(tmp, self.file("summary.json"))
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            if exc is not None and self.summary.get("status") == "running":
+                # an error nobody reported (a figure that could not be drawn, ...): the summary says so
+                self.write_summary(status="failed", error=str(exc) or type(exc).__name__)
+        except OSError:
+            pass  # the original error goes on; the folder cannot be written any more
+        finally:
+            self._release()
+
+    def _release(self) -> None:
+        # The lock file stays: unlinking it before the lock is released would let a run that
+        # opened it and one that creates a new one hold the folder at the same time.
         if self._fd is not None:
-            try:
-                os.remove(self.file(LOCK))
-            except OSError:
-                pass  # the folder went away or became read-only: the lock dies with the descriptor
             os.close(self._fd)  # releases the lock
             self._fd = None
 
@@ -130,8 +143,8 @@ class StopRequest:
     @staticmethod
     def _handler(signum, frame) -> None:
         name = signal.Signals(signum).name
-        if StopRequest.requested == "SIGINT" and name == "SIGINT":
-            raise Interrupted(name)  # a second Ctrl-C: at once
+        if StopRequest.requested is not None:
+            raise Interrupted(name)  # a second signal: at once
         StopRequest.requested = name
 
     @staticmethod
@@ -140,7 +153,9 @@ class StopRequest:
         if StopRequest.requested is not None:
             raise Interrupted(StopRequest.requested)
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, exc, tb) -> None:
         for sig, old in self._old.items():
             signal.signal(sig, old)
-        StopRequest.requested = None
+        requested, StopRequest.requested = StopRequest.requested, None
+        if exc_type is None and requested is not None:
+            raise Interrupted(requested)  # a command that never checked: it still ends as interrupted

@@ -27,7 +27,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from orchestration.fmi import private_tempdir
+from orchestration.fmi import private_tempdir, remove_private_tempdirs
 
 from .cosim import run_cosim
 from .errors import PmexoError
@@ -192,6 +192,8 @@ def _run_local(tasks, jobs, fmu_dir, progress, runner=run_task) -> list[Outcome]
                     if proc.is_alive():  # it sent its result but does not exit
                         proc.kill()
                         proc.join()
+                    if proc.exitcode != 0:  # killed or died: its folders were never cleaned
+                        remove_private_tempdirs(proc.pid)
                     if outcome is None:
                         outcome = Outcome(task.name, task.scenario, dict(task.overrides), "failed", {},
                                           f"the worker process died (exit code {proc.exitcode})")
@@ -205,6 +207,7 @@ def _run_local(tasks, jobs, fmu_dir, progress, runner=run_task) -> list[Outcome]
             proc.kill()
             proc.join()
             conn.close()
+            remove_private_tempdirs(proc.pid)
     return [results[i] for i in range(len(tasks))]
 
 
@@ -286,21 +289,27 @@ class _Rows:
 
     def __init__(self, path: str):
         self.path = path
-        self.fh = None
-        self.writer = None
+        self.rows: list[dict] = []
+        self.columns: list[str] = []
 
     def add(self, outcome: Outcome) -> None:
-        row = _flat(outcome)
-        if self.writer is None:
-            self.fh = open(self.path, "w", newline="")
-            self.writer = csv.DictWriter(self.fh, fieldnames=list(row), extrasaction="ignore", restval="")
-            self.writer.writeheader()
-        self.writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
-        self.fh.flush()
+        row = {k: ("" if v is None else v) for k, v in _flat(outcome).items()}
+        self.rows.append(row)
+        new = [k for k in row if k not in self.columns]
+        self.columns += new
+        # a row with new columns (the first run failed, this one has metrics) rewrites the file
+        mode = "w" if new or len(self.rows) == 1 else "a"
+        tmp = self.path + ".tmp" if mode == "w" else self.path
+        with open(tmp, mode, newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=self.columns, restval="")
+            if mode == "w":
+                w.writeheader()
+                w.writerows(self.rows)
+            else:
+                w.writerow(row)
+        if mode == "w":
+            os.replace(tmp, self.path)
 
-    def close(self) -> None:
-        if self.fh is not None:
-            self.fh.close()
 
 
 def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dict[str, Any] | None = None,
@@ -335,11 +344,8 @@ def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dic
     try:
         outcomes = run_batch(tasks, jobs, scheduler, fmu_dir, on_outcome)
     except KeyboardInterrupt:
-        rows.close()
         write_table([finished[t.name] for t in tasks if t.name in finished], out_dir)
         raise
-    finally:
-        rows.close()
     write_table(outcomes, out_dir)
     return outcomes
 

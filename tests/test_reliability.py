@@ -60,7 +60,8 @@ def test_two_runs_into_one_folder_the_second_is_refused(fmu_dir, tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "ok" and summary["stop_time_s"] == 10.0
     assert whole_rows(out / "results.csv") == summary["rows"] == 1001
-    assert not (out / ".pmexo.lock").exists()
+    # the lock was released with the run: the folder takes a new one
+    assert pmexo("run", "gait", "--stop-time", "1", "--out", str(out), "--fmu-dir", str(fmu_dir)).returncode == 0
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
@@ -172,15 +173,26 @@ def test_study_options_that_cannot_work_are_refused_in_one_line(fmu_dir, tmp_pat
 
 
 def test_an_interrupted_sweep_keeps_the_runs_that_finished(fmu_dir, tmp_path):
+    import glob
+    import tempfile
+
     out = tmp_path / "sweep"
+    before = set(glob.glob(os.path.join(tempfile.gettempdir(), "pmexo_*")))
     proc = subprocess.Popen([PMEXO, "sweep", "compliance", "--grid", "p0_kpa=180,200,220,240,260,280,300,320",
                              "--set", "cycles=1", "--set", "settle_cycles=0", "--jobs", "1", "--out", str(out),
                              "--fmu-dir", str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
-    while time.time() < deadline:
-        if (out / "sweep.csv").exists() and len((out / "sweep.csv").read_text().splitlines()) >= 3:
+
+    def worker_folders():
+        return [d for d in set(glob.glob(os.path.join(tempfile.gettempdir(), "pmexo_fmus_*"))) - before
+                if os.path.basename(d).split("_")[2] != str(proc.pid)]
+
+    while time.time() < deadline:  # two runs done, and a worker busy with the next one
+        if (out / "sweep.csv").exists() and len((out / "sweep.csv").read_text().splitlines()) >= 3 \
+                and worker_folders():
             break
-        time.sleep(0.05)
+        time.sleep(0.02)
+    assert worker_folders()
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
@@ -188,18 +200,11 @@ def test_an_interrupted_sweep_keeps_the_runs_that_finished(fmu_dir, tmp_path):
     kept = json.loads((out / "sweep.json").read_text())
     assert 2 <= len(kept) < 8 and all(k["status"] == "ok" for k in kept)
     assert whole_rows(out / "sweep.csv") == len(kept)
-    # no worker is left behind, and no private folder of a dead process outlives the next start
-    import glob
-    import tempfile
-
-    from orchestration.fmi import private_tempdir
-
-    fresh = private_tempdir()
-    pids = [os.path.basename(d).split("_")[2] for d in glob.glob(os.path.join(tempfile.gettempdir(), "pmexo_fmus_*"))]
-    for pid in pids:
-        if pid.isdigit() and int(pid) != os.getpid():
-            os.kill(int(pid), 0)  # each belongs to a live process
-    os.rmdir(fresh)
+    # the killed workers' private folders went with them
+    after = set(glob.glob(os.path.join(tempfile.gettempdir(), "pmexo_*")))
+    for d in after - before:
+        pid = os.path.basename(d).split("_")[2]
+        os.kill(int(pid), 0)  # raises if a folder of a dead process was left
 
 
 def test_the_private_folders_of_a_killed_process_are_removed_at_the_next_start(tmp_path):
@@ -210,9 +215,13 @@ def test_the_private_folders_of_a_killed_process_are_removed_at_the_next_start(t
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
     left = tempfile.mkdtemp(prefix=f"pmexo_fmus_{dead.pid}_")
+    recent = tempfile.mkdtemp(prefix=f"pmexo_fmus_{dead.pid}_")
     open(os.path.join(left, "KneeLoad.fmu"), "w").close()
+    os.utime(left, (time.time() - 7200, time.time() - 7200))  # left two hours ago
     mine = private_tempdir()
     assert not os.path.exists(left) and os.path.isdir(mine)
+    assert os.path.isdir(recent)  # an hour's grace: the number may be a live process of another namespace
+    os.rmdir(recent)
     assert os.path.basename(mine).startswith(f"pmexo_fmus_{os.getpid()}_")
     os.rmdir(mine)
 
@@ -245,3 +254,42 @@ def test_a_recording_too_large_for_memory_is_refused_before_it_starts(probe_fmu)
         run_system(s)
     assert time.perf_counter() - t0 < 5
     run_system(System("short", [Component("a", probe_fmu, 1e-3)], [], Experiment(0.0, 0.01, 1e-3)))
+
+
+def test_a_signal_to_a_command_that_never_checks_still_ends_it_as_interrupted():
+    from pmexo_fmu.rundir import Interrupted, StopRequest
+
+    with pytest.raises(Interrupted) as info:
+        with StopRequest():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.01)
+    assert info.value.exit_code == 143
+    with pytest.raises(Interrupted):  # a second signal stops at once
+        with StopRequest():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.01)
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)
+            pytest.fail("the second signal did not stop")
+
+
+def test_an_unreported_error_still_marks_the_summary(tmp_path):
+    from pmexo_fmu.rundir import RunFolder
+
+    with pytest.raises(RuntimeError):
+        with RunFolder(str(tmp_path / "r"), {"scenario": "x"}):
+            raise RuntimeError("figure could not be drawn")
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert s["status"] == "failed" and s["error"] == "figure could not be drawn"
+
+
+def test_setting_an_output_is_refused(fmu_dir):
+    from helpers import InProcess
+
+    from pmexo_fmu.fmus.control import Sensors
+
+    s = InProcess(Sensors)
+    vr = s.by_name["theta_meas"].value_reference
+    s.slave.set_real([vr], [2.5])
+    assert s.get("theta_meas") == 0.0
+    assert any("'theta_meas' is an output: it cannot be set" in m for m in s.messages)

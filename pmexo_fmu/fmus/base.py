@@ -278,11 +278,13 @@ class PmexoSlave(Fmi2Slave):
 
     # -- value references: an unknown one is a logged fault, never an exception ------------------
 
-    def _checked(self, vrs, kind: str, typ) -> bool:
+    def _checked(self, vrs, kind: str, typ, setting: bool = False) -> bool:
         for vr in vrs:
             var = self.vars.get(vr)
-            if var is None or not isinstance(var, typ):
-                what = "no variable" if var is None else f"variable {var.name!r} is not {kind}"
+            settable = var is not None and var.causality in (Fmi2Causality.input, Fmi2Causality.parameter)
+            if var is None or not isinstance(var, typ) or (setting and not settable):
+                what = ("no variable" if var is None else f"variable {var.name!r} is not {kind}"
+                        if not isinstance(var, typ) else f"{var.name!r} is an {var.causality.name}: it cannot be set")
                 self._fault("value_reference", f"fmi2Get/Set{kind} with value reference {vr}: {what} "
                                                f"(at t = {fmt_time(self.time)} s)")
                 return False
@@ -301,19 +303,19 @@ class PmexoSlave(Fmi2Slave):
         return super().get_string(vrs) if self._checked(vrs, "String", String) else [""] * len(vrs)
 
     def set_real(self, vrs, values):
-        if self._checked(vrs, "Real", Real):
+        if self._checked(vrs, "Real", Real, setting=True):
             super().set_real(vrs, values)
 
     def set_integer(self, vrs, values):
-        if self._checked(vrs, "Integer", Integer):
+        if self._checked(vrs, "Integer", Integer, setting=True):
             super().set_integer(vrs, values)
 
     def set_boolean(self, vrs, values):
-        if self._checked(vrs, "Boolean", Boolean):
+        if self._checked(vrs, "Boolean", Boolean, setting=True):
             super().set_boolean(vrs, values)
 
     def set_string(self, vrs, values):
-        if self._checked(vrs, "String", String):
+        if self._checked(vrs, "String", String, setting=True):
             super().set_string(vrs, values)
 
     # -- subclass hooks -----------------------------------------------------------

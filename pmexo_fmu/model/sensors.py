@@ -74,8 +74,8 @@ class SensorParams:
             v = getattr(self, name)
             require(o, name, v, 0.0 < v < nyquist,
                     f"must be > 0 and below the Nyquist rate {nyquist:g} Hz of the {1.0 / self.period:g} Hz sampling")
-        require(o, "seed", self.seed, isinstance(self.seed, int) and 0 <= self.seed < 2 ** 63,
-                "must be an integer in [0, 2^63)")
+        require(o, "seed", self.seed, isinstance(self.seed, int) and 0 <= self.seed < 2 ** 31,
+                "must be an integer in [0, 2^31) (an FMI Integer)")
 
 
 class Butterworth2(NamedTuple):
