@@ -322,7 +322,7 @@ def _run(args) -> int:
         if args.debug:
             raise
         print(f"pmexo: run failed: {exc}", file=sys.stderr)
-        if out:
+        if out and args.command == "run":
             print(f"pmexo: what was recorded before the failure is in {out}/results.csv", file=sys.stderr)
         return 1
     _print_summary(summary, out, not args.no_figure)
