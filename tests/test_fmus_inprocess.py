@@ -276,3 +276,27 @@ def test_two_instances_keep_their_own_parameters():
         a.step(1e-3)
         b.step(1e-3)
     assert a.get("theta") == pytest.approx(4 * b.get("theta"), rel=1e-12)
+
+
+def _sample_times(step, n):
+    c = InProcess(SlidingModeController)
+    times, prev = [], None
+    for k in range(n):
+        c.set(**{**_controller_inputs(), "theta": 0.3 + 0.01 * k})
+        a = c.get("sigma1")
+        if a != prev:
+            times.append(round(c.time, 9))
+            prev = a
+        assert c.step(step)
+    return times, [m for m in c.messages if "sampling period" in m]
+
+
+def test_a_host_step_that_does_not_divide_the_period_samples_late_with_one_warning():
+    times, warnings = _sample_times(0.003, 30)
+    assert times[:7] == [0.0, 0.012, 0.021, 0.03, 0.042, 0.051, 0.06]  # the first point at or after each 10 ms
+    assert len(warnings) == 1 and "0.003 s does not divide the sampling period 0.01 s" in warnings[0]
+    assert "100 Hz on average" in warnings[0]
+    times, warnings = _sample_times(0.02, 5)
+    assert times == [0.0, 0.02, 0.04, 0.06, 0.08] and "at 50 Hz instead of 100 Hz" in warnings[0]
+    times, warnings = _sample_times(0.002, 20)
+    assert times[:4] == [0.0, 0.01, 0.02, 0.03] and warnings == []

@@ -351,11 +351,15 @@ class PmexoSlave(Fmi2Slave):
 class SampledSlave(PmexoSlave):
     """A discrete-time stage sampled every :meth:`sample_period` s from the start time.
 
-    At a communication point on a sample instant the outputs are computed from the
-    inputs of that instant (direct feedthrough: a master that orders the exchange sees
-    no extra delay); between samples they hold (zero-order hold). The state the sample
-    produced is committed when the step from that instant is taken, so reading the
-    outputs several times never advances it. Subclasses implement:
+    Sample instants are ``start + k * period``. A sample is taken at the first
+    communication point at or after each sample instant: exactly on it when the
+    host's step divides the period (the usual case), otherwise up to one host step
+    late, with one warning at the first step that gives the resulting rate. At a
+    sample the outputs are computed from the inputs of that instant (direct
+    feedthrough: a master that orders the exchange sees no extra delay); between
+    samples they hold (zero-order hold). The state the sample produced is committed
+    when the step from that instant is taken, so reading the outputs several times
+    never advances it. Subclasses implement:
 
     1. ``sample_period()``: the period, s, from the configured parameters;
     2. ``sample()``: set the outputs from the inputs and the committed state, and
@@ -365,13 +369,15 @@ class SampledSlave(PmexoSlave):
 
     def __init__(self, **kwargs):
         self._start = 0.0
+        self._next_sample = 0.0
         self._computed_at = None
         self._pending = None
+        self._rate_checked = False
         super().__init__(**kwargs)
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         super().setup_experiment(start_time, stop_time, tolerance)
-        self._start = float(start_time)
+        self._start = self._next_sample = float(start_time)
 
     def sample_period(self) -> float:
         raise NotImplementedError
@@ -383,8 +389,7 @@ class SampledSlave(PmexoSlave):
         """Make the state of the last sample the committed one."""
 
     def _at_sample(self) -> bool:
-        n = (self.time - self._start) / self.sample_period()
-        return abs(n - round(n)) < 1e-6
+        return self.time >= self._next_sample - 1e-6 * self.sample_period()
 
     def compute_outputs(self):
         if not self._at_sample():
@@ -397,8 +402,25 @@ class SampledSlave(PmexoSlave):
             if self._computed_at != self.time:
                 self.compute_outputs()  # a sample whose inputs the host did not set again
             self.commit(self._pending)
+            period = self.sample_period()
+            k = math.floor((self.time - self._start) / period + 1e-6) + 1
+            self._next_sample = self._start + k * period
 
     def do_step(self, current_time, step_size):
+        if not self._rate_checked and self._configured and self._mode == "stepping":
+            self._rate_checked = True
+            period = self.sample_period()
+            n = period / step_size if step_size > 0 else 0.0
+            if n > 0 and abs(n - round(n)) > 1e-6 and step_size < period:
+                steps = math.ceil(n - 1e-6)
+                self._warn_once("rate", (
+                    f"communication step {step_size:g} s does not divide the sampling period {period:g} s: "
+                    f"each sample is taken at the first communication point at or after its instant, up to "
+                    f"{step_size:g} s late ({steps - 1} or {steps} steps apart; {1.0 / period:g} Hz on average)"))
+            elif step_size > period * (1 + 1e-6):
+                self._warn_once("rate", (
+                    f"communication step {step_size:g} s is longer than the sampling period {period:g} s: "
+                    f"this instance samples once per step, at {1.0 / step_size:g} Hz instead of {1.0 / period:g} Hz"))
         ok = super().do_step(current_time, step_size)
         # The outputs hold what the last sample computed: reading them after the step
         # must not recompute them from inputs that belong to the previous instant.
