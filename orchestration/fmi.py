@@ -155,6 +155,28 @@ MAX_LOG = 20_000
 """The most log records kept per instance."""
 
 
+_CALLBACKS: list = []
+
+
+def _callbacks():
+    """The one callback structure of every instance, alive for the whole process: fmpy's
+    logger proxy keeps the last Python logger it was given in a C global, so a logger
+    that could be freed while an FMU still logs would be called after it is gone."""
+    if not _CALLBACKS:
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(_dispatch)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy  # compiled with fmpy; absent from some builds
+
+            addLoggerProxy(byref(cb))
+        except ImportError:  # without the proxy, messages arrive unformatted
+            pass
+        _CALLBACKS.append(cb)
+    return _CALLBACKS[0]
+
+
 class FmuInstance:
     """One instance of an FMI 2.0 co-simulation FMU."""
 
@@ -191,17 +213,7 @@ class FmuInstance:
         self._instantiated = True
 
     def _make_callbacks(self):
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(_dispatch)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy  # compiled with fmpy; absent from some builds
-
-            addLoggerProxy(byref(cb))
-        except ImportError:  # without the proxy, messages arrive unformatted
-            pass
-        return cb
+        return _callbacks()
 
     # -- calls ------------------------------------------------------------------------
 

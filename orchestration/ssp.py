@@ -28,7 +28,9 @@ from defusedxml.common import DefusedXmlException
 
 from .errors import OrchestrationError
 from .fmi import private_tempdir
-from .system import Component, Connection, Experiment, System, describe_fmu, unit_definitions
+from fmpy import read_model_description
+
+from .system import Component, Connection, Experiment, System, describe_fmu, step_gcd, unit_definitions
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -269,8 +271,14 @@ def _parameter_value(p, where):
     raise SspError(f"{where}: parameter {p.get('name')!r} has no ssv:Real, Integer, Boolean or String value")
 
 
-def read_ssp(path: str | os.PathLike) -> System:
-    """A :class:`System` from an ``.ssp`` archive, a folder with ``SystemStructure.ssd``, or an ``.ssd``."""
+def read_ssp(path: str | os.PathLike, step: float | None = None) -> System:
+    """A :class:`System` from an ``.ssp`` archive, a folder with ``SystemStructure.ssd``, or an ``.ssd``.
+
+    Step sizes: a component's ``osp:StepSizeHint``, else its FMU's DefaultExperiment
+    ``stepSize``, else the base step. The base step: ``step`` if given, else the
+    ``osp:FixedStepAlgorithm baseStepSize``, else the greatest common divisor of the
+    components' steps; an SSP that gives none of these is refused, naming ``step``.
+    """
     path = Path(path)
     if not path.exists():
         raise SspError(f"{path}: no such file or folder")
@@ -305,7 +313,7 @@ def read_ssp(path: str | os.PathLike) -> System:
         if archive and base_folder not in fmu.parents:
             raise SspError(f"{where}: source {source!r} points outside the archive")
         hint = _osp_named(el, "StepSizeHint")
-        step = _float(hint, "value", where) if hint is not None else None
+        hinted = _float(hint, "value", where) if hint is not None else None
         params = {}
         for pb in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
             if pb.get("source"):
@@ -318,7 +326,7 @@ def read_ssp(path: str | os.PathLike) -> System:
             for pset in psets:
                 for p in pset.findall("ssv:Parameters/ssv:Parameter", NS):
                     params[p.get("name")] = _parameter_value(p, where)
-        components.append(Component(cname, str(fmu), step if step is not None else -1.0, params))
+        components.append(Component(cname, str(fmu), hinted if hinted is not None else -1.0, params))
     connections = []
     for el in sys_el.findall("ssd:Connections/ssd:Connection", NS):
         attrs = [el.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector")]
@@ -332,13 +340,24 @@ def read_ssp(path: str | os.PathLike) -> System:
     start = _float(de, "startTime", f"{ssd}: DefaultExperiment", 0.0) if de is not None else 0.0
     stop = _float(de, "stopTime", f"{ssd}: DefaultExperiment", 10.0) if de is not None else 10.0
     fixed = _osp_named(de, "FixedStepAlgorithm") if de is not None else None
-    hints = [c.step for c in components if c.step > 0]
-    if fixed is not None:
+    for c in components:  # no hint: the FMU's own default step, if it gives one
+        if c.step <= 0 and os.path.isfile(c.fmu):
+            try:
+                default = read_model_description(c.fmu).defaultExperiment
+            except Exception:  # an unreadable FMU is reported by the system check, by name
+                default = None
+            if default is not None and default.stepSize:
+                c.step = float(default.stepSize)
+    steps = [c.step for c in components if c.step > 0]
+    if step is not None:
+        base = float(step)
+    elif fixed is not None:
         base = _float(fixed, "baseStepSize", f"{ssd}: FixedStepAlgorithm")
-    elif hints:
-        base = min(hints)
+    elif steps:
+        base = step_gcd(steps)
     else:
-        raise SspError(f"{ssd}: no base step (osp:FixedStepAlgorithm) and no step size hints")
+        raise SspError(f"{ssd}: no base step: the file has no osp:FixedStepAlgorithm and no step size hints, and "
+                       "its FMUs give no default step; give one (pmexo run --ssp FILE --step SECONDS)")
     for c in components:
         if c.step <= 0:
             c.step = base  # libcosim: no hint means every base step

@@ -148,6 +148,18 @@ def output_dependencies(info: dict[str, VariableInfo], output: str) -> list[str]
     return [d for d in deps if info[d].causality == "input"]
 
 
+def step_gcd(steps) -> float:
+    """The greatest common divisor of step sizes (s), to the nanosecond: the base step on
+    which every one of them is a whole number of ticks."""
+    ns = []
+    for h in steps:
+        n = round(h * 1e9)
+        if n < 1 or abs(n * 1e-9 - h) > 1e-6 * h:
+            raise SystemDefinitionError([f"step size {h!r} s is not a whole number of nanoseconds"])
+        ns.append(n)
+    return math.gcd(*ns) * 1e-9
+
+
 def _multiple(value: float, base: float) -> int | None:
     n = round(value / base)
     if n >= 1 and abs(n * base - value) <= 1e-9 * max(abs(value), base):

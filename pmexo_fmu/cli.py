@@ -139,8 +139,8 @@ def main(argv: list[str] | None = None) -> int:
     g = run.add_argument_group("monolithic engine")
     g.add_argument("--integrator", choices=INTEGRATORS, help="plant integrator (rk4)")
     g.add_argument("--step", type=_positive_float,
-                   help="RK4 step, s; must divide the controller period, and with sensors=realistic the 1 ms "
-                        "sensing period (0.001)")
+                   help="RK4 step, s (monolithic; must divide the controller period, and with sensors=realistic "
+                        "the 1 ms sensing period; 0.001); with --ssp: the base step of an SSP that gives none")
     run.add_argument("--no-figure", action="store_true", help="do not draw tracking.png")
 
     sc = sub.add_parser("scenarios", help="list the scenarios and their parameters")
@@ -305,7 +305,7 @@ def _run(args) -> int:
                 raise PmexoError("give a scenario or --ssp FILE, not both")
             out = out or os.path.join("results", os.path.splitext(os.path.basename(args.ssp.rstrip("/")))[0])
             summary = run_ssp(args.ssp, out, args.stop_time, args.algorithm, figure=not args.no_figure,
-                              progress=True, max_ticks=args.max_ticks)
+                              progress=True, max_ticks=args.max_ticks, step=args.step)
         else:
             if not args.scenario:
                 raise PmexoError("give a scenario (one of: " + ", ".join(SCENARIOS) + ") or --ssp FILE")

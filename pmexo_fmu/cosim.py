@@ -15,7 +15,7 @@ from typing import Sequence
 
 from orchestration.master import MAX_TICKS, TimeEvent
 from orchestration.run import RunResult, run_system
-from orchestration.system import Component, Connection, Experiment, System
+from orchestration.system import Component, Connection, Experiment, System, step_gcd
 
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
@@ -37,14 +37,14 @@ class StepSizes:
     controller: float | None = None
     """SlidingModeController and GaitReference; None: the controller's period."""
     base: float | None = None
-    """The master's tick; None: the smallest of the others."""
+    """The master's tick; None: the greatest common divisor of the others."""
     sensors: float | None = None
     """Sensors; None: the sensing period (1 kHz)."""
 
     def resolved(self, period: float, sensor_period: float = 1.0e-3) -> "StepSizes":
         ctrl = self.controller if self.controller is not None else period
         sens = self.sensors if self.sensors is not None else sensor_period
-        base = self.base if self.base is not None else min(self.pneumatics, self.mechanics, ctrl, sens)
+        base = self.base if self.base is not None else step_gcd((self.pneumatics, self.mechanics, ctrl, sens))
         return StepSizes(self.pneumatics, self.mechanics, ctrl, base, sens)
 
 

@@ -137,10 +137,10 @@ def run_scenario(
 
 def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: str = "gauss-seidel",
             record_step: float | None = None, figure: bool = True, progress: bool = False,
-            max_ticks: int = MAX_TICKS) -> dict[str, Any]:
+            max_ticks: int = MAX_TICKS, step: float | None = None) -> dict[str, Any]:
     """Co-simulate any SSP system and record every output; tracking metrics and the
     figure are added when the system has the pmexo signals (``*.theta`` ...)."""
-    system = read_ssp(path)
+    system = read_ssp(path, step)
     if stop_time is not None:
         system.experiment.stop = system.experiment.start + stop_time
     duration = system.experiment.stop - system.experiment.start

@@ -34,7 +34,7 @@ def test_run_writes_results_summary_and_figure(tmp_path, capsys):
     (["run", "gait", "--engine", "monolithic", "--step", "0.004", "--stop-time", "1"],
      "not a whole multiple of the integration step"),
     (["run", "gait", "--step", "0.0005"], "--integrator and --step apply to the monolithic engine"),
-    (["run", "gait", "--pneumatics-step", "1.5", "--stop-time", "1"], "is not a whole multiple of the base step"),
+    (["run", "gait", "--pneumatics-step", "1.5", "--stop-time", "1"], "is not a whole multiple of its step 0.0015 s"),
     (["run"], "give a scenario"),
     (["run", "compliance", "--set", "p0_kpa=700"], "not below the supply pressure"),
     (["scenarios", "nowhere"], "unknown scenario"),

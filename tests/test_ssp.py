@@ -176,3 +176,41 @@ def test_a_bad_parameter_value_is_an_ssp_error(tmp_path):
            "</ssd:Component></ssd:Elements></ssd:System></ssd:SystemStructureDescription>")
     with pytest.raises(SspError, match="'2.5' is not an integer"):
         read_ssp(_ssp(tmp_path, ssd))
+
+
+def _strip_osp(src, dest):
+    """The same SSP without any OSP annotation (what a plain SSP tool writes)."""
+    import re
+
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w") as zout:
+        for name in zin.namelist():
+            data = zin.read(name)
+            if name == "SystemStructure.ssd":
+                data = re.sub(rb"<ssd:Annotations>.*?</ssd:Annotations>", b"", data, flags=re.S)
+                assert b"osp:" not in data
+            zout.writestr(name, data)
+    return dest
+
+
+def test_a_plain_ssp_runs_on_its_fmus_default_steps_or_on_step(gait, tmp_path, probe_fmu):
+    from orchestration.system import Component, Connection, Experiment, System
+
+    plain = read_ssp(_strip_osp(export_ssp(gait, tmp_path / "gait.ssp"), tmp_path / "plain.ssp"))
+    steps = {c.name: c.step for c in plain.components}
+    assert steps == {c.name: c.step for c in gait.components}  # each FMU's DefaultExperiment step
+    assert plain.experiment.base_step == pytest.approx(1e-3)
+    a, _ = run_system(gait, signals=["knee.theta"])
+    b, _ = run_system(plain, signals=["knee.theta"])
+    assert np.array_equal(a.data, b.data)
+    # FMUs that give no default step: refused, naming the flag; with it, they run
+    bare = System("bare", [Component("a", probe_fmu, 2e-3), Component("b", probe_fmu, 5e-3)],
+                  [Connection("a.y", "b.u")], Experiment(0.0, 0.1, 1e-3))
+    stripped = _strip_osp(export_ssp(bare, tmp_path / "bare.ssp"), tmp_path / "bare-plain.ssp")
+    with pytest.raises(SspError, match=r"--step SECONDS"):
+        read_ssp(stripped)
+    s = read_ssp(stripped, step=1e-3)
+    assert [c.step for c in s.components] == [1e-3, 1e-3] and s.experiment.base_step == 1e-3
+    run_system(s)
+    # with their hints the base step is the greatest common divisor, not the smallest step
+    assert read_ssp(export_ssp(System("h", bare.components, bare.connections, Experiment(0.0, 0.1, 1e-3)),
+                               tmp_path / "h.ssp")).experiment.base_step == 1e-3
