@@ -70,6 +70,22 @@ def _failed(folder: RunFolder, rec: CsvRecorder | None, exc: BaseException) -> N
         exc.add_note(f"summary.json could not be written: {write_exc}")
 
 
+def _recorded(folder: RunFolder, columns, bar: Progress, simulate):
+    """``simulate(recorder, progress)`` with its rows streamed to ``results.csv``; a failure or
+    an interrupt is written into the summary with what was kept, then re-raised."""
+    rec = None
+    try:
+        rec = CsvRecorder(folder.file("results.csv"), columns)
+        out = simulate(rec, bar)
+        rec.close()
+        return out
+    except (*USER_ERRORS, KeyboardInterrupt) as exc:
+        _failed(folder, rec, exc)
+        raise
+    finally:
+        bar.close()
+
+
 def run_scenario(
     name: str,
     out_dir: str,
@@ -116,21 +132,13 @@ def run_scenario(
         ensure_fmus(fmu_dir, log=(lambda m: print(f"pmexo: {m}", file=sys.stderr)) if progress else None)
         Execution.check(scenario_system(setup, fmu_dir, steps), algorithm, max_ticks=max_ticks)  # before any file
     with RunFolder(out_dir, summary) as folder:
-        bar = Progress(setup.stop_time, progress, name)
-        rec = None
-        try:
-            rec = CsvRecorder(folder.file("results.csv"), COLUMNS)
+        def simulate(rec, bar):
             if engine == "monolithic":
-                result = run_monolithic(setup, integrator=integrator, step=step, on_row=rec, progress=bar)
-            else:
-                result = run_cosim(setup, fmu_dir, steps, algorithm, on_row=rec, progress=bar, build=False,
-                                   max_ticks=max_ticks)
-            rec.close()
-        except (*USER_ERRORS, KeyboardInterrupt) as exc:
-            _failed(folder, rec, exc)
-            raise
-        finally:
-            bar.close()
+                return run_monolithic(setup, integrator=integrator, step=step, on_row=rec, progress=bar)
+            return run_cosim(setup, fmu_dir, steps, algorithm, on_row=rec, progress=bar, build=False,
+                             max_ticks=max_ticks)
+
+        result = _recorded(folder, COLUMNS, Progress(setup.stop_time, progress, name), simulate)
         summary.update(summarise(setup, result.columns, result.data, result.wall_time))
         return _finish(folder, summary, result, figure, f"{name} ({engine})")
 
@@ -152,17 +160,9 @@ def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: 
     Execution.check(system, algorithm, max_ticks=max_ticks)  # before the folder is touched
     signals = exchanged_outputs(system)
     with RunFolder(out_dir, summary) as folder:
-        bar = Progress(duration, progress, system.name)
-        rec = None
-        try:
-            rec = CsvRecorder(folder.file("results.csv"), ("time",) + tuple(signals))
-            result, warnings = run_system(system, algorithm, signals, record_step, rec, bar, max_ticks=max_ticks)
-            rec.close()
-        except (*USER_ERRORS, KeyboardInterrupt) as exc:
-            _failed(folder, rec, exc)
-            raise
-        finally:
-            bar.close()
+        result, warnings = _recorded(
+            folder, ("time",) + tuple(signals), Progress(duration, progress, system.name),
+            lambda rec, bar: run_system(system, algorithm, signals, record_step, rec, bar, max_ticks=max_ticks))
         summary.update(status="ok", warnings=warnings, wall_time_s=result.wall_time,
                        real_time_factor=duration / result.wall_time if result.wall_time > 0 else float("inf"),
                        rows=int(result.data.shape[0]))
