@@ -2,7 +2,9 @@
 
 Written so that libcosim reads it as is: the prefixes ``ssd:``, ``ssc:``, ``ssv:``,
 ``osp:`` exactly (its parser matches them literally), parameter values as an inline
-``ssv:ParameterSet`` in each component's ``ssd:ParameterBindings``, step sizes as
+``ssv:ParameterSet`` in each component's ``ssd:ParameterBindings``, every one named after
+the system (one named set per system variant: a master that applies only the set it is
+given by name gets every component's values, and one that applies all gets them too), step sizes as
 ``osp:StepSizeHint`` per component and ``osp:FixedStepAlgorithm baseStepSize`` in
 the default experiment. Read by namespace, so other tools' prefixes work too.
 
@@ -89,7 +91,7 @@ def system_to_ssd(system: System, sources: dict[str, str]) -> bytes:
         if c.parameters:
             pb = ET.SubElement(ET.SubElement(comp, _q("ssd", "ParameterBindings")), _q("ssd", "ParameterBinding"))
             pset = ET.SubElement(ET.SubElement(pb, _q("ssd", "ParameterValues")), _q("ssv", "ParameterSet"),
-                                 {"version": "1.0", "name": f"{c.name}_parameters"})
+                                 {"version": "1.0", "name": system.name})
             params = ET.SubElement(pset, _q("ssv", "Parameters"))
             for name, value in c.parameters.items():
                 typ = info[name].type

@@ -214,3 +214,22 @@ def test_a_plain_ssp_runs_on_its_fmus_default_steps_or_on_step(gait, tmp_path, p
     # with their hints the base step is the greatest common divisor, not the smallest step
     assert read_ssp(export_ssp(System("h", bare.components, bare.connections, Experiment(0.0, 0.1, 1e-3)),
                                tmp_path / "h.ssp")).experiment.base_step == 1e-3
+
+
+def test_one_named_parameter_set_carries_every_components_values(fmu_dir, tmp_path):
+    """A master that applies only the parameter set it is given by name (SSP variants) gets
+    every component's values: each component's set carries the system's name."""
+    import xml.etree.ElementTree as ET
+
+    system = scenario_system(build("gait", {"subject": "S3", "human": "obstruct"}, 1.0), str(fmu_dir))
+    ssd = zipfile.ZipFile(export_ssp(system, tmp_path / "gait.ssp")).read("SystemStructure.ssd")
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+          "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+    applied = {}
+    for comp in ET.fromstring(ssd).iterfind(".//ssd:Component", ns):
+        for pset in comp.iterfind(".//ssv:ParameterSet", ns):
+            if pset.get("name") == "gait":  # what such a master does with --parameterSet gait
+                applied[comp.get("name")] = {p.get("name") for p in pset.iterfind(".//ssv:Parameter", ns)}
+    for c in system.components:
+        assert applied.get(c.name) == set(c.parameters), c.name
+    assert "magnitude" in applied["human"] and "J" in applied["knee"] and "p0_schedule" in applied["reference"]
