@@ -19,7 +19,7 @@ import shutil
 import tempfile
 import time
 from ctypes import byref
-from typing import Iterable, Sequence
+from typing import Iterable, NamedTuple, Sequence
 
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException, calloc, free
@@ -84,24 +84,14 @@ def unzipped(fmu_path: str) -> str:
     return _UNZIPPED[key]
 
 
-class LogRecord(tuple):
-    """(instance name, status label, category, message)."""
+class LogRecord(NamedTuple):
+    """One message an instance logged (or the host recorded about it)."""
 
-    @property
-    def instance(self) -> str:
-        return self[0]
-
-    @property
-    def status(self) -> str:
-        return self[1]
-
-    @property
-    def category(self) -> str:
-        return self[2]
-
-    @property
-    def message(self) -> str:
-        return self[3]
+    instance: str
+    status: str
+    """Status label: ok, warning, discard, error, fatal, pending."""
+    category: str
+    message: str
 
 
 STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
@@ -140,8 +130,8 @@ def _dispatch(component, instance, status, category, message) -> None:
     process-wide and calls back whichever instance registered last, so each message is
     delivered by the instance name the FMU gives, not by the callback that fired."""
     name = instance.decode("utf-8", "replace") if instance else ""
-    record = LogRecord((name, status_label(status), category.decode("utf-8", "replace") if category else "",
-                        message.decode("utf-8", "replace") if message else ""))
+    record = LogRecord(name, status_label(status), category.decode("utf-8", "replace") if category else "",
+                       message.decode("utf-8", "replace") if message else "")
     target = _LIVE.get(name)
     log = target.log if target is not None else _ORPHANS
     log.append(record)
@@ -300,7 +290,7 @@ class FmuInstance:
             try:
                 call()
             except Exception as exc:  # freeing must go on; the failure is recorded
-                self.log.append(LogRecord((self.name, "error", "host", f"{function} failed while freeing: {exc!r}")))
+                self.log.append(LogRecord(self.name, "error", "host", f"{function} failed while freeing: {exc!r}"))
 
     def __enter__(self) -> "FmuInstance":
         return self

@@ -28,6 +28,7 @@ Standard library only: this module travels inside the FMUs.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -88,6 +89,7 @@ class Butterworth2(NamedTuple):
     a2: float
 
     @classmethod
+    @functools.lru_cache(maxsize=64)  # designed once per (cutoff, period), not at every sample
     def design(cls, cutoff: float, period: float) -> "Butterworth2":
         """Bilinear transform with the cutoff ``cutoff`` (Hz) pre-warped, sampling ``period`` (s)."""
         k = math.tan(math.pi * cutoff * period)
