@@ -27,7 +27,17 @@ class Gain(MockModel):
         self.v["y"] = 2.0 * self.v["u"]
 
 
-MODELS = {"clock": Clock, "gain": Gain}
+class Sum(MockModel):
+    """x accumulates the input it holds over each step (a state: no feedthrough)."""
+
+    variables = {"u": ("input", "Real", 0.0, None), "x": ("output", "Real", 0.0, [])}
+
+    def step(self, t, h):
+        super().step(t, h)
+        self.v["x"] += self.v["u"]
+
+
+MODELS = {"clock": Clock, "gain": Gain, "sum": Sum}
 
 
 class Rec(Observer):
@@ -61,6 +71,23 @@ def test_jacobi_delays_every_edge_by_one_step_of_its_source():
     y, _, _ = run("jacobi")
     assert y == {0.0: 0.0, 0.01: 0.0, 0.02: pytest.approx(0.02), 0.03: pytest.approx(0.04),
                  0.04: pytest.approx(0.06), 0.05: pytest.approx(0.08)}
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_a_state_output_reaches_a_stateful_consumer_for_its_next_step(algorithm):
+    """In both algorithms the sum steps from t with the clock's value at t: a state output
+    published when the clock's step ends is transferred before the next step (Jacobi's one
+    step of delay shows on feedthrough, above). Transferring before publishing would lag it
+    one step more."""
+    calls = []
+    instantiate, describe = mock_backend(MODELS, calls)
+    system = System("s", [Component("c", "clock", 0.01), Component("s", "sum", 0.01)],
+                    [Connection("c.y", "s.u")], Experiment(0.0, 0.05, 0.01))
+    rec = Rec()
+    ex = Execution(system, algorithm, observers=[rec], instantiate=instantiate, describe=describe)
+    ex.run()
+    assert [v[ex.index["s.x"]] for _, v in rec.rows] == pytest.approx([0.0, 0.0, 0.01, 0.03, 0.06, 0.10],
+                                                                        abs=1e-12)
 
 
 def test_a_fast_component_holds_a_slow_ones_output_between_its_steps():
