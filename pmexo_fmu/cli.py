@@ -7,6 +7,7 @@ import json
 import math
 import os
 import sys
+import warnings
 
 from orchestration.errors import CosimError, SimulationError
 from orchestration.master import ALGORITHMS, MAX_TICKS
@@ -17,7 +18,7 @@ from .converge import run_study
 from .cosim import StepSizes, scenario_system
 from .crosscheck import crosscheck
 from .errors import PmexoError
-from .fmu_build import build_fmus, ensure_fmus
+from .fmu_build import BuildWarning, build_fmus, ensure_fmus
 from .monolithic import INTEGRATORS
 from .reproduce import READINGS, reproduce
 from .rundir import Interrupted, StopRequest
@@ -194,6 +195,20 @@ def main(argv: list[str] | None = None) -> int:
     _add_batch_args(rp)
 
     args = ap.parse_args(argv)
+    default_show = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, BuildWarning):
+            print(f"pmexo: warning: {message}", file=sys.stderr)
+        else:
+            default_show(message, category, filename, lineno, file, line)
+
+    with warnings.catch_warnings():  # restores showwarning after the command
+        warnings.showwarning = show
+        return _main(args)
+
+
+def _main(args) -> int:
     try:
         with StopRequest():
             return _run(args)

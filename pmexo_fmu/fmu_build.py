@@ -10,6 +10,13 @@ adds them from each class's declared ports: ``UnitDefinitions`` (with display
 units deg, deg/s, kPa), a unit and the physical min/max on every real variable,
 ``ModelStructure`` with the outputs' direct dependencies on inputs, the state
 derivatives and the initial unknowns, a ``DefaultExperiment``, and metadata.
+
+On Linux x86-64 the build also compiles a small loader (``native/loader.c``) with
+the machine's C compiler (``$CC``, ``cc``, ``gcc`` or ``clang``) and makes it the
+FMU's ``binaries/linux64`` library, with pythonfmu's library beside it: the loader
+finds and loads libpython itself, so the FMU runs in hosts that are not Python
+with no environment set (docs/using-fmus.md). Without a compiler the FMU keeps
+pythonfmu's library alone, and the build says what that means.
 """
 
 from __future__ import annotations
@@ -19,8 +26,13 @@ import io
 import json
 import os
 import re
+import platform
 import shutil
+import subprocess
+import sys
+import sysconfig
 import tempfile
+import warnings
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -32,6 +44,9 @@ from .errors import PmexoError
 from .fmus import FMU_CLASSES, fmu_class
 
 PACKAGE_DIR = Path(__file__).resolve().parent
+LOADER_SOURCE = PACKAGE_DIR / "native" / "loader.c"
+LOADER_TARGET = "libpythonfmu-export.so"
+"""The name pythonfmu's library takes beside the loader in ``binaries/linux64``."""
 _BUNDLED = ("__init__.py", "errors.py", "model", "fmus", "data")
 """What of this package travels inside each FMU: nothing that needs numpy."""
 
@@ -197,10 +212,77 @@ def _stage_package(dest: Path) -> Path:
     return pkg
 
 
+class BuildWarning(UserWarning):
+    """An FMU was built, but with less than it could have (e.g. no loader)."""
+
+
+def c_compiler() -> str | None:
+    """The C compiler the build uses: ``$CC``, else the first of cc, gcc, clang on PATH."""
+    cc = os.environ.get("CC")
+    if cc:
+        return shutil.which(cc) or cc
+    for name in ("cc", "gcc", "clang"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+def libpython() -> str:
+    """The shared libpython of the running interpreter, or "" if it has none."""
+    libdir, soname = sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME")
+    if libdir and soname and ".so" in soname:
+        path = os.path.join(libdir, soname)
+        if os.path.isfile(path):
+            return path
+    return ""
+
+
+def compile_loader(dest: str | os.PathLike, python_version: str | None = None,
+                   libpython_path: str | None = None) -> Path:
+    """Compile the FMU loader into ``dest``; raise :class:`BuildError` if it cannot be.
+
+    ``python_version`` ("3.11") and ``libpython_path`` default to the running
+    interpreter's: the loader looks for that version's libpython."""
+    if not (sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")):
+        raise BuildError(f"the loader is built for linux64 only, not {sys.platform} {platform.machine()}")
+    cc = c_compiler()
+    if cc is None:
+        raise BuildError("no C compiler found (set CC, or install cc, gcc or clang)")
+    version = python_version or f"{sys.version_info.major}.{sys.version_info.minor}"
+    lib = libpython() if libpython_path is None else libpython_path
+    for text in (version, lib):
+        if '"' in text or "\\" in text:
+            raise BuildError(f"cannot build the loader for {text!r}: quotes or backslashes in the name")
+    dest = Path(dest)
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", f'-DPMEXO_PY_VERSION="{version}"',
+           f'-DPMEXO_LIBPYTHON="{lib}"', "-o", str(dest), str(LOADER_SOURCE), "-ldl", "-lpthread"]
+    try:
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise BuildError(f"the C compiler {cc} could not run: {exc}") from exc
+    if r.returncode != 0:
+        raise BuildError(f"the C compiler {cc} failed on {LOADER_SOURCE.name}:\n{r.stderr.strip()}")
+    return dest
+
+
+_NO_LOADER = ("the FMUs carry pythonfmu's Linux library alone ({why}): they run in Python hosts "
+              "(fmpy, libcosimpy), but a C host must preload libpython (docs/using-fmus.md)")
+
+
+def _loader_or_warn(dest: Path) -> Path | None:
+    try:
+        return compile_loader(dest)
+    except BuildError as exc:
+        warnings.warn(_NO_LOADER.format(why=exc), BuildWarning, stacklevel=3)
+        return None
+
+
 def source_digest() -> str:
     """A digest of everything a built FMU carries from this package: FMUs built from
     other sources are stale."""
     h = hashlib.sha256()
+    h.update(LOADER_SOURCE.read_bytes())
     for name in _BUNDLED:
         src = PACKAGE_DIR / name
         files = sorted(src.rglob("*")) if src.is_dir() else [src]
@@ -238,8 +320,12 @@ def _snake(name: str) -> str:
     return re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower()
 
 
-def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None) -> Path:
-    """Build one FMU into ``out_dir/<name>.fmu`` and return its path."""
+def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
+              loader: Path | None | bool = True) -> Path:
+    """Build one FMU into ``out_dir/<name>.fmu`` and return its path.
+
+    ``loader``: the compiled loader to use, True to compile one, None or False for
+    pythonfmu's Linux library alone."""
     digest = source_digest()
     cls = fmu_class(name)
     out_dir = Path(out_dir)
@@ -248,6 +334,9 @@ def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None)
     with tempfile.TemporaryDirectory(prefix="pmexo_build_") as tmp:
         tmp = Path(tmp)
         pkg = staged or _stage_package(tmp / "pkg")
+        if loader is True:
+            loader = _loader_or_warn(tmp / "loader.so")
+        linux_lib = f"binaries/linux64/{name}.so"
         scripts = tmp / "scripts"
         scripts.mkdir()
         # A script name unique to each FMU: pythonfmu imports it by name, and two
@@ -265,9 +354,14 @@ def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None)
             with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zout:
                 for item in zin.infolist():
                     data = md if item.filename == "modelDescription.xml" else zin.read(item.filename)
+                    if item.filename == linux_lib and loader:
+                        zout.writestr(f"binaries/linux64/{LOADER_TARGET}", data)
+                        data = Path(loader).read_bytes()
                     zout.writestr(item.filename, data)
-                zout.writestr("resources/pmexo_build.json",
-                              json.dumps({"model": name, "version": __version__, "digest": digest}))
+                zout.writestr("resources/pmexo_build.json", json.dumps({
+                    "model": name, "version": __version__, "digest": digest,
+                    "linux64_loader": bool(loader),
+                    "python": f"{sys.version_info.major}.{sys.version_info.minor}"}))
         tmp_dest = dest.with_suffix(".fmu.part")
         tmp_dest.write_bytes(buf.getvalue())
         os.replace(tmp_dest, dest)
@@ -281,5 +375,6 @@ def build_fmus(out_dir: str | os.PathLike = "fmus", names=None) -> list[Path]:
         if n not in FMU_CLASSES:
             raise BuildError(f"unknown FMU {n!r}; the pmexo FMUs are {sorted(FMU_CLASSES)}")
     with tempfile.TemporaryDirectory(prefix="pmexo_stage_") as tmp:
-        staged = _stage_package(Path(tmp))
-        return [build_fmu(n, out_dir, staged) for n in names]
+        staged = _stage_package(Path(tmp) / "pkg")
+        loader = _loader_or_warn(Path(tmp) / "loader.so")
+        return [build_fmu(n, out_dir, staged, loader) for n in names]

@@ -1,40 +1,173 @@
-"""The FMUs in a host that is not Python: a minimal C program loads KneeLoad.fmu's
-shared library, with libpython preloaded, and gets fmpy's numbers."""
+"""The FMUs in a host that is not Python, with no environment set.
+
+A small C master (``tests/c_host/cosim_host.c``) dlopens each FMU's linux64 library
+and co-simulates from a plan file; it runs under ``env -i PATH=...``: no
+``LD_PRELOAD``, ``PYTHONHOME`` or ``PYTHONPATH``. The FMU's own loader finds
+libpython. The closed loop of ``gait`` matches the orchestrator's tick for tick.
+"""
 
 import os
 import shutil
 import subprocess
 import sys
-import sysconfig
 import zipfile
+from pathlib import Path
 
+import numpy as np
 import pytest
-from fmpy import read_model_description, simulate_fmu
+from fmpy import read_model_description
+
+from orchestration.master import Execution
+from pmexo_fmu.cosim import StepSizes, run_cosim, scenario_system
+from pmexo_fmu.fmu_build import build_fmu, compile_loader, libpython
+from pmexo_fmu.fmus import FMU_CLASSES
+from pmexo_fmu.scenarios import build
 
 CC = shutil.which("cc") or shutil.which("gcc")
+HERE = Path(__file__).parent
+CLEAN_ENV = {"PATH": "/usr/bin:/bin"}
+
+pytestmark = pytest.mark.skipif(CC is None or not sys.platform.startswith("linux"),
+                                reason="needs a C compiler on Linux")
 
 
-@pytest.mark.skipif(CC is None or not sys.platform.startswith("linux"), reason="needs a C compiler on Linux")
-def test_a_c_host_runs_the_fmu(fmu_dir, tmp_path):
-    exe = tmp_path / "fmu_host"
-    subprocess.run([CC, "-O1", "-o", str(exe), os.path.join(os.path.dirname(__file__), "c_host", "fmu_host.c"),
-                    "-ldl"], check=True)
-    fmu = fmu_dir / "KneeLoad.fmu"
-    unzipped = tmp_path / "KneeLoad"
+@pytest.fixture(scope="module")
+def host(tmp_path_factory):
+    exe = tmp_path_factory.mktemp("c_host") / "cosim_host"
+    subprocess.run([CC, "-O1", "-o", str(exe), str(HERE / "c_host" / "cosim_host.c"), "-ldl"], check=True)
+    return exe
+
+
+def _unzip(fmu: Path, dest: Path) -> Path:
+    out = dest / fmu.stem
     with zipfile.ZipFile(fmu) as z:
-        z.extractall(unzipped)
+        z.extractall(out)
+    return out
+
+
+def _fmu_line(name: str, fmu: Path, dest: Path, decimation: int = 1) -> str:
     md = read_model_description(str(fmu))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    libpython = os.path.join(sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME"))
-    if not os.path.exists(libpython):
-        pytest.skip("this interpreter has no shared libpython to preload")
-    args = [str(exe), str(unzipped), "KneeLoad", md.guid, str(vr["theta_start"]), str(vr["theta"]), "100"]
-    # A clean environment: no PYTHONPATH, the FMU carries its own model.
-    env = {"PATH": "/usr/bin:/bin", "LD_PRELOAD": libpython, "PYTHONHOME": sys.base_prefix}
-    r = subprocess.run(args, capture_output=True, text=True, env=env, timeout=60)
-    assert r.returncode == 0, r.stderr
-    ref = simulate_fmu(str(fmu), stop_time=0.1, step_size=1e-3, start_values={"theta_start": 0.5}, output=["theta"])
-    assert float(r.stdout) == pytest.approx(ref["theta"][-1], rel=1e-12)
-    # without libpython the library cannot even be loaded, and says why
-    r = subprocess.run(args, capture_output=True, text=True, env={"PATH": "/usr/bin:/bin"}, timeout=60)
-    assert r.returncode != 0 and "undefined symbol" in r.stderr
+    return f"fmu {name} {_unzip(fmu, dest)} {md.coSimulation.modelIdentifier} {md.guid} {decimation}"
+
+
+def _value(v) -> str:
+    if isinstance(v, bool):
+        return "1" if v else "0"
+    return repr(float(v)) if isinstance(v, float) else str(v)
+
+
+def _plan(system, dest: Path, record: list[str], every: int) -> str:
+    """The plan of the C master: the orchestrator's components, start values, and its
+    Gauss-Seidel order of gets and sets (``Execution.dependency_order``)."""
+    ex = Execution(system)
+    idx = {c.name: i for i, c in enumerate(system.components)}
+    md = {c.name: {v.name: v for v in read_model_description(c.fmu).modelVariables} for c in system.components}
+    lines = [_fmu_line(c.name, Path(c.fmu), dest, ex.decimation[c.name]) for c in system.components]
+    for c in system.components:
+        for name, value in c.parameters.items():
+            v = md[c.name][name]
+            lines.append(f"start {idx[c.name]} {v.type[0]} {v.valueReference} {_value(value)}")
+    lines.append(f"slots {len(ex.index)}")
+    drivers = {conn.dst: conn for conn in system.connections}
+    for comp, kind, var in ex.dependency_order():
+        v = md[comp][var]
+        head = f"op {kind} {idx[comp]} {v.type[0]} {v.valueReference}"
+        if kind == "get":
+            lines.append(f"{head} {ex.index[f'{comp}.{var}']}")
+        elif (comp, var) in drivers:
+            conn = drivers[(comp, var)]
+            lines.append(f"{head} {ex.index[conn.source]} {conn.factor!r} {conn.offset!r}")
+        else:
+            start = system.component(comp).parameters.get(var, v.start)
+            start = float(str(start).lower() in ("true", "1")) if v.type == "Boolean" else float(start or 0.0)
+            lines.append(f"{head} -1 1.0 {start!r}")
+    ticks = ex.n_ticks
+    lines.append(f"run {ex.base_step!r} {ticks} {every} " + " ".join(str(ex.index[s]) for s in record))
+    path = dest / "plan.txt"
+    path.write_text("\n".join(lines) + "\n")
+    return str(path)
+
+
+def test_the_closed_loop_runs_in_a_c_host_with_no_environment_and_matches_the_orchestrator(fmu_dir, host, tmp_path):
+    setup = build("gait", {}, 1.0)
+    system = scenario_system(setup, str(fmu_dir), StepSizes())
+    assert {Path(c.fmu).stem for c in system.components} == set(FMU_CLASSES)  # every FMU takes part
+    plan = _plan(system, tmp_path, ["knee.theta", "controller.U_F"], every=10)
+    r = subprocess.run([str(host), plan], capture_output=True, text=True, env=CLEAN_ENV, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    c_rows = np.array([[float(x) for x in line.split()] for line in r.stdout.split("\n") if line])
+    ref = run_cosim(setup, str(fmu_dir), build=False)
+    assert c_rows.shape[0] == len(ref["time"]) == 101
+    np.testing.assert_allclose(c_rows[:, 0], ref["time"], rtol=0, atol=1e-12)
+    # the knee moved (the loop is closed and tracking), and the C master saw what the orchestrator saw
+    assert np.ptp(ref["knee.theta"]) > np.radians(5)
+    np.testing.assert_allclose(c_rows[:, 1], ref["knee.theta"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(c_rows[:, 2], ref["controller.U_F"], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", sorted(FMU_CLASSES))
+def test_every_fmu_loads_and_steps_in_a_c_host_with_no_environment(name, fmu_dir, host, tmp_path):
+    fmu = Path(fmu_dir) / f"{name}.fmu"
+    plan = tmp_path / "plan.txt"
+    plan.write_text(_fmu_line(name, fmu, tmp_path) + "\nslots 1\nrun 0.001 20 20\n")
+    r = subprocess.run([str(host), str(plan)], capture_output=True, text=True, env=CLEAN_ENV, timeout=120)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.split() == ["0", "0.02"]
+
+
+def test_without_a_suitable_python_instantiate_fails_and_logs_what_it_tried(host, tmp_path):
+    # A loader built for a Python that does not exist, so that nothing it tries succeeds.
+    loader = compile_loader(tmp_path / "loader.so", python_version="3.99", libpython_path="/nonexistent/libpython3.99.so.1.0")
+    fmu = build_fmu("KneeLoad", tmp_path / "fmus", loader=loader)
+    plan = tmp_path / "plan.txt"
+    plan.write_text(_fmu_line("knee", fmu, tmp_path) + "\nslots 1\nrun 0.001 1 1\n")
+    r = subprocess.run([str(host), str(plan)], capture_output=True, text=True, env=CLEAN_ENV, timeout=120)
+    assert r.returncode == 3
+    # logged through the host's logger, as an error of the instance, saying what was looked for
+    assert "[knee 3 logStatusError] no Python 3.99 found" in r.stderr
+    assert "/nonexistent/libpython3.99.so.1.0" in r.stderr and "libpython3.99.so.1.0:" in r.stderr
+    assert "fmi2Instantiate returned NULL" in r.stderr
+
+
+def test_pythonfmus_library_alone_needs_libpython_in_the_process(host, tmp_path):
+    """What the loader fixes: without it, dlopen fails in a C host."""
+    fmu = build_fmu("KneeLoad", tmp_path / "fmus", loader=None)
+    plan = tmp_path / "plan.txt"
+    plan.write_text(_fmu_line("knee", fmu, tmp_path) + "\nslots 1\nrun 0.001 1 1\n")
+    r = subprocess.run([str(host), str(plan)], capture_output=True, text=True, env=CLEAN_ENV, timeout=120)
+    assert r.returncode == 3 and "undefined symbol" in r.stderr
+
+
+@pytest.mark.skipif(not libpython(), reason="this interpreter has no shared libpython")
+def test_the_fmu_keeps_pythonfmus_library_and_the_windows_binary(fmu_dir):
+    with zipfile.ZipFile(Path(fmu_dir) / "KneeLoad.fmu") as z:
+        names = set(z.namelist())
+        assert {"binaries/linux64/KneeLoad.so", "binaries/linux64/libpythonfmu-export.so",
+                "binaries/win64/KneeLoad.dll"} <= names
+        # the loader is small and is not pythonfmu's library
+        assert z.getinfo("binaries/linux64/KneeLoad.so").file_size < 100_000
+        assert z.read("binaries/linux64/KneeLoad.so") != z.read("binaries/linux64/libpythonfmu-export.so")
+
+
+VALGRIND = shutil.which("valgrind")
+
+
+def _exit_errors(fmu: Path, tmp_path: Path) -> int:
+    """Use-after-free errors valgrind sees in pythonfmu's exit-time destructor when an
+    FMU has run in a Python host (fmpy) and the process exits."""
+    script = tmp_path / "run.py"
+    script.write_text(f"from fmpy import simulate_fmu\nsimulate_fmu({str(fmu)!r}, stop_time=0.002, step_size=0.001)\n")
+    env = dict(os.environ, PYTHONMALLOC="malloc")
+    r = subprocess.run([VALGRIND, "-q", sys.executable, str(script)], capture_output=True, text=True, env=env,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return sum(1 for line in r.stderr.splitlines() if "finalizePythonInterpreter" in line and " at " in line)
+
+
+@pytest.mark.skipif(VALGRIND is None, reason="needs valgrind")
+def test_the_loader_removes_pythonfmus_use_after_free_at_exit(fmu_dir, tmp_path):
+    # pythonfmu's library alone frees its interpreter state twice at exit (seen now and
+    # then as "free(): corrupted unsorted chunks" after a run); the loader ends it first.
+    plain = build_fmu("KneeLoad", tmp_path / "plain", loader=None)
+    assert _exit_errors(plain, tmp_path) >= 1
+    assert _exit_errors(Path(fmu_dir) / "KneeLoad.fmu", tmp_path) == 0
