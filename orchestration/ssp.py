@@ -274,7 +274,8 @@ def _parameter_value(p, where):
 
 
 def read_ssp(path: str | os.PathLike, step: float | None = None) -> System:
-    """A :class:`System` from an ``.ssp`` archive, a folder with ``SystemStructure.ssd``, or an ``.ssd``.
+    """A :class:`System` from an ``.ssp`` archive (any zip archive, whatever its name), a
+    folder with ``SystemStructure.ssd``, or an ``.ssd``.
 
     Step sizes: a component's ``osp:StepSizeHint``, else its FMU's DefaultExperiment
     ``stepSize``, else the base step. The base step: ``step`` if given, else the
@@ -287,7 +288,7 @@ def read_ssp(path: str | os.PathLike, step: float | None = None) -> System:
     archive = False
     if path.is_dir():
         folder, ssd = path, path / "SystemStructure.ssd"
-    elif path.suffix.lower() == ".ssp":
+    elif path.suffix.lower() == ".ssp" or zipfile.is_zipfile(path):  # an archive by any name (.zip)
         folder, archive = _safe_extract(path), True
         ssd = folder / "SystemStructure.ssd"
     else:

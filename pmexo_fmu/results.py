@@ -1,7 +1,8 @@
 """Recording, metrics, summaries and figures of a run, shared by every engine.
 
 A run directory holds ``results.csv`` (``time`` then one column per signal,
-``component.variable``, SI units), ``summary.json`` and ``tracking.png``.
+``component.variable``, SI units), ``columns.json`` (each column's unit, meaning
+and display unit), ``summary.json`` and ``tracking.png``.
 """
 
 from __future__ import annotations
@@ -100,6 +101,35 @@ class CsvRecorder:
         self.close()
 
 
+DISPLAY_UNITS = {"rad": ("deg", 180.0 / math.pi), "rad/s": ("deg/s", 180.0 / math.pi),
+                 "rad/s2": ("deg/s2", 180.0 / math.pi), "Pa": ("kPa", 1.0e-3), "Pa/s": ("kPa/s", 1.0e-3)}
+"""SI unit -> (the unit figures and printed metrics use, its factor from SI)."""
+
+
+def column_info(columns: Sequence[str], units: dict[str, str | None] | None = None) -> list[dict[str, Any]]:
+    """``name``, ``unit`` (SI, as in results.csv), ``description`` and, where figures use
+    another, ``display_unit`` with its ``display_factor`` for each column. Units come from
+    ``units`` (e.g. the FMUs' model descriptions), else from the pmexo signals."""
+    out = []
+    for name in columns:
+        unit, meaning = ("s", "simulation time") if name == "time" else sig.SIGNALS.get(name, (None, None))
+        if units and units.get(name):
+            unit = units[name]
+        entry: dict[str, Any] = {"name": name, "unit": unit, "description": meaning}
+        if unit in DISPLAY_UNITS:
+            entry["display_unit"], entry["display_factor"] = DISPLAY_UNITS[unit]
+        out.append(entry)
+    return out
+
+
+def write_columns(path: str, columns: Sequence[str], units: dict[str, str | None] | None = None) -> None:
+    """Write ``columns.json``: what each column of ``results.csv`` is, in which unit."""
+    doc = {"file": "results.csv", "units": "SI; pressures gauge", "columns": column_info(columns, units)}
+    with open(path, "w") as f:
+        json.dump(doc, f, indent=1)
+        f.write("\n")
+
+
 def read_results(path: str) -> tuple[tuple[str, ...], np.ndarray]:
     """(columns, data) of a ``results.csv``."""
     with open(path, newline="") as fh:
@@ -159,7 +189,7 @@ def tracking_metrics(
         if not s.any():
             continue
         seg: dict[str, Any] = {
-            "start_s": float(t_i), "end_s": float(min(t_end, t[-1])), "p0_kpa": p_i / 1e3,
+            "start_s": float(max(t_i, metrics_start)), "end_s": float(min(t_end, t[-1])), "p0_kpa": p_i / 1e3,
             "rms_error_deg": _rms(err_deg[s]), "max_error_deg": _maxabs(err_deg[s]),
             "rms_pressure_error_kpa": _rms(perr_kpa[s]),
         }

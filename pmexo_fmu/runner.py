@@ -13,13 +13,14 @@ from orchestration.errors import OrchestrationError
 from orchestration.master import MAX_TICKS, Execution, exchanged_outputs
 from orchestration.run import run_system
 from orchestration.ssp import read_ssp
+from orchestration.system import describe_fmu
 
 from . import __version__
 from .cosim import StepSizes, run_cosim, scenario_system
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .monolithic import INTEGRATORS, check_monolithic, run_monolithic
-from .results import CsvRecorder, plot_tracking, tracking_metrics
+from .results import CsvRecorder, plot_tracking, tracking_metrics, write_columns
 from .rundir import Interrupted, RunFolder, StopRequest
 from .scenarios import ScenarioSetup, build
 from .signals import COLUMNS, P0_REF, THETA, THETA_REF
@@ -37,7 +38,7 @@ class Progress:
         self.last = 0.0
         if enabled and sys.stderr.isatty():
             self.bar = tqdm(total=round(stop_time, 6), unit="s", desc=label, leave=False,
-                            bar_format="{desc} {l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+                            bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
 
     def __call__(self, t: float) -> None:
         StopRequest.check()  # between FMI calls: an interrupt never lands inside an FMU
@@ -145,20 +146,37 @@ def run_scenario(
 
 def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: str = "gauss-seidel",
             record_step: float | None = None, figure: bool = True, progress: bool = False,
-            max_ticks: int = MAX_TICKS, step: float | None = None) -> dict[str, Any]:
-    """Co-simulate any SSP system and record every output; tracking metrics and the
-    figure are added when the system has the pmexo signals (``*.theta`` ...)."""
+            max_ticks: int = MAX_TICKS, step: float | None = None,
+            start_values: dict[str, Any] | None = None, signals: list[str] | None = None) -> dict[str, Any]:
+    """Co-simulate any SSP system and record every output (or ``signals``); tracking
+    metrics and the figure are added when the system has the pmexo signals
+    (``*.theta`` ...). ``start_values`` (``{"component.variable": value}``) override the
+    SSP's parameter values, as fmpy's ``start_values`` do for one FMU.
+
+    ``record_step`` defaults to the longest component step: every component has
+    stepped at each record, so a signal held between samples (a 100 Hz reference)
+    is recorded once per sample, as a scenario run records it."""
     system = read_ssp(path, step)
+    _apply_start_values(system, start_values or {})
+    if record_step is None:
+        record_step = max((c.step for c in system.components), default=system.experiment.base_step)
     if stop_time is not None:
         system.experiment.stop = system.experiment.start + stop_time
     duration = system.experiment.stop - system.experiment.start
     summary: dict[str, Any] = {
         "ssp": os.path.abspath(path), "system": system.name, "engine": "cosim", "algorithm": algorithm,
         "version": __version__, "stop_time_s": duration, "base_step_s": system.experiment.base_step,
-        "step_sizes_s": {c.name: c.step for c in system.components},
+        "step_sizes_s": {c.name: c.step for c in system.components}, "output_interval_s": record_step,
     }
     Execution.check(system, algorithm, max_ticks=max_ticks)  # before the folder is touched
-    signals = exchanged_outputs(system)
+    available = exchanged_outputs(system)
+    if signals is None:
+        signals = available
+    else:
+        unknown = [s for s in signals if s not in available]
+        if unknown:
+            raise PmexoError(f"--output-variables: {', '.join(unknown)} not outputs of {system.name}; "
+                             f"it has {', '.join(available[:12])}{' ...' if len(available) > 12 else ''}")
     with RunFolder(out_dir, summary) as folder:
         result, warnings = _recorded(
             folder, ("time",) + tuple(signals), Progress(duration, progress, system.name),
@@ -171,11 +189,42 @@ def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: 
             summary.update(tracking_metrics(result.columns, result.data))
         else:
             figure = False
-        return _finish(folder, summary, result, figure, f"{system.name} (ssp)")
+        units = {f"{c.name}.{v}": info.unit for c in system.components
+                 for v, info in describe_fmu(c.fmu).items()}
+        return _finish(folder, summary, result, figure, f"{system.name} (ssp)", units)
 
 
-def _finish(folder: RunFolder, summary: dict, result, figure: bool, label: str) -> dict:
-    summary["files"] = {"results": "results.csv"}
+def _apply_start_values(system, values: dict[str, Any]) -> None:
+    for target, value in values.items():
+        comp, _, var = target.partition(".")
+        try:
+            c = system.component(comp)
+        except KeyError:
+            raise PmexoError(f"start value {target}: no component {comp!r} in {system.name} "
+                             f"(components: {', '.join(x.name for x in system.components)})") from None
+        info = describe_fmu(c.fmu).get(var)
+        if info is None or info.causality not in ("parameter", "input"):
+            raise PmexoError(f"start value {target}: {var!r} is not a parameter or input of {comp} ({c.fmu})")
+        text = str(value).strip()
+        try:
+            if info.type == "Real":
+                v: Any = float(text)
+            elif info.type in ("Integer", "Enumeration"):
+                v = int(text)
+            elif info.type == "Boolean":
+                if text.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError
+                v = text.lower() in ("true", "1")
+            else:
+                v = text
+        except ValueError:
+            raise PmexoError(f"start value {target}: {text!r} is not a {info.type}") from None
+        c.parameters[var] = v
+
+
+def _finish(folder: RunFolder, summary: dict, result, figure: bool, label: str, units=None) -> dict:
+    write_columns(folder.file("columns.json"), result.columns, units)
+    summary["files"] = {"results": "results.csv", "columns": "columns.json"}
     if figure:
         title = f"{label}: RMS knee error {summary['rms_error_deg']:.3f} deg"
         plot_tracking(result.columns, result.data, folder.file("tracking.png"), title)

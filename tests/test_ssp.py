@@ -233,3 +233,11 @@ def test_one_named_parameter_set_carries_every_components_values(fmu_dir, tmp_pa
     for c in system.components:
         assert applied.get(c.name) == set(c.parameters), c.name
     assert "magnitude" in applied["human"] and "J" in applied["knee"] and "p0_schedule" in applied["reference"]
+
+
+def test_an_ssp_archive_by_another_name_is_read_as_an_archive(gait, tmp_path):
+    ssp = export_ssp(gait, tmp_path / "gait.ssp")
+    renamed = tmp_path / "gait.zip"
+    renamed.write_bytes(ssp.read_bytes() if hasattr(ssp, "read_bytes") else open(ssp, "rb").read())
+    back = read_ssp(renamed)
+    assert [c.name for c in back.components] == [c.name for c in gait.components]
