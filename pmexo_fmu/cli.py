@@ -14,14 +14,16 @@ from orchestration.master import ALGORITHMS, MAX_TICKS
 from orchestration.ssp import export_ssp
 from orchestration.system import check_system
 
+from . import __version__
 from .converge import run_study
 from .cosim import StepSizes, scenario_system
+from .compare import compare
 from .crosscheck import crosscheck
 from .errors import PmexoError
 from .fmu_build import BuildWarning, build_fmus, ensure_fmus
 from .monolithic import INTEGRATORS
 from .reproduce import READINGS, reproduce
-from .rundir import Interrupted, StopRequest
+from .rundir import Interrupted, StopRequest, json_safe
 from .runner import ENGINES, USER_ERRORS, run_scenario, run_ssp
 from .scenarios import SCENARIOS, build, describe
 from .sweep import parse_grid, sweep
@@ -48,8 +50,12 @@ def _positive_float(text: str) -> float:
     return v
 
 
-def _ms(text: str) -> float:
-    return _positive_float(text) / 1e3
+def _step(text: str) -> float:
+    v = _positive_float(text)
+    if v >= 0.1:
+        raise argparse.ArgumentTypeError(
+            f"{text} s is not a communication step of this loop (steps are in seconds: for {v:g} ms write {v / 1e3:g})")
+    return v
 
 
 def _add_scenario_args(p) -> None:
@@ -62,15 +68,22 @@ def _add_cosim_args(p) -> None:
     g = p.add_argument_group("co-simulation")
     g.add_argument("--algorithm", choices=tuple(ALGORITHMS), default="gauss-seidel",
                    help="exchange: dependency-ordered (default) or libcosim's Jacobi")
-    g.add_argument("--pneumatics-step", type=_ms, metavar="MS", help="ValveFlow, MusclePressure step, ms (1)")
-    g.add_argument("--mechanics-step", type=_ms, metavar="MS", help="MuscleForce, KneeLoad, HumanTorque step, ms (1)")
-    g.add_argument("--fmu-dir", default="fmus", help="where the FMUs are (built there if missing): fmus/")
+    g.add_argument("--pneumatics-step", type=_step, metavar="S", help="ValveFlow, MusclePressure step, s (0.001)")
+    g.add_argument("--mechanics-step", type=_step, metavar="S",
+                   help="MuscleForce, KneeLoad, HumanTorque step, s (0.001)")
+    _add_fmu_dir(g)
+
+
+def _add_fmu_dir(p) -> None:
+    p.add_argument("--fmu-dir", default="fmus",
+                   help="where the FMUs are; built there if missing or built from other sources (fmus)")
 
 
 def _add_batch_args(p) -> None:
     p.add_argument("--jobs", type=int, help="local worker processes (default: all cores)")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask cluster instead")
-    p.add_argument("--fmu-dir", default="fmus")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run on this Dask cluster instead (needs the [dask] extra: pip install 'pmexo-fmu[dask]')")
+    _add_fmu_dir(p)
 
 
 def _batch_progress(outcome, done, total):
@@ -84,10 +97,20 @@ def _steps(args):
     return StepSizes(args.pneumatics_step or d.pneumatics, args.mechanics_step or d.mechanics)
 
 
-def _print_summary(summary: dict, out: str, figure: bool) -> None:
-    keys = ("scenario", "system", "engine", "algorithm", "stop_time_s", "wall_time_s", "real_time_factor",
-            "rms_error_deg", "max_error_deg", "rms_pressure_error_kpa")
-    print(json.dumps({k: summary[k] for k in keys if k in summary}, indent=2))
+def _print_summary(summary: dict, out: str) -> None:
+    what = summary.get("scenario") or summary.get("system")
+    how = summary.get("engine", "")
+    if summary.get("algorithm") and how == "cosim":
+        how += f", {summary['algorithm']}"
+    rtf = summary.get("real_time_factor")
+    print(f"{what} ({how}): {summary.get('stop_time_s', 0):g} s simulated in {summary.get('wall_time_s', 0):.2f} s"
+          + (f" ({rtf:.1f}x real time)" if rtf and math.isfinite(rtf) else ""))
+    if "rms_error_deg" in summary:
+        start = summary.get("metrics_start_s")
+        since = f" from t = {start:g} s" if start else ""
+        print(f"  knee angle error{since}: RMS {summary['rms_error_deg']:.3f} deg, max {summary['max_error_deg']:.3f} deg"
+              + (f"; average pressure error RMS {summary['rms_pressure_error_kpa']:.2f} kPa"
+                 if "rms_pressure_error_kpa" in summary else ""))
     for seg in summary.get("segments", []):
         extra = ""
         if "rise_time_s" in seg:
@@ -95,13 +118,13 @@ def _print_summary(summary: dict, out: str, figure: bool) -> None:
         print(f"  {seg['start_s']:6.1f}-{seg['end_s']:6.1f} s at {seg['p0_kpa']:5.0f} kPa: "
               f"RMS {seg['rms_error_deg']:.3f} deg, max {seg['max_error_deg']:.3f} deg{extra}")
     for w in summary.get("warnings", []):
-        print(f"  warning: {w}")
+        print(f"pmexo: warning: {w}", file=sys.stderr)
     files = ", ".join(f"{out}/{f}" for f in summary.get("files", {}).values())
     print(f"wrote {files}, {out}/summary.json")
 
 
-def _validate(paths: list[str]) -> int:
-
+def _validate(args) -> int:
+    paths = args.fmus
     if not paths:
         folder = "fmus"
         paths = sorted(os.path.join(folder, f) for f in os.listdir(folder)) if os.path.isdir(folder) else []
@@ -109,8 +132,10 @@ def _validate(paths: list[str]) -> int:
         if not paths:
             raise PmexoError("no FMUs given and none in fmus/; run 'pmexo build' first")
     total = 0
+    args.result = {}
     for path in paths:
         problems = validate(path)
+        args.result[path] = problems
         total += len(problems)
         print(f"{path}: {'ok' if not problems else f'{len(problems)} problem(s)'}")
         for p in problems:
@@ -118,21 +143,50 @@ def _validate(paths: list[str]) -> int:
     return min(total, 125)
 
 
+def _versions() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    def v(pkg):
+        try:
+            return version(pkg)
+        except PackageNotFoundError:
+            return "not installed"
+
+    return (f"pmexo {__version__} (fmpy {v('fmpy')}, pythonfmu {v('pythonfmu')}, "
+            f"Python {sys.version_info.major}.{sys.version_info.minor}.{sys.version_info.micro})")
+
+
 def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(
         prog="pmexo",
         description="Co-simulate the pneumatic-muscle knee exoskeleton and its MIMO sliding-mode controller.",
+        epilog="Times and steps are in seconds, values in SI units (pressures gauge, Pa); printed metrics say "
+               "their unit. Exit status: 0 ok, 1 a run failed, 2 bad input, 130/143 interrupted.",
     )
-    ap.add_argument("--debug", action="store_true", help="show the Python traceback of an error")
-    sub = ap.add_subparsers(dest="command", required=True)
+    ap.add_argument("--version", action="version", version=_versions())
+    # accepted before or after the command: pmexo --quiet run gait, pmexo run gait --quiet
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show the Python traceback of an error")
+    common.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                        help="print nothing but errors and warnings (no progress, no summary)")
+    common.add_argument("--json", action="store_true", default=argparse.SUPPRESS,
+                        help="print the result as JSON only, on stdout")
+    for a in common._actions:
+        ap._add_action(a)
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    run = sub.add_parser("run", help="run a scenario (or an SSP system) and write results.csv, summary.json, a figure")
+    def add(name, **kw):
+        return sub.add_parser(name, parents=[common], **kw)
+
+    run = add("run", help="run a scenario (or an SSP system): results.csv, columns.json, summary.json, a figure")
     run.add_argument("scenario", nargs="?", help=f"one of: {', '.join(SCENARIOS)}")
     run.add_argument("--ssp", metavar="FILE", help="run any SSP system (.ssp, .ssd or folder) instead of a scenario")
     run.add_argument("--engine", choices=ENGINES, default="cosim",
                      help="cosim: the FMUs with the co-simulation master (default); monolithic: one ODE")
-    run.add_argument("--out", help="output directory (default: results/SCENARIO)")
+    run.add_argument("--out", help="output directory (default: results/SCENARIO for cosim, "
+                                   "results/SCENARIO-monolithic, results/NAME-ssp for --ssp NAME.ssp)")
     _add_scenario_args(run)
     _add_cosim_args(run)
     run.add_argument("--max-ticks", type=int, default=MAX_TICKS, metavar="N",
@@ -142,57 +196,77 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--step", type=_positive_float,
                    help="RK4 step, s (monolithic; must divide the controller period, and with sensors=realistic "
                         "the 1 ms sensing period; 0.001); with --ssp: the base step of an SSP that gives none")
+    g = run.add_argument_group("SSP systems (--ssp), as fmpy's simulate names them")
+    g.add_argument("--start-values", nargs="+", metavar="NAME VALUE", default=[],
+                   help="start values of component parameters, e.g. --start-values knee.J 0.7 controller.lambda 20")
+    g.add_argument("--output-interval", type=_positive_float, metavar="S",
+                   help="record every S seconds (default: the longest component step)")
+    g.add_argument("--output-variables", nargs="+", metavar="NAME", default=None,
+                   help="record only these outputs, component.variable (default: every exchanged output)")
     run.add_argument("--no-figure", action="store_true", help="do not draw tracking.png")
 
-    sc = sub.add_parser("scenarios", help="list the scenarios and their parameters")
+    sc = add("scenarios", help="list the scenarios and their parameters")
     sc.add_argument("name", nargs="?", help="show one scenario only")
 
-    bd = sub.add_parser("build", help="build the FMUs (FMI 2.0 co-simulation) into a directory")
+    bd = add("build", help="build the FMUs (FMI 2.0 co-simulation) into a directory")
     bd.add_argument("--out", default="fmus", help="output directory (default: fmus)")
     bd.add_argument("names", nargs="*", help="FMUs to build (default: all)")
 
-    va = sub.add_parser("validate", help="validate FMUs: fmpy's checks plus units, dependencies, ranges")
+    va = add("validate", help="validate FMUs: fmpy's checks plus units, dependencies, ranges")
     va.add_argument("fmus", nargs="*", help="FMU files (default: every .fmu in fmus/)")
 
-    ex = sub.add_parser("export-ssp", help="write a scenario's system as a self-contained .ssp archive")
+    ex = add("export-ssp", help="write a scenario's system as a self-contained .ssp archive")
     ex.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
-    ex.add_argument("--out", required=True, metavar="FILE.ssp")
+    ex.add_argument("--out", required=True, metavar="FILE.ssp", help="the archive to write (FMUs included)")
     _add_scenario_args(ex)
     _add_cosim_args(ex)
 
-    cv = sub.add_parser("converge", help="step-size study of the co-simulation against the monolithic engine")
+    cv = add("converge", help="step-size study of the co-simulation against the monolithic engine")
     cv.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
     cv.add_argument("--out", help="output directory (default: results/converge-SCENARIO)")
     _add_scenario_args(cv)
     cv.add_argument("--tolerance", type=_positive_float, default=0.1,
                     help="knee-angle RMS difference to stay under, deg (0.1)")
-    cv.add_argument("--steps", default="0.25,0.5,1,2,5", help="step sizes to try, ms (0.25,0.5,1,2,5)")
+    cv.add_argument("--steps", default="0.00025,0.0005,0.001,0.002,0.005",
+                    help="step sizes to try, s, comma-separated (0.00025,0.0005,0.001,0.002,0.005)")
     cv.add_argument("--window", metavar="START:END", help="compare only over this time window, s")
     cv.add_argument("--algorithm", choices=tuple(ALGORITHMS), default="gauss-seidel",
                     help="exchange of the co-simulation under study (gauss-seidel)")
-    cv.add_argument("--fmu-dir", default="fmus")
+    _add_fmu_dir(cv)
 
-    xc = sub.add_parser("crosscheck", help="run a scenario's exported SSP in libcosim and in this master; compare")
+    xc = add("crosscheck", help="run a scenario's exported SSP in libcosim and in this master; compare "
+                                "(needs the [crosscheck] extra)")
     xc.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
     xc.add_argument("--out", help="output directory (default: results/crosscheck-SCENARIO)")
     _add_scenario_args(xc)
-    xc.add_argument("--fmu-dir", default="fmus")
+    _add_fmu_dir(xc)
 
-    sw = sub.add_parser("sweep", help="run a scenario over the cartesian product of parameter values")
+    sw = add("sweep", help="run a scenario over the cartesian product of parameter values")
     sw.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
-    sw.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...", help="repeatable")
+    sw.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                    help="a parameter and its values (repeatable); see 'pmexo scenarios'")
     sw.add_argument("--out", help="output directory (default: results/sweep-SCENARIO)")
     _add_scenario_args(sw)
     _add_batch_args(sw)
-    sw.add_argument("--engine", choices=ENGINES, default="cosim")
+    sw.add_argument("--engine", choices=ENGINES, default="cosim", help="engine of every run (cosim)")
+    sw.add_argument("--keep-series", action="store_true",
+                    help="also keep each run's time series, as runs/NAME/results.csv with columns.json")
 
-    rp = sub.add_parser("reproduce", help="run the paper's experiments (Fig 3-5): figures, report, trends")
-    rp.add_argument("--out", default=os.path.join("results", "reproduce"), help="results/reproduce")
+    rp = add("reproduce", help="run the paper's experiments (Fig 3-5): figures, report, trends")
+    rp.add_argument("--out", default=os.path.join("results", "reproduce"), help="output directory (results/reproduce)")
     rp.add_argument("--only", metavar="PREFIXES", help="run only these experiments, e.g. fig3,fig5")
     rp.add_argument("--stop-time", type=_positive_float, help="shorten every run (s), e.g. for a quick look")
     rp.add_argument("--readings", metavar="NAMES", default=",".join(READINGS),
                     help=f"model readings to judge every trend under (default: all of {','.join(READINGS)})")
     _add_batch_args(rp)
+
+    cp = add("compare", help="compare recorded runs: differences per signal and an overlay figure")
+    cp.add_argument("runs", nargs="+", metavar="RUN", help="run folders (with results.csv) or results.csv files; "
+                                                           "the first is the baseline")
+    cp.add_argument("--signals", metavar="NAMES",
+                    help="comma-separated signals to plot (default: knee.theta and the pressures)")
+    cp.add_argument("--labels", metavar="NAMES", help="comma-separated legend labels (default: folder names)")
+    cp.add_argument("--out", help="figure to write (default: compare.png in the first run's folder)")
 
     args = ap.parse_args(argv)
     default_show = warnings.showwarning
@@ -205,13 +279,32 @@ def main(argv: list[str] | None = None) -> int:
 
     with warnings.catch_warnings():  # restores showwarning after the command
         warnings.showwarning = show
-        return _main(args)
+        try:
+            return _main(args)
+        except BrokenPipeError:  # the reader went away (pmexo scenarios | head): stop quietly, as cat does
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            return 141
 
 
 def _main(args) -> int:
+    args.debug = getattr(args, "debug", False)
+    args.quiet = getattr(args, "quiet", False)
+    args.json = getattr(args, "json", False)
+    stdout = sys.stdout
     try:
         with StopRequest():
-            return _run(args)
+            if args.quiet or args.json:  # the human-readable text goes nowhere
+                sys.stdout = open(os.devnull, "w")
+            try:
+                code = _run(args)
+            finally:
+                if sys.stdout is not stdout:
+                    sys.stdout.close()
+                    sys.stdout = stdout
+            if args.json and hasattr(args, "result"):
+                print(json.dumps(json_safe(args.result), indent=2))
+            return code
     except Interrupted as exc:
         out = getattr(args, "out", None)
         print(f"\npmexo: {exc}" + (f"; what was recorded is in {out}" if out else ""), file=sys.stderr)
@@ -219,6 +312,8 @@ def _main(args) -> int:
     except KeyboardInterrupt:
         print("\npmexo: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        raise
     except (*USER_ERRORS, OSError) as exc:
         if args.debug:
             raise
@@ -234,43 +329,53 @@ def _main(args) -> int:
 
 def _run(args) -> int:
     out = getattr(args, "out", None)
+    progress = not args.quiet and not args.json
+    batch_progress = _batch_progress if progress else None
     try:
         if args.command == "build":
-
-            for path in build_fmus(args.out, args.names or None):
+            paths = build_fmus(args.out, args.names or None)
+            for path in paths:
                 print(f"built {path}")
+            args.result = {"fmus": [str(p) for p in paths]}
             return 0
         if args.command == "validate":
-            return _validate(args.fmus)
+            return _validate(args)
         if args.command == "scenarios":
-
             names = [args.name] if args.name else list(SCENARIOS)
             for n in names:
                 if n not in SCENARIOS:
                     raise PmexoError(f"unknown scenario {n!r}; choose one of {sorted(SCENARIOS)}")
                 print(describe(n))
                 print()
+            args.result = {n: describe(n) for n in names}
             return 0
         if args.command == "export-ssp":
-
-
             setup = build(args.scenario, _parse_sets(args.set), args.stop_time)
             ensure_fmus(args.fmu_dir)
             system = scenario_system(setup, args.fmu_dir, _steps(args))
-
             for w in check_system(system):
-                print(f"warning: {w}", file=sys.stderr)
-            print(f"wrote {export_ssp(system, args.out)}")
+                print(f"pmexo: warning: {w}", file=sys.stderr)
+            path = export_ssp(system, args.out)
+            print(f"wrote {path}")
+            args.result = {"ssp": str(path)}
+            return 0
+        if args.command == "compare":
+            signals = [x.strip() for x in args.signals.split(",") if x.strip()] if args.signals else None
+            labels = [x.strip() for x in args.labels.split(",")] if args.labels else None
+            rep = compare(args.runs, signals, labels, out)
+            _print_compare(rep)
+            args.result = rep
             return 0
         if args.command == "sweep":
-
             out = out or os.path.join("results", f"sweep-{args.scenario}")
             if args.jobs is not None and args.jobs < 1:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
             outcomes = sweep(args.scenario, parse_grid(args.grid), out, _parse_sets(args.set), args.stop_time,
-                             args.engine, args.jobs, args.scheduler, args.fmu_dir, _batch_progress)
+                             args.engine, args.jobs, args.scheduler, args.fmu_dir, batch_progress,
+                             keep_series=args.keep_series)
             bad = [x for x in outcomes if x.status != "ok"]
-            print(f"{len(outcomes) - len(bad)} of {len(outcomes)} runs ok; wrote {out}/sweep.csv, {out}/sweep.json")
+            print(f"{len(outcomes) - len(bad)} of {len(outcomes)} runs ok; wrote {out}/sweep.csv, {out}/sweep.json"
+                  + (f", {out}/runs/" if args.keep_series else ""))
             for x in outcomes:
                 m = x.metrics
                 if x.status == "ok":
@@ -278,59 +383,71 @@ def _run(args) -> int:
                           f"pressure RMS {m['rms_pressure_error_kpa']:.2f} kPa")
                 else:
                     print(f"  {x.name:40s} FAILED: {x.error}")
+            args.result = [{"name": x.name, "status": x.status, "overrides": x.overrides, "metrics": x.metrics,
+                            "error": x.error} for x in outcomes]
             return 1 if bad else 0
         if args.command == "reproduce":
-
             if args.jobs is not None and args.jobs < 1:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
             only = [s.strip() for s in args.only.split(",")] if args.only else None
             readings = [s.strip() for s in args.readings.split(",") if s.strip()]
-            rep = reproduce(out, args.jobs, args.scheduler, args.fmu_dir, only, args.stop_time, _batch_progress,
+            rep = reproduce(out, args.jobs, args.scheduler, args.fmu_dir, only, args.stop_time, batch_progress,
                             readings)
-            print(f"{rep['runs']} runs in {rep['wall_time_s']:.1f} s with {rep['jobs']} worker(s)")
+            n = rep["runs"]
+            print(f"{n} run{'s' if n != 1 else ''} in {rep['wall_time_s']:.1f} s with {rep['jobs']} worker(s)")
             for t in rep["trends"]:
                 print(f"  {t['verdict']:16s} {t['claim']}: {t['summary']}")
             for f in rep["failed"]:
                 print(f"  FAILED {f['name']}: {f['error']}")
             print(f"wrote {out}/report.md, reproduce.json, runs.csv, figures")
+            args.result = rep
             return 1 if rep["failed"] else 0
         if args.command == "crosscheck":
-
             out = out or os.path.join("results", f"crosscheck-{args.scenario}")
-            crosscheck(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, args.fmu_dir, verbose=True)
+            args.result = crosscheck(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, args.fmu_dir,
+                                     verbose=progress)
             print(f"wrote {out}/crosscheck.json, crosscheck.md, crosscheck.png")
             return 0
         if args.command == "converge":
-
             out = out or os.path.join("results", f"converge-{args.scenario}")
             try:
-                steps = [float(s) / 1e3 for s in args.steps.split(",")]
+                steps = [_step(s) for s in args.steps.split(",")]
                 window = tuple(float(x) for x in args.window.split(":")) if args.window else None
-            except ValueError:
-                raise PmexoError("--steps takes comma-separated milliseconds, --window START:END seconds") from None
+            except (ValueError, argparse.ArgumentTypeError) as exc:
+                raise PmexoError(f"--steps takes comma-separated steps in seconds, --window START:END seconds "
+                                 f"({exc})") from None
             if window is not None and (len(window) != 2 or not window[0] < window[1]):
                 raise PmexoError(f"--window {args.window!r}: expected START:END with START < END")
-            run_study(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, steps, args.tolerance,
-                      args.algorithm, args.fmu_dir, verbose=True, window=window)
+            args.result = run_study(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, steps,
+                                    args.tolerance, args.algorithm, args.fmu_dir, verbose=progress, window=window)
             return 0
         # run
-
+        ssp_only = [f"--{n.replace('_', '-')}" for n in ("start_values", "output_interval", "output_variables")
+                    if getattr(args, n)]
         if args.ssp:
             if args.scenario:
                 raise PmexoError("give a scenario or --ssp FILE, not both")
-            out = out or os.path.join("results", os.path.splitext(os.path.basename(args.ssp.rstrip("/")))[0])
-            summary = run_ssp(args.ssp, out, args.stop_time, args.algorithm, figure=not args.no_figure,
-                              progress=True, max_ticks=args.max_ticks, step=args.step)
+            if args.engine != "cosim":
+                raise PmexoError("an SSP system runs with the co-simulation engine only")
+            stem = os.path.splitext(os.path.basename(args.ssp.rstrip("/")))[0]
+            out = out or os.path.join("results", f"{stem}-ssp")
+            summary = run_ssp(args.ssp, out, args.stop_time, args.algorithm, args.output_interval,
+                              figure=not args.no_figure, progress=progress, max_ticks=args.max_ticks, step=args.step,
+                              start_values=_start_values(args.start_values), signals=args.output_variables)
         else:
             if not args.scenario:
                 raise PmexoError("give a scenario (one of: " + ", ".join(SCENARIOS) + ") or --ssp FILE")
+            if ssp_only:
+                raise PmexoError(f"{', '.join(ssp_only)} apply to --ssp runs; a scenario takes --set KEY=VALUE "
+                                 f"(see 'pmexo scenarios {args.scenario}')")
             if args.engine == "cosim" and (args.integrator or args.step):
                 raise PmexoError("--integrator and --step apply to the monolithic engine; the co-simulation "
                                  "takes --pneumatics-step and --mechanics-step")
-            out = out or os.path.join("results", args.scenario)
+            out = out or os.path.join("results", args.scenario if args.engine == "cosim"
+                                      else f"{args.scenario}-{args.engine}")
             summary = run_scenario(
                 args.scenario, out, _parse_sets(args.set), args.stop_time, args.engine, args.integrator or "rk4",
-                args.step or 1.0e-3, figure=not args.no_figure, progress=True, steps=_steps(args),
+                args.step or 1.0e-3, figure=not args.no_figure, progress=progress, steps=_steps(args),
                 algorithm=args.algorithm, fmu_dir=args.fmu_dir, max_ticks=args.max_ticks,
             )
     except (SimulationError, CosimError) as exc:
@@ -340,8 +457,29 @@ def _run(args) -> int:
         if out and args.command == "run":
             print(f"pmexo: what was recorded before the failure is in {out}/results.csv", file=sys.stderr)
         return 1
-    _print_summary(summary, out, not args.no_figure)
+    _print_summary(summary, out)
+    args.result = summary
     return 0
+
+
+def _start_values(items: list[str]) -> dict[str, str]:
+    if len(items) % 2:
+        raise PmexoError(f"--start-values takes NAME VALUE pairs; {items[-1]!r} has no value")
+    return {items[i]: items[i + 1] for i in range(0, len(items), 2)}
+
+
+def _print_compare(rep: dict) -> None:
+    print(f"baseline: {rep['baseline']}")
+    for r in rep["runs"]:
+        m = f", RMS knee error {r['rms_error_deg']:.3f} deg" if "rms_error_deg" in r else ""
+        print(f"  {r['label']}: {r['rows']} rows{m}")
+    for label, diffs in rep["differences"].items():
+        print(f"{label} - {rep['baseline']} (RMS / max difference):")
+        for name in rep["signals"] + [n for n in diffs if n not in rep["signals"]][:0]:
+            d = diffs.get(name)
+            if d:
+                print(f"  {name:28s} {d['rms']:.4g} / {d['max']:.4g} {d['unit']}")
+    print(f"wrote {rep['figure']}")
 
 
 if __name__ == "__main__":

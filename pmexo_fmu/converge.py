@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import NullFormatter
 
 from .cosim import StepSizes, run_cosim
 from .errors import PmexoError
@@ -139,7 +140,8 @@ def run_study(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
         report["points"].append(asdict(rec))
         say(f"recommended: pneumatics {best['pneumatics']:g} ms, mechanics {best['mechanics']:g} ms: "
             f"{rec.rms_diff_deg:.3e} deg RMS ({'within' if rec.rms_diff_deg <= tolerance else 'NOT within'} "
-            f"tolerance)")
+            f"tolerance): pmexo run {name} --pneumatics-step {best['pneumatics'] / 1e3:g} "
+            f"--mechanics-step {best['mechanics'] / 1e3:g}")
     with open(os.path.join(out_dir, "converge.json"), "w") as fh:
         json.dump(report, fh, indent=2)
     with open(os.path.join(out_dir, "converge.csv"), "w") as fh:
@@ -153,8 +155,9 @@ def run_study(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
 
 
 def _plot(report: dict, path: str) -> None:
-    fig = Figure(figsize=(7, 4.5), layout="tight")
+    fig = Figure(figsize=(8.5, 4.5), layout="constrained")
     ax = fig.subplots()
+    steps = sorted({p["pneumatics_ms"] for p in report["points"]} | {p["mechanics_ms"] for p in report["points"]})
     for sweep, key, style in (("pneumatics", "pneumatics_ms", "o-"), ("mechanics", "mechanics_ms", "s-"),
                               ("together", "pneumatics_ms", "^-")):
         pts = sorted((p for p in report["points"] if p["sweep"] == sweep), key=lambda p: p[key])
@@ -166,5 +169,8 @@ def _plot(report: dict, path: str) -> None:
     ax.set_ylabel("knee angle RMS difference from reference (deg)")
     ax.set_title(f"{report['scenario']}: co-simulation ({report['algorithm']}) vs monolithic", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    # one labelled tick per step studied, no minor labels (they overlap on a log axis)
+    ax.set_xticks(steps, [f"{s:g}" for s in steps])
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # beside, hiding no point
     fig.savefig(path, dpi=120)

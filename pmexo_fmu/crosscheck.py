@@ -38,7 +38,7 @@ def run_libcosim(ssp_path: str, signals: Sequence[str], stop_time: float) -> Run
         from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
         from libcosimpy.CosimObserver import CosimObserver
     except ImportError as exc:
-        raise PmexoError("the cross-check needs libcosimpy: pip install libcosimpy") from exc
+        raise PmexoError("the cross-check needs libcosimpy: pip install 'pmexo-fmu[crosscheck]'") from exc
     log_output_level(CosimLogLevel.ERROR)
     system = read_ssp(ssp_path)
     n_steps = int(round((stop_time - system.experiment.start) / system.experiment.base_step))

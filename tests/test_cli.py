@@ -34,14 +34,21 @@ def test_run_writes_results_summary_and_figure(tmp_path, capsys):
     (["run", "gait", "--engine", "monolithic", "--step", "0.004", "--stop-time", "1"],
      "not a whole multiple of the integration step"),
     (["run", "gait", "--step", "0.0005"], "--integrator and --step apply to the monolithic engine"),
-    (["run", "gait", "--pneumatics-step", "1.5", "--stop-time", "1"], "is not a whole multiple of its step 0.0015 s"),
+    (["run", "gait", "--pneumatics-step", "0.0015", "--stop-time", "1"], "is not a whole multiple of its step 0.0015 s"),
+    (["run", "gait", "--pneumatics-step", "2"], "steps are in seconds: for 2 ms write 0.002"),
+    (["run", "gait", "--start-values", "knee.J", "0.7"], "--start-values apply to --ssp runs"),
+    (["run", "--ssp", "x.ssp", "--engine", "monolithic"], "with the co-simulation engine only"),
     (["run"], "give a scenario"),
     (["run", "compliance", "--set", "p0_kpa=700"], "not below the supply pressure"),
     (["scenarios", "nowhere"], "unknown scenario"),
 ])
 def test_bad_input_exits_2_with_a_clear_message(tmp_path, capsys, args, message, fmu_dir):
     extra = ["--out", str(tmp_path), "--fmu-dir", str(fmu_dir)] if args[0] == "run" else []
-    assert main(args + extra) == 2
+    try:
+        code = main(args + extra)
+    except SystemExit as exc:  # refused by the parser
+        code = exc.code
+    assert code == 2
     assert message in capsys.readouterr().err
 
 
@@ -85,10 +92,88 @@ def test_run_cosim_export_ssp_and_run_it_back(tmp_path, capsys, fmu_dir):
 
     ca, da = read_results(str(tmp_path / "cosim" / "results.csv"))
     cb, db = read_results(str(tmp_path / "ssp" / "results.csv"))
-    # the SSP run records every output at every base tick; compare at the controller's samples
+    # the SSP run records at its longest component step, the controller's 10 ms, as the scenario run does
+    assert np.array_equal(da[:, 0], db[:, 0])
     for col in ("knee.theta", "muscle_pressure.P_F", "controller.A_F", "human.tau_h"):
-        a = da[:, ca.index(col)]
-        b = db[::10, cb.index(col)]
-        assert np.array_equal(a, b), col
+        assert np.array_equal(da[:, ca.index(col)], db[:, cb.index(col)]), col
     s = json.loads((tmp_path / "ssp" / "summary.json").read_text())
-    assert s["rms_error_deg"] > 0 and s["step_sizes_s"]["controller"] == 0.01
+    c = json.loads((tmp_path / "cosim" / "summary.json").read_text())
+    assert s["step_sizes_s"]["controller"] == 0.01 and s["output_interval_s"] == 0.01
+    assert s["rms_error_deg"] == c["rms_error_deg"] > 0  # same records, same metrics
+    # fmpy's names: start values override the SSP's, a subset of outputs at another interval
+    assert main(["run", "--ssp", str(ssp), "--out", str(tmp_path / "ssp2"), "--start-values", "knee.J", "1.0",
+                 "--output-interval", "0.02", "--output-variables", "knee.theta", "reference.theta_ref",
+                 "reference.P0_ref", "muscle_pressure.P_F", "muscle_pressure.P_E"]) == 0
+    cc, dc = read_results(str(tmp_path / "ssp2" / "results.csv"))
+    assert cc == ("time", "knee.theta", "reference.theta_ref", "reference.P0_ref", "muscle_pressure.P_F",
+                  "muscle_pressure.P_E")
+    np.testing.assert_allclose(dc[:, 0], da[::2, 0], atol=1e-12)
+    assert not np.array_equal(dc[:, 1], da[::2, ca.index("knee.theta")])  # a heavier leg moves otherwise
+    assert json.loads((tmp_path / "ssp2" / "summary.json").read_text())["rms_error_deg"] != s["rms_error_deg"]
+    assert main(["run", "--ssp", str(ssp), "--out", str(tmp_path / "ssp3"), "--start-values", "knee.nope", "1"]) == 2
+    assert "'nope' is not a parameter or input of knee" in capsys.readouterr().err
+
+
+def test_results_say_their_units(tmp_path, fmu_dir):
+    out = tmp_path / "run"
+    assert main(["run", "gait", "--out", str(out), "--stop-time", "0.1", "--fmu-dir", str(fmu_dir), "-q"]) == 0
+    cols = json.loads((out / "columns.json").read_text())["columns"]
+    header = (out / "results.csv").read_text().splitlines()[0].split(",")
+    assert [c["name"] for c in cols] == header
+    by = {c["name"]: c for c in cols}
+    assert by["time"]["unit"] == "s" and by["knee.theta"]["unit"] == "rad"
+    assert by["knee.theta"]["display_unit"] == "deg" and by["muscle_pressure.P_F"]["unit"] == "Pa"
+    assert by["controller.U_F"]["unit"] == "V" and "display_unit" not in by["controller.U_F"]
+
+
+def test_cli_conventions(tmp_path, capsys, fmu_dir):
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0 and capsys.readouterr().out.startswith("pmexo 0.")
+    # --json: one JSON document on stdout, nothing else; -q: nothing at all
+    args = ["run", "gait", "--stop-time", "0.2", "--fmu-dir", str(fmu_dir), "--no-figure"]
+    assert main(args + ["--out", str(tmp_path / "a"), "--json"]) == 0
+    out = capsys.readouterr().out
+    assert json.loads(out)["scenario"] == "gait"
+    assert main(["--quiet"] + args + ["--out", str(tmp_path / "b")]) == 0
+    assert capsys.readouterr().out == ""
+    # a run's default folder depends on its engine: runs never overwrite each other
+    cwd = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        assert main(args + ["-q"]) == 0
+        assert main(args + ["-q", "--engine", "monolithic"]) == 0
+    finally:
+        os.chdir(cwd)
+    assert (tmp_path / "results" / "gait" / "summary.json").exists()
+    assert json.loads((tmp_path / "results" / "gait-monolithic" / "summary.json").read_text())["engine"] == "monolithic"
+
+
+def test_a_closed_pipe_ends_quietly(tmp_path):
+    script = os.path.join(os.path.dirname(sys.executable), "pmexo")
+    r = subprocess.run(f"{script} scenarios | true", shell=True, capture_output=True, text=True,
+                       executable="/bin/bash")
+    assert "Traceback" not in r.stderr and "Broken pipe" not in r.stderr, r.stderr
+
+
+def test_compare_runs(tmp_path, capsys, fmu_dir):
+    base = ["run", "gait", "--stop-time", "1", "--fmu-dir", str(fmu_dir), "-q", "--no-figure"]
+    assert main(base + ["--out", str(tmp_path / "cosim")]) == 0
+    assert main(base + ["--out", str(tmp_path / "mono"), "--engine", "monolithic"]) == 0
+    assert main(base + ["--out", str(tmp_path / "same")]) == 0
+    assert main(["compare", str(tmp_path / "cosim"), str(tmp_path / "mono"), str(tmp_path / "same"), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    import numpy as np
+
+    from pmexo_fmu.results import read_results
+
+    c, a = read_results(str(tmp_path / "cosim" / "results.csv"))
+    _, b = read_results(str(tmp_path / "mono" / "results.csv"))
+    i = c.index("knee.theta")
+    expected = float(np.degrees(np.sqrt(np.mean((b[:, i] - a[:, i]) ** 2))))
+    assert rep["differences"]["mono"]["knee.theta"]["rms"] == pytest.approx(expected, rel=1e-9)
+    assert rep["differences"]["mono"]["knee.theta"]["unit"] == "deg" and expected > 1e-4
+    assert rep["differences"]["same"]["knee.theta"]["rms"] == 0.0  # a run is deterministic
+    assert (tmp_path / "cosim" / "compare.png").stat().st_size > 10_000
+    assert main(["compare", str(tmp_path / "cosim")]) == 2
+    assert "at least two runs" in capsys.readouterr().err

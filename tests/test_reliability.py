@@ -106,7 +106,7 @@ def test_a_refused_run_touches_no_file_and_no_figure_clears_a_stale_one(fmu_dir,
 @pytest.mark.parametrize("args, message", [
     (("--stop-time", "1e300"), "more than the limit of 1e+08"),
     (("--stop-time", "2", "--max-ticks", "1000"), "more than the limit of 1e+03"),
-    (("--mechanics-step", "1e-6"), "more than the limit of 1e+08"),
+    (("--mechanics-step", "1e-9"), "more than the limit of 1e+08"),
     (("--engine", "monolithic", "--stop-time", "1e300"), "more than the limit of 1e+08"),
     (("--out", "/proc/pmexo"), "cannot create the output folder"),
     (("--engine", "monolithic", "--set", "settle_cycles=1000"), "settle_cycles = 1000"),
@@ -204,7 +204,8 @@ def test_an_interrupted_sweep_keeps_the_runs_that_finished(fmu_dir, tmp_path):
     after = set(glob.glob(os.path.join(tempfile.gettempdir(), "pmexo_*")))
     for d in after - before:
         pid = os.path.basename(d).split("_")[2]
-        os.kill(int(pid), 0)  # raises if a folder of a dead process was left
+        if pid.isdigit():  # a private folder (pmexo_KIND_PID_*), not another process's build folder
+            os.kill(int(pid), 0)  # raises if a folder of a dead process was left
 
 
 def test_the_private_folders_of_a_killed_process_are_removed_at_the_next_start(tmp_path):
