@@ -2,7 +2,28 @@
 sliding-mode controller.
 
 The pure model (``pmexo_fmu.model``) needs only the Python standard library, so
-that it can travel inside FMUs; importing this package imports nothing else.
+that it can travel inside FMUs; importing this package imports nothing else. The
+Python API (:mod:`pmexo_fmu.api`: ``run``, ``run_ssp``, ``load``, ``compare``,
+``scenarios``, ``Result``) is imported on first use::
+
+    import pmexo_fmu as pm
+    r = pm.run("gait", stop_time=5)
 """
 
 __version__ = "0.1.0"
+
+_API = {"run": "api", "run_ssp": "api", "load": "api", "scenarios": "api", "Result": "api",
+        "default_fmu_dir": "api", "compare": "compare", "build_fmus": "fmu_build"}
+
+
+def __getattr__(name):
+    # The API needs numpy and matplotlib; the FMUs carry this package without them.
+    if name in _API:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_API[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_API))

@@ -20,9 +20,10 @@ def phase_lag(t: np.ndarray, y: np.ndarray, ref: np.ndarray, period: float, max_
     dt = float(np.median(np.diff(t)))
     y = y - np.mean(y)
     ref = ref - np.mean(ref)
-    max_shift = max(1, int(round(max_fraction * period / dt)))
-    shifts = np.arange(-max_shift, max_shift + 1)
     n = len(y)
+    # shifts keep at least half of the samples overlapping (a run shorter than the window)
+    max_shift = max(1, min(int(round(max_fraction * period / dt)), n // 2))
+    shifts = np.arange(-max_shift, max_shift + 1)
     corr = []
     for s in shifts:
         if s >= 0:

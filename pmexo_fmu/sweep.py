@@ -21,6 +21,7 @@ import json
 import math
 import multiprocessing as mp
 import os
+import re
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Sequence
@@ -34,7 +35,7 @@ from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .metrics import run_metrics
 from .monolithic import run_monolithic
-from .results import tracking_metrics
+from .results import CsvRecorder, tracking_metrics, write_columns
 from .rundir import StopRequest, json_safe
 from .scenarios import build, resolve
 
@@ -50,6 +51,8 @@ class Task:
     engine: str = "cosim"
     trace: bool = False
     """Return the knee angle, reference, pressures and human torque at 100 Hz."""
+    series: bool = False
+    """Return every recorded signal (the run's results.csv)."""
 
 
 @dataclass
@@ -62,6 +65,8 @@ class Outcome:
     error: str | None = None
     wall_time_s: float = 0.0
     trace: dict[str, list] | None = None
+    series: tuple[tuple[str, ...], Any] | None = None
+    """(columns, data) of the run when the task asked for its series."""
 
 
 TRACE = ("time", "knee.theta", "reference.theta_ref", "muscle_pressure.P_F", "muscle_pressure.P_E",
@@ -129,8 +134,9 @@ def run_task(task: Task, fmu_dir: str | None = None, fmu_bundle: dict[str, bytes
         trace = None
         if task.trace:
             trace = {c: result[c].tolist() for c in TRACE}
+        series = (tuple(result.columns), result.data) if task.series else None
         return Outcome(task.name, task.scenario, dict(task.overrides), "ok", metrics, None,
-                       time.perf_counter() - t0, trace)
+                       time.perf_counter() - t0, trace, series)
     except Exception as exc:  # a failed run is reported, not raised
         return Outcome(task.name, task.scenario, dict(task.overrides), "failed", {},
                        f"{type(exc).__name__}: {exc}", time.perf_counter() - t0)
@@ -279,7 +285,7 @@ def write_table(outcomes: Sequence[Outcome], out_dir: str, stem: str = "sweep") 
             w.writerow({k: ("" if r.get(k) is None else r.get(k, "")) for k in cols})
     json_path = os.path.join(out_dir, f"{stem}.json")
     with open(json_path, "w") as fh:
-        json.dump([json_safe({k: v for k, v in asdict(o).items() if k != "trace"}) for o in outcomes], fh,
+        json.dump([json_safe({k: v for k, v in asdict(o).items() if k not in ("trace", "series")}) for o in outcomes], fh,
                   indent=2, allow_nan=False)
     return csv_path, json_path
 
@@ -312,10 +318,27 @@ class _Rows:
 
 
 
+def series_folder(name: str) -> str:
+    """A file-safe folder name for a run labelled ``name`` (``p0=270000,subject=S1``)."""
+    return re.sub(r"[^A-Za-z0-9._=,+-]", "_", name)[:200] or "run"
+
+
+def _write_series(folder: str, columns, data) -> None:
+    os.makedirs(folder, exist_ok=True)
+    with CsvRecorder(os.path.join(folder, "results.csv"), columns) as rec:
+        for row in data:
+            rec(row)
+    write_columns(os.path.join(folder, "columns.json"), columns)
+
+
 def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dict[str, Any] | None = None,
           stop_time: float | None = None, engine: str = "cosim", jobs: int | None = None,
-          scheduler: str | None = None, fmu_dir: str = "fmus", progress=None) -> list[Outcome]:
+          scheduler: str | None = None, fmu_dir: str = "fmus", progress=None,
+          keep_series: bool = False) -> list[Outcome]:
     """Run a scenario over the cartesian product of ``grid``; write ``sweep.csv`` and ``sweep.json``.
+
+    With ``keep_series`` each run's time series is also written, as it ends, to
+    ``runs/<name>/results.csv`` with its ``columns.json`` (``name`` made file-safe).
 
     ``sweep.csv`` grows by a row as each run ends; when the batch is interrupted, the
     runs that finished stay in both files and the interrupt is then re-raised.
@@ -327,7 +350,7 @@ def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dic
         overrides.update(p)
         resolve(scenario, overrides)  # a bad key or value fails before anything runs
         label = ",".join(f"{k}={v}" for k, v in p.items()) or scenario
-        tasks.append(Task(label, scenario, overrides, stop_time, engine))
+        tasks.append(Task(label, scenario, overrides, stop_time, engine, series=keep_series))
     try:
         os.makedirs(out_dir, exist_ok=True)
     except OSError as exc:
@@ -338,6 +361,9 @@ def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dic
     def on_outcome(outcome, done, total):
         finished[outcome.name] = outcome
         rows.add(outcome)
+        if outcome.series is not None:
+            _write_series(os.path.join(out_dir, "runs", series_folder(outcome.name)), *outcome.series)
+            outcome.series = None  # on disk now; not kept in memory or in sweep.json
         if progress:
             progress(outcome, done, total)
 

@@ -1,0 +1,224 @@
+"""The Python API: run the scenarios and SSP systems from a script or a notebook.
+
+>>> import pmexo_fmu as pm
+>>> r = pm.run("gait", stop_time=5, set={"sensors": "realistic"})
+>>> r.metrics["rms_error_deg"]                 # the summary's metrics, units in their names
+>>> r["knee.theta"], r.units["knee.theta"]     # SI arrays and their units ("rad")
+>>> r.get("knee.theta", "deg")                 # in a display unit
+>>> r.plot("gait.png"); r.save("results/gait") # a figure; the files the CLI writes
+
+Nothing is written unless asked (``out=`` or :meth:`Result.save`). The FMUs a
+co-simulation needs are built once into :func:`default_fmu_dir` (a per-user cache,
+not the current folder) unless ``fmu_dir`` is given. See docs/api.md.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from . import __version__
+from .cosim import StepSizes, run_cosim
+from .errors import PmexoError
+from .fmu_build import ensure_fmus, source_digest
+from .monolithic import INTEGRATORS, check_monolithic, run_monolithic
+from .compare import load_run
+from .results import DISPLAY_UNITS, CsvRecorder, column_info, plot_tracking, write_columns
+from .rundir import json_safe
+from .runner import run_scenario, summarise
+from .runner import run_ssp as _run_ssp
+from .scenarios import SCENARIOS, build, describe
+
+__all__ = ["Result", "run", "run_ssp", "scenarios", "default_fmu_dir", "load"]
+
+
+def default_fmu_dir() -> str:
+    """Where the API builds and finds the FMUs: ``$PMEXO_FMU_DIR`` if set, else
+    ``$XDG_CACHE_HOME/pmexo-fmu/fmus-<source digest>`` (``~/.cache`` by default),
+    one folder per version of the model, so FMUs of other sources are never mixed."""
+    env = os.environ.get("PMEXO_FMU_DIR")
+    if env:
+        return env
+    cache = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(cache, "pmexo-fmu", f"fmus-{source_digest()}")
+
+
+@dataclass
+class Result:
+    """A run's recorded signals (SI units, pressures gauge), their units and meaning,
+    and its summary (settings and metrics)."""
+
+    columns: tuple[str, ...]
+    data: np.ndarray
+    """One row per record: ``time`` then one column per signal."""
+    summary: dict[str, Any] = field(default_factory=dict)
+    units: dict[str, str | None] = field(default_factory=dict)
+    """Column -> SI unit, as in ``columns.json``."""
+    descriptions: dict[str, str | None] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.data[:, self.columns.index(name)]
+        except ValueError:
+            raise KeyError(f"{name!r} is not recorded; the columns are {', '.join(self.columns)}") from None
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.columns
+
+    @property
+    def time(self) -> np.ndarray:
+        return self["time"]
+
+    @property
+    def signals(self) -> tuple[str, ...]:
+        return self.columns[1:]
+
+    @property
+    def metrics(self) -> dict[str, Any]:
+        """The summary's metrics (``rms_error_deg``, ``segments``, ...): units in their names."""
+        skip = {"scenario", "system", "engine", "algorithm", "version", "parameters", "files", "status",
+                "step_sizes_s", "ssp", "warnings", "integrator", "step_s"}
+        return {k: v for k, v in self.summary.items() if k not in skip}
+
+    def get(self, name: str, unit: str | None = None) -> np.ndarray:
+        """A signal in its SI unit, or converted to ``unit`` (deg, deg/s, deg/s2, kPa, kPa/s)."""
+        x = self[name]
+        si = self.units.get(name)
+        if unit is None or unit == si:
+            return x
+        display = DISPLAY_UNITS.get(si)
+        if display is None or display[0] != unit:
+            raise PmexoError(f"{name} is in {si}; it converts to {display[0] if display else 'no other unit'}, "
+                             f"not {unit}")
+        return x * display[1]
+
+    def to_pandas(self):
+        """A ``pandas.DataFrame`` indexed by time (pandas is not a dependency: install it to use this)."""
+        try:
+            import pandas as pd  # optional: not a dependency
+        except ImportError:
+            raise PmexoError("to_pandas needs pandas: pip install pandas") from None
+        df = pd.DataFrame(self.data[:, 1:], index=pd.Index(self.time, name="time"), columns=list(self.signals))
+        df.attrs["units"] = dict(self.units)
+        return df
+
+    def plot(self, path: str = "tracking.png", title: str | None = None) -> str:
+        """Draw the tracking figure (knee angle, its error, average pressure) to ``path``."""
+        need = ("knee.theta", "reference.theta_ref")
+        if not all(n in self.columns or any(c.endswith("." + n.split(".")[1]) for c in self.columns) for n in need):
+            raise PmexoError("this run has no knee angle and reference to plot; plot its arrays with matplotlib")
+        if title is None:
+            what = self.summary.get("scenario") or self.summary.get("system") or "run"
+            title = f"{what} ({self.summary.get('engine', '')})"
+            if "rms_error_deg" in self.summary:
+                title += f": RMS knee error {self.summary['rms_error_deg']:.3f} deg"
+        return plot_tracking(self.columns, self.data, path, title)
+
+    def save(self, folder: str, figure: bool = True) -> str:
+        """Write ``results.csv``, ``columns.json``, ``summary.json`` (and ``tracking.png``)
+        into ``folder``, as ``pmexo run`` writes them. Returns ``folder``."""
+        os.makedirs(folder, exist_ok=True)
+        with CsvRecorder(os.path.join(folder, "results.csv"), self.columns) as rec:
+            for row in self.data:
+                rec(row)
+        write_columns(os.path.join(folder, "columns.json"), self.columns, self.units)
+        files = {"results": "results.csv", "columns": "columns.json"}
+        if figure:
+            try:
+                self.plot(os.path.join(folder, "tracking.png"))
+                files["figure"] = "tracking.png"
+            except PmexoError:
+                pass
+        with open(os.path.join(folder, "summary.json"), "w") as f:
+            json.dump(json_safe({**self.summary, "files": files}), f, indent=2, allow_nan=False)
+        return folder
+
+    def __repr__(self) -> str:
+        what = self.summary.get("scenario") or self.summary.get("system") or "run"
+        m = f", RMS knee error {self.summary['rms_error_deg']:.3f} deg" if "rms_error_deg" in self.summary else ""
+        return (f"<Result {what} ({self.summary.get('engine', '?')}): {self.data.shape[0]} rows x "
+                f"{len(self.signals)} signals, {self.time[-1] - self.time[0]:g} s{m}>")
+
+
+def _result(columns, data, summary, units=None) -> Result:
+    info = column_info(columns, units)
+    return Result(tuple(columns), np.asarray(data), summary, {c["name"]: c["unit"] for c in info},
+                  {c["name"]: c["description"] for c in info})
+
+
+def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float | None = None,
+        engine: str = "cosim", steps: StepSizes | None = None, algorithm: str = "gauss-seidel",
+        integrator: str = "rk4", step: float = 1.0e-3, fmu_dir: str | None = None,
+        out: str | None = None, figure: bool = True) -> Result:
+    """Run a scenario (``pmexo scenarios`` lists them and their parameters).
+
+    ``set``: scenario parameters, as ``--set`` takes them (``{"p0": 270e3}``);
+    ``engine``: ``"cosim"`` (the FMUs, ``steps``, ``algorithm``) or ``"monolithic"``
+    (``integrator``, ``step``). With ``out`` the run is also written to that folder,
+    exactly as ``pmexo run`` writes it (and a failed run leaves what it recorded).
+    Raises :class:`pmexo_fmu.errors.PmexoError` for bad input.
+    """
+    fmu_dir = fmu_dir or default_fmu_dir()
+    if out is not None:
+        summary = run_scenario(scenario, out, dict(set or {}), stop_time, engine, integrator, step, figure=figure,
+                               steps=steps, algorithm=algorithm, fmu_dir=fmu_dir)
+        return load(out, summary)
+    if engine not in ("cosim", "monolithic"):
+        raise PmexoError(f"unknown engine {engine!r}; choose cosim or monolithic")
+    setup = build(scenario, dict(set or {}), stop_time)
+    summary: dict[str, Any] = {"scenario": scenario, "engine": engine, "version": __version__,
+                               "parameters": setup.values, "stop_time_s": setup.stop_time,
+                               "controller_period_s": setup.controller.period}
+    if engine == "monolithic":
+        if integrator not in INTEGRATORS:
+            raise PmexoError(f"unknown integrator {integrator!r}; choose one of {INTEGRATORS}")
+        check_monolithic(setup, integrator, step)
+        summary.update(integrator=integrator, step_s=step if integrator == "rk4" else None)
+        result = run_monolithic(setup, integrator=integrator, step=step)
+    else:
+        st = (steps or StepSizes()).resolved(setup.controller.period, setup.sensors.period)
+        summary.update(algorithm=algorithm, step_sizes_s={
+            "pneumatics": st.pneumatics, "mechanics": st.mechanics, "sensors": st.sensors,
+            "controller": st.controller, "base": st.base})
+        ensure_fmus(fmu_dir)
+        result = run_cosim(setup, fmu_dir, st, algorithm, build=False)
+    summary.update(summarise(setup, result.columns, result.data, result.wall_time))
+    return _result(result.columns, result.data, summary)
+
+
+def run_ssp(path: str, *, stop_time: float | None = None, algorithm: str = "gauss-seidel",
+            output_interval: float | None = None, step: float | None = None,
+            start_values: Mapping[str, Any] | None = None, signals: Sequence[str] | None = None,
+            out: str | None = None) -> Result:
+    """Co-simulate any SSP system (``.ssp``, ``.ssd`` or folder), as ``pmexo run --ssp``.
+
+    ``start_values`` override the SSP's parameter values (``{"knee.J": 0.7}``);
+    ``output_interval`` defaults to the longest component step; ``signals`` records
+    a subset of the outputs. Without ``out`` the files go to a temporary folder that
+    is removed when the run is read back.
+    """
+    if out is not None:
+        summary = _run_ssp(path, out, stop_time, algorithm, output_interval, figure=True, step=step,
+                           start_values=dict(start_values or {}), signals=list(signals) if signals else None)
+        return load(out, summary)
+    with tempfile.TemporaryDirectory(prefix="pmexo_api_") as tmp:
+        summary = _run_ssp(path, tmp, stop_time, algorithm, output_interval, figure=False, step=step,
+                           start_values=dict(start_values or {}), signals=list(signals) if signals else None)
+        summary.pop("files", None)
+        return load(tmp, summary)
+
+
+def load(folder: str, summary: dict | None = None) -> Result:
+    """Read a run folder written by ``pmexo run`` (or :meth:`Result.save`) back as a :class:`Result`."""
+    r = load_run(folder)
+    return _result(r.columns, r.data, summary if summary is not None else r.summary, r.units)
+
+
+def scenarios() -> dict[str, str]:
+    """Every scenario's name and description, with its parameters and their defaults."""
+    return {name: describe(name) for name in SCENARIOS}

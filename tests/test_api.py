@@ -1,0 +1,81 @@
+"""The Python API (pmexo_fmu.run, run_ssp, load, compare, Result)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import pmexo_fmu as pm
+from pmexo_fmu.cli import main
+from pmexo_fmu.errors import PmexoError
+from pmexo_fmu.results import read_results
+
+
+def test_run_in_memory_writes_nothing_and_matches_the_cli(tmp_path, fmu_dir, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = pm.run("gait", stop_time=0.5, fmu_dir=str(fmu_dir))
+    assert os.listdir(tmp_path) == []  # no ./fmus, no ./results
+    assert main(["run", "gait", "--stop-time", "0.5", "--fmu-dir", str(fmu_dir), "--out", "cli", "-q"]) == 0
+    cols, data = read_results("cli/results.csv")
+    assert r.columns == cols and np.array_equal(r.data, data)
+    cli = json.loads(open("cli/summary.json").read())
+    assert r.metrics["rms_error_deg"] == cli["rms_error_deg"] and r.summary["engine"] == "cosim"
+    # units travel with the arrays
+    assert r.units["knee.theta"] == "rad" and r.units["muscle_pressure.P_F"] == "Pa"
+    np.testing.assert_allclose(r.get("knee.theta", "deg"), np.degrees(r["knee.theta"]))
+    np.testing.assert_allclose(r.get("muscle_pressure.P_F", "kPa"), r["muscle_pressure.P_F"] / 1e3)
+    with pytest.raises(PmexoError, match="converts to deg"):
+        r.get("knee.theta", "kPa")
+    with pytest.raises(KeyError, match="not recorded"):
+        r["knee.nothing"]
+
+
+def test_save_and_load_round_trip(tmp_path):
+    r = pm.run("gait", stop_time=0.3, engine="monolithic")
+    folder = r.save(str(tmp_path / "saved"))
+    back = pm.load(folder)
+    assert back.columns == r.columns and np.array_equal(back.data, r.data)
+    assert back.units == r.units and back.summary["rms_error_deg"] == r.summary["rms_error_deg"]
+    assert (tmp_path / "saved" / "tracking.png").stat().st_size > 10_000
+    out = pm.run("gait", stop_time=0.3, engine="monolithic", out=str(tmp_path / "cli"))
+    assert np.array_equal(out.data, r.data)  # written as pmexo run writes it, read back
+
+
+def test_bad_input_is_a_pmexo_error():
+    with pytest.raises(PmexoError, match="has no parameter 'nope'"):
+        pm.run("gait", set={"nope": 1}, engine="monolithic")
+    with pytest.raises(PmexoError, match="unknown engine"):
+        pm.run("gait", engine="fast")
+
+
+def test_the_fmu_folder_is_a_cache_unless_given(monkeypatch, tmp_path):
+    monkeypatch.setenv("PMEXO_FMU_DIR", str(tmp_path / "mine"))
+    assert pm.default_fmu_dir() == str(tmp_path / "mine")
+    monkeypatch.delenv("PMEXO_FMU_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    d = pm.default_fmu_dir()
+    assert d.startswith(str(tmp_path / "cache" / "pmexo-fmu" / "fmus-"))
+
+
+def test_importing_the_package_imports_no_numpy():
+    code = "import sys, pmexo_fmu; assert 'numpy' not in sys.modules; print(pmexo_fmu.run.__module__)"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "pmexo_fmu.api"
+
+
+def test_sweep_keeps_each_runs_series_on_request(tmp_path, capsys):
+    out = tmp_path / "sw"
+    assert main(["sweep", "gait", "--engine", "monolithic", "--grid", "subject=S1,S2", "--stop-time", "0.3",
+                 "--jobs", "1", "--out", str(out), "--keep-series", "-q"]) == 0
+    runs = sorted(os.listdir(out / "runs"))
+    assert len(runs) == 2
+    for name in runs:
+        cols, data = read_results(str(out / "runs" / name / "results.csv"))
+        assert cols[0] == "time" and data.shape[0] == 31
+        assert json.loads((out / "runs" / name / "columns.json").read_text())["columns"][1]["name"] == cols[1]
+    a, b = (read_results(str(out / "runs" / n / "results.csv"))[1] for n in runs)
+    assert not np.array_equal(a, b)  # two different runs
