@@ -479,20 +479,26 @@ def _cell(t: dict) -> str:
 def report_markdown(report: dict, outcomes: Sequence[Outcome]) -> str:
     o = {x.name: x for x in outcomes}
     lines = ["# The paper's experiments, reproduced by co-simulation", "",
-             f"{report['runs']} runs of the pmexo FMUs (Gauss-Seidel, 1 ms plant and sensing, 100 Hz controller) in "
+             f"{report['runs']} run{'s' if report['runs'] != 1 else ''} of the pmexo FMUs (Gauss-Seidel, 1 ms plant and sensing, 100 Hz controller) in "
              f"{report['wall_time_s']:.0f} s with {report['jobs']} worker(s). "
              "Every verdict below is computed from the metrics (`pmexo_fmu/reproduce.py: trends`); no parameter "
              "was tuned to make a trend appear. `Dn` are the model's decisions in `docs/model.md`.", ""]
     if report["failed"]:
         lines += ["**Failed runs:** " + "; ".join(f"`{f['name']}`: {f['error']}" for f in report["failed"]), ""]
-    lines += ["## Trends under the default reading", "",
-              f"Reading: {READINGS['default'][1]}.", "",
-              "| the paper reports | this model | numbers |", "|---|---|---|"]
-    for t in report["trends"]:
-        lines.append(f"| {t['claim']} | **{t['verdict']}** | {t['summary']} |")
-    lines.append("")
+    judged = [i for i, t in enumerate(report["trends"]) if t["verdict"] != "not enough runs"]
+    skipped = [t["claim"] for t in report["trends"] if t["verdict"] == "not enough runs"]
+    if judged:
+        lines += ["## Trends under the default reading", "",
+                  f"Reading: {READINGS['default'][1]}.", "",
+                  "| the paper reports | this model | numbers |", "|---|---|---|"]
+        for i in judged:
+            t = report["trends"][i]
+            lines.append(f"| {t['claim']} | **{t['verdict']}** | {t['summary']} |")
+        lines.append("")
+    if skipped:
+        lines += ["Not judged (their experiments were not run, see `--only`): " + "; ".join(skipped) + ".", ""]
     table = report.get("trends_by_reading", {})
-    if len(table) > 1:
+    if len(table) > 1 and judged:
         lines += ["## Every trend under every reading", "",
                   "The same experiments under each reading the model offers (scenario parameters in brackets). "
                   "The obstruction trend is judged over the swept torques: S1-S5 at "
@@ -502,7 +508,8 @@ def report_markdown(report: dict, outcomes: Sequence[Outcome]) -> str:
                                         for k in table) + " |"
         lines += [head, "|---|" + "---|" * len(table)]
         for i, claim in enumerate(CLAIMS):
-            lines.append(f"| {claim} | " + " | ".join(_cell(table[k][i]) for k in table) + " |")
+            if i in judged:
+                lines.append(f"| {claim} | " + " | ".join(_cell(table[k][i]) for k in table) + " |")
         lines.append("")
     lines += _mechanisms(report)
     lines += _map_section(report, o)
@@ -611,7 +618,7 @@ def _mechanisms(report: dict) -> list[str]:
     default = report["trends"]
     out = []
     for i, t in enumerate(default):
-        if t["verdict"] == "reproduced":
+        if t["verdict"] in ("reproduced", "not enough runs"):
             continue
         shown = [k for k in table if k != "default" and table[k][i]["verdict"] == "reproduced"]
         part = [k for k in table if k != "default" and table[k][i]["verdict"] == "in part"]
