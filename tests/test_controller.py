@@ -220,3 +220,84 @@ def test_only_k1_over_phi1_matters_inside_the_boundary_layer():
 
 def test_lambda_is_table_Is_458_deg_per_s_read_in_radians():
     assert ControllerParams().lam == pytest.approx(math.radians(458.0), rel=2e-3)
+
+
+# -- the integral sliding surface (D23) ------------------------------------------------------
+
+
+def _sigma1_integral(x, t, z, modes, ref_fn, cp, acc=None):
+    """sigma1 = e'' + 3 lam e' + 3 lam^2 e + lam^3 z, written out from the plant."""
+    theta, dtheta, P_F, P_E = x
+    r = ref_fn(t)
+    a = model_terms(theta, dtheta, P_F, P_E, modes[0], modes[1], cp.model).a if acc is None else acc
+    lam = cp.lam
+    return lam ** 3 * z + 3 * lam ** 2 * (theta - r.theta) + 3 * lam * (dtheta - r.dtheta) + (a - r.ddtheta)
+
+
+@pytest.mark.parametrize("reading", ["measured", "model"])
+@pytest.mark.parametrize("phi1, k1", [(3.2e5, 1e7), (1.0, 31.25)])
+@pytest.mark.parametrize("z0", [0.0, 0.02, -0.03])
+def test_integral_surface_sliding_condition_on_the_nominal_model(phi1, k1, z0, reading):
+    """The integral surface re-derived through the same Lie derivatives: along the nominal
+    plant under the command, d sigma1/dt (finite differences of sigma1 written out from the
+    plant, with dz/dt = e) equals -k1 sat(sigma1/phi1); outside the boundary layer
+    (phi1 = 1, |sigma1| >> 1) that is -k1 sign(sigma1), so sigma1 sigma1' < 0."""
+    p = MODEL.with_changes(valve={"A_max": 1.0})
+    cp = ControllerParams(k1=k1, phi1=phi1, model=p, acceleration=reading, surface="integral")
+    ref_fn = GaitReference.fit(0.3)
+    t0 = 0.7
+    # a state where the law's flows agree with the flow directions assumed for them (D10); at
+    # the standard surface's state the integral law's flows sit on the boundary where B switches
+    x = [ref_fn(t0).theta + 0.05, ref_fn(t0).dtheta - 0.2, 250e3, 350e3]
+    P0 = 0.5 * (x[2] + x[3]) - 3e3
+    ref = Reference(*ref_fn(t0), P0, 2e3)  # as for the standard surface: a set-point ramp
+    modes = (True, True)
+    for _ in range(4):
+        acc = model_terms(*x, *modes, p).a if reading == "measured" else None
+        u = smc_control(*x, ref, cp, modes, ddtheta_measured=acc, integral=z0)
+        modes = (u.inflating_F, u.inflating_E)
+    e0 = x[0] - ref_fn(t0).theta
+    assert u.sigma1 == pytest.approx(_sigma1_integral(x, t0, z0, modes, ref_fn, cp), rel=1e-12)
+    # the integral the controller carries on: one forward-Euler step of dz/dt = e
+    assert u.integral == pytest.approx(z0 + cp.period * e0, rel=1e-12)
+    d = 1e-6
+    xp = _rk4(x, d, u.A_F, u.A_E, modes, p)
+    xm = _rk4(x, -d, u.A_F, u.A_E, modes, p)
+    ep = xp[0] - ref_fn(t0 + d).theta
+    em = xm[0] - ref_fn(t0 - d).theta
+    zp = z0 + d * (e0 + ep) / 2  # the trapezoid is exact to O(d^3) here
+    zm = z0 - d * (e0 + em) / 2
+    ds1 = (_sigma1_integral(xp, t0 + d, zp, modes, ref_fn, cp)
+           - _sigma1_integral(xm, t0 - d, zm, modes, ref_fn, cp)) / (2 * d)
+    assert ds1 == pytest.approx(-k1 * sat(u.sigma1 / phi1), rel=1e-4, abs=1e-3)
+    assert u.sigma1 * ds1 < 0
+    if phi1 == 1.0:
+        assert abs(u.sigma1) > phi1  # outside the boundary layer: the sliding condition proper
+        assert ds1 == pytest.approx(-k1 * math.copysign(1.0, u.sigma1), rel=1e-4)
+
+
+def test_integral_surface_sigma1_by_hand_and_standard_surface_unchanged():
+    ref = Reference(0.5, 1.0, 2.0, 0.0, 300e3, 0.0)
+    z = 0.01
+    u = smc_control(0.45, 0.9, 320e3, 260e3, ref, ControllerParams(surface="integral"), ddtheta_measured=7.0,
+                    integral=z)
+    assert u.sigma1 == pytest.approx(512 * z + 3 * 64 * -0.05 + 3 * 8 * -0.1 + 5.0, rel=1e-12)
+    assert u.integral == pytest.approx(z + 0.01 * -0.05, rel=1e-12)
+    s = smc_control(0.45, 0.9, 320e3, 260e3, ref, ControllerParams(), ddtheta_measured=7.0, integral=z)
+    assert s.sigma1 == pytest.approx(64 * -0.05 + 16 * -0.1 + 5.0, rel=1e-12)  # the integral is ignored
+    assert s.integral == 0.0
+
+
+def test_integral_anti_windup_clamps_and_bad_values_are_refused():
+    ref = Reference(0.5, 1.0, 2.0, 0.0, 300e3, 0.0)
+    cp = ControllerParams(surface="integral", integral_limit=0.004)
+    u = smc_control(0.45, 0.9, 320e3, 260e3, ref, cp, ddtheta_measured=7.0, integral=-0.0038)
+    assert u.integral == -0.004  # -0.0038 - 0.0005 clamped
+    u = smc_control(0.55, 0.9, 320e3, 260e3, ref, cp, ddtheta_measured=7.0, integral=-0.0038)
+    assert u.integral == pytest.approx(-0.0033, rel=1e-12)  # a positive error unwinds it
+    with pytest.raises(ParameterError, match="ControllerParams.surface"):
+        ControllerParams(surface="integrl")
+    with pytest.raises(ParameterError, match="integral_limit"):
+        ControllerParams(integral_limit=-1.0)
+    with pytest.raises(ParameterError, match="smc_control.integral"):
+        smc_control(0.45, 0.9, 320e3, 260e3, ref, cp, ddtheta_measured=7.0, integral=float("nan"))

@@ -6,6 +6,10 @@ Outputs: knee angle ``y1 = theta`` and average pressure ``y2 = (P_F + P_E)/2``
     sigma1 = lam^2 e + 2 lam e' + e''        e = theta - theta_ref
     sigma2 = (P_F + P_E)/2 - P0_ref
 
+or, with ``surface="integral"`` (D23), sigma1 = (d/dt + lam)^3 of the integral z of e,
+
+    sigma1 = e'' + 3 lam e' + 3 lam^2 e + lam^3 z,   z = integral of e dt
+
 Their derivatives (eq 34, with 2 lam where eq 34/37 print lam: D11):
 
     sigma1' = h1 + s1 + q1 mdot_F + q2 mdot_E
@@ -17,6 +21,7 @@ the model's L_f^2 y1 (eq 21, ``acceleration="model"``), and
 
     h1 = da/dtheta theta' + da/dtheta' a + da/dP_F f_F + da/dP_E f_E   (L_f^3 y1)
     s1 = lam^2 e' + 2 lam (a - theta_ref'') - theta_ref'''
+         (integral surface: 3 lam^2 e' + 3 lam (a - theta_ref'') + lam^3 e - theta_ref''')
     h2 = (f_F + f_E)/2,  s2 = -P0_ref'
     q1 = da/dP_F g_F, q2 = da/dP_E g_E, q3 = g_F/2, q4 = g_E/2
 
@@ -58,6 +63,7 @@ from .pressure import contraction_rates, contractions, muscle_volume, volume_rat
 from .valve import flow_function, saturate_area, valve_voltage
 
 ACCELERATION_SOURCES = ("measured", "model")
+SURFACES = ("standard", "integral")
 
 
 @dataclass(frozen=True)
@@ -79,6 +85,12 @@ class ControllerParams:
     acceleration: str = "measured"
     """theta'' in sigma1: ``"measured"`` (an input: eq 31 is defined on the actual tracking
     error, D11) or ``"model"`` (L_f^2 y1, eq 21)."""
+    surface: str = "standard"
+    """sigma1: ``"standard"`` (eq 31) or ``"integral"``, (d/dt + lam)^3 of the integral of e (D23),
+    the surface the paper rejects for safety; off by default."""
+    integral_limit: float = 0.0
+    """Anti-windup of the integral surface: |integral of e| is clamped at this, rad s; 0 (the
+    default): no clamp, the accumulation the paper warns of (D23)."""
     model: PlantParams = field(default_factory=PlantParams)
     """The plant model the controller inverts: TABLE I's constants by default."""
 
@@ -90,6 +102,9 @@ class ControllerParams:
             require(o, name, v, v > 0.0, "must be > 0")
         require(o, "acceleration", self.acceleration, self.acceleration in ACCELERATION_SOURCES,
                 f"must be one of {ACCELERATION_SOURCES}")
+        require(o, "surface", self.surface, self.surface in SURFACES, f"must be one of {SURFACES}")
+        require(o, "integral_limit", self.integral_limit, self.integral_limit >= 0.0,
+                "must be >= 0 rad s (0: no anti-windup)")
 
 
 class Reference(NamedTuple):
@@ -155,6 +170,9 @@ class ControlOutput(NamedTuple):
     """Flow direction assumed for the flexors (hysteresis mode)."""
     inflating_E: bool
     """Flow direction assumed for the extensors."""
+    integral: float = 0.0
+    """The integral of e to carry to the next sample, rad s: ``integral + period e``, clamped
+    at ``integral_limit`` if that is > 0; 0 with the standard surface."""
 
 
 def model_terms(
@@ -230,14 +248,15 @@ def area_for_flow(mdot: float, P: float, model: PlantParams) -> float:
 def smc_control(
     theta: float, dtheta: float, P_F: float, P_E: float, ref: Reference,
     params: ControllerParams, previous_modes: tuple[bool, bool] = (True, True),
-    ddtheta_measured: float | None = None,
+    ddtheta_measured: float | None = None, integral: float = 0.0,
 ) -> ControlOutput:
     """One evaluation of the MIMO SMC (eq 31-51).
 
     ``theta`` rad, ``dtheta`` rad/s, ``P_F``/``P_E`` gauge Pa; ``ref`` the
     reference; ``previous_modes`` the flow directions of the last command (the
     controller's only state). ``ddtheta_measured`` (rad/s^2) is used in sigma1
-    when ``params.acceleration == "measured"``.
+    when ``params.acceleration == "measured"``. ``integral`` (rad s) is the integral of
+    e up to this sample (the controller's second state), used by the integral surface.
     """
     m = params.model
     lam = params.lam
@@ -246,6 +265,9 @@ def smc_control(
     sigma2 = 0.5 * (P_F + P_E) - ref.P0
     v2_rob = -params.k2 * sat(sigma2 / params.phi2)
     measured = params.acceleration == "measured"
+    integral_surface = params.surface == "integral"
+    if not math.isfinite(integral):
+        raise ParameterError("smc_control", "integral", integral, "must be finite")
     if measured and ddtheta_measured is None:
         raise ParameterError("smc_control", "ddtheta_measured", None,
                              "is required with acceleration='measured' (or use ControllerParams(acceleration='model'))")
@@ -259,9 +281,13 @@ def smc_control(
         t = model_terms(theta, dtheta, P_F, P_E, mF, mE, m)
         acc = ddtheta_measured if measured else t.a
         dde = acc - ref.ddtheta
-        sigma1 = lam * lam * e + 2.0 * lam * de + dde
+        if integral_surface:
+            sigma1 = lam ** 3 * integral + 3.0 * lam * lam * e + 3.0 * lam * de + dde
+            s1 = lam ** 3 * e + 3.0 * lam * lam * de + 3.0 * lam * dde - ref.dddtheta
+        else:
+            sigma1 = lam * lam * e + 2.0 * lam * de + dde
+            s1 = lam * lam * de + 2.0 * lam * dde - ref.dddtheta
         h1 = t.da_dtheta * dtheta + t.da_ddtheta * acc + t.da_dP_F * t.f_F + t.da_dP_E * t.f_E
-        s1 = lam * lam * de + 2.0 * lam * dde - ref.dddtheta
         h2 = 0.5 * (t.f_F + t.f_E)
         s2 = -ref.dP0
         v1 = -h1 - s1 - params.k1 * sat(sigma1 / params.phi1)
@@ -292,7 +318,12 @@ def smc_control(
     mF, mE = flow_mode(w_F, mF), flow_mode(w_E, mE)
     A_F = area_for_flow(w_F, P_F, m)
     A_E = area_for_flow(w_E, P_E, m)
+    z_next = 0.0
+    if integral_surface:
+        z_next = integral + params.period * e  # forward Euler at the sampling period
+        if params.integral_limit > 0.0:
+            z_next = max(-params.integral_limit, min(params.integral_limit, z_next))
     return ControlOutput(
         A_F, A_E, valve_voltage(A_F, m.valve), valve_voltage(A_E, m.valve),
-        sigma1, sigma2, w_F, w_E, mF, mE,
+        sigma1, sigma2, w_F, w_E, mF, mE, z_next,
     )
