@@ -14,6 +14,7 @@ from orchestration.master import ALGORITHMS, MAX_TICKS
 from orchestration.ssp import export_ssp
 from orchestration.system import check_system
 
+from .beyond import assist_study, integral_study
 from .converge import run_study
 from .cosim import StepSizes, scenario_system
 from .crosscheck import crosscheck
@@ -194,6 +195,14 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"model readings to judge every trend under (default: all of {','.join(READINGS)})")
     _add_batch_args(rp)
 
+    st = sub.add_parser("study", help="beyond the paper: 'integral' (the integral surface after a release) or "
+                                      "'assist' (the gait-assessment module against the fixed set point)")
+    st.add_argument("name", choices=("integral", "assist"))
+    st.add_argument("--out", help="results/study-NAME")
+    st.add_argument("--engine", choices=("cosim", "monolithic"), default="cosim")
+    st.add_argument("--fmu-dir", default="fmus")
+    st.add_argument("--jobs", type=int, help="worker processes (default: all cores)")
+
     args = ap.parse_args(argv)
     default_show = warnings.showwarning
 
@@ -279,6 +288,14 @@ def _run(args) -> int:
                 else:
                     print(f"  {x.name:40s} FAILED: {x.error}")
             return 1 if bad else 0
+        if args.command == "study":
+            out = args.out or os.path.join("results", f"study-{args.name}")
+            fn = integral_study if args.name == "integral" else assist_study
+            rep = fn(out, args.engine, args.fmu_dir, args.jobs)
+            if args.name == "integral":
+                print(f"paper's claim: {rep['verdict']['paper_claim']}")
+            print(f"wrote {out}/{args.name}.md, {args.name}.json, {args.name}.png")
+            return 0
         if args.command == "reproduce":
 
             if args.jobs is not None and args.jobs < 1:

@@ -23,7 +23,7 @@ from .fmus import fmu_class
 from .fmus import params as P
 from .fmus.base import Port
 from .scenarios import ScenarioSetup
-from .signals import COMPONENTS, SIGNALS, STEP_GROUPS
+from .signals import COMPONENTS, STEP_GROUPS, columns_for
 
 
 @dataclass(frozen=True)
@@ -90,6 +90,17 @@ def wire_by_name(ports: dict[str, Sequence[Port]], exceptions: dict[str, str]) -
 CONNECTIONS = wire_by_name({name: fmu_class(model).PORTS for name, model in COMPONENTS.items()}, WIRING_EXCEPTIONS)
 """The closed loop's connections, by port name (see :func:`wire_by_name`)."""
 
+ASSESSMENT_WIRING = {
+    # the set point comes from the assessment, not from GaitReference's fixed schedule (D24)
+    "controller.P0_ref": "assessment.P0_ref", "controller.dP0_ref": "assessment.dP0_ref",
+    # the assessment sees what the controller sees: the measured angle
+    "assessment.theta": "sensors.theta_meas",
+}
+ASSESSMENT_CONNECTIONS = wire_by_name(
+    {**{name: fmu_class(model).PORTS for name, model in COMPONENTS.items()},
+     "assessment": fmu_class("GaitAssessment").PORTS}, {**WIRING_EXCEPTIONS, **ASSESSMENT_WIRING})
+"""The connections of the closed loop with the GaitAssessment module (the ``assist`` scenario)."""
+
 
 def fmu_path(fmu_dir: str, model: str) -> str:
     return os.path.join(fmu_dir, f"{model}.fmu")
@@ -120,9 +131,14 @@ def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSize
         comp("knee", P.LOAD.values(plant.load),
              {"theta_start": x0.theta, "dtheta_start": x0.dtheta, "max_step": min(st.mechanics, 1e-3)}),
     ]
+    connections = CONNECTIONS
+    if setup.assessment is not None:
+        components.append(Component("assessment", fmu_path(fmu_dir, "GaitAssessment"), st.controller,
+                                    P.ASSESSMENT.values(setup.assessment)))
+        connections = ASSESSMENT_CONNECTIONS
     if setup.initial_modes != (True, True):
         raise PmexoError("the FMUs start in inflation mode on both sides; other initial modes are not exposed")
-    connections = [Connection(s, t) for s, t in CONNECTIONS]
+    connections = [Connection(s, t) for s, t in connections]
     stop = setup.stop_time
     return System(setup.name, components, connections, Experiment(0.0, stop, st.base))
 
@@ -134,6 +150,6 @@ def run_cosim(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSizes = St
     if build:
         ensure_fmus(fmu_dir)
     system = scenario_system(setup, fmu_dir, steps)
-    result, _ = run_system(system, algorithm, list(SIGNALS), setup.controller.period, on_row, progress, events,
+    result, _ = run_system(system, algorithm, list(columns_for(setup)[1:]), setup.controller.period, on_row, progress, events,
                            max_ticks)
     return result

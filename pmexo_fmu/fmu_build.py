@@ -70,6 +70,7 @@ UNITS: dict[str, tuple[dict[str, int], float, dict[str, float]]] = {
     "N.m.s/rad": ({"kg": 1, "m": 2, "s": -1, "rad": -1}, 1.0, {}),
     "Pa": ({"kg": 1, "m": -1, "s": -2}, 1.0, {"kPa": 1.0e-3, "bar": 1.0e-5}),
     "Pa/s": ({"kg": 1, "m": -1, "s": -3}, 1.0, {"kPa/s": 1.0e-3}),
+    "Pa/rad": ({"kg": 1, "m": -1, "s": -2, "rad": -1}, 1.0, {"kPa/deg": 1.0e-3 / 57.29577951308232}),
     "bar": ({"kg": 1, "m": -1, "s": -2}, 1.0e5, {}),
     "N/bar": ({"m": 2}, 1.0e-5, {}),
     "N/(m.bar)": ({"m": 1}, 1.0e-5, {}),
@@ -79,6 +80,7 @@ UNITS: dict[str, tuple[dict[str, int], float, dict[str, float]]] = {
     "rad/s": ({"rad": 1, "s": -1}, 1.0, {"deg/s": 57.29577951308232}),
     "rad/s2": ({"rad": 1, "s": -2}, 1.0, {"deg/s2": 57.29577951308232}),
     "rad/s3": ({"rad": 1, "s": -3}, 1.0, {}),
+    "rad.s": ({"rad": 1, "s": 1}, 1.0, {"deg.s": 57.29577951308232}),
     "V": ({"kg": 1, "m": 2, "s": -3, "A": -1}, 1.0, {}),
 }
 _DISPLAY = {"rad": "deg", "rad/s": "deg/s", "Pa": "kPa"}

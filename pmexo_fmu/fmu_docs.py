@@ -59,6 +59,8 @@ Sampled every `period` (100 Hz) with zero-order hold (eq 31-51; derivation in
 - σ₁ = λ²e + 2λė + (θ̈ − θ̈_ref), e = θ − θ_ref, with θ̈ the input `ddtheta` (the measured
   acceleration, `acceleration_measured` = true, the default: D11) or the model's
   acceleration (`acceleration_measured` = false); σ₂ = (P_F + P_E)/2 − P0_ref
+- `surface_integral` = true (off by default, D23): σ₁ = ë + 3λė + 3λ²e + λ³z with z the integral
+  of e (forward Euler at `period`, clamped at ±`integral_limit` if that is > 0; output `e_integral`)
 - mass flows ṁ = Q⁻¹(−H − S − [k₁ sat(σ₁/φ₁), k₂ sat(σ₂/φ₂)]), the flow directions resolved
   explicitly; areas A = ṁ/Λ saturated at ±A_max; voltages by eq 51, clipped to 0-10 V.
 
@@ -85,7 +87,17 @@ the controller at the same instant.""",
     "HumanTorque": """\
 - relaxed: τ_h = 0
 - `obstruct`: τ_h = −`magnitude`·w(phase), w = 1 inside [`window_start`, `window_end`] of
-  each gait cycle with cosine ramps of `ramp` (fractions of the cycle), 0 outside.""",
+  each gait cycle with cosine ramps of `ramp` (fractions of the cycle), 0 outside.
+- plus, if `active_gain` > 0 (D24): g(t)·(`leg_inertia`·θ̈_ref + `leg_gravity`·sin(θ_ref − `theta_h`)),
+  g rising from 0 at `active_start` to `active_gain` at `active_end` (cosine blend), θ_ref the
+  FMU's own fit of the reference with `harmonics` terms.""",
+    "GaitAssessment": """\
+Sampled every `period` (100 Hz) with zero-order hold (D24). Over each gait cycle (1/`gait_frequency`)
+it takes e_rms, the RMS of θ − θ_ref, and at the cycle's last sample updates its target
+T ← clamp(`P_min` + `forgetting`·(T − `P_min`) + `gain`·max(0, e_rms − `tolerance`), `P_min`, `P_max`)
+(an error-based assist-as-needed law with a forgetting factor, Emken et al. 2005). The set point
+P0_ref starts at `P_start` and moves towards T by at most `rate_limit`·`period` per sample;
+dP0_ref is its slope to the next sample. Outputs depend on the state only (no direct feedthrough).""",
 }
 
 REFERENCE_RUNS = {
@@ -125,6 +137,9 @@ REFERENCE_RUNS = {
         stop=5.0, step=0.01, start={"p0_schedule": "0:200000,2:320000", "p0_ramp": 1.0}),
     "HumanTorque": dict(
         inputs={}, outputs=["tau_h"], stop=5.0, step=0.01, start={"obstruct": True}),
+    "GaitAssessment": dict(
+        inputs={"theta": lambda t: 0.5 + 0.03 * (t > 5.0), "theta_ref": lambda t: 0.5 + 0 * t},
+        outputs=["P0_ref", "dP0_ref", "P0_target", "error_rms"], stop=20.0, step=0.01, start={"P_start": 270e3}),
 }
 
 

@@ -25,11 +25,12 @@ from orchestration.errors import SimulationError
 from orchestration.run import RunResult
 
 from .errors import ModelDomainError, ScenarioError
+from .model.assessment import assess
 from .model.controller import Reference, smc_control
 from .model.plant import PlantState, plant_signals
 from .model.sensors import sense
 from .scenarios import ScenarioSetup
-from .signals import COLUMNS
+from .signals import columns_for
 
 INTEGRATORS = ("rk4", "solve_ivp")
 _STATE_COMPONENT = (("knee", "theta"), ("knee", "dtheta"), ("muscle_pressure", "P_F"), ("muscle_pressure", "P_E"))
@@ -99,6 +100,9 @@ def run_monolithic(
     x = tuple(setup.initial_state)
     plant_modes = setup.initial_modes
     ctrl_modes = setup.initial_modes
+    integral = 0.0  # the integral of e (integral surface, D23)
+    assessment, assess_state = setup.assessment, None
+    COLUMNS = columns_for(setup)
     held = (0.0, 0.0)
     sensor_state = None
     rows: list[list[float]] = []
@@ -131,11 +135,17 @@ def run_monolithic(
         r = ref_fn(t)
         P0, dP0 = sched(t)
         tau_h = human(t)
-        ref = Reference(r.theta, r.dtheta, r.ddtheta, r.dddtheta, P0, dP0)
         m, sensor_state = guard(sample, t, t, sensor_state)
+        extra = {}
+        if assessment is not None:  # the set point from the GaitAssessment module (D24)
+            a, assess_state = guard(assess, t, assess_state, m.theta, r.theta, assessment)
+            extra = {"assessment.P0_ref": a.P0, "assessment.dP0_ref": a.dP0, "assessment.P0_target": a.target,
+                     "assessment.error_rms": a.rms}
+        ref = Reference(r.theta, r.dtheta, r.ddtheta, r.dddtheta, *((a.P0, a.dP0) if extra else (P0, dP0)))
         u = guard(smc_control, t, m.theta, m.dtheta, m.P_F, m.P_E, ref, cp, ctrl_modes,
-                  m.ddtheta if measured else None)
+                  m.ddtheta if measured else None, integral)
         ctrl_modes = (u.inflating_F, u.inflating_E)
+        used_integral, integral = integral, u.integral
         s = guard(plant_signals, t, PlantState(*x), u.A_F, u.A_E, tau_h, plant_modes, plant)
         values = {
             "time": t, "knee.theta": x[0], "knee.dtheta": x[1], "knee.ddtheta": s.ddtheta,
@@ -146,9 +156,10 @@ def run_monolithic(
             "sensors.P_F_meas": m.P_F, "sensors.P_E_meas": m.P_E,
             "controller.A_F": u.A_F, "controller.A_E": u.A_E, "controller.U_F": u.U_F, "controller.U_E": u.U_E,
             "controller.sigma1": u.sigma1, "controller.sigma2": u.sigma2,
+            "controller.e_integral": used_integral,
             "reference.theta_ref": r.theta, "reference.dtheta_ref": r.dtheta, "reference.ddtheta_ref": r.ddtheta,
             "reference.dddtheta_ref": r.dddtheta, "reference.P0_ref": P0, "reference.dP0_ref": dP0,
-            "human.tau_h": tau_h,
+            "human.tau_h": tau_h, **extra,
         }
         if k == 0 and set(values) != set(COLUMNS):
             raise SimulationError("monolithic", "columns", t, sorted(set(values) ^ set(COLUMNS)),

@@ -142,7 +142,7 @@ def tracking_metrics(
     t = _col(columns, data, "time")
     err_deg = np.degrees(_col(columns, data, sig.THETA) - _col(columns, data, sig.THETA_REF))
     p_avg = 0.5 * (_col(columns, data, sig.P_F) + _col(columns, data, sig.P_E))
-    p_ref = _col(columns, data, sig.P0_REF)
+    p_ref = _col(columns, data, sig.p0_column(columns))
     perr_kpa = (p_avg - p_ref) / 1e3
     m = t >= metrics_start - 1e-12
     out: dict[str, Any] = {
@@ -195,7 +195,7 @@ def plot_tracking(
     th = np.degrees(_col(columns, data, sig.THETA))
     th_ref = np.degrees(_col(columns, data, sig.THETA_REF))
     p_avg = 0.5 * (_col(columns, data, sig.P_F) + _col(columns, data, sig.P_E)) / 1e3
-    p_ref = _col(columns, data, sig.P0_REF) / 1e3
+    p_ref = _col(columns, data, sig.p0_column(columns)) / 1e3
     fig = Figure(figsize=(9, 7.5), layout="tight")
     ax = fig.subplots(3, 1, sharex=True,
                            gridspec_kw={"height_ratios": [3, 1.3, 2]})

@@ -22,7 +22,7 @@ from .monolithic import INTEGRATORS, check_monolithic, run_monolithic
 from .results import CsvRecorder, plot_tracking, tracking_metrics
 from .rundir import Interrupted, RunFolder, StopRequest
 from .scenarios import ScenarioSetup, build
-from .signals import COLUMNS, P0_REF, THETA, THETA_REF
+from .signals import P0_REF, THETA, THETA_REF, columns_for
 
 ENGINES = ("cosim", "monolithic")
 USER_ERRORS = (PmexoError, OrchestrationError)
@@ -138,7 +138,7 @@ def run_scenario(
             return run_cosim(setup, fmu_dir, steps, algorithm, on_row=rec, progress=bar, build=False,
                              max_ticks=max_ticks)
 
-        result = _recorded(folder, COLUMNS, Progress(setup.stop_time, progress, name), simulate)
+        result = _recorded(folder, columns_for(setup), Progress(setup.stop_time, progress, name), simulate)
         summary.update(summarise(setup, result.columns, result.data, result.wall_time))
         return _finish(folder, summary, result, figure, f"{name} ({engine})")
 

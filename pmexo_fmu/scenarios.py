@@ -7,6 +7,8 @@ Every engine (the monolithic reference, the co-simulation) builds its run from a
 - ``gait``: Fig 3. One subject, 0.2 Hz gait, average pressure 200 -> 320 -> 360 kPa.
 - ``compliance``: Fig 4. A subject S1-S5 at one average pressure, relaxed or obstructing.
 - ``bandwidth``: Fig 5. The Fig 3 subject at 360 kPa at one gait frequency.
+- ``assist``: beyond the paper (D24). A training run in which the subject goes from passive
+  to active, the average pressure set by the GaitAssessment module or held fixed.
 
 Standard library only.
 """
@@ -18,7 +20,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .errors import ParameterError, ScenarioError
-from .model.controller import ACCELERATION_SOURCES, ControllerParams
+from .model.assessment import AssessmentParams
+from .model.controller import ACCELERATION_SOURCES, SURFACES, ControllerParams
 from .model.force import K_SWITCHES, ForceParams
 from .model.plant import PlantParams, PlantState, plant_signals
 from .model.sensors import SENSOR_MODES, SensorParams
@@ -32,6 +35,7 @@ MIN_METRICS_WINDOW = 1.0
 """Shortest stretch after the settling cycles, s, that error metrics are computed over (100
 controller samples); a run without settling is measured whole, however short."""
 _SENSORS, _HUMAN, _CTRL, _VALVE, _FORCE = SensorParams(), HumanTorque(), ControllerParams(), ValveParams(), ForceParams()
+_ASSESS = AssessmentParams()
 """Defaults of the model: the scenario parameters restate none of them."""
 
 
@@ -114,6 +118,10 @@ COMMON = _specs(
     ParamSpec("k2", _CTRL.k2, "SMC robust gain of sigma2, Pa/s"),
     ParamSpec("phi2", _CTRL.phi2, "SMC boundary layer of sigma2, Pa"),
     ParamSpec("controller_rate_hz", 1.0 / _CTRL.period, "controller sampling rate, Hz"),
+    ParamSpec("surface", _CTRL.surface, "SMC sigma1: standard (eq 31) or integral, (d/dt + lambda)^3 of the "
+              "integral of e (D23; the surface the paper rejects for safety)", str, SURFACES),
+    ParamSpec("integral_limit_deg_s", math.degrees(_CTRL.integral_limit),
+              "integral surface: anti-windup clamp of the integral of e, deg s (0: none)"),
 )
 
 
@@ -161,6 +169,30 @@ SCENARIOS = {
         ),
         overrides={"subject": "S1"},
     ),
+    "assist": Scenario(
+        "assist",
+        "beyond the paper (D24): a training run, the subject passive then active; the average pressure set by "
+        "the GaitAssessment module (assist-as-needed) or fixed",
+        _specs(
+            ParamSpec("assessment", "on", "on: GaitAssessment sets P0 from the tracking error; off: P0 fixed at "
+                      "p0_kpa", str, ("on", "off")),
+            ParamSpec("p0_kpa", _ASSESS.P_start / 1e3, "fixed set point, and the module's start, kPa gauge"),
+            ParamSpec("p_min_kpa", _ASSESS.P_min / 1e3, "the module's lowest set point, kPa gauge"),
+            ParamSpec("p_max_kpa", _ASSESS.P_max / 1e3, "the module's highest set point, kPa gauge"),
+            ParamSpec("aan_tolerance_deg", round(math.degrees(_ASSESS.tolerance), 9),
+                      "per-cycle RMS error that asks for no assistance, deg (assumed, D24)"),
+            ParamSpec("aan_gain_kpa_per_deg", round(_ASSESS.gain * math.radians(1.0) / 1e3, 9),
+                      "target rise per deg of RMS error above the tolerance, kPa (assumed, D24)"),
+            ParamSpec("aan_forgetting", _ASSESS.forgetting, "forgetting factor per gait cycle (assumed, D24)"),
+            ParamSpec("aan_rate_kpa_s", _ASSESS.rate_limit / 1e3, "largest slope of the set point, kPa/s (D24)"),
+            ParamSpec("active_gain", 1.0, "share of their own leg's torque along the reference the subject gives "
+                      "when fully active"),
+            ParamSpec("active_start_cycles", 4.0, "gait cycle at which the subject starts to become active"),
+            ParamSpec("active_end_cycles", 16.0, "gait cycle at which the subject is fully active"),
+            ParamSpec("cycles", 24.0, "gait cycles of the training run"),
+            ParamSpec("settle_cycles", 0.0, "gait cycles left out of the error metrics at the start"),
+        ),
+    ),
     "bandwidth": Scenario(
         "bandwidth",
         "Fig 5: the Fig 3 subject at 360 kPa, at one gait frequency (0.2-0.7 Hz)",
@@ -190,6 +222,8 @@ class ScenarioSetup:
     """Time from which tracking metrics are computed, s."""
     initial_state: PlantState
     initial_modes: tuple[bool, bool] = (True, True)
+    assessment: AssessmentParams | None = None
+    """The GaitAssessment module that sets P0 (the ``assist`` scenario, D24); None: the schedule does."""
 
 
 def parse_schedule(text: str, scenario: str = "gait") -> tuple[tuple[float, float], ...]:
@@ -246,7 +280,8 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
         plant = plant.with_changes(valve={"model": v["valve"]})
         controller = ControllerParams(
             lam=v["lam"], k1=v["k1"], phi1=v["phi1"], k2=v["k2"], phi2=v["phi2"],
-            period=1.0 / rate, acceleration=v["acceleration"], model=model,
+            period=1.0 / rate, acceleration=v["acceleration"], model=model, surface=v["surface"],
+            integral_limit=math.radians(v["integral_limit_deg_s"]),
         )
         quantum = _positive(name, v, "angle_quantum_deg", strict=False)
         _positive(name, v, "pressure_noise_kpa", strict=False)
@@ -264,9 +299,23 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
             acceleration_cutoff=v["acceleration_cutoff_hz"], seed=v["sensor_seed"],
         )
         reference = GaitReference.fit(f, v["harmonics"])
+        active = {}
+        assessment = None
+        if name == "assist":
+            leg = leg_segment(SUBJECTS[v["subject"]]) if v["subject"] != "none" else None
+            active = dict(active_gain=v["active_gain"], active_start=v["active_start_cycles"] / f,
+                          active_end=v["active_end_cycles"] / f, leg_inertia=leg.inertia if leg else 0.0,
+                          leg_gravity=leg.gravity_torque if leg else 0.0, theta_h=plant.load.theta_h,
+                          harmonics=v["harmonics"])
+            if v["assessment"] == "on":
+                assessment = AssessmentParams(
+                    P_min=v["p_min_kpa"] * 1e3, P_max=v["p_max_kpa"] * 1e3, P_start=v["p0_kpa"] * 1e3,
+                    tolerance=math.radians(v["aan_tolerance_deg"]),
+                    gain=v["aan_gain_kpa_per_deg"] * 1e3 / math.radians(1.0), forgetting=v["aan_forgetting"],
+                    rate_limit=v["aan_rate_kpa_s"] * 1e3, frequency=f, period=controller.period)
         human = HumanTorque(
             mode=v["human"], magnitude=v["obstruct_torque_nm"], start=v["obstruct_start"],
-            end=v["obstruct_end"], ramp=v["obstruct_ramp"], frequency=f,
+            end=v["obstruct_end"], ramp=v["obstruct_ramp"], frequency=f, **active,
         )
         if name == "gait":
             schedule = PressureSchedule(parse_schedule(v["p0_schedule_kpa"], name), ramp=v["p0_ramp_s"])
@@ -300,7 +349,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
     return ScenarioSetup(
         name=name, values=v, plant=plant, controller=controller, sensors=sensors, reference=reference,
         schedule=schedule, human=human, stop_time=duration, metrics_start=min(settle, duration),
-        initial_state=x0,
+        initial_state=x0, assessment=assessment,
     )
 
 

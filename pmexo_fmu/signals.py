@@ -48,6 +48,7 @@ SIGNALS = {
     "controller.U_E": ("V", "extensor valve voltage (eq 51)"),
     "controller.sigma1": ("rad/s2", "trajectory sliding variable (eq 31)"),
     "controller.sigma2": ("Pa", "average-pressure sliding variable (eq 32)"),
+    "controller.e_integral": ("rad.s", "integral of the tracking error in sigma1 (integral surface; 0 otherwise)"),
     "reference.theta_ref": ("rad", "knee angle reference"),
     "reference.dtheta_ref": ("rad/s", "its first derivative"),
     "reference.ddtheta_ref": ("rad/s2", "its second derivative"),
@@ -59,6 +60,25 @@ SIGNALS = {
 """Recorded signal -> (unit, meaning)."""
 
 COLUMNS = ("time",) + tuple(SIGNALS)
+
+ASSESSMENT_SIGNALS = {
+    "assessment.P0_ref": ("Pa", "average-pressure set point the GaitAssessment module sends, gauge"),
+    "assessment.dP0_ref": ("Pa/s", "its derivative"),
+    "assessment.P0_target": ("Pa", "the target the set point moves to, gauge"),
+    "assessment.error_rms": ("rad", "RMS tracking error of the last completed gait cycle"),
+}
+"""Recorded in addition when the GaitAssessment module sets the set point (the ``assist`` scenario, D24)."""
+
+
+def columns_for(setup) -> tuple[str, ...]:
+    """The recorded columns of a scenario's run: :data:`COLUMNS`, with the assessment's if it has one."""
+    return COLUMNS + (tuple(ASSESSMENT_SIGNALS) if getattr(setup, "assessment", None) is not None else ())
+
+
+def p0_column(columns) -> str:
+    """The column of the set point the controller received: the assessment's if recorded."""
+    return "assessment.P0_ref" if "assessment.P0_ref" in columns else P0_REF
+
 
 THETA = "knee.theta"
 THETA_REF = "reference.theta_ref"

@@ -89,7 +89,7 @@ def _plan(system, dest: Path, record: list[str], every: int) -> str:
 
 
 def test_the_closed_loop_runs_in_a_c_host_with_no_environment_and_matches_the_orchestrator(fmu_dir, host, tmp_path):
-    setup = build("gait", {}, 1.0)
+    setup = build("assist", {}, 1.0)  # the closed loop with the GaitAssessment module
     system = scenario_system(setup, str(fmu_dir), StepSizes())
     assert {Path(c.fmu).stem for c in system.components} == set(FMU_CLASSES)  # every FMU takes part
     plan = _plan(system, tmp_path, ["knee.theta", "controller.U_F"], every=10)

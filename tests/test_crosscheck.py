@@ -14,6 +14,7 @@ from orchestration.ssp import export_ssp, read_ssp  # noqa: E402
 from orchestration.fmi import FmuInstance  # noqa: E402
 from pmexo_fmu.model.plant import PlantState, plant_derivatives, plant_signals  # noqa: E402
 from pmexo_fmu.cosim import run_cosim  # noqa: E402
+from pmexo_fmu.monolithic import run_monolithic  # noqa: E402
 from pmexo_fmu.scenarios import build  # noqa: E402
 from pmexo_fmu.signals import SIGNALS  # noqa: E402
 
@@ -50,24 +51,28 @@ def test_crosscheck_report_says_which_master_is_closer(fmu_dir, tmp_path):
         assert (tmp_path / f).stat().st_size > 100
 
 
-@pytest.mark.parametrize("acceleration", ["measured", "model"])
-def test_the_controller_fmu_closes_a_foreign_loop(fmu_dir, acceleration):
+@pytest.mark.parametrize("acceleration, surface", [("measured", "standard"), ("model", "standard"),
+                                                   ("measured", "integral")])
+def test_the_controller_fmu_closes_a_foreign_loop(fmu_dir, acceleration, surface):
     """A plant written without the FMU stages (the pure plant functions, RK4 in a plain
     loop) drives SlidingModeController.fmu through its documented ports only: with the
-    default measured acceleration fed to its ``ddtheta`` port, and with
-    ``acceleration_measured = false`` (the port left alone). Either tracks as the
-    co-simulation of the same reading does."""
-    setup = build("compliance", {"p0_kpa": 360, "acceleration": acceleration})
+    default measured acceleration fed to its ``ddtheta`` port, with
+    ``acceleration_measured = false`` (the port left alone), and with the integral surface
+    (``surface_integral = true``, D23). Each tracks as the co-simulation of the same reading
+    does, and its valve commands are the co-simulation's."""
+    setup = build("compliance", {"p0_kpa": 360, "acceleration": acceleration, "surface": surface})
     plant, ref_fn, sched = setup.plant, setup.reference, setup.schedule
     x, modes = list(setup.initial_state), setup.initial_modes
     h, n_sub = 1e-3, 10
     held = (0.0, 0.0)
-    errors = []
+    errors, commands = [], []
     with FmuInstance(str(fmu_dir / "SlidingModeController.fmu"), "smc") as smc:
         smc.setup(0.0)
         smc.enter_initialization()
         if acceleration == "model":
             smc.set({"acceleration_measured": False})
+        if surface == "integral":
+            smc.set({"surface_integral": True})
         for k in range(int(round(setup.stop_time / 0.01)) + 1):
             t = k * 0.01
             r = ref_fn(t)
@@ -80,8 +85,9 @@ def test_the_controller_fmu_closes_a_foreign_loop(fmu_dir, acceleration):
             smc.set(inputs)
             if k == 0:
                 smc.exit_initialization()
-            u = smc.get(["A_F", "A_E"])
+            u = smc.get(["A_F", "A_E", "e_integral"])
             held = (u["A_F"], u["A_E"])
+            commands.append((u["A_F"], u["A_E"], u["e_integral"]))
             if t >= setup.metrics_start:
                 errors.append(math.degrees(x[0] - r.theta))
             smc.step(t, 0.01)
@@ -99,5 +105,22 @@ def test_the_controller_fmu_closes_a_foreign_loop(fmu_dir, acceleration):
     m = cos["time"] >= setup.metrics_start
     rms_cosim = float(np.sqrt(np.mean(np.degrees(cos["knee.theta"] - cos["reference.theta_ref"])[m] ** 2)))
     assert rms_foreign == pytest.approx(rms_cosim, rel=0.02)
+    commands = np.asarray(commands)
+    a_max = setup.controller.model.valve.A_max
+    for i, name in enumerate(("controller.A_F", "controller.A_E")):
+        # the same commands, within the co-simulation's coupling error (a few % of full scale)
+        diff = commands[:, i] - cos[name]
+        assert float(np.sqrt(np.mean(diff ** 2))) < 0.05 * a_max, name
+        assert float(np.corrcoef(commands[:, i], cos[name])[0, 1]) > 0.9, name
+    mono = run_monolithic(setup)  # the pure model's loop: same plant functions, same RK4, no FMU
+    for i, name in enumerate(("controller.A_F", "controller.A_E")):
+        assert commands[:, i] == pytest.approx(mono[name], abs=1e-6 * a_max), name
+    if surface == "integral":
+        assert commands[:, 2] == pytest.approx(mono["controller.e_integral"], abs=1e-9)
+        z = cos["controller.e_integral"]
+        assert float(np.max(np.abs(z))) > 1e-3  # the integral is at work, and the FMU carries it as the master does
+        assert commands[:, 2] == pytest.approx(z, abs=0.05 * float(np.max(np.abs(z))))
+    else:
+        assert not np.any(commands[:, 2])
     # the two readings are far apart (the model reading is the J*lam^2 spring against the leg)
     assert (rms_cosim < 3.0) if acceleration == "measured" else (rms_cosim > 5.0)

@@ -16,6 +16,7 @@ FMU_CLASSES = {
     "SlidingModeController": "control",
     "GaitReference": "control",
     "HumanTorque": "control",
+    "GaitAssessment": "control",
 }
 """FMU model name -> module of ``pmexo_fmu.fmus`` that defines its class."""
 

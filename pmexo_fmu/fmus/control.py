@@ -1,5 +1,5 @@
 """The controller and the scenario sources as FMUs: SlidingModeController,
-GaitReference, HumanTorque.
+GaitReference, HumanTorque, and the GaitAssessment supervisor (D24).
 
 The controller's ports are a contract other tools wire to (SI units, pressures
 gauge); see ``docs/fmus/SlidingModeController.md``.
@@ -11,6 +11,7 @@ import math
 
 from ..errors import ModelDomainError
 from ..model.common import P_GAUGE_MAX, P_GAUGE_MIN
+from ..model.assessment import assess
 from ..model.controller import Reference, smc_control
 from ..model.sensors import sense
 from . import params as P
@@ -43,6 +44,10 @@ _CONTROLLER_OUTPUTS = (
     Port("sigma1", "output", "rad/s2", "trajectory sliding variable (eq 31)", 0.0),
     Port("sigma2", "output", "Pa", "average-pressure sliding variable (eq 32)", 0.0),
 )
+_CONTROLLER_STATE = (
+    Port("e_integral", "output", "rad.s", "integral of the tracking error used in sigma1 at this sample "
+         "(surface_integral; 0 otherwise)", 0.0),
+)
 
 
 class SlidingModeController(SampledSlave):
@@ -56,12 +61,13 @@ class SlidingModeController(SampledSlave):
     """
 
     DEFAULT_STEP = 0.01
-    PORTS = _CONTROLLER_INPUTS + _CONTROLLER_OUTPUTS + P.CONTROLLER.ports + P.LOAD.ports + P.GEOMETRY.ports \
+    PORTS = _CONTROLLER_INPUTS + _CONTROLLER_OUTPUTS + _CONTROLLER_STATE + P.CONTROLLER.ports + P.LOAD.ports + P.GEOMETRY.ports \
         + P.FORCE.ports + P.GAS.ports + P.VALVE.ports
     DEPENDENCIES = {p.name: tuple(i.name for i in _CONTROLLER_INPUTS) for p in _CONTROLLER_OUTPUTS}
 
     def __init__(self, **kwargs):
         self._modes = (True, True)
+        self._integral = 0.0
         super().__init__(**kwargs)
 
     def configure(self):
@@ -74,13 +80,14 @@ class SlidingModeController(SampledSlave):
         ref = Reference(self.theta_ref, self.dtheta_ref, self.ddtheta_ref, self.dddtheta_ref,
                         self.P0_ref, self.dP0_ref)
         u = smc_control(self.theta, self.dtheta, self.P_F, self.P_E, ref, self.params, self._modes,
-                        self.ddtheta if self.params.acceleration == "measured" else None)
+                        self.ddtheta if self.params.acceleration == "measured" else None, self._integral)
         self.A_F, self.A_E, self.U_F, self.U_E, self.sigma1, self.sigma2 = u[:6]
-        return (u.inflating_F, u.inflating_E)
+        self.e_integral = self._integral
+        return (u.inflating_F, u.inflating_E), u.integral
 
     def commit(self, pending):
         if pending is not None:
-            self._modes = pending  # the flow directions of this sample
+            self._modes, self._integral = pending  # the flow directions and the integral of e after this sample
 
 
 class Sensors(SampledSlave):
@@ -173,3 +180,44 @@ class HumanTorque(PmexoSlave):
         self.tau_h = self.human(self.time)
         if not math.isfinite(self.tau_h):
             raise ModelDomainError("tau_h", self.tau_h, "is not finite", "HumanTorque")
+
+
+class GaitAssessment(SampledSlave):
+    """Assist-as-needed supervisor: sets the average-pressure set point from the tracking error (D24).
+
+    Replaces the fixed set point of GaitReference as the source of the controller's
+    ``P0_ref``/``dP0_ref``. Every gait cycle it takes the RMS of ``theta - theta_ref`` and
+    moves its target by an error-based law with a forgetting factor (Emken et al. 2005):
+    ``T = clamp(P_min + f (T - P_min) + g max(0, e_rms - tolerance), P_min, P_max)``; the set
+    point follows the target at most ``rate_limit``. Sampled at ``period`` (100 Hz) with
+    zero-order hold; its outputs depend on its state only (no direct feedthrough).
+    """
+
+    DEFAULT_STEP = 0.01
+    PORTS = (
+        Port("theta", "input", "rad", "knee flexion angle (as measured)", 0.0, -3.0, 3.0),
+        Port("theta_ref", "input", "rad", "knee angle reference", 0.0),
+        Port("P0_ref", "output", "Pa", "average-pressure set point, gauge", 0.0),
+        Port("dP0_ref", "output", "Pa/s", "derivative of the set point", 0.0),
+        Port("P0_target", "output", "Pa", "target the set point moves to, gauge", 0.0),
+        Port("error_rms", "output", "rad", "RMS tracking error of the last completed gait cycle", 0.0),
+    ) + P.ASSESSMENT.ports
+
+    def __init__(self, **kwargs):
+        self._state = None
+        super().__init__(**kwargs)
+
+    def configure(self):
+        self.params = P.ASSESSMENT.build(self)
+
+    def sample_period(self):
+        return self.params.period
+
+    def sample(self):
+        out, state = assess(self._state, self.theta, self.theta_ref, self.params)
+        self.P0_ref, self.dP0_ref, self.P0_target, self.error_rms = out
+        return state
+
+    def commit(self, pending):
+        if pending is not None:
+            self._state = pending

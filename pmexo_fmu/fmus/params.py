@@ -7,7 +7,7 @@ the decisions D1-D22 of docs/model.md), the object an FMU builds from its
 parameters (:meth:`Group.build`), and the parameter values that give a host's
 object (:meth:`Group.values`). A field whose FMU form differs says how both ways:
 the choices ``ValveParams.model``, ``ForceParams.k_switch``,
-``ControllerParams.acceleration``, ``SensorParams.mode`` and ``HumanTorque.mode``
+``ControllerParams.acceleration``, ``ControllerParams.surface``, ``SensorParams.mode`` and ``HumanTorque.mode``
 become Booleans, a set-point schedule becomes text.
 """
 
@@ -17,6 +17,7 @@ from dataclasses import dataclass, fields
 from typing import Any, Callable
 
 from ..errors import ParameterError
+from ..model.assessment import AssessmentParams
 from ..model.common import P_GAUGE_MAX, GasParams, MuscleGeometry
 from ..model.controller import ControllerParams
 from ..model.force import ForceParams
@@ -173,6 +174,9 @@ CONTROLLER = group(
     ("period", "s", "sampling period (100 Hz, section IV)", 0.0, None),
     ("acceleration", "", "use the input ddtheta (measured) in sigma1; false: the model acceleration (eq 21, D11)",
      None, None, dict(port="acceleration_measured", **_choice("measured", "model"))),
+    ("surface", "", "integral sliding surface sigma1 = (d/dt + lam)^3 of the integral of e (D23); false: eq 31",
+     None, None, dict(port="surface_integral", **_choice("integral", "standard"))),
+    ("integral_limit", "rad.s", "anti-windup clamp of the integral of e (D23); 0: none", 0.0, None),
 )
 """The controller's gains; its plant model comes from the model groups (:data:`MODEL`)."""
 MODEL = {"gas": GAS, "valve": VALVE, "geometry": GEOMETRY, "force": FORCE, "load": LOAD}
@@ -197,7 +201,28 @@ HUMAN = group(
     ("end", "1", "window end, fraction of the gait cycle", 0.0, 1.0, dict(port="window_end")),
     ("ramp", "1", "rise and fall, fraction of the gait cycle", 0.0, 0.5),
     ("frequency", "Hz", "gait-cycle frequency", 0.0, None, dict(port="gait_frequency")),
+    ("active_gain", "1", "share of the leg's own torque along the reference at full activity (D24)", 0.0, 2.0),
+    ("active_start", "s", "time the subject starts to become active", 0.0, None),
+    ("active_end", "s", "time the subject reaches active_gain", 0.0, None),
+    ("leg_inertia", "kg.m2", "the subject's shank and foot about the knee (D17)", 0.0, None),
+    ("leg_gravity", "N.m", "their largest gravity torque (D17)", 0.0, None),
+    ("theta_h", "rad", "thigh angle from the vertical (D6)", None, None),
+    ("harmonics", "", "Fourier harmonics of the reference the subject follows", 1, 24, _INT),
 )
+ASSESSMENT = group(
+    AssessmentParams,
+    ("P_min", "Pa", "lowest set point, gauge (the paper's 180 kPa)", 0.0, P_GAUGE_MAX),
+    ("P_max", "Pa", "highest set point, gauge (the paper's 360 kPa)", 0.0, P_GAUGE_MAX),
+    ("P_start", "Pa", "set point before the first assessment, gauge", 0.0, P_GAUGE_MAX),
+    ("tolerance", "rad", "per-cycle RMS tracking error that asks for no assistance (assumed 1 deg, D24)", 0.0, None),
+    ("gain", "Pa/rad", "target rise per rad of RMS error above the tolerance (assumed, D24)", 0.0, None),
+    ("forgetting", "1", "forgetting factor per gait cycle (assumed 0.9, D24)", 0.0, 1.0),
+    ("rate_limit", "Pa/s", "largest slope of the set point (assumed k2/5, D24)", 0.0, None),
+    ("frequency", "Hz", "gait-cycle frequency: the assessment window is one cycle", 0.0, None,
+     dict(port="gait_frequency")),
+    ("period", "s", "sampling period (the controller's 100 Hz)", 0.0, None),
+)
+"""The assist-as-needed law of the GaitAssessment FMU (D24)."""
 REFERENCE = group(
     GaitReference,
     ("frequency", "Hz", "gait-cycle frequency (Fig 3: 0.2 Hz)", 0.0, None, dict(port="gait_frequency")),

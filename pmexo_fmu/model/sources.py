@@ -213,6 +213,11 @@ class HumanTorque:
     (fractions; the paper's window runs from the start of swing to maximum
     flexion, ~60-72 %: D16), rising and falling with cosine ramps of
     ``ramp`` (fraction of the cycle) inside the window.
+
+    On top of either, an active subject (the ``assist`` scenario, D24) carries a growing
+    share of their own leg along the reference: ``active_gain(t) (J_leg theta_ref'' +
+    G_leg sin(theta_ref - theta_h))``, the gain rising from 0 at ``active_start`` to
+    ``active_gain`` at ``active_end`` (s, cosine blend). 0 by default.
     """
 
     mode: str = "relaxed"
@@ -223,10 +228,31 @@ class HumanTorque:
     ramp: float = 0.02
     frequency: float = 0.2
     """Gait-cycle frequency, Hz: the window repeats every cycle."""
+    active_gain: float = 0.0
+    """Share of their own leg's torque along the reference the subject gives at full activity (D24)."""
+    active_start: float = 0.0
+    """Time the subject starts to become active, s."""
+    active_end: float = 0.0
+    """Time the subject reaches ``active_gain``, s."""
+    leg_inertia: float = 0.0
+    """The subject's shank and foot about the knee, kg m^2 (D17)."""
+    leg_gravity: float = 0.0
+    """Their largest gravity torque, N m (D17)."""
+    theta_h: float = 0.0
+    """Thigh angle from the vertical, rad (as the load's, D6)."""
+    harmonics: int = HARMONICS
+    """Harmonics of the reference the subject follows (the controller's, D15)."""
 
     def __post_init__(self):
         require_finite(self)
         o = "HumanTorque"
+        require(o, "active_gain", self.active_gain, 0.0 <= self.active_gain <= 2.0, "must be in [0, 2]")
+        require(o, "active_start", self.active_start, self.active_start >= 0.0, "must be >= 0 s")
+        require(o, "active_end", self.active_end, self.active_end >= self.active_start, "must be >= active_start")
+        require(o, "leg_inertia", self.leg_inertia, self.leg_inertia >= 0.0, "must be >= 0 kg m^2")
+        require(o, "leg_gravity", self.leg_gravity, self.leg_gravity >= 0.0, "must be >= 0 N m")
+        object.__setattr__(self, "_reference", GaitReference.fit(self.frequency, self.harmonics)
+                           if self.active_gain > 0.0 else None)
         require(o, "mode", self.mode, self.mode in HUMAN_MODES, f"must be one of {HUMAN_MODES}")
         require(o, "magnitude", self.magnitude, self.magnitude >= 0.0, "must be >= 0 N m")
         require(o, "start", self.start, 0.0 <= self.start < 1.0, "must be a cycle fraction in [0, 1)")
@@ -248,9 +274,22 @@ class HumanTorque:
         down, _ = _smoothstep((self.end - phase) / self.ramp)
         return min(up, down)
 
+    def activity(self, t: float) -> float:
+        """The active subject's gain at ``t`` (0 .. active_gain)."""
+        if self.active_gain == 0.0 or t <= self.active_start:
+            return 0.0
+        if t >= self.active_end:
+            return self.active_gain
+        return self.active_gain * _smoothstep((t - self.active_start) / (self.active_end - self.active_start))[0]
+
     def __call__(self, t: float) -> float:
         """Human torque at ``t``, N m (negative: resisting flexion)."""
-        return -self.magnitude * self.weight(t)
+        tau = -self.magnitude * self.weight(t)
+        g = self.activity(t)
+        if g > 0.0:
+            r = self._reference(t)
+            tau += g * (self.leg_inertia * r.ddtheta + self.leg_gravity * math.sin(r.theta - self.theta_h))
+        return tau
 
 
 @dataclass(frozen=True)
