@@ -15,6 +15,7 @@ from orchestration.ssp import export_ssp
 from orchestration.system import check_system
 
 from . import __version__
+from .beyond import assist_study, integral_study
 from .converge import run_study
 from .cosim import StepSizes, scenario_system
 from .compare import compare
@@ -268,6 +269,15 @@ def main(argv: list[str] | None = None) -> int:
     cp.add_argument("--labels", metavar="NAMES", help="comma-separated legend labels (default: folder names)")
     cp.add_argument("--out", help="figure to write (default: compare.png in the first run's folder)")
 
+    st = add("study", help="beyond the paper: 'integral' (the integral surface after a release) or "
+                           "'assist' (the gait-assessment module against the fixed set point)")
+    st.add_argument("name", choices=("integral", "assist"), help="which study")
+    st.add_argument("--out", help="output directory (default: results/study-NAME)")
+    st.add_argument("--engine", choices=("cosim", "monolithic"), default="cosim",
+                    help="engine of every run (cosim; monolithic is about 10x faster)")
+    _add_fmu_dir(st)
+    st.add_argument("--jobs", type=int, help="local worker processes (default: all cores)")
+
     args = ap.parse_args(argv)
     default_show = warnings.showwarning
 
@@ -386,6 +396,17 @@ def _run(args) -> int:
             args.result = [{"name": x.name, "status": x.status, "overrides": x.overrides, "metrics": x.metrics,
                             "error": x.error} for x in outcomes]
             return 1 if bad else 0
+        if args.command == "study":
+            out = args.out or os.path.join("results", f"study-{args.name}")
+            fn = integral_study if args.name == "integral" else assist_study
+            if args.jobs is not None and args.jobs < 1:
+                raise PmexoError(f"--jobs {args.jobs} must be >= 1")
+            rep = fn(out, args.engine, args.fmu_dir, args.jobs)
+            if args.name == "integral":
+                print(f"paper's claim: {rep['verdict']['paper_claim']}")
+            print(f"wrote {out}/{args.name}.md, {args.name}.json, {args.name}.png")
+            args.result = rep
+            return 0
         if args.command == "reproduce":
             if args.jobs is not None and args.jobs < 1:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
