@@ -11,11 +11,21 @@ Contract for subclasses:
    attributes; it runs when initialization mode is left (and may raise
    :class:`~pmexo_fmu.errors.PmexoError` for a bad value).
 2. ``compute_outputs()`` sets the output attributes from the inputs and the
-   state at the current instant. It runs whenever an output is read after an
-   input changed, so that feedthrough outputs see the inputs of the same instant
-   (pythonfmu's outputs would otherwise only change inside ``do_step``).
+   state at the current instant. It runs whenever an output it sets is read after
+   an input changed, so that feedthrough outputs see the inputs of the same instant
+   (pythonfmu's outputs would otherwise only change inside ``do_step``). Outputs
+   that ``advance`` sets (:attr:`PmexoSlave.STEP_OUTPUTS`, by default the states)
+   are read without it once the FMU has stepped.
 3. ``advance(t, h)`` integrates the internal state from ``t`` to ``t + h`` with
-   the inputs held, and commits discrete state.
+   the inputs held, and commits discrete state. Unless
+   :attr:`PmexoSlave.OUTPUTS_BEFORE_STEP` is false, the outputs of ``t`` are
+   computed first if no read has computed them.
+
+The FMI calls take a lean path: the value references are mapped to attributes
+once per instance, ``fmi2GetReal``/``fmi2SetReal`` read and write the requested
+attributes in one loop (a value out of range, a parameter, an unknown reference
+or a variable of another type goes through the checked per-variable path, which
+logs what is wrong), and ``fmi2DoStep`` computes nothing the step does not need.
 
 No Python exception ever leaves an FMI callback: pythonfmu turns one into
 ``fmi2Fatal``, after which a host cannot even terminate the instance. Instead a
@@ -86,6 +96,13 @@ class PmexoSlave(Fmi2Slave):
     STATES: dict[str, str] = {}
     """State variable -> the parameter that gives its start value. Until the first
     step the states follow their start parameters; :meth:`integrate_states` advances them."""
+    STEP_OUTPUTS: tuple[str, ...] | None = None
+    """Outputs (and locals) that :meth:`advance` sets, so that once the FMU has stepped
+    reading them needs no :meth:`compute_outputs`; ``None``: the :attr:`STATES`."""
+    OUTPUTS_BEFORE_STEP: bool = True
+    """Whether :meth:`advance` needs the outputs of the instant computed first. False
+    where it uses only the inputs and the state: a step then skips outputs nobody read
+    (a fault in computing them still appears, from the step itself)."""
     DEFAULT_STEP: float = 1.0e-3
     """Communication step size for the default experiment, s."""
     DEFAULT_STOP: float = 10.0
@@ -105,6 +122,33 @@ class PmexoSlave(Fmi2Slave):
             setattr(self, p.name, p.start if p.start is not None else (0.0 if p.type == "Real" else None))
         for p in self.PORTS:
             self._register(p)
+        self._index_variables()
+
+    def _index_variables(self) -> None:
+        """The value reference -> attribute tables of the lean FMI path, made once."""
+        held = set(self.STATES if self.STEP_OUTPUTS is None else self.STEP_OUTPUTS)
+        self._real_names: dict[int, str] = {}
+        """vr -> attribute of every Real variable."""
+        self._real_inputs: dict[int, tuple] = {}
+        """vr -> (attribute, lowest, highest, checked setter) of every Real input."""
+        computed, computed_once = set(), set()
+        for vr, var in self.vars.items():
+            if not isinstance(var, Real):
+                continue
+            self._real_names[vr] = var.name
+            p = self.port(var.name)
+            if p.causality == "input":
+                lo = -math.inf if p.min is None else float(p.min)
+                hi = math.inf if p.max is None else float(p.max)
+                self._real_inputs[vr] = (var.name, lo, hi, var.setter)
+            elif p.causality in ("output", "local"):
+                computed.add(vr)
+                if var.name not in held:
+                    computed_once.add(vr)
+        self._refresh_vrs = frozenset(computed)
+        """Reading one of these after an input changed computes the outputs (before the first step)."""
+        self._refresh_vrs_stepped = frozenset(computed_once)
+        """The same once the FMU has stepped: the outputs that advance does not set."""
 
     # -- registration -------------------------------------------------------------
 
@@ -257,11 +301,15 @@ class PmexoSlave(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
-            misuse = self._misuse(current_time, step_size)
-            if misuse:
-                self._log(Fmi2Status.error, misuse + ": step refused")
-                return False
-            if self._dirty:
+            now = self.time
+            if not (self._mode == "stepping" and step_size.__class__ is float and 0.0 < step_size < math.inf
+                    and current_time.__class__ is float
+                    and abs(current_time - now) <= 1e-9 * (now if now > 1.0 else -now if now < -1.0 else 1.0)):
+                misuse = self._misuse(current_time, step_size)  # the full check, which says what is wrong
+                if misuse:
+                    self._log(Fmi2Status.error, misuse + ": step refused")
+                    return False
+            if self._dirty and (self.OUTPUTS_BEFORE_STEP or not self._configured or "outputs" in self._faults):
                 self._refresh()
             if self._faults:
                 self._log(Fmi2Status.discard,
@@ -291,7 +339,15 @@ class PmexoSlave(Fmi2Slave):
         return True
 
     def get_real(self, vrs):
-        return super().get_real(vrs) if self._checked(vrs, "Real", Real) else [math.nan] * len(vrs)
+        names = self._real_names
+        try:
+            attrs = [names[vr] for vr in vrs]
+        except (KeyError, TypeError):  # an unknown reference, or one of another type: say which
+            return super().get_real(vrs) if self._checked(vrs, "Real", Real) else [math.nan] * len(vrs)
+        if self._dirty and not (self._refresh_vrs_stepped if self.stepped else self._refresh_vrs).isdisjoint(vrs):
+            self._refresh()
+        d = self.__dict__
+        return [float(d[a]) for a in attrs]
 
     def get_integer(self, vrs):
         return super().get_integer(vrs) if self._checked(vrs, "Integer", Integer) else [0] * len(vrs)
@@ -303,8 +359,24 @@ class PmexoSlave(Fmi2Slave):
         return super().get_string(vrs) if self._checked(vrs, "String", String) else [""] * len(vrs)
 
     def set_real(self, vrs, values):
-        if self._checked(vrs, "Real", Real, setting=True):
-            super().set_real(vrs, values)
+        inputs = self._real_inputs
+        try:
+            specs = [inputs[vr] for vr in vrs]
+        except (KeyError, TypeError):  # a parameter, or a reference that cannot be set: the checked path
+            if self._checked(vrs, "Real", Real, setting=True):
+                super().set_real(vrs, values)
+            return
+        d, faults, accepted = self.__dict__, self._faults, False
+        for (name, lo, hi, checked_setter), value in zip(specs, values):
+            if value.__class__ is float and lo <= value <= hi and value - value == 0.0:
+                d[name] = value
+                accepted = True
+                if faults:
+                    faults.pop(name, None)
+            else:  # not finite, out of range or not a float: the setter refuses it with the message, or converts
+                checked_setter(value)
+        if accepted:
+            self._dirty = True
 
     def set_integer(self, vrs, values):
         if self._checked(vrs, "Integer", Integer, setting=True):

@@ -67,11 +67,13 @@ class ValveFlow(PmexoSlave):
         self.valve = P.VALVE_FLOW.build(self)
 
     def compute_outputs(self):
-        for name in ("A_F", "A_E"):
-            A = getattr(self, name)
-            if abs(A) > self.valve.A_max:
-                self._warn_once(name, f"input {name} = {A!r} at t = {self.time:.6g} s is beyond "
-                                      f"A_max = {self.valve.A_max!r} m2: saturated")
+        A_max = self.valve.A_max
+        if abs(self.A_F) > A_max or abs(self.A_E) > A_max:
+            for name in ("A_F", "A_E"):
+                A = getattr(self, name)
+                if abs(A) > A_max:
+                    self._warn_once(name, f"input {name} = {A!r} at t = {self.time:.6g} s is beyond "
+                                          f"A_max = {A_max!r} m2: saturated")
         self.A_F_eff = effective_area(self.A_F, self.valve)
         self.A_E_eff = effective_area(self.A_E, self.valve)
         self.mdot_F = valve_mass_flow(self.A_F_eff, self.P_F, self.gas, self.valve)
@@ -100,6 +102,7 @@ class MusclePressure(PmexoSlave):
     ) + P.GAS.ports + P.GEOMETRY.ports
     DEPENDENCIES = {"dP_F": ("mdot_F", "theta", "dtheta"), "dP_E": ("mdot_E", "theta", "dtheta")}
     STATES = {"P_F": "P_F_start", "P_E": "P_E_start"}
+    OUTPUTS_BEFORE_STEP = False  # the step's first RK4 stage evaluates the same pressure_rates
 
     def configure(self):
         self.gas = P.GAS.build(self)
@@ -184,6 +187,8 @@ class KneeLoad(PmexoSlave):
     ) + P.LOAD.ports
     DEPENDENCIES = {"ddtheta": ("tau", "tau_h")}
     STATES = {"theta": "theta_start", "dtheta": "dtheta_start"}
+    STEP_OUTPUTS = ("theta", "dtheta", "ddtheta_meas")
+    OUTPUTS_BEFORE_STEP = False  # the step's first RK4 stage evaluates the same knee_acceleration
 
     def configure(self):
         self.lp = P.LOAD.build(self)
