@@ -30,7 +30,7 @@ from typing import Callable, Iterable, Sequence
 from .errors import OrchestrationError, SimulationError, SystemDefinitionError
 from .fmi import FmuInstance, status_error
 from .system import (
-    System, check_system, describe_fmu, inputs_of, outputs_of, variable_graph,
+    System, check_system, describe_fmu, inputs_of, output_dependencies, outputs_of, variable_graph,
 )
 
 
@@ -105,9 +105,15 @@ class TimeEvents(Manipulator):
 
 class Observer:
     """Reads the system's values; never writes. ``observe`` is called at every tick
-    the observer asked for (``every`` ticks), after that instant's values are resolved."""
+    the observer asked for (``every`` ticks), after that instant's values are resolved.
+
+    ``signals`` names the outputs (``component.variable``) that ``observe`` reads, known
+    before the run starts; ``None`` (the default) means every output. The master reads an
+    output only where a connection or an observer uses its value, so in ``values`` the
+    outputs an observer did not name may be stale."""
 
     every: int = 1
+    signals: Sequence[str] | None = None
 
     def start(self, execution: "Execution") -> None: ...
 
@@ -262,27 +268,109 @@ class Algorithm:
 
 
 class GaussSeidel(Algorithm):
-    """Resolve each instant in dependency order, then step the due components."""
+    """Resolve each instant in dependency order, then step the due components.
+
+    A plan per pattern of due components and observed ticks (the least common multiple of
+    the component decimations and the observers' ``every``, when that stays within
+    :data:`MAX_PLANS`; otherwise observed outputs are read at every due tick). In each plan
+    an output is read only if its value is used before its component's next read: by the
+    input of a component due in that window, or by an observer observing in it. Reads and
+    writes are gathered into as few calls as the dependencies allow: an output is read as
+    soon as the inputs it depends on are set; the inputs of a component are set together,
+    all those whose sources are read by then, when one of its outputs needs them, and the
+    rest before the step.
+    """
 
     def compile(self) -> None:
         ex = self.ex
-        order = ex.dependency_order()
+        observed = ex.observed()
+        period = math.lcm(ex.period, *(every for every, _ in observed))
+        if period > MAX_PLANS:
+            period = ex.period
+        observed = [(every if period % every == 0 else 1, idx) for every, idx in observed]
+        consumers = ex.consumers()
+        self._ops: dict = {}
+        self.period = period
         self.plans = []
-        for r in range(ex.period):
-            due = {c for c, n in ex.decimation.items() if r % n == 0}
-            seq = [(kind, comp, var) for comp, kind, var in order if comp in due]
-            self.plans.append((self._batched(seq), ex.step_calls(due)))
+        for r in range(period):
+            due = [c.name for c in ex.system.components if r % ex.decimation[c.name] == 0]
+            needed = set()
+            for comp in due:
+                n = ex.decimation[comp]
+
+                def used(every: int) -> bool:  # a multiple of ``every`` in [r, r + n)
+                    return -(-r // every) * every < r + n
+
+                for var in outputs_of(ex.infos[comp]):
+                    i = ex.index.get(f"{comp}.{var}")
+                    if i is None:
+                        continue
+                    if any(used(ex.decimation[d]) for d in consumers.get(i, ())) or \
+                            any(used(every) for every, idx in observed if idx is None or i in idx):
+                        needed.add((comp, var))
+            self.plans.append((self._batched(self.schedule(due, needed)), ex.step_calls(set(due))))
         self.compile_init()
 
+    def _op(self, kind: str, comp: str, names: list[str]) -> _Op:
+        key = (kind, comp, tuple(names))  # plans share their calls (and buffers): one runs at a time
+        op = self._ops.get(key)
+        if op is None:
+            op = self._ops[key] = super()._op(kind, comp, names)
+        return op
+
+    def schedule(self, due: Sequence[str], needed: set[tuple[str, str]]) -> list[tuple[str, str, str]]:
+        """The (kind, component, variable) of one tick: every input of the ``due``
+        components set and the ``needed`` outputs read, each input after the output that
+        drives it and each output after the inputs it depends on, in few calls."""
+        ex = self.ex
+        sets = [(c, v) for c in due for v in inputs_of(ex.infos[c]) if ex.infos[c][v].type in _CTYPE]
+        gets = [(c, v) for c in due for v in outputs_of(ex.infos[c]) if (c, v) in needed]
+        read_at = {ex.index[f"{c}.{v}"]: (c, v) for c, v in gets}
+        source = {s: read_at.get(ex.input_source(*s)[0]) for s in sets}
+        is_set = set(sets)
+        needs = {g: [(g[0], i) for i in output_dependencies(ex.infos[g[0]], g[1]) if (g[0], i) in is_set]
+                 for g in gets}
+        done: set = set()
+        out: list[tuple[str, str, str]] = []
+        pending_sets, pending_gets = list(sets), list(gets)
+
+        def settable(s):
+            return source[s] is None or source[s] in done
+
+        def emit(kind, items):
+            for c, v in items:
+                out.append((kind, c, v))
+                done.add((c, v))
+
+        while pending_gets:
+            ready = [g for g in pending_gets if all(x in done for x in needs[g])]
+            if ready:
+                for comp in due:
+                    emit("get", [g for g in ready if g[0] == comp])
+                pending_gets = [g for g in pending_gets if g not in done]
+                continue
+            for g in pending_gets:
+                if all(x in done or settable(x) for x in needs[g]):
+                    batch = [s for s in pending_sets if s[0] == g[0] and settable(s)]
+                    emit("set", batch)
+                    pending_sets = [s for s in pending_sets if s not in done]
+                    break
+            else:  # check_system refuses algebraic loops, so this cannot happen
+                raise OrchestrationError(f"no order resolves the outputs {pending_gets}: a cycle of direct feedthrough")
+        for comp in due:
+            emit("set", [s for s in pending_sets if s[0] == comp])
+        return out
+
     def resolve(self, tick: int, t: float) -> None:
-        self._run_ops(self.plans[tick % self.ex.period][0], t)
+        self._run_ops(self.plans[tick % self.period][0], t)
 
     def step(self, tick: int, t: float) -> None:
-        self._step(self.plans[tick % self.ex.period][1], t)
+        self._step(self.plans[tick % self.period][1], t)
 
 
 class Jacobi(Algorithm):
-    """libcosim's fixed-step algorithm, one for one.
+    """libcosim's fixed-step algorithm, one for one (reading only the outputs that a
+    connection or an observer uses).
 
     At tick k the due components step, each from its inputs as last transferred.
     At counter k + 1 the components whose step has just ended publish their
@@ -295,11 +383,14 @@ class Jacobi(Algorithm):
         ex = self.ex
         comps = [c.name for c in ex.system.components]
         n = ex.decimation
+        observed = ex.observed()
+        used = set(range(len(ex.index))) if any(idx is None for _, idx in observed) else \
+            set(ex.consumers()).union(*(idx for _, idx in observed))
         self.plans = []
         for r in range(ex.period):
             due = {c for c in comps if r % n[c] == 0}
             ending = [c for c in comps if (r + 1) % n[c] == 0]
-            gets = [("get", c, v) for c in ending for v in ex.connected_outputs(c)]
+            gets = [("get", c, v) for c in ending for v in ex.connected_outputs(c) if ex.index[f"{c}.{v}"] in used]
             sets = []
             for d in comps:
                 for v in inputs_of(ex.infos[d]):
@@ -497,6 +588,27 @@ class Execution:
         """The component driving an input through a connection, or None."""
         conn = self._driver.get((comp, var))
         return conn.src[0] if conn else None
+
+    def consumers(self) -> dict[int, list[str]]:
+        """Buffer index of an output -> the components whose inputs it drives (manipulators applied)."""
+        out: dict[int, list[str]] = {}
+        for c in self.system.components:
+            info = self.infos[c.name]
+            for v in inputs_of(info):
+                if info[v].type in _CTYPE:
+                    src = self.input_source(c.name, v)[0]
+                    if src is not None:
+                        out.setdefault(src, []).append(c.name)
+        return out
+
+    def observed(self) -> list[tuple[int, set[int] | None]]:
+        """(every, buffer indices of the signals it reads, or None for every output) of each observer."""
+        out = []
+        for ob in self.observers:
+            signals = getattr(ob, "signals", None)
+            out.append((max(1, int(ob.every)),
+                        None if signals is None else {self.index[s] for s in signals if s in self.index}))
+        return out
 
     def connected_outputs(self, comp: str) -> list[str]:
         """Outputs of a component that the master reads (every Real/Integer/Boolean output)."""
