@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from typing import Callable, Iterable, Sequence
 
 from .errors import OrchestrationError, SimulationError, SystemDefinitionError
-from .fmi import FmuInstance, status_error
+from .fmi import FMICallException, FmuInstance, status_error
 from .system import (
     System, check_system, describe_fmu, inputs_of, output_dependencies, outputs_of, variable_graph,
 )
@@ -127,6 +127,17 @@ class Observer:
 _CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": ctypes.c_int, "Boolean": ctypes.c_int}
 
 
+def fmi_function(inst, name: str):
+    """The FMI function ``name`` of an instance as the tick loop calls it: the C function
+    itself where fmpy has loaded it and logs no calls (the loop checks the status it returns),
+    otherwise the instance's own wrapper (which raises on a failed status)."""
+    slave = inst.slave
+    raw = getattr(slave, "_functions", {}).get(name)
+    if raw is not None and getattr(slave, "fmiCallLogger", None) is None:
+        return raw
+    return getattr(slave, name)
+
+
 class _Op:
     """One batched FMI call of a plan."""
 
@@ -182,7 +193,7 @@ class Algorithm:
         op = _Op()
         op.kind, op.comp, op.names, op.n = kind, comp, names, len(names)
         op.fname, op.real = f"fmi2{verb}{typ}", typ == "Real"
-        op.fn = getattr(inst.slave, f"fmi2{verb}{'Integer' if typ == 'Enumeration' else typ}")
+        op.fn = fmi_function(inst, f"fmi2{verb}{'Integer' if typ == 'Enumeration' else typ}")
         op.handle = inst.slave.component
         op.vr = (ctypes.c_uint * len(names))(*inst.vrs(names))
         op.buf = (_CTYPE[typ] * len(names))()
@@ -244,10 +255,14 @@ class Algorithm:
                             s = op.src[i]
                             v = values[s] * op.scale[i] + op.shift[i] if s is not None else op.shift[i]
                             b[i] = v if op.real else int(round(v))
-                    op.fn(op.handle, op.vr, op.n, b)
+                    status = op.fn(op.handle, op.vr, op.n, b)
+                    if status is not None and status > 1:
+                        raise FMICallException(function=op.fname, status=status)
                 else:
                     b = op.buf
-                    op.fn(op.handle, op.vr, op.n, b)
+                    status = op.fn(op.handle, op.vr, op.n, b)
+                    if status is not None and status > 1:
+                        raise FMICallException(function=op.fname, status=status)
                     for i, j in enumerate(op.idx):
                         v = b[i]
                         if v - v != 0.0:  # nan or inf, without a function call
@@ -262,7 +277,9 @@ class Algorithm:
         comp = None
         try:
             for comp, fn, handle, h in due:
-                fn(handle, t, h, 1)
+                status = fn(handle, t, h, 1)
+                if status is not None and status > 1:
+                    raise FMICallException(function="fmi2DoStep", status=status)
         except Exception as exc:
             self.ex.raise_fmu_error(comp, "fmi2DoStep", t, exc)
 
@@ -657,7 +674,7 @@ class Execution:
         for c in self.system.components:
             if c.name in due:
                 inst = self.instances[c.name]
-                calls.append((c.name, inst.slave.fmi2DoStep, inst.slave.component,
+                calls.append((c.name, fmi_function(inst, "fmi2DoStep"), inst.slave.component,
                               self.decimation[c.name] * self.base_step))
         return calls
 
