@@ -164,3 +164,18 @@ def test_before_the_first_step_the_states_follow_their_start_parameters():
     s.set_real([vr["tau"]], [3.0])
     ddtheta, meas = s.get_real([vr["ddtheta"], vr["ddtheta_meas"]])
     assert meas == ddtheta  # the acceleration sensor reads the model's acceleration until the first step
+
+
+def test_the_unrolled_two_state_rk4_is_the_general_one_bit_for_bit():
+    from pmexo_fmu.fmus.base import rk4
+
+    def f2(t, y):
+        return [y[1] * math.cos(t) - 0.3 * y[0] ** 3, -math.sin(y[0]) + 1e-3 * y[1] * t]
+
+    def f3(t, y):  # the same two states and a third that stays put: takes the general loop
+        return f2(t, y[:2]) + [0.0]
+
+    rng = random.Random(3)
+    for _ in range(200):
+        y0, h, n = [rng.uniform(-2, 2), rng.uniform(-5, 5)], rng.choice([1e-3, 0.05, 0.5]), rng.randint(1, 4)
+        assert rk4(f2, y0, 0.2, h, n) == rk4(f3, y0 + [0.0], 0.2, h, n)[:2]
