@@ -177,7 +177,7 @@ def main() -> None:
     print(f"  hand-written fmpy loop        {floor:7.3f} s   real-time factor {T / floor:6.1f}")
     print(f"  monolithic engine (RK4 1 ms)  {mono:7.3f} s   real-time factor {T / mono:6.1f}")
     print(f"  orchestrator / hand loop      {orch / floor:7.2f}   (goal <= 1.25)")
-    print(f"  orchestrator / monolithic     {orch / mono:7.2f}")
+    print(f"  orchestrator / monolithic     {orch / mono:7.2f}   (goal <= 2.0)")
     print(f"  with / without Sensors stage  {orch / no_sensors:7.2f}   (the cost of the 1 kHz sensing FMU)")
     print(f"  peak RSS, 60 s with every output at every tick: {mem60['maxrss_mb']:.0f} MB "
           f"({mem60['rows']} rows x {mem60['columns']} columns); 1 s: {mem1['maxrss_mb']:.0f} MB")

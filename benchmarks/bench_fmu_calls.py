@@ -4,7 +4,9 @@ Run: ``python benchmarks/bench_fmu_calls.py``. Builds the FMUs into a temporary
 folder, then times N calls of each kind on one instance of each FMU: setReal of
 all inputs at once (and of one), doStep of the FMU's default step, getReal of all
 outputs at once (after an input change, so that feedthrough outputs recompute).
-All figures come from this one run. Not a test.
+The last row is a trivial pythonfmu FMU (4 inputs, 4 outputs, methods that do
+nothing): the cost of an FMI call through pythonfmu's C++ layer and fmpy alone,
+the floor under every other row. All figures come from this one run. Not a test.
 """
 
 from __future__ import annotations
@@ -13,9 +15,39 @@ import argparse
 import tempfile
 import time
 
+from pythonfmu.builder import FmuBuilder
+
 from pmexo_fmu.fmu_build import build_fmus
 from orchestration.fmi import FmuInstance
 from pmexo_fmu.fmus import FMU_CLASSES, fmu_class
+
+
+TRIVIAL = """
+from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+
+class Trivial(Fmi2Slave):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for name, causality in [(f"u{i}", Fmi2Causality.input) for i in range(4)] + \\
+                [(f"y{i}", Fmi2Causality.output) for i in range(4)]:
+            setattr(self, name, 0.0)
+            self.register_variable(Real(name, causality=causality))
+
+    def get_real(self, vrs):
+        return [0.0] * len(vrs)
+
+    def set_real(self, vrs, values):
+        pass
+
+    def do_step(self, current_time, step_size):
+        return True
+"""
+
+
+class _TrivialSpec:
+    PORTS = ()
+    DEFAULT_STEP = 1.0e-3
 
 
 def per_call_us(fn, n):
@@ -31,12 +63,19 @@ def main() -> None:
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         build_fmus(tmp)
+        with open(f"{tmp}/Trivial.py", "w") as fh:
+            fh.write(TRIVIAL)
+        FmuBuilder.build_FMU(f"{tmp}/Trivial.py", dest=tmp)
         print(f"{'FMU':24s} {'inputs':>6s} {'outputs':>7s} {'setReal all':>12s} {'setReal 1':>10s} "
               f"{'doStep':>8s} {'getReal all':>12s} {'set+step+get':>13s}   (us per call)")
-        for name in FMU_CLASSES:
-            cls = fmu_class(name)
-            ins = [p.name for p in cls.PORTS if p.causality == "input"]
-            outs = [p.name for p in cls.PORTS if p.causality == "output"]
+        for name in [*FMU_CLASSES, "Trivial"]:
+            if name == "Trivial":
+                cls = _TrivialSpec
+                ins, outs = [f"u{i}" for i in range(4)], [f"y{i}" for i in range(4)]
+            else:
+                cls = fmu_class(name)
+                ins = [p.name for p in cls.PORTS if p.causality == "input"]
+                outs = [p.name for p in cls.PORTS if p.causality == "output"]
             with FmuInstance(f"{tmp}/{name}.fmu", name.lower()) as inst:
                 inst.setup(0.0)
                 inst.enter_initialization()
