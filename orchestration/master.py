@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import operator
 import time as _time
 from dataclasses import dataclass
 from typing import Callable, Iterable, Sequence
@@ -142,7 +143,7 @@ class _Op:
     """One batched FMI call of a plan."""
 
     __slots__ = ("kind", "comp", "fn", "fname", "handle", "vr", "n", "buf", "idx", "src", "scale", "shift", "names",
-                 "simple", "real")
+                 "simple", "real", "gather", "span")
 
 
 class Algorithm:
@@ -197,8 +198,11 @@ class Algorithm:
         op.handle = inst.slave.component
         op.vr = (ctypes.c_uint * len(names))(*inst.vrs(names))
         op.buf = (_CTYPE[typ] * len(names))()
+        op.gather = op.span = None
         if kind == "get":
             op.idx = [ex.index[f"{comp}.{n}"] for n in names]
+            if op.idx == list(range(op.idx[0], op.idx[0] + op.n)):
+                op.span = (op.idx[0], op.idx[0] + op.n)  # consecutive in the value buffer: one slice
             return op
         op.src, op.scale, op.shift = [], [], []
         for name in names:
@@ -208,6 +212,8 @@ class Algorithm:
             op.shift.append(offset)
         op.simple = op.real and all(s is not None for s in op.src) and all(f == 1.0 for f in op.scale) and \
             all(o == 0.0 for o in op.shift)
+        if op.simple and op.n > 1:
+            op.gather = operator.itemgetter(*op.src)
         return op
 
     def _batched(self, sequence: list[tuple[str, str, str]]) -> list[_Op]:
@@ -247,9 +253,10 @@ class Algorithm:
             for op in ops:
                 if op.kind == "set":
                     b = op.buf
-                    if op.simple:
-                        for i, s in enumerate(op.src):
-                            b[i] = values[s]
+                    if op.gather is not None:  # Real values straight from their sources, in one slice
+                        b[:] = op.gather(values)
+                    elif op.simple:
+                        b[0] = values[op.src[0]]
                     else:
                         for i in range(op.n):
                             s = op.src[i]
@@ -263,11 +270,17 @@ class Algorithm:
                     status = op.fn(op.handle, op.vr, op.n, b)
                     if status is not None and status > 1:
                         raise FMICallException(function=op.fname, status=status)
-                    for i, j in enumerate(op.idx):
-                        v = b[i]
-                        if v - v != 0.0:  # nan or inf, without a function call
-                            raise SimulationError(op.comp, op.names[i], t, float(v), "output is not finite")
-                        values[j] = v
+                    got = b[:]
+                    total = sum(got)
+                    if total - total != 0.0:  # a nan or an inf among them (or a sum that overflowed)
+                        for i, v in enumerate(got):
+                            if v - v != 0.0:
+                                raise SimulationError(op.comp, op.names[i], t, float(v), "output is not finite")
+                    if op.span is not None:
+                        values[op.span[0]:op.span[1]] = got
+                    else:
+                        for j, v in zip(op.idx, got):
+                            values[j] = v
         except SimulationError:
             raise
         except Exception as exc:
