@@ -149,6 +149,7 @@ class PmexoSlave(Fmi2Slave):
         """Reading one of these after an input changed computes the outputs (before the first step)."""
         self._refresh_vrs_stepped = frozenset(computed_once)
         """The same once the FMU has stepped: the outputs that advance does not set."""
+        self._state_names = tuple(self.STATES)
 
     # -- registration -------------------------------------------------------------
 
@@ -407,10 +408,11 @@ class PmexoSlave(Fmi2Slave):
     def integrate_states(self, f, t: float, h: float) -> None:
         """Advance :attr:`STATES` over [t, t + h] by RK4 substeps of at most ``max_step``;
         ``f(t, y)`` gives their derivatives in the order of :attr:`STATES`."""
-        names = tuple(self.STATES)
-        y = rk4(f, [getattr(self, n) for n in names], t, h, substeps(h, self.max_step), names)
-        for n, v in zip(names, y):
-            setattr(self, n, v)
+        names = self._state_names
+        d = self.__dict__
+        n = h / self.max_step
+        y = rk4(f, [d[s] for s in names], t, h, 1 if n <= 1.0 + 1e-9 else substeps(h, self.max_step), names)
+        d.update(zip(names, y))
 
     @classmethod
     def port(cls, name: str) -> Port:
@@ -445,6 +447,7 @@ class SampledSlave(PmexoSlave):
         self._computed_at = None
         self._pending = None
         self._rate_checked = False
+        self._period = math.nan
         super().__init__(**kwargs)
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
@@ -460,8 +463,13 @@ class SampledSlave(PmexoSlave):
     def commit(self, pending) -> None:
         """Make the state of the last sample the committed one."""
 
+    def _configure_safely(self) -> None:
+        super()._configure_safely()
+        if self._configured:
+            self._period = self.sample_period()  # the period of the parameters just configured
+
     def _at_sample(self) -> bool:
-        return self.time >= self._next_sample - 1e-6 * self.sample_period()
+        return self.time >= self._next_sample - 1e-6 * self._period
 
     def compute_outputs(self):
         if not self._at_sample():
@@ -474,7 +482,7 @@ class SampledSlave(PmexoSlave):
             if self._computed_at != self.time:
                 self.compute_outputs()  # a sample whose inputs the host did not set again
             self.commit(self._pending)
-            period = self.sample_period()
+            period = self._period
             k = math.floor((self.time - self._start) / period + 1e-6) + 1
             self._next_sample = self._start + k * period
 
