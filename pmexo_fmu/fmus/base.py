@@ -40,6 +40,7 @@ Standard library (and pythonfmu, which every FMU carries) only.
 from __future__ import annotations
 
 import math
+import operator
 from typing import NamedTuple
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
@@ -75,6 +76,10 @@ _CAUSALITY = {
     "local": Fmi2Causality.local,
 }
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+
+
+_MAX_PLANS = 256
+# the most reference lists an instance remembers how to get or set
 
 
 def fmt_time(t: float) -> str:
@@ -150,6 +155,9 @@ class PmexoSlave(Fmi2Slave):
         self._refresh_vrs_stepped = frozenset(computed_once)
         """The same once the FMU has stepped: the outputs that advance does not set."""
         self._state_names = tuple(self.STATES)
+        self._get_plans: dict = {}
+        self._set_plans: dict = {}
+        # the answers to the reference lists a host has asked for (at most _MAX_PLANS of each)
 
     # -- registration -------------------------------------------------------------
 
@@ -339,16 +347,36 @@ class PmexoSlave(Fmi2Slave):
                 return False
         return True
 
-    def get_real(self, vrs):
+    def _get_plan(self, vrs):
+        """How to answer fmi2GetReal for these references: (take the attributes, refresh
+        before the first step, refresh after it, one value), or None for the checked path."""
         names = self._real_names
         try:
             attrs = [names[vr] for vr in vrs]
-        except (KeyError, TypeError):  # an unknown reference, or one of another type: say which
+        except (KeyError, TypeError):  # an unknown reference, or one of another type
+            return None
+        if not attrs:
+            return None
+        return (operator.itemgetter(*attrs), not self._refresh_vrs.isdisjoint(vrs),
+                not self._refresh_vrs_stepped.isdisjoint(vrs), len(attrs) == 1)
+
+    def get_real(self, vrs):
+        try:
+            key = tuple(vrs)
+            plan = self._get_plans[key]
+        except KeyError:
+            plan = self._get_plan(vrs)
+            if len(self._get_plans) < _MAX_PLANS:
+                self._get_plans[key] = plan
+        except TypeError:
+            plan = None
+        if plan is None:  # say which reference is wrong
             return super().get_real(vrs) if self._checked(vrs, "Real", Real) else [math.nan] * len(vrs)
-        if self._dirty and not (self._refresh_vrs_stepped if self.stepped else self._refresh_vrs).isdisjoint(vrs):
+        take, before, after, single = plan
+        if self._dirty and (after if self.stepped else before):
             self._refresh()
-        d = self.__dict__
-        return [float(d[a]) for a in attrs]
+        got = take(self.__dict__)
+        return [float(got)] if single else list(map(float, got))
 
     def get_integer(self, vrs):
         return super().get_integer(vrs) if self._checked(vrs, "Integer", Integer) else [0] * len(vrs)
@@ -359,15 +387,49 @@ class PmexoSlave(Fmi2Slave):
     def get_string(self, vrs):
         return super().get_string(vrs) if self._checked(vrs, "String", String) else [""] * len(vrs)
 
-    def set_real(self, vrs, values):
+    def _set_plan(self, vrs):
+        """How to take fmi2SetReal for these references: (attributes, lowest and highest
+        values, each input's (attribute, lowest, highest, checked setter)), or None for the
+        checked path (a parameter, or a reference that cannot be set)."""
         inputs = self._real_inputs
         try:
             specs = [inputs[vr] for vr in vrs]
-        except (KeyError, TypeError):  # a parameter, or a reference that cannot be set: the checked path
+        except (KeyError, TypeError):
+            return None
+        if not specs:
+            return None
+        return tuple(x[0] for x in specs), tuple(x[1] for x in specs), tuple(x[2] for x in specs), specs
+
+    def set_real(self, vrs, values):
+        try:
+            key = tuple(vrs)
+            plan = self._set_plans[key]
+        except KeyError:
+            plan = self._set_plan(vrs)
+            if len(self._set_plans) < _MAX_PLANS:
+                self._set_plans[key] = plan
+        except TypeError:
+            plan = None
+        if plan is None:
             if self._checked(vrs, "Real", Real, setting=True):
                 super().set_real(vrs, values)
             return
-        d, faults, accepted = self.__dict__, self._faults, False
+        names, lows, highs, specs = plan
+        faults = self._faults
+        try:
+            vals = list(map(float, values))
+        except (TypeError, ValueError):
+            vals = None
+        if vals is not None and len(vals) == len(names):
+            total = sum(vals)
+            if total - total == 0.0 and all(map(operator.le, lows, vals)) and all(map(operator.le, vals, highs)):
+                self.__dict__.update(zip(names, vals))  # every value finite and in range: all taken at once
+                if faults:
+                    for name in names:
+                        faults.pop(name, None)
+                self._dirty = True
+                return
+        d, accepted = self.__dict__, False
         for (name, lo, hi, checked_setter), value in zip(specs, values):
             if value.__class__ is float and lo <= value <= hi and value - value == 0.0:
                 d[name] = value
