@@ -473,7 +473,7 @@ class PmexoSlave(Fmi2Slave):
         names = self._state_names
         d = self.__dict__
         n = h / self.max_step
-        y = rk4(f, [d[s] for s in names], t, h, 1 if n <= 1.0 + 1e-9 else substeps(h, self.max_step), names)
+        y = rk4(f, list(map(d.__getitem__, names)), t, h, 1 if n <= 1.0 + 1e-9 else substeps(h, self.max_step), names)
         d.update(zip(names, y))
 
     @classmethod
@@ -570,6 +570,15 @@ class SampledSlave(PmexoSlave):
         return ok
 
 
+def _finite(v, names: tuple[str, ...]):
+    """``v``, or :class:`~pmexo_fmu.errors.ModelDomainError` naming its first value that is not finite."""
+    for i, x in enumerate(v):
+        if not math.isfinite(x):
+            raise ModelDomainError(names[i] if i < len(names) else f"y[{i}]", x,
+                                   "became non-finite during the step", "state")
+    return v
+
+
 def rk4(f, y: list[float], t: float, h: float, n: int, names: tuple[str, ...] = ()) -> list[float]:
     """``n`` classical RK4 steps of ``y' = f(t, y)`` over [t, t + h].
 
@@ -577,44 +586,36 @@ def rk4(f, y: list[float], t: float, h: float, n: int, names: tuple[str, ...] = 
     :class:`~pmexo_fmu.errors.ModelDomainError` naming it (from ``names``).
     """
     dt = h / n
-
-    def check(v):
-        for i, x in enumerate(v):
-            if not math.isfinite(x):
-                raise ModelDomainError(names[i] if i < len(names) else f"y[{i}]", x,
-                                       "became non-finite during the step", "state")
-        return v
-
     half, sixth = 0.5 * dt, dt / 6.0  # the same products as 0.5 * dt * b and dt / 6.0 * (...)
     if len(y) == 2:  # the stages' two states, unrolled: the same operations in the same order
         y0, y1 = y
         for j in range(n):
             tj = t + j * dt
-            b0, b1 = f(tj, [y0, y1])
+            b0, b1 = f(tj, (y0, y1))
             u0, u1 = y0 + half * b0, y1 + half * b1
             if u0 - u0 != 0.0 or u1 - u1 != 0.0:  # nan or inf
-                check([u0, u1])
-            c0, c1 = f(tj + half, [u0, u1])
+                _finite((u0, u1), names)
+            c0, c1 = f(tj + half, (u0, u1))
             u0, u1 = y0 + half * c0, y1 + half * c1
             if u0 - u0 != 0.0 or u1 - u1 != 0.0:
-                check([u0, u1])
-            d0, d1 = f(tj + half, [u0, u1])
+                _finite((u0, u1), names)
+            d0, d1 = f(tj + half, (u0, u1))
             u0, u1 = y0 + dt * d0, y1 + dt * d1
             if u0 - u0 != 0.0 or u1 - u1 != 0.0:
-                check([u0, u1])
-            e0, e1 = f(tj + dt, [u0, u1])
+                _finite((u0, u1), names)
+            e0, e1 = f(tj + dt, (u0, u1))
             y0 = y0 + sixth * (b0 + 2.0 * c0 + 2.0 * d0 + e0)
             y1 = y1 + sixth * (b1 + 2.0 * c1 + 2.0 * d1 + e1)
             if y0 - y0 != 0.0 or y1 - y1 != 0.0:
-                check([y0, y1])
+                _finite((y0, y1), names)
         return [y0, y1]
     for j in range(n):
         tj = t + j * dt
         k1 = f(tj, y)
-        k2 = f(tj + half, check([a + half * b for a, b in zip(y, k1)]))
-        k3 = f(tj + half, check([a + half * b for a, b in zip(y, k2)]))
-        k4 = f(tj + dt, check([a + dt * b for a, b in zip(y, k3)]))
-        y = check([a + sixth * (b + 2.0 * c + 2.0 * d + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)])
+        k2 = f(tj + half, _finite([a + half * b for a, b in zip(y, k1)], names))
+        k3 = f(tj + half, _finite([a + half * b for a, b in zip(y, k2)], names))
+        k4 = f(tj + dt, _finite([a + dt * b for a, b in zip(y, k3)], names))
+        y = _finite([a + sixth * (b + 2.0 * c + 2.0 * d + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)], names)
     return y
 
 
