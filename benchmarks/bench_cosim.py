@@ -2,7 +2,8 @@
 
 Run: ``python benchmarks/bench_cosim.py``. Everything is measured in this one run
 on 10 s of the ``gait`` scenario (pneumatics and mechanics at 1 ms, controller
-and reference at 10 ms, records at 10 ms), best of ``--repeat``:
+and reference at 10 ms, records at 10 ms), best of ``--repeat`` (5) runs of each,
+the cases taking turns so that a change in the load falls on all of them:
 
 - the orchestrator (``orchestration``, Gauss-Seidel, as ``pmexo run gait`` runs it);
 - the orchestrator on the same system with the Sensors stage cut out (the controller
@@ -26,7 +27,7 @@ import sys
 import tempfile
 import time
 
-from common import arguments, best_of
+from common import arguments, best_in_turn
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 
@@ -158,20 +159,24 @@ def peak_memory(fmu_dir: str, stop: float) -> dict:
 
 
 def main() -> None:
-    args = arguments(__doc__)
+    args = arguments(__doc__, repeat=5)
     with tempfile.TemporaryDirectory() as fmu_dir:
         build_fmus(fmu_dir)
         setup = build("gait", stop_time=args.stop_time)
-        orch = best_of(args.repeat, lambda: run_cosim(setup, fmu_dir, build=False).wall_time)
         bare = without_sensors(scenario_system(setup, fmu_dir))
-        no_sensors = best_of(args.repeat, lambda: run_system(bare, signals=[
-            s for s in SIGNALS if not s.startswith("sensors.")], record_step=0.01)[0].wall_time)
-        floor = best_of(args.repeat, lambda: hand_loop(setup, fmu_dir))
-        mono = best_of(args.repeat, lambda: run_monolithic(setup).wall_time)
+        # The cases take turns, each repeat running every one, so that a change in the
+        # machine's load falls on all of them alike; the best of each counts.
+        orch, no_sensors, floor, mono = best_in_turn(args.repeat, [
+            lambda: run_cosim(setup, fmu_dir, build=False).wall_time,
+            lambda: run_system(bare, signals=[s for s in SIGNALS if not s.startswith("sensors.")],
+                               record_step=0.01)[0].wall_time,
+            lambda: hand_loop(setup, fmu_dir),
+            lambda: run_monolithic(setup).wall_time,
+        ])
         mem60 = peak_memory(fmu_dir, 60.0)
         mem1 = peak_memory(fmu_dir, 1.0)
     T = args.stop_time
-    print(f"gait, {T:g} s simulated, best of {args.repeat}")
+    print(f"gait, {T:g} s simulated, best of {args.repeat} (the cases in turn)")
     print(f"  orchestrator (Gauss-Seidel)   {orch:7.3f} s   real-time factor {T / orch:6.1f}")
     print(f"  orchestrator without Sensors  {no_sensors:7.3f} s   real-time factor {T / no_sensors:6.1f}")
     print(f"  hand-written fmpy loop        {floor:7.3f} s   real-time factor {T / floor:6.1f}")

@@ -24,3 +24,13 @@ def wall(fn) -> float:
 def best_of(n: int, seconds) -> float:
     """The smallest of ``n`` calls of ``seconds()``, which returns a duration in s."""
     return min(seconds() for _ in range(n))
+
+
+def best_in_turn(n: int, cases) -> list[float]:
+    """The smallest of ``n`` calls of each of ``cases`` (each returns a duration in s),
+    called in turn: one call of every case per round."""
+    best = [float("inf")] * len(cases)
+    for _ in range(n):
+        for i, seconds in enumerate(cases):
+            best[i] = min(best[i], seconds())
+    return best
