@@ -11,11 +11,21 @@ Contract for subclasses:
    attributes; it runs when initialization mode is left (and may raise
    :class:`~pmexo_fmu.errors.PmexoError` for a bad value).
 2. ``compute_outputs()`` sets the output attributes from the inputs and the
-   state at the current instant. It runs whenever an output is read after an
-   input changed, so that feedthrough outputs see the inputs of the same instant
-   (pythonfmu's outputs would otherwise only change inside ``do_step``).
+   state at the current instant. It runs whenever an output it sets is read after
+   an input changed, so that feedthrough outputs see the inputs of the same instant
+   (pythonfmu's outputs would otherwise only change inside ``do_step``). Outputs
+   that ``advance`` sets (:attr:`PmexoSlave.STEP_OUTPUTS`, by default the states)
+   are read without it once the FMU has stepped.
 3. ``advance(t, h)`` integrates the internal state from ``t`` to ``t + h`` with
-   the inputs held, and commits discrete state.
+   the inputs held, and commits discrete state. Unless
+   :attr:`PmexoSlave.OUTPUTS_BEFORE_STEP` is false, the outputs of ``t`` are
+   computed first if no read has computed them.
+
+The FMI calls take a lean path: the value references are mapped to attributes
+once per instance, ``fmi2GetReal``/``fmi2SetReal`` read and write the requested
+attributes in one loop (a value out of range, a parameter, an unknown reference
+or a variable of another type goes through the checked per-variable path, which
+logs what is wrong), and ``fmi2DoStep`` computes nothing the step does not need.
 
 No Python exception ever leaves an FMI callback: pythonfmu turns one into
 ``fmi2Fatal``, after which a host cannot even terminate the instance. Instead a
@@ -30,6 +40,7 @@ Standard library (and pythonfmu, which every FMU carries) only.
 from __future__ import annotations
 
 import math
+import operator
 from typing import NamedTuple
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
@@ -67,6 +78,10 @@ _CAUSALITY = {
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 
 
+_MAX_PLANS = 256
+# the most reference lists an instance remembers how to get or set
+
+
 def fmt_time(t: float) -> str:
     return f"{t:.6g}"
 
@@ -86,6 +101,13 @@ class PmexoSlave(Fmi2Slave):
     STATES: dict[str, str] = {}
     """State variable -> the parameter that gives its start value. Until the first
     step the states follow their start parameters; :meth:`integrate_states` advances them."""
+    STEP_OUTPUTS: tuple[str, ...] | None = None
+    """Outputs (and locals) that :meth:`advance` sets, so that once the FMU has stepped
+    reading them needs no :meth:`compute_outputs`; ``None``: the :attr:`STATES`."""
+    OUTPUTS_BEFORE_STEP: bool = True
+    """Whether :meth:`advance` needs the outputs of the instant computed first. False
+    where it uses only the inputs and the state: a step then skips outputs nobody read
+    (a fault in computing them still appears, from the step itself)."""
     DEFAULT_STEP: float = 1.0e-3
     """Communication step size for the default experiment, s."""
     DEFAULT_STOP: float = 10.0
@@ -105,6 +127,37 @@ class PmexoSlave(Fmi2Slave):
             setattr(self, p.name, p.start if p.start is not None else (0.0 if p.type == "Real" else None))
         for p in self.PORTS:
             self._register(p)
+        self._index_variables()
+
+    def _index_variables(self) -> None:
+        """The value reference -> attribute tables of the lean FMI path, made once."""
+        held = set(self.STATES if self.STEP_OUTPUTS is None else self.STEP_OUTPUTS)
+        self._real_names: dict[int, str] = {}
+        """vr -> attribute of every Real variable."""
+        self._real_inputs: dict[int, tuple] = {}
+        """vr -> (attribute, lowest, highest, checked setter) of every Real input."""
+        computed, computed_once = set(), set()
+        for vr, var in self.vars.items():
+            if not isinstance(var, Real):
+                continue
+            self._real_names[vr] = var.name
+            p = self.port(var.name)
+            if p.causality == "input":
+                lo = -math.inf if p.min is None else float(p.min)
+                hi = math.inf if p.max is None else float(p.max)
+                self._real_inputs[vr] = (var.name, lo, hi, var.setter)
+            elif p.causality in ("output", "local"):
+                computed.add(vr)
+                if var.name not in held:
+                    computed_once.add(vr)
+        self._refresh_vrs = frozenset(computed)
+        """Reading one of these after an input changed computes the outputs (before the first step)."""
+        self._refresh_vrs_stepped = frozenset(computed_once)
+        """The same once the FMU has stepped: the outputs that advance does not set."""
+        self._state_names = tuple(self.STATES)
+        self._get_plans: dict = {}
+        self._set_plans: dict = {}
+        # the answers to the reference lists a host has asked for (at most _MAX_PLANS of each)
 
     # -- registration -------------------------------------------------------------
 
@@ -257,11 +310,15 @@ class PmexoSlave(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
-            misuse = self._misuse(current_time, step_size)
-            if misuse:
-                self._log(Fmi2Status.error, misuse + ": step refused")
-                return False
-            if self._dirty:
+            now = self.time
+            if not (self._mode == "stepping" and step_size.__class__ is float and 0.0 < step_size < math.inf
+                    and current_time.__class__ is float
+                    and abs(current_time - now) <= 1e-9 * (now if now > 1.0 else -now if now < -1.0 else 1.0)):
+                misuse = self._misuse(current_time, step_size)  # the full check, which says what is wrong
+                if misuse:
+                    self._log(Fmi2Status.error, misuse + ": step refused")
+                    return False
+            if self._dirty and (self.OUTPUTS_BEFORE_STEP or not self._configured or "outputs" in self._faults):
                 self._refresh()
             if self._faults:
                 self._log(Fmi2Status.discard,
@@ -290,8 +347,36 @@ class PmexoSlave(Fmi2Slave):
                 return False
         return True
 
+    def _get_plan(self, vrs):
+        """How to answer fmi2GetReal for these references: (take the attributes, refresh
+        before the first step, refresh after it, one value), or None for the checked path."""
+        names = self._real_names
+        try:
+            attrs = [names[vr] for vr in vrs]
+        except (KeyError, TypeError):  # an unknown reference, or one of another type
+            return None
+        if not attrs:
+            return None
+        return (operator.itemgetter(*attrs), not self._refresh_vrs.isdisjoint(vrs),
+                not self._refresh_vrs_stepped.isdisjoint(vrs), len(attrs) == 1)
+
     def get_real(self, vrs):
-        return super().get_real(vrs) if self._checked(vrs, "Real", Real) else [math.nan] * len(vrs)
+        try:
+            key = tuple(vrs)
+            plan = self._get_plans[key]
+        except KeyError:
+            plan = self._get_plan(vrs)
+            if len(self._get_plans) < _MAX_PLANS:
+                self._get_plans[key] = plan
+        except TypeError:
+            plan = None
+        if plan is None:  # say which reference is wrong
+            return super().get_real(vrs) if self._checked(vrs, "Real", Real) else [math.nan] * len(vrs)
+        take, before, after, single = plan
+        if self._dirty and (after if self.stepped else before):
+            self._refresh()
+        got = take(self.__dict__)
+        return [float(got)] if single else list(map(float, got))
 
     def get_integer(self, vrs):
         return super().get_integer(vrs) if self._checked(vrs, "Integer", Integer) else [0] * len(vrs)
@@ -302,9 +387,59 @@ class PmexoSlave(Fmi2Slave):
     def get_string(self, vrs):
         return super().get_string(vrs) if self._checked(vrs, "String", String) else [""] * len(vrs)
 
+    def _set_plan(self, vrs):
+        """How to take fmi2SetReal for these references: (attributes, lowest and highest
+        values, each input's (attribute, lowest, highest, checked setter)), or None for the
+        checked path (a parameter, or a reference that cannot be set)."""
+        inputs = self._real_inputs
+        try:
+            specs = [inputs[vr] for vr in vrs]
+        except (KeyError, TypeError):
+            return None
+        if not specs:
+            return None
+        return tuple(x[0] for x in specs), tuple(x[1] for x in specs), tuple(x[2] for x in specs), specs
+
     def set_real(self, vrs, values):
-        if self._checked(vrs, "Real", Real, setting=True):
-            super().set_real(vrs, values)
+        try:
+            key = tuple(vrs)
+            plan = self._set_plans[key]
+        except KeyError:
+            plan = self._set_plan(vrs)
+            if len(self._set_plans) < _MAX_PLANS:
+                self._set_plans[key] = plan
+        except TypeError:
+            plan = None
+        if plan is None:
+            if self._checked(vrs, "Real", Real, setting=True):
+                super().set_real(vrs, values)
+            return
+        names, lows, highs, specs = plan
+        faults = self._faults
+        try:
+            vals = list(map(float, values))
+        except (TypeError, ValueError):
+            vals = None
+        if vals is not None and len(vals) == len(names):
+            total = sum(vals)
+            if total - total == 0.0 and all(map(operator.le, lows, vals)) and all(map(operator.le, vals, highs)):
+                self.__dict__.update(zip(names, vals))  # every value finite and in range: all taken at once
+                if faults:
+                    for name in names:
+                        faults.pop(name, None)
+                self._dirty = True
+                return
+        d, accepted = self.__dict__, False
+        for (name, lo, hi, checked_setter), value in zip(specs, values):
+            if value.__class__ is float and lo <= value <= hi and value - value == 0.0:
+                d[name] = value
+                accepted = True
+                if faults:
+                    faults.pop(name, None)
+            else:  # not finite, out of range or not a float: the setter refuses it with the message, or converts
+                checked_setter(value)
+        if accepted:
+            self._dirty = True
 
     def set_integer(self, vrs, values):
         if self._checked(vrs, "Integer", Integer, setting=True):
@@ -335,10 +470,11 @@ class PmexoSlave(Fmi2Slave):
     def integrate_states(self, f, t: float, h: float) -> None:
         """Advance :attr:`STATES` over [t, t + h] by RK4 substeps of at most ``max_step``;
         ``f(t, y)`` gives their derivatives in the order of :attr:`STATES`."""
-        names = tuple(self.STATES)
-        y = rk4(f, [getattr(self, n) for n in names], t, h, substeps(h, self.max_step), names)
-        for n, v in zip(names, y):
-            setattr(self, n, v)
+        names = self._state_names
+        d = self.__dict__
+        n = h / self.max_step
+        y = rk4(f, list(map(d.__getitem__, names)), t, h, 1 if n <= 1.0 + 1e-9 else substeps(h, self.max_step), names)
+        d.update(zip(names, y))
 
     @classmethod
     def port(cls, name: str) -> Port:
@@ -373,6 +509,7 @@ class SampledSlave(PmexoSlave):
         self._computed_at = None
         self._pending = None
         self._rate_checked = False
+        self._period = math.nan
         super().__init__(**kwargs)
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
@@ -388,8 +525,13 @@ class SampledSlave(PmexoSlave):
     def commit(self, pending) -> None:
         """Make the state of the last sample the committed one."""
 
+    def _configure_safely(self) -> None:
+        super()._configure_safely()
+        if self._configured:
+            self._period = self.sample_period()  # the period of the parameters just configured
+
     def _at_sample(self) -> bool:
-        return self.time >= self._next_sample - 1e-6 * self.sample_period()
+        return self.time >= self._next_sample - 1e-6 * self._period
 
     def compute_outputs(self):
         if not self._at_sample():
@@ -402,7 +544,7 @@ class SampledSlave(PmexoSlave):
             if self._computed_at != self.time:
                 self.compute_outputs()  # a sample whose inputs the host did not set again
             self.commit(self._pending)
-            period = self.sample_period()
+            period = self._period
             k = math.floor((self.time - self._start) / period + 1e-6) + 1
             self._next_sample = self._start + k * period
 
@@ -428,6 +570,15 @@ class SampledSlave(PmexoSlave):
         return ok
 
 
+def _finite(v, names: tuple[str, ...]):
+    """``v``, or :class:`~pmexo_fmu.errors.ModelDomainError` naming its first value that is not finite."""
+    for i, x in enumerate(v):
+        if not math.isfinite(x):
+            raise ModelDomainError(names[i] if i < len(names) else f"y[{i}]", x,
+                                   "became non-finite during the step", "state")
+    return v
+
+
 def rk4(f, y: list[float], t: float, h: float, n: int, names: tuple[str, ...] = ()) -> list[float]:
     """``n`` classical RK4 steps of ``y' = f(t, y)`` over [t, t + h].
 
@@ -435,21 +586,36 @@ def rk4(f, y: list[float], t: float, h: float, n: int, names: tuple[str, ...] = 
     :class:`~pmexo_fmu.errors.ModelDomainError` naming it (from ``names``).
     """
     dt = h / n
-
-    def check(v):
-        for i, x in enumerate(v):
-            if not math.isfinite(x):
-                raise ModelDomainError(names[i] if i < len(names) else f"y[{i}]", x,
-                                       "became non-finite during the step", "state")
-        return v
-
+    half, sixth = 0.5 * dt, dt / 6.0  # the same products as 0.5 * dt * b and dt / 6.0 * (...)
+    if len(y) == 2:  # the stages' two states, unrolled: the same operations in the same order
+        y0, y1 = y
+        for j in range(n):
+            tj = t + j * dt
+            b0, b1 = f(tj, (y0, y1))
+            u0, u1 = y0 + half * b0, y1 + half * b1
+            if u0 - u0 != 0.0 or u1 - u1 != 0.0:  # nan or inf
+                _finite((u0, u1), names)
+            c0, c1 = f(tj + half, (u0, u1))
+            u0, u1 = y0 + half * c0, y1 + half * c1
+            if u0 - u0 != 0.0 or u1 - u1 != 0.0:
+                _finite((u0, u1), names)
+            d0, d1 = f(tj + half, (u0, u1))
+            u0, u1 = y0 + dt * d0, y1 + dt * d1
+            if u0 - u0 != 0.0 or u1 - u1 != 0.0:
+                _finite((u0, u1), names)
+            e0, e1 = f(tj + dt, (u0, u1))
+            y0 = y0 + sixth * (b0 + 2.0 * c0 + 2.0 * d0 + e0)
+            y1 = y1 + sixth * (b1 + 2.0 * c1 + 2.0 * d1 + e1)
+            if y0 - y0 != 0.0 or y1 - y1 != 0.0:
+                _finite((y0, y1), names)
+        return [y0, y1]
     for j in range(n):
         tj = t + j * dt
         k1 = f(tj, y)
-        k2 = f(tj + 0.5 * dt, check([a + 0.5 * dt * b for a, b in zip(y, k1)]))
-        k3 = f(tj + 0.5 * dt, check([a + 0.5 * dt * b for a, b in zip(y, k2)]))
-        k4 = f(tj + dt, check([a + dt * b for a, b in zip(y, k3)]))
-        y = check([a + dt / 6.0 * (b + 2.0 * c + 2.0 * d + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)])
+        k2 = f(tj + half, _finite([a + half * b for a, b in zip(y, k1)], names))
+        k3 = f(tj + half, _finite([a + half * b for a, b in zip(y, k2)], names))
+        k4 = f(tj + dt, _finite([a + dt * b for a, b in zip(y, k3)], names))
+        y = _finite([a + sixth * (b + 2.0 * c + 2.0 * d + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)], names)
     return y
 
 
