@@ -45,8 +45,8 @@ _CONTROLLER_OUTPUTS = (
     Port("sigma2", "output", "Pa", "average-pressure sliding variable (eq 32)", 0.0),
 )
 _CONTROLLER_STATE = (
-    Port("e_integral", "output", "rad.s", "integral of the tracking error used in sigma1 at this sample "
-         "(surface_integral; 0 otherwise)", 0.0),
+    Port("e_integral", "output", "rad.s", "integral of the tracking error sigma1 uses at this sample instant, "
+         "between samples at the next one (surface_integral; 0 otherwise)", 0.0),
 )
 
 
@@ -88,6 +88,9 @@ class SlidingModeController(SampledSlave):
     def commit(self, pending):
         if pending is not None:
             self._modes, self._integral = pending  # the flow directions and the integral of e after this sample
+            # e_integral depends on no input (a state): at the next sample instant it is already the
+            # integral that sample will use, whether a host reads it before or after setting the inputs
+            self.e_integral = self._integral
 
 
 class Sensors(SampledSlave):
