@@ -83,7 +83,7 @@ def hand_loop(setup, fmu_dir: str) -> float:
     ref_out = V("reference", "theta_ref", "dtheta_ref", "ddtheta_ref", "dddtheta_ref", "P0_ref", "dP0_ref")
     ctl_in = V("controller", "theta", "dtheta", "P_F", "P_E", "theta_ref", "dtheta_ref", "ddtheta_ref",
                "dddtheta_ref", "P0_ref", "dP0_ref", "ddtheta")
-    ctl_out = V("controller", "A_F", "A_E", "U_F", "U_E", "sigma1", "sigma2")
+    ctl_out = V("controller", "A_F", "A_E", "U_F", "U_E", "sigma1", "sigma2", "e_integral")
     sens_in = V("sensors", "theta", "dtheta", "ddtheta", "P_F", "P_E")
     sens_out = V("sensors", "theta_meas", "dtheta_meas", "ddtheta_meas", "P_F_meas", "P_E_meas")
     knee_state, knee_acc = V("knee", "theta", "dtheta", "ddtheta_meas", "tau_stop"), V("knee", "ddtheta")
@@ -97,7 +97,7 @@ def hand_loop(setup, fmu_dir: str) -> float:
     rows = []
     n = int(round(setup.stop_time / 1e-3))
     h, hc = 1e-3, 1e-2
-    ctl = [0.0] * 6
+    ctl = [0.0] * 7
     ref = [0.0] * 6
     t0 = time.perf_counter()
     for k in range(n + 1):
