@@ -65,8 +65,11 @@ def private_tempdir(kind: str = "fmus") -> str:
         except ProcessLookupError:
             # an hour old as well: a process of another PID namespace sharing this folder may
             # carry the same number and still run
-            if time.time() - os.path.getmtime(path) > 3600:
-                shutil.rmtree(path, ignore_errors=True)
+            try:
+                if time.time() - os.path.getmtime(path) > 3600:
+                    shutil.rmtree(path, ignore_errors=True)
+            except OSError:
+                pass  # another process cleaning up at the same moment removed it first
         except PermissionError:
             pass  # another user's process: alive, and not ours to clean
     return tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}_")

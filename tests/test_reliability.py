@@ -227,6 +227,29 @@ def test_the_private_folders_of_a_killed_process_are_removed_at_the_next_start(t
     os.rmdir(mine)
 
 
+def test_two_processes_cleaning_the_same_dead_folder_do_not_fail(monkeypatch):
+    """Two workers starting at once both find a dead process's folder; the one that looks
+    second finds it gone. That is no error (it failed a Dask sweep's run before)."""
+    import tempfile
+
+    from orchestration import fmi
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    left = tempfile.mkdtemp(prefix=f"pmexo_shipped_{dead.pid}_")
+    real_getmtime = os.path.getmtime
+
+    def removed_meanwhile(path):
+        if path == left:
+            os.rmdir(left)  # the other process got there first
+        return real_getmtime(path)
+
+    monkeypatch.setattr(fmi.os.path, "getmtime", removed_meanwhile)
+    mine = fmi.private_tempdir("shipped")
+    assert os.path.isdir(mine) and not os.path.exists(left)
+    os.rmdir(mine)
+
+
 def test_a_full_disk_keeps_whole_rows_and_says_so(tmp_path):
     disk = tmp_path / "small"
     disk.mkdir()
