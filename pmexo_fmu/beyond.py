@@ -22,11 +22,13 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Any, Sequence
 
 import numpy as np
+from matplotlib.figure import Figure
 
 from .cosim import run_cosim
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .monolithic import run_monolithic
+from .results import save_figure
 from .rundir import json_safe
 from .scenarios import build
 
@@ -210,11 +212,8 @@ def integral_verdict(rows: Sequence[dict]) -> dict:
 
 def integral_figure(pick: dict, pressures, frequency: float, window_end: float, torque: float,
                     out_dir: str) -> list[str]:
-    import matplotlib  # optional at import time: only the figures need it
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(3, len(pressures), figsize=(4.2 * len(pressures), 8.5), sharex=True, squeeze=False)
+    fig = Figure(figsize=(4.2 * len(pressures), 8.5))
+    axes = fig.subplots(3, len(pressures), sharex=True, squeeze=False)
     period = 1.0 / frequency
     colours = {"standard": "C0", "integral": "C3", "integral+anti-windup": "C2"}
     for j, p in enumerate(pressures):
@@ -247,13 +246,7 @@ def integral_figure(pick: dict, pressures, frequency: float, window_end: float, 
     axes[1, 0].legend(fontsize=8)
     fig.suptitle("Integral sliding surface: obstruction (grey) and release (orange: the metrics' window)")
     fig.tight_layout()
-    files = []
-    for ext in ("png", "svg"):
-        path = os.path.join(out_dir, f"integral.{ext}")
-        fig.savefig(path, dpi=110)
-        files.append(path)
-    plt.close(fig)
-    return files
+    return save_figure(fig, out_dir, "integral", dpi=110)
 
 
 def _table(rows: Sequence[dict], keys: Sequence[tuple[str, str, str]]) -> list[str]:
@@ -365,11 +358,8 @@ def assist_study(out_dir: str, engine: str = "cosim", fmu_dir: str = "fmus", job
 
 
 def assist_figure(variants, traces, cycles, setup, out_dir: str) -> list[str]:
-    import matplotlib  # optional at import time: only the figures need it
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(3, 1, figsize=(9, 8.5), sharex=True)
+    fig = Figure(figsize=(9, 8.5))
+    ax = fig.subplots(3, 1, sharex=True)
     t0 = np.asarray(traces[0]["time"])
     act = np.array([setup.human.activity(t) for t in t0])
     ax[0].plot(t0, act, "k", lw=1.2)
@@ -399,13 +389,7 @@ def assist_figure(variants, traces, cycles, setup, out_dir: str) -> list[str]:
     ax[1].legend(fontsize=8, loc="lower left")
     fig.suptitle("Gait assessment (assist-as-needed) against the fixed set point")
     fig.tight_layout()
-    files = []
-    for ext in ("png", "svg"):
-        path = os.path.join(out_dir, f"assist.{ext}")
-        fig.savefig(path, dpi=110)
-        files.append(path)
-    plt.close(fig)
-    return files
+    return save_figure(fig, out_dir, "assist", dpi=110)
 
 
 def assist_markdown(report: dict) -> str:

@@ -30,6 +30,7 @@ from matplotlib.figure import Figure
 from .errors import PmexoError
 from .model.plant import torque_authority
 from .model.sources import SUBJECTS
+from .results import save_figure
 from .scenarios import build
 from .sweep import Outcome, Task, json_safe, run_batch, trace_array, write_table
 
@@ -309,12 +310,7 @@ def reading_table(outcomes_list: Sequence[Outcome], readings: Sequence[str] = tu
 # -- figures ----------------------------------------------------------------------------------
 
 def _save(fig, out_dir, stem):
-    paths = []
-    for ext in ("png", "svg"):
-        p = os.path.join(out_dir, f"{stem}.{ext}")
-        fig.savefig(p, dpi=130)
-        paths.append(p)
-    return paths
+    return save_figure(fig, out_dir, stem, dpi=130)
 
 
 def _last_cycle(o: Outcome, f: float):

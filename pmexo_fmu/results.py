@@ -213,6 +213,16 @@ def step_response(t: np.ndarray, y: np.ndarray, y0: float, y1: float) -> dict[st
     return {"rise_time_s": float(t90 - t10), "overshoot_kpa": over}
 
 
+def save_figure(fig: Figure, out_dir: str, stem: str, dpi: int = 130) -> list[str]:
+    """Write ``fig`` as ``<stem>.png`` and ``<stem>.svg`` into ``out_dir``; return the paths."""
+    paths = []
+    for ext in ("png", "svg"):
+        path = os.path.join(out_dir, f"{stem}.{ext}")
+        fig.savefig(path, dpi=dpi)
+        paths.append(path)
+    return paths
+
+
 def plot_tracking(
     columns: Sequence[str], data: np.ndarray, path: str, title: str = "",
 ) -> str:
