@@ -18,19 +18,16 @@ from __future__ import annotations
 import json
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from .cosim import run_cosim
 from .errors import PmexoError
-from .fmu_build import ensure_fmus
-from .monolithic import run_monolithic
 from .results import save_figure
 from .rundir import json_safe
 from .scenarios import build
+from .sweep import Task, run_batch
 
 ENGINES = ("cosim", "monolithic")
 PRESSURES_KPA = (180, 270, 360)
@@ -64,26 +61,23 @@ def _surface_overrides(variant: str, lam: float = 8.0) -> dict[str, Any]:
     raise PmexoError(f"unknown surface variant {variant!r}; choose one of {SURFACES_STUDIED}")
 
 
-def _run(job: tuple[str, dict, str, str]) -> dict[str, list[float]]:
-    """One run (a worker process): the traces the studies need."""
-    scenario, overrides, engine, fmu_dir = job
-    setup = build(scenario, overrides)
-    result = run_monolithic(setup) if engine == "monolithic" else run_cosim(setup, fmu_dir, build=False)
-    cols = [c for c in result.columns if c in TRACE or c.startswith("assessment.")]
-    return {c: result[c].tolist() for c in cols}
-
-
 def _run_all(jobs_list: Sequence[tuple[str, dict]], engine: str, fmu_dir: str, jobs: int | None):
+    """The traces of every (scenario, overrides) run, on the batch runner of the sweeps (a run
+    that fails, or a worker that dies, is reported by name and the study stops)."""
     if engine not in ENGINES:
         raise PmexoError(f"unknown engine {engine!r}; choose one of {ENGINES}")
-    if engine == "cosim":
-        ensure_fmus(fmu_dir)
-    work = [(s, o, engine, fmu_dir) for s, o in jobs_list]
-    n = max(1, min(jobs or os.cpu_count() or 1, len(work)))
-    if n == 1:
-        return [_run(w) for w in work]
-    with ProcessPoolExecutor(n) as pool:
-        return list(pool.map(_run, work))
+    tasks = [Task(f"{i}:{s}:{json.dumps(o, sort_keys=True)}", s, o, None, engine, series=True)
+             for i, (s, o) in enumerate(jobs_list)]
+    outcomes = run_batch(tasks, jobs, None, fmu_dir)
+    failed = [o for o in outcomes if o.status != "ok"]
+    if failed:
+        raise PmexoError(f"{len(failed)} of {len(outcomes)} study runs failed; the first, "
+                         f"{failed[0].scenario} with {failed[0].overrides}: {failed[0].error}")
+    traces = []
+    for o in outcomes:
+        columns, data = o.series
+        traces.append({c: data[:, i] for i, c in enumerate(columns) if c in TRACE or c.startswith("assessment.")})
+    return traces
 
 
 # -- integral surface ---------------------------------------------------------------------

@@ -163,7 +163,9 @@ def run_batch(tasks: Sequence[Task], jobs: int | None = None, scheduler: str | N
     names = [t.name for t in tasks]
     if len(set(names)) != len(names):
         raise PmexoError("task names must be unique")
-    ensure_fmus(fmu_dir)
+    needs_fmus = any(t.engine != "monolithic" for t in tasks)
+    if needs_fmus:  # the monolithic engine runs no FMU: nothing is built for it
+        ensure_fmus(fmu_dir)
     if scheduler is not None or client is not None:
         return _run_dask(tasks, scheduler, fmu_dir, progress, client, runner)
     return _run_local(tasks, jobs or os.cpu_count() or 1, fmu_dir, progress, runner)
@@ -231,7 +233,7 @@ def _run_dask(tasks, scheduler, fmu_dir, progress, client=None, runner=run_task)
                              "(give --scheduler tcp://HOST:PORT of a running scheduler)") from None
     try:
         bundle = {}
-        for name in sorted(os.listdir(fmu_dir)):
+        for name in sorted(os.listdir(fmu_dir)) if os.path.isdir(fmu_dir) else ():
             if name.endswith(".fmu"):
                 with open(os.path.join(fmu_dir, name), "rb") as fh:
                     bundle[name] = fh.read()

@@ -41,3 +41,14 @@ def test_assist_study_moves_the_set_point_within_its_bounds_and_rate(tmp_path):
 def test_study_command_refuses_a_bad_job_count(capsys):
     assert main(["study", "assist", "--jobs", "0"]) == 2
     assert "--jobs 0 must be >= 1" in capsys.readouterr().err
+
+
+def test_a_study_run_that_fails_is_named_and_stops_the_study(tmp_path, monkeypatch):
+    from pmexo_fmu.beyond import _run_all
+
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(Exception) as info:
+        _run_all([("compliance", {"cycles": 1, "settle_cycles": 0}),
+                  ("compliance", {"cycles": 1, "settle_cycles": 0, "p0_kpa": 700})], "monolithic", "fmus", 2)
+    assert "1 of 2 study runs failed" in str(info.value) and "'p0_kpa': 700" in str(info.value)
+    assert not os.path.exists(tmp_path / "fmus")  # the monolithic engine builds no FMU
