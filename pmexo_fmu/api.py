@@ -22,17 +22,15 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from . import __version__
-from .cosim import StepSizes, run_cosim
-from .errors import PmexoError
-from .fmu_build import ensure_fmus, source_digest
-from .monolithic import INTEGRATORS, check_monolithic, run_monolithic
 from .compare import load_run
+from .cosim import StepSizes
+from .errors import PmexoError
+from .fmu_build import source_digest
 from .results import DISPLAY_UNITS, CsvRecorder, column_info, plot_tracking, write_columns
 from .rundir import json_safe
-from .runner import run_scenario, summarise
+from .runner import prepare_scenario, run_scenario, summarise
 from .runner import run_ssp as _run_ssp
-from .scenarios import SCENARIOS, build, describe
+from .scenarios import SCENARIOS, describe
 
 __all__ = ["Result", "run", "run_ssp", "scenarios", "default_fmu_dir", "load"]
 
@@ -168,25 +166,9 @@ def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float
         summary = run_scenario(scenario, out, dict(set or {}), stop_time, engine, integrator, step, figure=figure,
                                steps=steps, algorithm=algorithm, fmu_dir=fmu_dir)
         return load(out, summary)
-    if engine not in ("cosim", "monolithic"):
-        raise PmexoError(f"unknown engine {engine!r}; choose cosim or monolithic")
-    setup = build(scenario, dict(set or {}), stop_time)
-    summary: dict[str, Any] = {"scenario": scenario, "engine": engine, "version": __version__,
-                               "parameters": setup.values, "stop_time_s": setup.stop_time,
-                               "controller_period_s": setup.controller.period}
-    if engine == "monolithic":
-        if integrator not in INTEGRATORS:
-            raise PmexoError(f"unknown integrator {integrator!r}; choose one of {INTEGRATORS}")
-        check_monolithic(setup, integrator, step)
-        summary.update(integrator=integrator, step_s=step if integrator == "rk4" else None)
-        result = run_monolithic(setup, integrator=integrator, step=step)
-    else:
-        st = (steps or StepSizes()).resolved(setup.controller.period, setup.sensors.period)
-        summary.update(algorithm=algorithm, step_sizes_s={
-            "pneumatics": st.pneumatics, "mechanics": st.mechanics, "sensors": st.sensors,
-            "controller": st.controller, "base": st.base})
-        ensure_fmus(fmu_dir)
-        result = run_cosim(setup, fmu_dir, st, algorithm, build=False)
+    setup, summary, simulate = prepare_scenario(scenario, dict(set or {}), stop_time, engine, integrator, step,
+                                                steps, algorithm, fmu_dir)
+    result = simulate()
     summary.update(summarise(setup, result.columns, result.data, result.wall_time))
     return _result(result.columns, result.data, summary)
 

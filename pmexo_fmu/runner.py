@@ -113,6 +113,21 @@ def run_scenario(
     before and ``summary.json`` says ``"status": "failed"`` or ``"interrupted"`` with
     the error; the exception is then re-raised.
     """
+    setup, summary, simulate = prepare_scenario(name, overrides, stop_time, engine, integrator, step, steps,
+                                                algorithm, fmu_dir, max_ticks, log=progress)
+    with RunFolder(out_dir, summary) as folder:
+        result = _recorded(folder, columns_for(setup), Progress(setup.stop_time, progress, name), simulate)
+        summary.update(summarise(setup, result.columns, result.data, result.wall_time))
+        return _finish(folder, summary, result, figure, f"{name} ({engine})")
+
+
+def prepare_scenario(name: str, overrides: dict[str, Any] | None = None, stop_time: float | None = None,
+                     engine: str = "cosim", integrator: str = "rk4", step: float = 1.0e-3, steps=None,
+                     algorithm: str = "gauss-seidel", fmu_dir: str = "fmus", max_ticks: int = MAX_TICKS,
+                     log: bool = False):
+    """Everything a scenario run checks and sets up before it writes anything: its
+    :class:`ScenarioSetup`, the summary's settings, and ``simulate(on_row, progress)``
+    that runs it (the FMUs built into ``fmu_dir`` first if the engine needs them)."""
     if engine not in ENGINES:
         raise PmexoError(f"unknown engine {engine!r}; choose one of {ENGINES}")
     if engine == "monolithic" and integrator not in INTEGRATORS:
@@ -130,18 +145,16 @@ def run_scenario(
         summary.update(algorithm=algorithm, step_sizes_s={
             "pneumatics": steps.pneumatics, "mechanics": steps.mechanics, "sensors": steps.sensors,
             "controller": steps.controller, "base": steps.base})
-        ensure_fmus(fmu_dir, log=(lambda m: print(f"pmexo: {m}", file=sys.stderr)) if progress else None)
+        ensure_fmus(fmu_dir, log=(lambda m: print(f"pmexo: {m}", file=sys.stderr)) if log else None)
         Execution.check(scenario_system(setup, fmu_dir, steps), algorithm, max_ticks=max_ticks)  # before any file
-    with RunFolder(out_dir, summary) as folder:
-        def simulate(rec, bar):
-            if engine == "monolithic":
-                return run_monolithic(setup, integrator=integrator, step=step, on_row=rec, progress=bar)
-            return run_cosim(setup, fmu_dir, steps, algorithm, on_row=rec, progress=bar, build=False,
-                             max_ticks=max_ticks)
 
-        result = _recorded(folder, columns_for(setup), Progress(setup.stop_time, progress, name), simulate)
-        summary.update(summarise(setup, result.columns, result.data, result.wall_time))
-        return _finish(folder, summary, result, figure, f"{name} ({engine})")
+    def simulate(on_row=None, progress=None):
+        if engine == "monolithic":
+            return run_monolithic(setup, integrator=integrator, step=step, on_row=on_row, progress=progress)
+        return run_cosim(setup, fmu_dir, steps, algorithm, on_row=on_row, progress=progress, build=False,
+                         max_ticks=max_ticks)
+
+    return setup, summary, simulate
 
 
 def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: str = "gauss-seidel",
