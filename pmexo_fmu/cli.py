@@ -496,7 +496,7 @@ def _print_compare(rep: dict) -> None:
         print(f"  {r['label']}: {r['rows']} rows{m}")
     for label, diffs in rep["differences"].items():
         print(f"{label} - {rep['baseline']} (RMS / max difference):")
-        for name in rep["signals"] + [n for n in diffs if n not in rep["signals"]][:0]:
+        for name in rep["signals"]:  # the plotted ones; --json has every common signal
             d = diffs.get(name)
             if d:
                 print(f"  {name:28s} {d['rms']:.4g} / {d['max']:.4g} {d['unit']}")
