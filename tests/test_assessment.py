@@ -102,7 +102,10 @@ def test_the_module_in_both_engines(fmu_dir):
     assert c.columns == m.columns and "assessment.P0_ref" in c.columns
     # the controller gets the assessment's set point, which moves (an active subject: assistance falls)
     assert m["assessment.P0_ref"][-1] < 360e3 - 5e3
-    assert np.max(np.abs(c["assessment.P0_ref"] - m["assessment.P0_ref"])) < 3e3
+    # the same set point sample for sample (read before or after the inputs of a sample, it is
+    # that sample's: one sample late would be one rate-limit step, 100 Pa, off)
+    assert np.max(np.abs(c["assessment.P0_ref"] - m["assessment.P0_ref"])) < 1.0
+    assert np.max(np.abs(c["assessment.dP0_ref"] - m["assessment.dP0_ref"])) < 1.0
     assert np.max(np.abs(np.diff(c["assessment.P0_ref"]))) <= 100.0 + 1e-6
     # the fixed set point stays where it is
     f = run_monolithic(build("assist", {"assessment": "off"}, stop_time=10.0))

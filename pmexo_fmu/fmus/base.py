@@ -492,8 +492,9 @@ class SampledSlave(PmexoSlave):
     host's step divides the period (the usual case), otherwise up to one host step
     late, with one warning at the first step that gives the resulting rate. At a
     sample the outputs are computed from the inputs of that instant (direct
-    feedthrough: a master that orders the exchange sees no extra delay); between
-    samples they hold (zero-order hold). The state the sample produced is committed
+    feedthrough: a master that orders the exchange sees no extra delay), those that
+    depend on the state alone even before the host sets the inputs of that instant;
+    between samples they hold (zero-order hold). The state the sample produced is committed
     when the step from that instant is taken, so reading the outputs several times
     never advances it. Subclasses implement:
 
@@ -564,9 +565,11 @@ class SampledSlave(PmexoSlave):
                     f"communication step {step_size:g} s is longer than the sampling period {period:g} s: "
                     f"this instance samples once per step, at {1.0 / step_size:g} Hz instead of {1.0 / period:g} Hz"))
         ok = super().do_step(current_time, step_size)
-        # The outputs hold what the last sample computed: reading them after the step
-        # must not recompute them from inputs that belong to the previous instant.
-        self._dirty = False
+        # Between samples the outputs hold what the last sample computed. At a sample instant a
+        # read takes the sample from the inputs as they stand (setting one after takes it again:
+        # a sample never advances the committed state), so an output that depends on the state
+        # alone is this instant's even when a host reads it before it sets the inputs.
+        self._dirty = self._at_sample()
         return ok
 
 

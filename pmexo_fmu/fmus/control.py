@@ -45,8 +45,8 @@ _CONTROLLER_OUTPUTS = (
     Port("sigma2", "output", "Pa", "average-pressure sliding variable (eq 32)", 0.0),
 )
 _CONTROLLER_STATE = (
-    Port("e_integral", "output", "rad.s", "integral of the tracking error sigma1 uses at this sample instant, "
-         "between samples at the next one (surface_integral; 0 otherwise)", 0.0),
+    Port("e_integral", "output", "rad.s", "integral of the tracking error used in sigma1 at this sample "
+         "(surface_integral; 0 otherwise)", 0.0),
 )
 
 
@@ -88,9 +88,6 @@ class SlidingModeController(SampledSlave):
     def commit(self, pending):
         if pending is not None:
             self._modes, self._integral = pending  # the flow directions and the integral of e after this sample
-            # e_integral depends on no input (a state): at the next sample instant it is already the
-            # integral that sample will use, whether a host reads it before or after setting the inputs
-            self.e_integral = self._integral
 
 
 class Sensors(SampledSlave):
@@ -193,7 +190,8 @@ class GaitAssessment(SampledSlave):
     moves its target by an error-based law with a forgetting factor (Emken et al. 2005):
     ``T = clamp(P_min + f (T - P_min) + g max(0, e_rms - tolerance), P_min, P_max)``; the set
     point follows the target at most ``rate_limit``. Sampled at ``period`` (100 Hz) with
-    zero-order hold; its outputs depend on its state only (no direct feedthrough).
+    zero-order hold. ``P0_ref`` depends on its state only; ``dP0_ref``, ``P0_target`` and
+    ``error_rms`` take in the error of the sample that ends a gait cycle (direct feedthrough).
     """
 
     DEFAULT_STEP = 0.01
@@ -205,6 +203,9 @@ class GaitAssessment(SampledSlave):
         Port("P0_target", "output", "Pa", "target the set point moves to, gauge", 0.0),
         Port("error_rms", "output", "rad", "RMS tracking error of the last completed gait cycle", 0.0),
     ) + P.ASSESSMENT.ports
+    # The set point comes from the state; at the last sample of a gait cycle the target, and
+    # with it the slope, take in that sample's error.
+    DEPENDENCIES = {"P0_ref": (), **{n: ("theta", "theta_ref") for n in ("dP0_ref", "P0_target", "error_rms")}}
 
     def __init__(self, **kwargs):
         self._state = None
