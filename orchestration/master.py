@@ -129,21 +129,34 @@ _CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": ctype
 
 
 def fmi_function(inst, name: str):
-    """The FMI function ``name`` of an instance as the tick loop calls it: the C function
-    itself where fmpy has loaded it and logs no calls (the loop checks the status it returns),
-    otherwise the instance's own wrapper (which raises on a failed status)."""
+    """The FMI function ``name`` of an instance as the tick loop calls it, with the
+    instance handle to pass it and whether it is the bare C function: ``(function, handle, bare)``.
+
+    Where fmpy has loaded the library and logs no calls, the C function itself, declared
+    with no argument types: the loop passes arguments that already are C values (the
+    handle as a ``c_void_p``, the counts as ``c_size_t``, the reference and value arrays,
+    the times as ``c_double``), so ctypes converts nothing (declared argument types cost
+    about 0.5 us a call, a third of a call into a pythonfmu FMU), and checks the status
+    it returns.
+    Otherwise fmpy's own wrapper of the instance (which logs the call and raises on a
+    failed status)."""
     slave = inst.slave
-    raw = getattr(slave, "_functions", {}).get(name)
-    if raw is not None and getattr(slave, "fmiCallLogger", None) is None:
-        return raw
-    return getattr(slave, name)
+    dll = getattr(slave, "dll", None)
+    if dll is not None and name in getattr(slave, "_functions", {}) and getattr(slave, "fmiCallLogger", None) is None:
+        lean = getattr(inst, "_lean_library", None)
+        if lean is None:  # the library fmpy loaded (no second dlopen), its functions undeclared
+            lean = inst._lean_library = ctypes.CDLL(dll._name, handle=dll._handle)
+        fn = getattr(lean, name)
+        fn.restype = ctypes.c_int  # fmi2Status
+        return fn, ctypes.c_void_p(slave.component), True
+    return getattr(slave, name), slave.component, False
 
 
 class _Op:
     """One batched FMI call of a plan."""
 
-    __slots__ = ("kind", "comp", "fn", "fname", "handle", "vr", "n", "buf", "idx", "src", "scale", "shift", "names",
-                 "simple", "real", "gather", "span")
+    __slots__ = ("kind", "comp", "fn", "fname", "handle", "vr", "n", "count", "buf", "idx", "src", "scale", "shift",
+                 "names", "simple", "real", "gather", "span")
 
 
 class Algorithm:
@@ -194,8 +207,8 @@ class Algorithm:
         op = _Op()
         op.kind, op.comp, op.names, op.n = kind, comp, names, len(names)
         op.fname, op.real = f"fmi2{verb}{typ}", typ == "Real"
-        op.fn = fmi_function(inst, f"fmi2{verb}{'Integer' if typ == 'Enumeration' else typ}")
-        op.handle = inst.slave.component
+        op.fn, op.handle, bare = fmi_function(inst, f"fmi2{verb}{'Integer' if typ == 'Enumeration' else typ}")
+        op.count = ctypes.c_size_t(len(names)) if bare else len(names)
         op.vr = (ctypes.c_uint * len(names))(*inst.vrs(names))
         op.buf = (_CTYPE[typ] * len(names))()
         op.gather = op.span = None
@@ -262,12 +275,12 @@ class Algorithm:
                             s = op.src[i]
                             v = values[s] * op.scale[i] + op.shift[i] if s is not None else op.shift[i]
                             b[i] = v if op.real else int(round(v))
-                    status = op.fn(op.handle, op.vr, op.n, b)
+                    status = op.fn(op.handle, op.vr, op.count, b)
                     if status is not None and status > 1:
                         raise FMICallException(function=op.fname, status=status)
                 else:
                     b = op.buf
-                    status = op.fn(op.handle, op.vr, op.n, b)
+                    status = op.fn(op.handle, op.vr, op.count, b)
                     if status is not None and status > 1:
                         raise FMICallException(function=op.fname, status=status)
                     got = b[:]
@@ -289,8 +302,9 @@ class Algorithm:
     def _step(self, due: Sequence[tuple[str, object, object, float]], t: float) -> None:
         comp = None
         try:
+            now = ctypes.c_double(t)  # the bare C functions take C values
             for comp, fn, handle, h in due:
-                status = fn(handle, t, h, 1)
+                status = fn(handle, now, h, 1)
                 if status is not None and status > 1:
                     raise FMICallException(function="fmi2DoStep", status=status)
         except Exception as exc:
@@ -687,8 +701,11 @@ class Execution:
         for c in self.system.components:
             if c.name in due:
                 inst = self.instances[c.name]
-                calls.append((c.name, fmi_function(inst, "fmi2DoStep"), inst.slave.component,
-                              self.decimation[c.name] * self.base_step))
+                fn, handle, bare = fmi_function(inst, "fmi2DoStep")
+                h = float(self.decimation[c.name] * self.base_step)
+                if not bare:  # the loop passes the time as a c_double, which fmpy's wrappers need as a float
+                    fn = (lambda f: lambda c, t, h, d: f(c, t.value, h, d))(fn)
+                calls.append((c.name, fn, handle, ctypes.c_double(h) if bare else h))
         return calls
 
     def raise_fmu_error(self, comp: str, function: str, t: float, exc: BaseException):
