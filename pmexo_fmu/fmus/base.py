@@ -40,7 +40,6 @@ Standard library (and pythonfmu, which every FMU carries) only.
 from __future__ import annotations
 
 import math
-import operator
 from typing import NamedTuple
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
@@ -80,6 +79,14 @@ _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String
 
 _MAX_PLANS = 256
 # the most reference lists an instance remembers how to get or set
+
+
+def _compiled(source: str, name: str):
+    """The function ``name`` defined by ``source``: the value exchange of one list of
+    value references, written out so that a call does no per-variable dispatch."""
+    namespace = {"_inf": math.inf}
+    exec(compile(source, f"<pmexo exchange {name}>", "exec"), namespace)
+    return namespace[name]
 
 
 def fmt_time(t: float) -> str:
@@ -123,8 +130,9 @@ class PmexoSlave(Fmi2Slave):
         """FMI state: instantiated, initialization, stepping, terminated."""
         self.stepped = False
         """True once a step has succeeded: the states no longer follow their start parameters."""
-        for p in self.PORTS:
-            setattr(self, p.name, p.start if p.start is not None else (0.0 if p.type == "Real" else None))
+        for p in self.PORTS:  # a Real is a float from the start: fmi2GetReal returns the attributes as they are
+            setattr(self, p.name, (0.0 if p.start is None else float(p.start)) if p.type == "Real"
+                    else p.start)
         for p in self.PORTS:
             self._register(p)
         self._index_variables()
@@ -348,17 +356,23 @@ class PmexoSlave(Fmi2Slave):
         return True
 
     def _get_plan(self, vrs):
-        """How to answer fmi2GetReal for these references: (take the attributes, refresh
-        before the first step, refresh after it, one value), or None for the checked path."""
+        """How to answer fmi2GetReal for these references: a function of the instance that
+        computes the outputs if they are stale and returns the values, or None for the
+        checked path (an unknown reference, or one of another type)."""
         names = self._real_names
         try:
             attrs = [names[vr] for vr in vrs]
-        except (KeyError, TypeError):  # an unknown reference, or one of another type
+        except (KeyError, TypeError):
             return None
         if not attrs:
             return None
-        return (operator.itemgetter(*attrs), not self._refresh_vrs.isdisjoint(vrs),
-                not self._refresh_vrs_stepped.isdisjoint(vrs), len(attrs) == 1)
+        before = not self._refresh_vrs.isdisjoint(vrs)  # reading these computes the outputs...
+        after = not self._refresh_vrs_stepped.isdisjoint(vrs)  # ... and still does once the FMU has stepped
+        refresh = ("    if self._dirty:\n        self._refresh()\n" if after else
+                   "    if self._dirty and not self.stepped:\n        self._refresh()\n" if before else "")
+        d = "self.__dict__"
+        return _compiled(f"def get(self):\n{refresh}    d = {d}\n"
+                         f"    return [{', '.join(f'd[{a!r}]' for a in attrs)}]\n", "get")
 
     def get_real(self, vrs):
         try:
@@ -372,11 +386,7 @@ class PmexoSlave(Fmi2Slave):
             plan = None
         if plan is None:  # say which reference is wrong
             return super().get_real(vrs) if self._checked(vrs, "Real", Real) else [math.nan] * len(vrs)
-        take, before, after, single = plan
-        if self._dirty and (after if self.stepped else before):
-            self._refresh()
-        got = take(self.__dict__)
-        return [float(got)] if single else list(map(float, got))
+        return plan(self)
 
     def get_integer(self, vrs):
         return super().get_integer(vrs) if self._checked(vrs, "Integer", Integer) else [0] * len(vrs)
@@ -388,8 +398,9 @@ class PmexoSlave(Fmi2Slave):
         return super().get_string(vrs) if self._checked(vrs, "String", String) else [""] * len(vrs)
 
     def _set_plan(self, vrs):
-        """How to take fmi2SetReal for these references: (attributes, lowest and highest
-        values, each input's (attribute, lowest, highest, checked setter)), or None for the
+        """How to take fmi2SetReal for these references: (a function of the instance and the
+        values that stores them all if each is a float in its input's range and returns whether
+        it did, each input's (attribute, lowest, highest, checked setter)), or None for the
         checked path (a parameter, or a reference that cannot be set)."""
         inputs = self._real_inputs
         try:
@@ -398,7 +409,20 @@ class PmexoSlave(Fmi2Slave):
             return None
         if not specs:
             return None
-        return tuple(x[0] for x in specs), tuple(x[1] for x in specs), tuple(x[2] for x in specs), specs
+        tests, stores = [], []
+        for i, (name, lo, hi, _) in enumerate(specs):
+            v = f"v{i}"
+            low = f"{lo!r} <= {v}" if lo > -math.inf else f"-_inf < {v}"
+            high = f"{v} <= {hi!r}" if hi < math.inf else f"{v} < _inf"
+            # a nan fails every comparison; an infinity fails the one it meets (or the difference)
+            tests.append(f"{v}.__class__ is float and " +
+                         (f"{v} - {v} == 0.0" if lo == -math.inf and hi == math.inf else f"{low} and {high}"))
+            stores.append(f"        d[{name!r}] = {v}\n")
+        unpack = ", ".join(f"v{i}" for i in range(len(specs))) + ("," if len(specs) == 1 else "")
+        take = _compiled(f"def take(self, values):\n    {unpack} = values\n"
+                         f"    if {' and '.join(tests)}:\n        d = self.__dict__\n{''.join(stores)}"
+                         f"        self._dirty = True\n        return True\n    return False\n", "take")
+        return take, specs
 
     def set_real(self, vrs, values):
         try:
@@ -414,21 +438,17 @@ class PmexoSlave(Fmi2Slave):
             if self._checked(vrs, "Real", Real, setting=True):
                 super().set_real(vrs, values)
             return
-        names, lows, highs, specs = plan
+        take, specs = plan
         faults = self._faults
         try:
-            vals = list(map(float, values))
-        except (TypeError, ValueError):
-            vals = None
-        if vals is not None and len(vals) == len(names):
-            total = sum(vals)
-            if total - total == 0.0 and all(map(operator.le, lows, vals)) and all(map(operator.le, vals, highs)):
-                self.__dict__.update(zip(names, vals))  # every value finite and in range: all taken at once
-                if faults:
-                    for name in names:
-                        faults.pop(name, None)
-                self._dirty = True
-                return
+            taken = take(self, values)  # every value a finite float in range: all taken at once
+        except (TypeError, ValueError):  # not a sequence of as many values
+            taken = False
+        if taken:
+            if faults:
+                for name, *_ in specs:
+                    faults.pop(name, None)
+            return
         d, accepted = self.__dict__, False
         for (name, lo, hi, checked_setter), value in zip(specs, values):
             if value.__class__ is float and lo <= value <= hi and value - value == 0.0:
