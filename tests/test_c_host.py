@@ -95,6 +95,9 @@ def test_the_closed_loop_runs_in_a_c_host_with_no_environment_and_matches_the_or
     plan = _plan(system, tmp_path, ["knee.theta", "controller.U_F"], every=10)
     r = subprocess.run([str(host), plan], capture_output=True, text=True, env=CLEAN_ENV, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
+    # every instance took the loader's direct step calls (pythonfmu's path gives the same numbers, slower)
+    assert sorted(line for line in r.stderr.splitlines() if "direct step calls" in line) == \
+        sorted(f"{c.name}: direct step calls 1" for c in system.components)
     c_rows = np.array([[float(x) for x in line.split()] for line in r.stdout.split("\n") if line])
     ref = run_cosim(setup, str(fmu_dir), build=False)
     assert c_rows.shape[0] == len(ref["time"]) == 101

@@ -40,6 +40,8 @@ Standard library (and pythonfmu, which every FMU carries) only.
 from __future__ import annotations
 
 import math
+import os
+import sys
 from typing import NamedTuple
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
@@ -89,6 +91,37 @@ def _compiled(source: str, name: str):
     return namespace[name]
 
 
+def _hand_to_loader(slave: "PmexoSlave") -> None:
+    """Hand a slave under construction to the FMU's loader, if its binary is one (the
+    Linux library ``pmexo build`` compiles, already loaded by the host that is
+    instantiating this FMU): the loader then takes fmi2SetReal, fmi2GetReal and
+    fmi2DoStep straight to this slave's methods instead of through pythonfmu's generic
+    call machinery. The loader takes the slave only while it is instantiating (or
+    resetting) an instance on this thread; anything else (pythonfmu's library alone,
+    another platform, a slave made outside an FMU) leaves every call on pythonfmu's path."""
+    resources = slave.resources
+    if not (resources and sys.platform.startswith("linux")):
+        return
+    library = os.path.join(os.path.dirname(os.path.abspath(resources)), "binaries", "linux64",
+                           type(slave).__name__ + ".so")
+    try:
+        import ctypes
+
+        loaded = ctypes.PyDLL(library, mode=os.RTLD_NOW | os.RTLD_NOLOAD)  # only the copy the host runs
+    except (OSError, ImportError):
+        return
+    try:
+        register = loaded.pmexo_fmi_register
+        register.argtypes, register.restype = [ctypes.py_object], None
+        register(slave)
+    except AttributeError:  # pythonfmu's own library
+        pass
+    finally:
+        import _ctypes
+
+        _ctypes.dlclose(loaded._handle)  # the reference the lookup took
+
+
 def fmt_time(t: float) -> str:
     return f"{t:.6g}"
 
@@ -136,6 +169,7 @@ class PmexoSlave(Fmi2Slave):
         for p in self.PORTS:
             self._register(p)
         self._index_variables()
+        _hand_to_loader(self)
 
     def _index_variables(self) -> None:
         """The value reference -> attribute tables of the lean FMI path, made once."""

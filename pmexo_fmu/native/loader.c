@@ -12,9 +12,27 @@
  *      each python3.X on PATH, and the dynamic linker's own search;
  *   2. tells that interpreter where its home is (the prefix holding lib/python3.X/os.py
  *      above the library found), unless PYTHONHOME is set or Python already runs;
- *   3. loads pythonfmu's library beside this file and forwards every call to it.
+ *   3. loads pythonfmu's library beside this file and forwards every call to it,
+ *      except the three a co-simulation makes at every step (below).
  * When no suitable Python is found, fmi2Instantiate logs what it tried through the
  * host's logger and returns NULL.
+ *
+ * The step calls. pythonfmu's library turns each FMI call into a Python method call
+ * through generic machinery (a format string parsed per value, the method looked up by
+ * name, three strings made to look for log messages), which costs more than the model
+ * code of a stage. A pmexo slave hands itself to this loader while it is constructed
+ * (pmexo_fmi_register, called from Python while fmi2Instantiate or fmi2Reset runs), and
+ * fmi2SetReal, fmi2GetReal and fmi2DoStep then call its set_real, get_real and do_step
+ * directly, with the same arguments pythonfmu passes them and the same statuses:
+ * fmi2OK, fmi2Discard when do_step returns False, fmi2Fatal when a method raises.
+ * Messages the slave queued are handed to pythonfmu's library, which reports them as
+ * it reports its own (a call of fmi2GetReal with no references drains its queue). The
+ * loader keeps the last successful time and the terminate flag that fmi2DoStep sets and
+ * answers fmi2GetRealStatus and fmi2GetBooleanStatus for them, as pythonfmu does (and
+ * clears them at fmi2Reset, which pythonfmu does not). An
+ * instance that did not register (a slave of another class) takes pythonfmu's path for
+ * every call. The loader hands the host its own instance record, which holds
+ * pythonfmu's instance.
  *
  * Built by `pmexo build` with the machine's C compiler:
  *   cc -shared -fPIC -O2 -fvisibility=hidden -DPMEXO_PY_VERSION='"3.11"'
@@ -72,56 +90,126 @@ static void *real_library;
 extern int __cxa_atexit(void (*)(void *), void *, void *);
 static char python_home[PATH_MAX];
 
+enum { fmi2OK = 0, fmi2Discard = 2, fmi2Fatal = 4 };
+enum { fmi2LastSuccessfulTime = 2, fmi2Terminated = 3 };
+
+/* -- the part of Python's C API the step calls use: functions (no macros, no struct
+ * layouts), found in the process once Python runs, so that one loader serves any
+ * Python 3 a host brings -- */
+typedef struct _object PyObject;
+static struct {
+    int (*IsInitialized)(void);
+    int (*GILState_Ensure)(void);
+    void (*GILState_Release)(int);
+    PyObject *(*List_New)(ptrdiff_t);
+    int (*List_SetItem)(PyObject *, ptrdiff_t, PyObject *);
+    PyObject *(*List_GetItem)(PyObject *, ptrdiff_t);
+    ptrdiff_t (*List_Size)(PyObject *);
+    PyObject *(*Long_FromUnsignedLong)(unsigned long);
+    PyObject *(*Float_FromDouble)(double);
+    double (*Float_AsDouble)(PyObject *);
+    PyObject *(*CallFunctionObjArgs)(PyObject *, ...);
+    PyObject *(*CallMethod)(PyObject *, const char *, const char *, ...);
+    PyObject *(*GetAttrString)(PyObject *, const char *);
+    int (*IsTrue)(PyObject *);
+    PyObject *(*Err_Occurred)(void);
+    void (*Err_Fetch)(PyObject **, PyObject **, PyObject **);
+    PyObject *(*Repr)(PyObject *);
+    const char *(*Unicode_AsUTF8)(PyObject *);
+    void (*IncRef)(PyObject *);
+    void (*DecRef)(PyObject *);
+} py;
+static int py_state; /* 0: not looked up yet, 1: found, -1: missing */
+
+static int find_python_api(void) {
+    if (py_state) return py_state > 0;
+#define FIND(field, symbol) if (!(*(void **)&py.field = dlsym(RTLD_DEFAULT, symbol))) { py_state = -1; return 0; }
+    FIND(IsInitialized, "Py_IsInitialized") FIND(GILState_Ensure, "PyGILState_Ensure")
+    FIND(GILState_Release, "PyGILState_Release") FIND(List_New, "PyList_New") FIND(List_SetItem, "PyList_SetItem")
+    FIND(List_GetItem, "PyList_GetItem") FIND(List_Size, "PyList_Size")
+    FIND(Long_FromUnsignedLong, "PyLong_FromUnsignedLong") FIND(Float_FromDouble, "PyFloat_FromDouble")
+    FIND(Float_AsDouble, "PyFloat_AsDouble") FIND(CallFunctionObjArgs, "PyObject_CallFunctionObjArgs")
+    FIND(CallMethod, "PyObject_CallMethod") FIND(GetAttrString, "PyObject_GetAttrString")
+    FIND(IsTrue, "PyObject_IsTrue") FIND(Err_Occurred, "PyErr_Occurred") FIND(Err_Fetch, "PyErr_Fetch")
+    FIND(Repr, "PyObject_Repr") FIND(Unicode_AsUTF8, "PyUnicode_AsUTF8") FIND(IncRef, "Py_IncRef")
+    FIND(DecRef, "Py_DecRef")
+#undef FIND
+    py_state = 1;
+    return 1;
+}
+
+/* The host's handle on an instance. */
+typedef struct {
+    fmi2Component real;                  /* pythonfmu's instance */
+    PyObject *slave, *set_real, *get_real, *do_step, *log_queue; /* NULL: pythonfmu's path */
+    const fmi2CallbackFunctions *functions;
+    char *name;
+    int logging;
+    double last_successful_time;
+    int terminated;
+} Instance;
+
+#define REAL(c) (((Instance *)(c))->real)
+
+/* Set by pmexo_fmi_register while this thread instantiates or resets an instance. */
+static __thread int registering;
+static __thread PyObject *registered;
+
 /* -- the forwarded functions: a pointer each, resolved once the real library is loaded -- */
-#define FMI2_FUNCTIONS(X)                                                                              \
-    X(fmi2Status, fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]), \
-      (c, on, n, cat))                                                                                 \
-    X(fmi2Status, fmi2SetupExperiment,                                                                 \
-      (fmi2Component c, fmi2Boolean tol_def, fmi2Real tol, fmi2Real start, fmi2Boolean stop_def, fmi2Real stop), \
-      (c, tol_def, tol, start, stop_def, stop))                                                        \
-    X(fmi2Status, fmi2EnterInitializationMode, (fmi2Component c), (c))                                \
-    X(fmi2Status, fmi2ExitInitializationMode, (fmi2Component c), (c))                                 \
-    X(fmi2Status, fmi2Terminate, (fmi2Component c), (c))                                              \
-    X(fmi2Status, fmi2Reset, (fmi2Component c), (c))                                                  \
-    X(fmi2Status, fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (c, vr, n, v)) \
-    X(fmi2Status, fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), \
-      (c, vr, n, v))                                                                                   \
-    X(fmi2Status, fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), \
-      (c, vr, n, v))                                                                                   \
-    X(fmi2Status, fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]), \
-      (c, vr, n, v))                                                                                   \
-    X(fmi2Status, fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]), \
-      (c, vr, n, v))                                                                                   \
-    X(fmi2Status, fmi2SetInteger,                                                                      \
-      (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]), (c, vr, n, v)) \
-    X(fmi2Status, fmi2SetBoolean,                                                                      \
-      (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]), (c, vr, n, v)) \
+#define FMI2_PLAIN_FUNCTIONS(X)                                                                                    \
+    X(fmi2Status, fmi2SetupExperiment,                                                                             \
+      (fmi2Component c, fmi2Boolean tol_def, fmi2Real tol, fmi2Real start, fmi2Boolean stop_def, fmi2Real stop),   \
+      (c, tol_def, tol, start, stop_def, stop))                                                                    \
+    X(fmi2Status, fmi2EnterInitializationMode, (fmi2Component c), (c))                                             \
+    X(fmi2Status, fmi2ExitInitializationMode, (fmi2Component c), (c))                                              \
+    X(fmi2Status, fmi2Terminate, (fmi2Component c), (c))                                                           \
+    X(fmi2Status, fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]),     \
+      (c, vr, n, v))                                                                                               \
+    X(fmi2Status, fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]),     \
+      (c, vr, n, v))                                                                                               \
+    X(fmi2Status, fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]),       \
+      (c, vr, n, v))                                                                                               \
+    X(fmi2Status, fmi2SetInteger,                                                                                  \
+      (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]), (c, vr, n, v))            \
+    X(fmi2Status, fmi2SetBoolean,                                                                                  \
+      (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]), (c, vr, n, v))            \
     X(fmi2Status, fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]), \
-      (c, vr, n, v))                                                                                   \
-    X(fmi2Status, fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))                        \
-    X(fmi2Status, fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))                         \
-    X(fmi2Status, fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))                       \
-    X(fmi2Status, fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n), (c, s, n)) \
-    X(fmi2Status, fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n), (c, s, b, n)) \
-    X(fmi2Status, fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s), \
-      (c, b, n, s))                                                                                    \
-    X(fmi2Status, fmi2GetDirectionalDerivative,                                                        \
-      (fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[], size_t nz, \
-       const fmi2Real dz[], fmi2Real du[]),                                                            \
-      (c, u, nu, z, nz, dz, du))                                                                       \
-    X(fmi2Status, fmi2SetRealInputDerivatives,                                                         \
-      (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], const fmi2Real v[]), \
-      (c, vr, n, o, v))                                                                                \
-    X(fmi2Status, fmi2GetRealOutputDerivatives,                                                        \
-      (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], fmi2Real v[]), \
-      (c, vr, n, o, v))                                                                                \
-    X(fmi2Status, fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean discard), (c, t, h, discard)) \
-    X(fmi2Status, fmi2CancelStep, (fmi2Component c), (c))                                             \
-    X(fmi2Status, fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (c, k, v)) \
-    X(fmi2Status, fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (c, k, v)) \
-    X(fmi2Status, fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (c, k, v)) \
-    X(fmi2Status, fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (c, k, v)) \
+      (c, vr, n, v))                                                                                               \
+    X(fmi2Status, fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))                                     \
+    X(fmi2Status, fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))                                      \
+    X(fmi2Status, fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))                                    \
+    X(fmi2Status, fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n), (c, s, n))             \
+    X(fmi2Status, fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n), (c, s, b, n))  \
+    X(fmi2Status, fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s),       \
+      (c, b, n, s))                                                                                                \
+    X(fmi2Status, fmi2GetDirectionalDerivative,                                                                    \
+      (fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[], size_t nz,          \
+       const fmi2Real dz[], fmi2Real du[]),                                                                        \
+      (c, u, nu, z, nz, dz, du))                                                                                   \
+    X(fmi2Status, fmi2SetRealInputDerivatives,                                                                     \
+      (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], const fmi2Real v[]),       \
+      (c, vr, n, o, v))                                                                                            \
+    X(fmi2Status, fmi2GetRealOutputDerivatives,                                                                    \
+      (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], fmi2Real v[]),             \
+      (c, vr, n, o, v))                                                                                            \
+    X(fmi2Status, fmi2CancelStep, (fmi2Component c), (c))                                                          \
+    X(fmi2Status, fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (c, k, v))              \
+    X(fmi2Status, fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (c, k, v))      \
     X(fmi2Status, fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (c, k, v))
+
+/* The functions the loader takes part in (below). */
+#define FMI2_OWN_FUNCTIONS(X)                                                                                           \
+    X(fmi2Status, fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]),             \
+      (c, on, n, cat))                                                                                                  \
+    X(fmi2Status, fmi2Reset, (fmi2Component c), (c))                                                                    \
+    X(fmi2Status, fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (c, vr, n, v)) \
+    X(fmi2Status, fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]),          \
+      (c, vr, n, v))                                                                                                    \
+    X(fmi2Status, fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean discard), (c, t, h, discard))       \
+    X(fmi2Status, fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (c, k, v))                 \
+    X(fmi2Status, fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (c, k, v))
+
+#define FMI2_FUNCTIONS(X) FMI2_PLAIN_FUNCTIONS(X) FMI2_OWN_FUNCTIONS(X)
 
 #define DECLARE(ret, name, params, args) typedef ret(*name##_fn) params; static name##_fn real_##name;
 FMI2_FUNCTIONS(DECLARE)
@@ -132,10 +220,18 @@ typedef void (*fmi2FreeInstance_fn)(fmi2Component);
 static fmi2Instantiate_fn real_fmi2Instantiate;
 static fmi2FreeInstance_fn real_fmi2FreeInstance;
 
-/* Calls before a successful fmi2Instantiate have no instance to act on: fmi2Error. */
+/* Calls before a successful fmi2Instantiate have no instance to act on: fmi2Error.
+ * Every function names its instance `c`: the forwarders pass pythonfmu's own on. */
 #define FORWARD(ret, name, params, args) \
-    EXPORT ret name params { return real_##name ? real_##name args : fmi2Error; }
+    static ret forward_##name params { \
+        if (!real_##name || !c) return fmi2Error; \
+        c = REAL(c); \
+        return real_##name args; \
+    }
 FMI2_FUNCTIONS(FORWARD)
+#define EXPORTED(ret, name, params, args) \
+    EXPORT ret name params { return forward_##name args; }
+FMI2_PLAIN_FUNCTIONS(EXPORTED)
 
 EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
 EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
@@ -284,6 +380,202 @@ static int load_real(char *why, size_t size) {
     return 0;
 }
 
+/* -- the slave's own methods for the step calls ------------------------------------- */
+
+/* Called from Python by a pmexo slave under construction (with the GIL held): while
+ * this thread instantiates or resets an instance, that instance's slave. */
+EXPORT void pmexo_fmi_register(PyObject *slave) {
+    if (!registering || !find_python_api()) return;
+    py.IncRef(slave);
+    py.DecRef(registered);
+    registered = slave;
+}
+
+/* 1 when this instance's step calls go straight to its slave's methods, else 0 (for
+ * diagnostics: whether a host gets the direct calls). */
+EXPORT int pmexo_fmi_direct(fmi2Component c) { return c && ((Instance *)c)->slave != NULL; }
+
+static void drop_slave(Instance *in) { /* with the GIL held */
+    PyObject **refs[] = {&in->slave, &in->set_real, &in->get_real, &in->do_step, &in->log_queue};
+    for (size_t i = 0; i < sizeof refs / sizeof refs[0]; i++) {
+        py.DecRef(*refs[i]);
+        *refs[i] = NULL;
+    }
+}
+
+/* Take the slave registered during fmi2Instantiate or fmi2Reset (if any) for the step calls. */
+static void adopt_slave(Instance *in) {
+    PyObject *slave = registered;
+    registered = NULL;
+    if (!slave && !in->slave) return;
+    int g = py.GILState_Ensure();
+    drop_slave(in);
+    if (slave) {
+        in->set_real = py.GetAttrString(slave, "set_real");
+        in->get_real = py.GetAttrString(slave, "get_real");
+        in->do_step = py.GetAttrString(slave, "do_step");
+        in->log_queue = py.CallMethod(slave, "_get_log_queue", NULL);
+        in->slave = slave;
+        if (!in->set_real || !in->get_real || !in->do_step || !in->log_queue || py.List_Size(in->log_queue) < 0) {
+            PyObject *type, *value, *tb;
+            py.Err_Fetch(&type, &value, &tb); /* pythonfmu's path then serves every call */
+            py.DecRef(type);
+            py.DecRef(value);
+            py.DecRef(tb);
+            drop_slave(in);
+        }
+    }
+    py.GILState_Release(g);
+}
+
+/* A method raised (with the GIL held): fmi2Fatal, reported as pythonfmu reports it. */
+static fmi2Status raised(Instance *in, const char *what) {
+    PyObject *type, *value, *tb, *repr = NULL;
+    py.Err_Fetch(&type, &value, &tb);
+    if (value) repr = py.Repr(value);
+    const char *text = repr ? py.Unicode_AsUTF8(repr) : NULL;
+    if (in->logging && in->functions && in->functions->logger)
+        in->functions->logger(in->functions->componentEnvironment, in->name, fmi2Fatal, "logStatusFatal",
+                              "Fatal py exception encountered: %s\n%s", what, text ? text : "unknown error");
+    if (!text && py.Err_Occurred()) {
+        PyObject *t2, *v2, *tb2;
+        py.Err_Fetch(&t2, &v2, &tb2);
+        py.DecRef(t2);
+        py.DecRef(v2);
+        py.DecRef(tb2);
+    }
+    py.DecRef(repr);
+    py.DecRef(type);
+    py.DecRef(value);
+    py.DecRef(tb);
+    return fmi2Fatal;
+}
+
+/* Messages the slave queued go through pythonfmu's library, which reports them as it
+ * reports its own: any of its calls ends by draining the queue (with the GIL held). */
+static void report_queued(Instance *in) {
+    if (py.List_Size(in->log_queue) > 0) real_fmi2GetReal(in->real, NULL, 0, NULL);
+}
+
+static PyObject *reference_list(const fmi2ValueReference vr[], size_t n) {
+    PyObject *list = py.List_New((ptrdiff_t)n);
+    for (size_t i = 0; list && i < n; i++) {
+        PyObject *x = py.Long_FromUnsignedLong(vr[i]);
+        if (!x || py.List_SetItem(list, (ptrdiff_t)i, x) < 0) {
+            py.DecRef(list);
+            return NULL;
+        }
+    }
+    return list;
+}
+
+EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
+    Instance *in = (Instance *)c;
+    if (!in || !in->slave) return forward_fmi2SetReal(c, vr, n, v);
+    int g = py.GILState_Ensure();
+    PyObject *refs = reference_list(vr, n), *values = refs ? py.List_New((ptrdiff_t)n) : NULL, *r = NULL;
+    for (size_t i = 0; values && i < n; i++) {
+        PyObject *x = py.Float_FromDouble(v[i]);
+        if (!x || py.List_SetItem(values, (ptrdiff_t)i, x) < 0) {
+            py.DecRef(values);
+            values = NULL;
+        }
+    }
+    if (values) r = py.CallFunctionObjArgs(in->set_real, refs, values, NULL);
+    py.DecRef(refs);
+    py.DecRef(values);
+    fmi2Status status = r ? fmi2OK : raised(in, "[setReal] PyObject_CallMethod");
+    py.DecRef(r);
+    report_queued(in);
+    py.GILState_Release(g);
+    return status;
+}
+
+EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
+    Instance *in = (Instance *)c;
+    if (!in || !in->slave) return forward_fmi2GetReal(c, vr, n, v);
+    int g = py.GILState_Ensure();
+    PyObject *refs = reference_list(vr, n), *r = refs ? py.CallFunctionObjArgs(in->get_real, refs, NULL) : NULL;
+    py.DecRef(refs);
+    const char *failed = r ? NULL : "[getReal] PyObject_CallMethod";
+    if (r && py.List_Size(r) != (ptrdiff_t)n)
+        failed = "[getReal] get_real did not return a list of one value per reference";
+    for (size_t i = 0; !failed && i < n; i++) {
+        double x = py.Float_AsDouble(py.List_GetItem(r, (ptrdiff_t)i));
+        if (x == -1.0 && py.Err_Occurred()) failed = "[getReal] a value is not a number";
+        v[i] = x;
+    }
+    py.DecRef(r);
+    fmi2Status status = failed ? raised(in, failed) : fmi2OK;
+    report_queued(in);
+    py.GILState_Release(g);
+    return status;
+}
+
+EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean discard) {
+    Instance *in = (Instance *)c;
+    fmi2Status status;
+    if (!in || !in->slave) {
+        status = forward_fmi2DoStep(c, t, h, discard);
+    }
+    else {
+        int g = py.GILState_Ensure();
+        PyObject *pt = py.Float_FromDouble(t), *ph = py.Float_FromDouble(h);
+        PyObject *r = pt && ph ? py.CallFunctionObjArgs(in->do_step, pt, ph, NULL) : NULL;
+        py.DecRef(pt);
+        py.DecRef(ph);
+        int ok = r ? py.IsTrue(r) : -1;
+        py.DecRef(r);
+        status = ok < 0 ? raised(in, "[doStep] PyObject_CallMethod") : ok ? fmi2OK : fmi2Discard;
+        report_queued(in);
+        py.GILState_Release(g);
+    }
+    if (in && status == fmi2OK) /* as pythonfmu keeps them */
+        in->last_successful_time = t + h;
+    else if (in && status == fmi2Discard) {
+        in->last_successful_time = t;
+        in->terminated = 1;
+    }
+    return status;
+}
+
+EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
+    if (c && k == fmi2LastSuccessfulTime && v) {
+        *v = ((Instance *)c)->last_successful_time;
+        return fmi2OK;
+    }
+    return forward_fmi2GetRealStatus(c, k, v);
+}
+
+EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
+    if (c && k == fmi2Terminated && v) {
+        *v = ((Instance *)c)->terminated;
+        return fmi2OK;
+    }
+    return forward_fmi2GetBooleanStatus(c, k, v);
+}
+
+EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
+    fmi2Status status = forward_fmi2SetDebugLogging(c, on, n, cat);
+    if (c && status <= 1) ((Instance *)c)->logging = on != 0;
+    return status;
+}
+
+EXPORT fmi2Status fmi2Reset(fmi2Component c) {
+    /* pythonfmu's reset constructs a new slave: the new one registers in its place */
+    registering = 1;
+    fmi2Status status = forward_fmi2Reset(c);
+    registering = 0;
+    if (c && py_state > 0) adopt_slave((Instance *)c);
+    if (c && status <= 1) { /* as after fmi2Instantiate (pythonfmu's library keeps them) */
+        ((Instance *)c)->last_successful_time = 0.0 / 0.0;
+        ((Instance *)c)->terminated = 0;
+    }
+    return status;
+}
+
+/* -- instances ------------------------------------------------------------------------ */
+
 EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi2String guid,
                                      fmi2String resources, const fmi2CallbackFunctions *functions,
                                      fmi2Boolean visible, fmi2Boolean loggingOn) {
@@ -299,11 +591,46 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi
             fprintf(stderr, "%s: %s\n", instanceName ? instanceName : "FMU", why);
         return NULL;
     }
-    return real_fmi2Instantiate(instanceName, type, guid, resources, functions, visible, loggingOn);
+    Instance *in = calloc(1, sizeof *in);
+    char *name = strdup(instanceName ? instanceName : "");
+    if (!in || !name) {
+        free(in);
+        free(name);
+        return NULL;
+    }
+    registering = 1;
+    in->real = real_fmi2Instantiate(instanceName, type, guid, resources, functions, visible, loggingOn);
+    registering = 0;
+    if (!in->real) {
+        if (registered) { /* constructed, then failed: let the slave go */
+            int g = py.GILState_Ensure();
+            py.DecRef(registered);
+            registered = NULL;
+            py.GILState_Release(g);
+        }
+        free(name);
+        free(in);
+        return NULL;
+    }
+    in->functions = functions;
+    in->name = name;
+    in->logging = loggingOn != 0;
+    in->last_successful_time = 0.0 / 0.0; /* NaN until a step succeeds, as pythonfmu has it */
+    if (py_state > 0) adopt_slave(in);
+    return in;
 }
 
 EXPORT void fmi2FreeInstance(fmi2Component c) {
-    if (real_fmi2FreeInstance && c) real_fmi2FreeInstance(c);
+    Instance *in = (Instance *)c;
+    if (!in) return;
+    if (in->slave && py.IsInitialized()) {
+        int g = py.GILState_Ensure();
+        drop_slave(in);
+        py.GILState_Release(g);
+    }
+    if (real_fmi2FreeInstance) real_fmi2FreeInstance(in->real);
+    free(in->name);
+    free(in);
 }
 
 /* pythonfmu's library stays loaded once loaded (it has unique C++ symbols, which glibc

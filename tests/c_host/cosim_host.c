@@ -170,6 +170,8 @@ int main(int argc, char **argv) {
             f->freeInstance = (Free)sym(f, "fmi2FreeInstance");
             f->c = inst(f->name, 1 /* co-simulation */, guid, uri, &cb, 0, 0);
             if (!f->c) { fprintf(stderr, "%s: fmi2Instantiate returned NULL\n", f->name); return 3; }
+            int (*direct)(void *) = (int (*)(void *))dlsym(f->lib, "pmexo_fmi_direct"); /* a pmexo loader's */
+            if (direct) fprintf(stderr, "%s: direct step calls %d\n", f->name, direct(f->c));
         } else if (!strcmp(kind, "start")) {
             int i;
             char type;
