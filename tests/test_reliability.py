@@ -45,7 +45,8 @@ def test_a_fault_is_named_by_the_fmu_that_raised_it(fmu_dir):
 
 def test_two_runs_into_one_folder_the_second_is_refused(fmu_dir, tmp_path):
     out = tmp_path / "run"
-    first = subprocess.Popen([PMEXO, "run", "gait", "--stop-time", "10", "--out", str(out), "--fmu-dir",
+    # long enough (about 5 s) that the second run starts while the first still writes
+    first = subprocess.Popen([PMEXO, "run", "gait", "--stop-time", "60", "--out", str(out), "--fmu-dir",
                               str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.time() + 60
@@ -58,8 +59,8 @@ def test_two_runs_into_one_folder_the_second_is_refused(fmu_dir, tmp_path):
         stdout, stderr = first.communicate(timeout=120)
     assert first.returncode == 0, stderr
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "ok" and summary["stop_time_s"] == 10.0
-    assert whole_rows(out / "results.csv") == summary["rows"] == 1001
+    assert summary["status"] == "ok" and summary["stop_time_s"] == 60.0
+    assert whole_rows(out / "results.csv") == summary["rows"] == 6001
     # the lock was released with the run: the folder takes a new one
     assert pmexo("run", "gait", "--stop-time", "1", "--out", str(out), "--fmu-dir", str(fmu_dir)).returncode == 0
 
