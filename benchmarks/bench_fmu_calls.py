@@ -1,26 +1,40 @@
-"""Per-call cost of fmi2SetReal / fmi2DoStep / fmi2GetReal on every pmexo FMU, through fmpy.
+"""Per-call cost of fmi2SetReal / fmi2DoStep / fmi2GetReal on every pmexo FMU, as the master calls them.
 
 Run: ``python benchmarks/bench_fmu_calls.py``. Builds the FMUs into a temporary
-folder, then times N calls of each kind on one instance of each FMU: setReal of
-all inputs at once (and of one), doStep of the FMU's default step, getReal of all
-outputs at once (after an input change, so that feedthrough outputs recompute).
+folder, then, on one instance of each FMU, times ``-n`` calls of each kind the way
+the orchestrator makes them: the bare C function on preallocated ctypes arrays
+(no fmpy wrapper): setReal of all inputs at once, doStep of the FMU's default step,
+getReal of all outputs at once (read again: computed once, then taken as they are),
+and the cycle of a co-simulation step, the three in a row (the get after the set
+computes the feedthrough outputs). Best of ``--repeat`` rounds.
+
+Each FMU is measured twice in this one run, on two instances side by side:
+
+- ``loader``: through the FMU's own binary, the loader, which takes these three
+  calls straight to the slave's methods (docs/using-fmus.md);
+- ``pythonfmu``: through pythonfmu's library beside it, as a host that loads that
+  library itself would: pythonfmu's generic call machinery for every call.
+
 The last row is a trivial pythonfmu FMU (4 inputs, 4 outputs, methods that do
-nothing): the cost of an FMI call through pythonfmu's C++ layer and fmpy alone,
-the floor under every other row. All figures come from this one run. Not a test.
+nothing, pythonfmu's library alone): the cost of a call through pythonfmu's C++
+layer and ctypes with no model code. Not a test.
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
+import os
 import tempfile
 import time
 
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave
 from pythonfmu.builder import FmuBuilder
 
+from orchestration.fmi import unzipped
 from pmexo_fmu.fmu_build import build_fmus
-from orchestration.fmi import FmuInstance
 from pmexo_fmu.fmus import FMU_CLASSES, fmu_class
-
 
 TRIVIAL = """
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
@@ -45,68 +59,102 @@ class Trivial(Fmi2Slave):
 """
 
 
-class _TrivialSpec:
-    PORTS = ()
-    DEFAULT_STEP = 1.0e-3
+class Bare:
+    """One instance, called through undeclared C functions with C arguments (as the master does)."""
+
+    def __init__(self, fmu: str, name: str, library: str | None):
+        md = read_model_description(fmu)
+        folder = unzipped(fmu)
+        path = None if library is None else os.path.join(folder, "binaries", "linux64", library)
+        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                               instanceName=name, libraryPath=path)
+        self.slave.instantiate()
+        self.slave.setupExperiment(startTime=0.0)
+        self.slave.enterInitializationMode()
+        self.slave.exitInitializationMode()
+        lib = ctypes.CDLL(self.slave.dll._name, handle=self.slave.dll._handle)
+        self.set, self.get, self.step = lib.fmi2SetReal, lib.fmi2GetReal, lib.fmi2DoStep
+        self.c = ctypes.c_void_p(self.slave.component)
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+
+    def close(self) -> None:
+        self.slave.terminate()
+        self.slave.freeInstance()
 
 
-def per_call_us(fn, n):
-    t0 = time.perf_counter()
-    for _ in range(n):
-        fn()
-    return (time.perf_counter() - t0) / n * 1e6
+def measure(inst: Bare, ins: list[str], outs: list[str], h: float, n: int, repeat: int) -> list[float]:
+    """µs per call: setReal all, doStep, getReal all, the three."""
+    vin = (ctypes.c_uint * max(1, len(ins)))(*(inst.vr[x] for x in ins))
+    vout = (ctypes.c_uint * len(outs))(*(inst.vr[x] for x in outs))
+    nin, nout = ctypes.c_size_t(len(ins)), ctypes.c_size_t(len(outs))
+    values = (ctypes.c_double * max(1, len(ins)))(*([0.1] * len(ins)))
+    got = (ctypes.c_double * len(outs))()
+    c, set_, get, step = inst.c, inst.set, inst.get, inst.step
+    hh, clock = ctypes.c_double(h), [0.0]
+
+    def do_set():
+        set_(c, vin, nin, values)
+
+    def do_step():
+        step(c, ctypes.c_double(clock[0]), hh, 1)
+        clock[0] += h
+
+    def do_get():
+        get(c, vout, nout, got)
+
+    def cycle():
+        if ins:
+            set_(c, vin, nin, values)
+        do_step()
+        get(c, vout, nout, got)
+
+    def timed(fn):
+        best = float("inf")
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            for _ in range(n):
+                fn()
+            best = min(best, (time.perf_counter() - t0) / n * 1e6)
+        return best
+
+    return [timed(do_set) if ins else float("nan"), timed(do_step), timed(do_get), timed(cycle)]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("-n", type=int, default=3000, help="calls per measurement")
+    ap.add_argument("-n", type=int, default=2000, help="calls per round")
+    ap.add_argument("--repeat", type=int, default=5, help="rounds; the best counts")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         build_fmus(tmp)
         with open(f"{tmp}/Trivial.py", "w") as fh:
             fh.write(TRIVIAL)
         FmuBuilder.build_FMU(f"{tmp}/Trivial.py", dest=tmp)
-        print(f"{'FMU':24s} {'inputs':>6s} {'outputs':>7s} {'setReal all':>12s} {'setReal 1':>10s} "
-              f"{'doStep':>8s} {'getReal all':>12s} {'set+step+get':>13s}   (us per call)")
+        cols = ("setReal", "doStep", "getReal", "cycle")
+        print(f"{'':24s} {'':>3s} {'':>3s}  {'loader (us per call)':^31s}  {'pythonfmu (us per call)':^31s}"
+              f"  {'cycle':>6s}")
+        print(f"{'FMU':24s} {'in':>3s} {'out':>3s}  " + " ".join(f"{c:>7s}" for c in cols) + "  "
+              + " ".join(f"{c:>7s}" for c in cols) + f"  {'ratio':>6s}")
         for name in [*FMU_CLASSES, "Trivial"]:
             if name == "Trivial":
-                cls = _TrivialSpec
-                ins, outs = [f"u{i}" for i in range(4)], [f"y{i}" for i in range(4)]
+                ins, outs, h = [f"u{i}" for i in range(4)], [f"y{i}" for i in range(4)], 1e-3
             else:
                 cls = fmu_class(name)
                 ins = [p.name for p in cls.PORTS if p.causality == "input"]
                 outs = [p.name for p in cls.PORTS if p.causality == "output"]
-            with FmuInstance(f"{tmp}/{name}.fmu", name.lower()) as inst:
-                inst.setup(0.0)
-                inst.enter_initialization()
-                inst.exit_initialization()
-                vin, vout = inst.vrs(ins), inst.vrs(outs)
-                vals = [0.1] * len(vin)
                 h = cls.DEFAULT_STEP
-                clock = {"t": 0.0}
-
-                def step():
-                    inst.slave.doStep(clock["t"], h)
-                    clock["t"] += h
-
-                def cycle():
-                    if vin:
-                        inst.slave.setReal(vin, vals)
-                    step()
-                    inst.slave.getReal(vout)
-
-                s_all = per_call_us(lambda: inst.slave.setReal(vin, vals), args.n) if vin else float("nan")
-                s_one = per_call_us(lambda: inst.slave.setReal(vin[:1], vals[:1]), args.n) if vin else float("nan")
-                d = per_call_us(step, args.n)
-
-                def get_after_set():
-                    if vin:
-                        inst.slave.setReal(vin[:1], vals[:1])
-                    inst.slave.getReal(vout)
-
-                g = per_call_us(get_after_set, args.n) - (s_one if vin else 0.0)
-                c = per_call_us(cycle, args.n)
-            print(f"{name:24s} {len(ins):6d} {len(outs):7d} {s_all:12.1f} {s_one:10.1f} {d:8.1f} {g:12.1f} {c:13.1f}")
+            fmu = f"{tmp}/{name}.fmu"
+            plain = Bare(fmu, f"{name}-pythonfmu", "libpythonfmu-export.so" if name != "Trivial" else None)
+            loader = Bare(fmu, f"{name}-loader", None) if name != "Trivial" else None
+            try:
+                p = measure(plain, ins, outs, h, args.n, args.repeat)
+                d = measure(loader, ins, outs, h, args.n, args.repeat) if loader else [float("nan")] * 4
+            finally:
+                plain.close()
+                if loader:
+                    loader.close()
+            print(f"{name:24s} {len(ins):3d} {len(outs):3d}  " + " ".join(f"{x:7.2f}" for x in d) + "  "
+                  + " ".join(f"{x:7.2f}" for x in p) + f"  {d[3] / p[3]:6.2f}")
 
 
 if __name__ == "__main__":
