@@ -185,3 +185,22 @@ def test_a_method_that_raises_gives_fmi2fatal_with_the_exception_as_pythonfmu_do
         plain.slave.freeInstance()
         _LIVE.pop(direct.name, None)
         _LIVE.pop(plain.name, None)
+
+
+def test_a_slave_that_is_not_the_only_one_constructed_is_not_taken(fmu_dir, monkeypatch):
+    """Two registrations during one fmi2Instantiate (a slave that makes another) leave it
+    unclear which one pythonfmu calls: the loader takes neither, and every call goes
+    through pythonfmu's library, with the same answers."""
+    from pmexo_fmu.fmus import base
+
+    once = base._hand_to_loader
+    monkeypatch.setattr(base, "_hand_to_loader", lambda slave: (once(slave), once(slave)))
+    fmu = str(fmu_dir / "MuscleForce.fmu")
+    cls = fmu_class("MuscleForce")
+    twice, plain = Opened(fmu, "force-twice", True), Opened(fmu, "force-plain", False)
+    try:
+        assert not twice.direct()
+        assert _script(twice, cls) == _script(plain, cls)
+    finally:
+        twice.close()
+        plain.close()

@@ -152,7 +152,7 @@ typedef struct {
 #define REAL(c) (((Instance *)(c))->real)
 
 /* Set by pmexo_fmi_register while this thread instantiates or resets an instance. */
-static __thread int registering;
+static __thread int registering, registrations;
 static __thread PyObject *registered;
 
 /* -- the forwarded functions: a pointer each, resolved once the real library is loaded -- */
@@ -389,6 +389,7 @@ EXPORT void pmexo_fmi_register(PyObject *slave) {
     py.IncRef(slave);
     py.DecRef(registered);
     registered = slave;
+    registrations++;
 }
 
 /* 1 when this instance's step calls go straight to its slave's methods, else 0 (for
@@ -403,13 +404,21 @@ static void drop_slave(Instance *in) { /* with the GIL held */
     }
 }
 
-/* Take the slave registered during fmi2Instantiate or fmi2Reset (if any) for the step calls. */
+/* Take the slave registered during fmi2Instantiate or fmi2Reset for the step calls: the
+ * one slave constructed then (two, a slave that makes another, leave it unclear which
+ * one pythonfmu calls: neither is taken). */
 static void adopt_slave(Instance *in) {
     PyObject *slave = registered;
+    int count = registrations;
     registered = NULL;
+    registrations = 0;
     if (!slave && !in->slave) return;
     int g = py.GILState_Ensure();
     drop_slave(in);
+    if (count != 1) {
+        py.DecRef(slave);
+        slave = NULL;
+    }
     if (slave) {
         in->set_real = py.GetAttrString(slave, "set_real");
         in->get_real = py.GetAttrString(slave, "get_real");
@@ -564,6 +573,7 @@ EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
 EXPORT fmi2Status fmi2Reset(fmi2Component c) {
     /* pythonfmu's reset constructs a new slave: the new one registers in its place */
     registering = 1;
+    registrations = 0;
     fmi2Status status = forward_fmi2Reset(c);
     registering = 0;
     if (c && py_state > 0) adopt_slave((Instance *)c);
@@ -599,6 +609,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi
         return NULL;
     }
     registering = 1;
+    registrations = 0;
     in->real = real_fmi2Instantiate(instanceName, type, guid, resources, functions, visible, loggingOn);
     registering = 0;
     if (!in->real) {
@@ -608,6 +619,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi
             registered = NULL;
             py.GILState_Release(g);
         }
+        registrations = 0;
         free(name);
         free(in);
         return NULL;
