@@ -181,8 +181,9 @@ def test_a_method_that_raises_gives_fmi2fatal_with_the_exception_as_pythonfmu_do
             fatal = [m for s, m in inst.messages() if s == "fatal"]
             assert len(fatal) == 1 and "[doStep]" in fatal[0] and "Boom('the model blew up')" in fatal[0]
     finally:
-        direct.slave.freeInstance()
-        plain.slave.freeInstance()
+        # No call may follow fmi2Fatal, not even fmi2FreeInstance: the instances stay. (pythonfmu's
+        # library has already released its references to the slave, and would release them
+        # again on a free, which corrupts the heap of this process.)
         _LIVE.pop(direct.name, None)
         _LIVE.pop(plain.name, None)
 
