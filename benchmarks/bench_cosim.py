@@ -10,8 +10,11 @@ the cases taking turns so that a change in the load falls on all of them:
   wired to the plant's own outputs, which is what the ideal sensor passes on): the
   cost of keeping the 1 kHz sensing stage in the loop;
 - a minimal hand-written fmpy loop stepping the same seven FMUs at the same rates
-  with the same exchange and recording the same signals: the floor set by the FMI
-  calls and pythonfmu;
+  with the same exchange and recording the same signals, through fmpy's own methods
+  (which make ctypes arrays for every call);
+- the same loop with bare C calls on arrays made once, as the master makes them:
+  the floor set by the FMI calls and the FMUs themselves, and so what the master
+  adds on top of them;
 - the monolithic engine (RK4 at 1 ms);
 
 then the real-time factor, and the peak resident memory of a 60 s run recording
@@ -21,6 +24,7 @@ Not a test.
 
 from __future__ import annotations
 
+import ctypes
 import json
 import subprocess
 import sys
@@ -59,8 +63,46 @@ def without_sensors(system: System) -> System:
                   system.experiment)
 
 
-def hand_loop(setup, fmu_dir: str) -> float:
-    """The same system, wired by hand: the fewest FMI calls that do the job."""
+class BareCalls:
+    """fmpy's getReal, setReal and doStep of one instance as bare C calls (undeclared
+    functions, C arguments, arrays made once per reference list), as the master makes them."""
+
+    def __init__(self, slave: FMU2Slave):
+        lib = ctypes.CDLL(slave.dll._name, handle=slave.dll._handle)
+        self._set, self._get, self._step = lib.fmi2SetReal, lib.fmi2GetReal, lib.fmi2DoStep
+        self._c = ctypes.c_void_p(slave.component)
+        self._arrays: dict = {}
+        self.exitInitializationMode, self.terminate, self.freeInstance = \
+            slave.exitInitializationMode, slave.terminate, slave.freeInstance
+
+    def _for(self, vrs):
+        a = self._arrays.get(id(vrs))  # the loop passes the same lists every tick
+        if a is None:
+            a = self._arrays[id(vrs)] = ((ctypes.c_uint * len(vrs))(*vrs), ctypes.c_size_t(len(vrs)),
+                                         (ctypes.c_double * len(vrs))(), vrs)
+        return a
+
+    def getReal(self, vrs):
+        vr, n, buf, _ = self._for(vrs)
+        if self._get(self._c, vr, n, buf) > 1:
+            raise RuntimeError("fmi2GetReal failed")
+        return buf[:]
+
+    def setReal(self, vrs, values):
+        vr, n, buf, _ = self._for(vrs)
+        buf[:] = values
+        if self._set(self._c, vr, n, buf) > 1:
+            raise RuntimeError("fmi2SetReal failed")
+
+    def doStep(self, currentCommunicationPoint, communicationStepSize):
+        if self._step(self._c, ctypes.c_double(currentCommunicationPoint), ctypes.c_double(communicationStepSize),
+                      1) > 1:
+            raise RuntimeError("fmi2DoStep failed")
+
+
+def hand_loop(setup, fmu_dir: str, bare: bool = False) -> float:
+    """The same system, wired by hand: the fewest FMI calls that do the job, through
+    fmpy's own methods, or (``bare``) as bare C calls."""
     system = scenario_system(setup, fmu_dir)
     slaves, vr = {}, {}
     for c in system.components:
@@ -75,7 +117,7 @@ def hand_loop(setup, fmu_dir: str) -> float:
              "String": s.setString}[types[k]]([vr[c.name][k]], [v])
         s.setupExperiment(startTime=0.0)
         s.enterInitializationMode()
-        slaves[c.name] = s
+        slaves[c.name] = BareCalls(s) if bare else s
 
     def V(comp, *names):
         return [vr[comp][n] for n in names]
@@ -166,11 +208,12 @@ def main() -> None:
         bare = without_sensors(scenario_system(setup, fmu_dir))
         # The cases take turns, each repeat running every one, so that a change in the
         # machine's load falls on all of them alike; the best of each counts.
-        orch, no_sensors, floor, mono = best_in_turn(args.repeat, [
+        orch, no_sensors, floor, bare, mono = best_in_turn(args.repeat, [
             lambda: run_cosim(setup, fmu_dir, build=False).wall_time,
             lambda: run_system(bare, signals=[s for s in SIGNALS if not s.startswith("sensors.")],
                                record_step=0.01)[0].wall_time,
             lambda: hand_loop(setup, fmu_dir),
+            lambda: hand_loop(setup, fmu_dir, bare=True),
             lambda: run_monolithic(setup).wall_time,
         ])
         mem60 = peak_memory(fmu_dir, 60.0)
@@ -180,8 +223,10 @@ def main() -> None:
     print(f"  orchestrator (Gauss-Seidel)   {orch:7.3f} s   real-time factor {T / orch:6.1f}")
     print(f"  orchestrator without Sensors  {no_sensors:7.3f} s   real-time factor {T / no_sensors:6.1f}")
     print(f"  hand-written fmpy loop        {floor:7.3f} s   real-time factor {T / floor:6.1f}")
+    print(f"  the same, bare C calls        {bare:7.3f} s   real-time factor {T / bare:6.1f}")
     print(f"  monolithic engine (RK4 1 ms)  {mono:7.3f} s   real-time factor {T / mono:6.1f}")
     print(f"  orchestrator / hand loop      {orch / floor:7.2f}   (goal <= 1.25)")
+    print(f"  orchestrator / bare hand loop {orch / bare:7.2f}   (what the master adds to the calls themselves)")
     print(f"  orchestrator / monolithic     {orch / mono:7.2f}   (goal <= 2.0)")
     print(f"  with / without Sensors stage  {orch / no_sensors:7.2f}   (the cost of the 1 kHz sensing FMU)")
     print(f"  peak RSS, 60 s with every output at every tick: {mem60['maxrss_mb']:.0f} MB "
