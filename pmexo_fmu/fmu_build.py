@@ -15,7 +15,8 @@ On Linux x86-64 the build also compiles a small loader (``native/loader.c``) wit
 the machine's C compiler (``$CC``, ``cc``, ``gcc`` or ``clang``) and makes it the
 FMU's ``binaries/linux64`` library, with pythonfmu's library beside it: the loader
 finds and loads libpython itself, so the FMU runs in hosts that are not Python
-with no environment set (docs/using-fmus.md). Without a compiler the FMU keeps
+with no environment set, and it takes the step calls (set, get, step) straight to
+the slave's methods (docs/using-fmus.md). Without a compiler the FMU keeps
 pythonfmu's library alone, and the build says what that means.
 """
 

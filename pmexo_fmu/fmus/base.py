@@ -22,10 +22,15 @@ Contract for subclasses:
    computed first if no read has computed them.
 
 The FMI calls take a lean path: the value references are mapped to attributes
-once per instance, ``fmi2GetReal``/``fmi2SetReal`` read and write the requested
-attributes in one loop (a value out of range, a parameter, an unknown reference
-or a variable of another type goes through the checked per-variable path, which
-logs what is wrong), and ``fmi2DoStep`` computes nothing the step does not need.
+once per instance; ``fmi2GetReal``/``fmi2SetReal`` of a list of references run a
+function written out for that list the first time it is asked for, which reads or
+checks and writes those attributes with no per-variable dispatch (a value out of
+range, a parameter, an unknown reference or a variable of another type goes through
+the checked per-variable path, which logs what is wrong); and ``fmi2DoStep`` computes
+nothing the step does not need. On Linux the FMU's binary is pmexo's loader: a slave
+hands itself to it while it is constructed, and the loader calls ``set_real``,
+``get_real`` and ``do_step`` directly instead of through pythonfmu's generic call
+machinery (docs/using-fmus.md).
 
 No Python exception ever leaves an FMI callback: pythonfmu turns one into
 ``fmi2Fatal``, after which a host cannot even terminate the instance. Instead a
