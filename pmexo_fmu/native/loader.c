@@ -198,15 +198,16 @@ static __thread PyObject *registered;
     X(fmi2Status, fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (c, k, v))
 
 /* The functions the loader takes part in (below). */
-#define FMI2_OWN_FUNCTIONS(X)                                                                                           \
-    X(fmi2Status, fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]),             \
-      (c, on, n, cat))                                                                                                  \
-    X(fmi2Status, fmi2Reset, (fmi2Component c), (c))                                                                    \
-    X(fmi2Status, fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (c, vr, n, v)) \
-    X(fmi2Status, fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]),          \
-      (c, vr, n, v))                                                                                                    \
-    X(fmi2Status, fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean discard), (c, t, h, discard))       \
-    X(fmi2Status, fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (c, k, v))                 \
+#define FMI2_OWN_FUNCTIONS(X)                                                                                     \
+    X(fmi2Status, fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]),       \
+      (c, on, n, cat))                                                                                            \
+    X(fmi2Status, fmi2Reset, (fmi2Component c), (c))                                                              \
+    X(fmi2Status, fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]),          \
+      (c, vr, n, v))                                                                                              \
+    X(fmi2Status, fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]),    \
+      (c, vr, n, v))                                                                                              \
+    X(fmi2Status, fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean discard), (c, t, h, discard)) \
+    X(fmi2Status, fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (c, k, v))           \
     X(fmi2Status, fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (c, k, v))
 
 #define FMI2_FUNCTIONS(X) FMI2_PLAIN_FUNCTIONS(X) FMI2_OWN_FUNCTIONS(X)
