@@ -44,6 +44,8 @@ Standard library (and pythonfmu, which every FMU carries) only.
 
 from __future__ import annotations
 
+import _ctypes
+import ctypes
 import math
 import os
 import sys
@@ -110,10 +112,8 @@ def _hand_to_loader(slave: "PmexoSlave") -> None:
     library = os.path.join(os.path.dirname(os.path.abspath(resources)), "binaries", "linux64",
                            type(slave).__name__ + ".so")
     try:
-        import ctypes
-
         loaded = ctypes.PyDLL(library, mode=os.RTLD_NOW | os.RTLD_NOLOAD)  # only the copy the host runs
-    except (OSError, ImportError):
+    except OSError:
         return
     try:
         register = loaded.pmexo_fmi_register
@@ -122,8 +122,6 @@ def _hand_to_loader(slave: "PmexoSlave") -> None:
     except AttributeError:  # pythonfmu's own library
         pass
     finally:
-        import _ctypes
-
         _ctypes.dlclose(loaded._handle)  # the reference the lookup took
 
 
