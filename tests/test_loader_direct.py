@@ -106,9 +106,8 @@ def _script(inst: Opened, cls, steps: int = 30, bad_at: int | None = 12):
             seen.append(("set", inst.set([p.name for p in inputs], values), len(inst.log)))
         seen.append(("get", inst.get(outputs), len(inst.log)))
         seen.append(("step", inst.step(t, h), inst.step_status(), len(inst.log)))  # messages arrive with their call
-        if k == bad_at and inputs:
-            if seen[-1][1] == DISCARD:
-                break  # a discarded step ends the script as it ends a co-simulation
+        if seen[-1][1] == DISCARD:
+            break  # a discarded step ends the script as it ends a co-simulation
     seen.append(("get after", inst.get(outputs)))
     return seen
 
@@ -127,6 +126,8 @@ def test_the_direct_calls_answer_as_pythonfmus_path_does(name, fmu_dir):
         if any(p.causality == "input" for p in cls.PORTS):
             assert a[-2][1] == DISCARD and a[-2][2][3] == 1  # discarded, and the FMU asks to terminate
             assert direct.messages() == plain.messages() and any("is not finite" in m for _, m in direct.messages())
+        else:  # no input to make bad: every step succeeds
+            assert all(s[1] == OK for s in a if s[0] == "step")
     finally:
         direct.close()
         plain.close()

@@ -407,8 +407,7 @@ class PmexoSlave(Fmi2Slave):
         after = not self._refresh_vrs_stepped.isdisjoint(vrs)  # ... and still does once the FMU has stepped
         refresh = ("    if self._dirty:\n        self._refresh()\n" if after else
                    "    if self._dirty and not self.stepped:\n        self._refresh()\n" if before else "")
-        d = "self.__dict__"
-        return _compiled(f"def get(self):\n{refresh}    d = {d}\n"
+        return _compiled(f"def get(self):\n{refresh}    d = self.__dict__\n"
                          f"    return [{', '.join(f'd[{a!r}]' for a in attrs)}]\n", "get")
 
     def get_real(self, vrs):
