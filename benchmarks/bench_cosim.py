@@ -31,7 +31,7 @@ import sys
 import tempfile
 import time
 
-from common import arguments, best_in_turn
+from common import arguments, bare_calls, best_in_turn
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 
@@ -68,15 +68,13 @@ class BareCalls:
     functions, C arguments, arrays made once per reference list), as the master makes them."""
 
     def __init__(self, slave: FMU2Slave):
-        lib = ctypes.CDLL(slave.dll._name, handle=slave.dll._handle)
-        self._set, self._get, self._step = lib.fmi2SetReal, lib.fmi2GetReal, lib.fmi2DoStep
-        self._c = ctypes.c_void_p(slave.component)
+        self._set, self._get, self._step, self._c = bare_calls(slave)
         self._arrays: dict = {}
         self.exitInitializationMode, self.terminate, self.freeInstance = \
             slave.exitInitializationMode, slave.terminate, slave.freeInstance
 
     def _for(self, vrs):
-        a = self._arrays.get(id(vrs))  # the loop passes the same lists every tick
+        a = self._arrays.get(id(vrs))  # the loop passes the same lists every tick (kept below: ids stay theirs)
         if a is None:
             a = self._arrays[id(vrs)] = ((ctypes.c_uint * len(vrs))(*vrs), ctypes.c_size_t(len(vrs)),
                                          (ctypes.c_double * len(vrs))(), vrs)

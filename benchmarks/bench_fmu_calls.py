@@ -28,6 +28,7 @@ import os
 import tempfile
 import time
 
+from common import bare_calls
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 from pythonfmu.builder import FmuBuilder
@@ -72,9 +73,7 @@ class Bare:
         self.slave.setupExperiment(startTime=0.0)
         self.slave.enterInitializationMode()
         self.slave.exitInitializationMode()
-        lib = ctypes.CDLL(self.slave.dll._name, handle=self.slave.dll._handle)
-        self.set, self.get, self.step = lib.fmi2SetReal, lib.fmi2GetReal, lib.fmi2DoStep
-        self.c = ctypes.c_void_p(self.slave.component)
+        self.set, self.get, self.step, self.c = bare_calls(self.slave)
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
 
     def close(self) -> None:
