@@ -176,10 +176,15 @@ def integral_study(out_dir: str, engine: str = "cosim", fmu_dir: str = "fmus", j
         pick = {(p, s): tr for (p, tq, s), tr in zip(conds, traces) if tq == max(torques)}
         files = integral_figure(pick, pressures, f, we, max(torques), out_dir)
     report["figures"] = files
-    with open(os.path.join(out_dir, "integral.json"), "w") as fh:
+    return _written(report, out_dir, "integral", integral_markdown)
+
+
+def _written(report: dict, out_dir: str, name: str, markdown) -> dict:
+    """``report``, once written as ``NAME.json`` and, through ``markdown``, ``NAME.md``."""
+    with open(os.path.join(out_dir, f"{name}.json"), "w") as fh:
         json.dump(json_safe(report), fh, indent=1)
-    with open(os.path.join(out_dir, "integral.md"), "w") as fh:
-        fh.write(integral_markdown(report))
+    with open(os.path.join(out_dir, f"{name}.md"), "w") as fh:
+        fh.write(markdown(report))
     return report
 
 
@@ -344,11 +349,7 @@ def assist_study(out_dir: str, engine: str = "cosim", fmu_dir: str = "fmus", job
     report = {"engine": engine, "parameters": v, "phases_cycles": phases, "runs": rows, "cycles": cycles}
     files = assist_figure(variants, traces, cycles, setup, out_dir) if figure else []
     report["figures"] = files
-    with open(os.path.join(out_dir, "assist.json"), "w") as fh:
-        json.dump(json_safe(report), fh, indent=1)
-    with open(os.path.join(out_dir, "assist.md"), "w") as fh:
-        fh.write(assist_markdown(report))
-    return report
+    return _written(report, out_dir, "assist", assist_markdown)
 
 
 def assist_figure(variants, traces, cycles, setup, out_dir: str) -> list[str]:
