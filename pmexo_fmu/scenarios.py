@@ -21,7 +21,7 @@ from typing import Any
 
 from .errors import ParameterError, ScenarioError
 from .model.assessment import AssessmentParams
-from .model.controller import ACCELERATION_SOURCES, SURFACES, ControllerParams
+from .model.controller import ACCELERATION_SOURCES, SATURATIONS, SURFACES, ControllerParams
 from .model.force import K_SWITCHES, ForceParams
 from .model.plant import PlantParams, PlantState, plant_signals
 from .model.sensors import SENSOR_MODES, SensorParams
@@ -122,6 +122,9 @@ COMMON = _specs(
               "integral of e (D23; the surface the paper rejects for safety)", str, SURFACES),
     ParamSpec("integral_limit_deg_s", math.degrees(_CTRL.integral_limit),
               "integral surface: anti-windup clamp of the integral of e, deg s (0: none)"),
+    ParamSpec("saturation", _CTRL.saturation, "SMC command beyond the valves: pressure (sigma2 kept first, "
+              "then sigma1; D25), scale (the flow vector scaled) or clip (each area clipped on its own)",
+              str, SATURATIONS),
 )
 
 
@@ -281,7 +284,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
         controller = ControllerParams(
             lam=v["lam"], k1=v["k1"], phi1=v["phi1"], k2=v["k2"], phi2=v["phi2"],
             period=1.0 / rate, acceleration=v["acceleration"], model=model, surface=v["surface"],
-            integral_limit=math.radians(v["integral_limit_deg_s"]),
+            integral_limit=math.radians(v["integral_limit_deg_s"]), saturation=v["saturation"],
         )
         quantum = _positive(name, v, "angle_quantum_deg", strict=False)
         _positive(name, v, "pressure_noise_kpa", strict=False)

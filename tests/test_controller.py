@@ -301,3 +301,136 @@ def test_integral_anti_windup_clamps_and_bad_values_are_refused():
         ControllerParams(integral_limit=-1.0)
     with pytest.raises(ParameterError, match="smc_control.integral"):
         smc_control(0.45, 0.9, 320e3, 260e3, ref, cp, ddtheta_measured=7.0, integral=float("nan"))
+
+
+# -- commands the valves cannot give (D25) ---------------------------------------------------
+
+from pmexo_fmu.model.controller import SATURATIONS, allocate, flow_box  # noqa: E402
+
+
+def _true_box(P, p=MODEL):
+    """A valve's feasible mass flows from the plant's own valve law at +-A_max: filling only
+    below the supply, exhausting only above the atmosphere."""
+    a = p.valve.A_max
+    return min(0.0, valve_mass_flow(-a, P, p.gas, p.valve)), max(0.0, valve_mass_flow(a, P, p.gas, p.valve))
+
+
+def _random_commands(n, seed=20):
+    """Law outputs at random states: Q from the controller's model, (v1, v2) from random
+    mass-flow requests of up to 3x the valves' reach, pressures from below the atmosphere's
+    gauge zero to above the supply."""
+    import numpy as np
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        theta, dtheta = rng.uniform(0.05, 1.1), rng.uniform(-3.0, 3.0)
+        P_F, P_E = rng.choice([rng.uniform(0.0, 650e3), 0.0, 620e3]), rng.uniform(0.0, 650e3)
+        mF, mE = bool(rng.integers(2)), bool(rng.integers(2))
+        t = model_terms(theta, dtheta, P_F, P_E, mF, mE, MODEL)
+        q1, q2, q3, q4 = t.da_dP_F * t.g_F, t.da_dP_E * t.g_E, 0.5 * t.g_F, 0.5 * t.g_E
+        if not q1 * q4 - q2 * q3 > 0.0:
+            continue
+        w = rng.uniform(-3.0, 3.0, 2) * 4e-3
+        out.append((P_F, P_E, (q1, q2, q3, q4), q1 * w[0] + q2 * w[1], q3 * w[0] + q4 * w[1], tuple(w)))
+    return out
+
+
+def test_pressure_allocation_matches_a_brute_force_search_of_the_flow_box():
+    """Over many random commands, sigma2's residual first, then sigma1's: no point of a fine
+    grid over the plant's feasible box (with its edges) does better than the allocation, and
+    the allocation stays in that box."""
+    import numpy as np
+    infeasible = 0
+    for P_F, P_E, (q1, q2, q3, q4), v1, v2, (wF, wE) in _random_commands(300):
+        bF, bE = _true_box(P_F), _true_box(P_E)
+        f, e = allocate(wF, wE, flow_box(P_F, MODEL), flow_box(P_E, MODEL), (q1, q2, q3, q4), (v1, v2),
+                        "pressure")
+        tol_F, tol_E = 1e-9 * (bF[1] - bF[0]) + 1e-15, 1e-9 * (bE[1] - bE[0]) + 1e-15
+        assert bF[0] - tol_F <= f <= bF[1] + tol_F and bE[0] - tol_E <= e <= bE[1] + tol_E
+        gF, gE = np.linspace(*bF, 401), np.linspace(*bE, 401)
+        F, E = np.meshgrid(gF, gE)
+        r2 = np.abs(q3 * F + q4 * E - v2)
+        r1 = np.abs(q1 * F + q2 * E - v1)
+        dF, dE = gF[1] - gF[0], gE[1] - gE[0]
+        slack2 = q3 * dF + q4 * dE  # how far the grid can sit from sigma2's line
+        a2, a1 = abs(q3 * f + q4 * e - v2), abs(q1 * f + q2 * e - v1)
+        assert a2 <= r2.min() + 1e-9 * abs(v2) + 1e-6
+        near = r2 <= r2.min() + slack2
+        # the grid's strip around sigma2's line lets sigma1's residual move by its gradient times
+        # the strip's half-width, and by a grid step along the line
+        strip = math.hypot(q1, q2) * slack2 / math.hypot(q3, q4)
+        assert a1 <= r1[near].min() + strip + abs(q1) * dF + abs(q2) * dE + 1e-9 * abs(v1)
+        infeasible += not (bF[0] <= wF <= bF[1] and bE[0] <= wE <= bE[1])
+    assert infeasible > 100  # the search saw many commands beyond the valves
+
+
+@pytest.mark.parametrize("saturation", SATURATIONS)
+def test_a_feasible_command_passes_unchanged_under_every_reading(saturation):
+    for P_F, P_E, (q1, q2, q3, q4), v1, v2, (wF, wE) in _random_commands(200, seed=3):
+        bF, bE = flow_box(P_F, MODEL), flow_box(P_E, MODEL)
+        wF, wE = 0.5 * wF, 0.5 * wE
+        if bF[0] <= wF <= bF[1] and bE[0] <= wE <= bE[1]:
+            v = (q1 * wF + q2 * wE, q3 * wF + q4 * wE)
+            assert allocate(wF, wE, bF, bE, (q1, q2, q3, q4), v, saturation) == (wF, wE)
+
+
+def test_scale_keeps_the_direction_and_fits_both_valves():
+    bF, bE = flow_box(300e3, MODEL), flow_box(200e3, MODEL)
+    wF, wE = 3.0 * bF[1], 0.5 * bE[0]
+    f, e = allocate(wF, wE, bF, bE, (1.0, -1.0, 1.0, 1.0), (wF - wE, wF + wE), "scale")
+    assert f == pytest.approx(bF[1], rel=1e-12) and e / f == pytest.approx(wE / wF, rel=1e-12)
+
+
+def test_flow_box_fills_only_below_supply_and_exhausts_only_above_atmosphere():
+    s = MODEL.valve.P_s
+    assert flow_box(s + 1e3, MODEL)[1] == 0.0 and flow_box(s + 1e3, MODEL)[0] < 0.0
+    assert flow_box(0.0, MODEL)[0] == 0.0 and flow_box(0.0, MODEL)[1] > 0.0
+    for P in (50e3, 300e3, 580e3):
+        assert flow_box(P, MODEL) == pytest.approx(_true_box(P), rel=1e-12)
+
+
+def _push_state():
+    """A sample of a 30 N m push at 180 kPa where the law asks more than the valves give."""
+    ref = Reference(0.9, 2.0, 0.0, 0.0, 180e3, 0.0)
+    return (0.5, -3.0, 220e3, 150e3, ref)
+
+
+def test_the_readings_differ_where_the_command_is_infeasible():
+    theta, dtheta, P_F, P_E, ref = _push_state()
+    u = {s: smc_control(theta, dtheta, P_F, P_E, ref, ControllerParams(saturation=s), ddtheta_measured=-80.0)
+         for s in SATURATIONS}
+    bF, bE = flow_box(P_F, MODEL), flow_box(P_E, MODEL)
+    raw = u["clip"]  # clip reports the flows as asked
+    assert not (bF[0] <= raw.mdot_F <= bF[1] and bE[0] <= raw.mdot_E <= bE[1])
+    # under pressure the commanded flows meet sigma2's equation: the average pressure's rate
+    # is what sigma2's law asks, however far sigma1's is
+    t = model_terms(theta, dtheta, P_F, P_E, u["pressure"].inflating_F, u["pressure"].inflating_E, MODEL)
+    p = u["pressure"]
+    dP0 = 0.5 * (t.f_F + t.g_F * p.mdot_F + t.f_E + t.g_E * p.mdot_E)
+    v2 = -ControllerParams().k2 * sat((0.5 * (P_F + P_E) - ref.P0) / ControllerParams().phi2)
+    assert dP0 == pytest.approx(v2, rel=1e-9)
+    assert len({(x.A_F, x.A_E) for x in u.values()}) == 3
+    for x in u.values():
+        assert abs(x.A_F) <= MODEL.valve.A_max and abs(x.A_E) <= MODEL.valve.A_max
+
+
+def test_an_unknown_saturation_names_the_three_readings():
+    with pytest.raises(ParameterError, match="pressure.*scale.*clip"):
+        ControllerParams(saturation="clamp")
+
+
+@pytest.mark.parametrize("saturation", ["pressure", "scale"])
+def test_a_feasible_direction_pair_wins_over_one_held_by_the_box(saturation):
+    """A sample recorded as a 30 N m push ends (extensor just below the atmosphere, so it
+    cannot exhaust): the flexor-filling pair is self-consistent only because the box holds the
+    extensor's flow at zero; the other pair's command is feasible and meets both equations. It
+    is chosen whatever the previous modes were, so the command does not rest on a mode held
+    from long before (D25)."""
+    ref = Reference(1.0553526150093568, 0.1247391489532737, -2.942278035486602, 2.1997715323510976, 200e3, 0.0)
+    state = (0.7505681394796405, 0.07902810686761516, 401914.3732557028, -810.4036571003932)
+    cp = ControllerParams(saturation=saturation)
+    out = {prev: smc_control(*state, ref, cp, prev, 14.413714611013141)
+           for prev in ((True, True), (True, False), (False, True), (False, False))}
+    assert len({(u.A_F, u.A_E) for u in out.values()}) == 1
+    u = out[(True, False)]
+    assert (u.inflating_F, u.inflating_E) == (False, True) and u.A_F < 0.0 < u.A_E

@@ -127,10 +127,14 @@ def test_muscle_force_fmu_against_the_model(fmu_dir):
         modes = modes_now
 
 
-def test_controller_fmu_reproduces_the_pure_controller(fmu_dir):
+@pytest.mark.parametrize("saturation", ["pressure", "scale", "clip"])
+def test_controller_fmu_reproduces_the_pure_controller(fmu_dir, saturation):
     """Driven by fmpy with the inputs a monolithic run recorded, the SMC FMU gives
-    the commands that run computed, sample for sample."""
-    setup = build("gait", {"subject": "none"}, stop_time=3.0)
+    the commands that run computed, sample for sample, under each saturation reading
+    (D25), in a run whose 30 N m push at 180 kPa asks more than the valves can give."""
+    over = {"subject": "S1", "p0_kpa": 180, "human": "obstruct", "obstruct_torque_nm": 30.0, "settle_cycles": 0,
+            "saturation": saturation}
+    setup = build("compliance", over, stop_time=4.0)
     res = run_monolithic(setup)
     names = {"theta": "sensors.theta_meas", "dtheta": "sensors.dtheta_meas", "ddtheta": "sensors.ddtheta_meas",
              "P_F": "sensors.P_F_meas", "P_E": "sensors.P_E_meas", "theta_ref": "reference.theta_ref",
@@ -141,14 +145,42 @@ def test_controller_fmu_reproduces_the_pure_controller(fmu_dir):
     for k, col in names.items():
         u[k] = res[col]
     out = ["A_F", "A_E", "U_F", "U_E", "sigma1", "sigma2"]
-    r = simulate_fmu(str(fmu_dir / "SlidingModeController.fmu"), stop_time=3.0, step_size=0.01,
-                     output_interval=0.01, input=u, output=out)
+    r = simulate_fmu(str(fmu_dir / "SlidingModeController.fmu"), stop_time=4.0, step_size=0.01,
+                     output_interval=0.01, input=u, output=out, start_values={"saturation": saturation})
     # outputs computed at sample k are held through the step, so they appear in row k + 1
     for name in out:
         mono = res[f"controller.{name}"]
         assert r[name][0] == mono[0]
         np.testing.assert_allclose(r[name][1:], mono[:-1], rtol=1e-12, atol=1e-18)
     assert np.ptp(r["A_F"]) > 1e-6  # the commands did move
+    # the push drives a valve full open, where the readings part
+    full = setup.controller.model.valve.A_max * (1 - 1e-9)
+    assert np.count_nonzero((np.abs(res["controller.A_F"]) >= full) | (np.abs(res["controller.A_E"]) >= full)) >= 3
+
+
+def test_the_readings_part_under_a_push(fmu_dir):
+    """The saturation reading is what the FMU runs: the same recorded push through the FMU
+    under pressure and clip gives different commands."""
+    over = {"subject": "S1", "p0_kpa": 180, "human": "obstruct", "obstruct_torque_nm": 30.0, "settle_cycles": 0}
+    res = {s: run_monolithic(build("compliance", {**over, "saturation": s}, stop_time=4.0)) for s in ("pressure", "clip")}
+    assert not np.allclose(res["pressure"]["controller.A_F"], res["clip"]["controller.A_F"])
+    # the average pressure stays nearer its set point when sigma2 is kept first
+    dev = {s: np.max(np.abs(0.5 * (r["muscle_pressure.P_F"] + r["muscle_pressure.P_E"]) - r["reference.P0_ref"]))
+           for s, r in res.items()}
+    assert dev["pressure"] < dev["clip"]
+
+
+def test_an_unknown_saturation_is_refused_by_the_controller_fmu(fmu_dir):
+    with FmuInstance(str(fmu_dir / "SlidingModeController.fmu"), "probe") as inst:
+        inst.setup(0.0)
+        inst.set({"saturation": "clamp"})
+        inst.enter_initialization()
+        inst.exit_initialization()
+        with pytest.raises(CosimError) as info:  # invalid parameters: the first step discards, as for any
+            inst.step(0.0, 0.01)
+        assert info.value.status == "discard"
+        text = " ".join(info.value.messages)
+        assert "saturation" in text and "'pressure'" in text and "'scale'" in text and "'clip'" in text
 
 
 def test_two_fmu_instances_in_one_process_stay_independent(fmu_dir):

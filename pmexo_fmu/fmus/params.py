@@ -8,7 +8,7 @@ parameters (:meth:`Group.build`), and the parameter values that give a host's
 object (:meth:`Group.values`). A field whose FMU form differs says how both ways:
 the choices ``ValveParams.model``, ``ForceParams.k_switch``,
 ``ControllerParams.acceleration``, ``ControllerParams.surface``, ``SensorParams.mode`` and ``HumanTorque.mode``
-become Booleans, a set-point schedule becomes text.
+become Booleans, a set-point schedule becomes text; ``ControllerParams.saturation`` stays text.
 """
 
 from __future__ import annotations
@@ -177,6 +177,9 @@ CONTROLLER = group(
     ("surface", "", "integral sliding surface sigma1 = (d/dt + lam)^3 of the integral of e (D23); false: eq 31",
      None, None, dict(port="surface_integral", **_choice("integral", "standard"))),
     ("integral_limit", "rad.s", "anti-windup clamp of the integral of e (D23); 0: none", 0.0, None),
+    ("saturation", "", "a command the valves cannot give: pressure (sigma2 kept first, then sigma1), "
+     "scale (the flow vector scaled) or clip (each area clipped on its own) (D25)", None, None,
+     dict(type="String")),
 )
 """The controller's gains; its plant model comes from the model groups (:data:`MODEL`)."""
 MODEL = {"gas": GAS, "valve": VALVE, "geometry": GEOMETRY, "force": FORCE, "load": LOAD}

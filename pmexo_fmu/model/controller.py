@@ -41,9 +41,20 @@ law (eq 38-40, 50) is solved for them,
 for each assumption of the two flow directions (the previous one first) until the
 signs of the solution agree with the assumption (if none does, a flow sits on
 the boundary where B switches, and the assumption whose flows contradict it
-least is kept); each mass flow is then divided by
-the Lambda of the direction it produces, and the area saturated at +-A_max.
-The valve voltage follows from eq 51, clipped to 0-10 V.
+least is kept). A command the valves cannot give is then brought into their
+flow box by the ``saturation`` reading (D25; :func:`allocate`):
+
+- ``"pressure"`` (the default): sigma2's equation q3 mdot_F + q4 mdot_E = v2 met
+  exactly where the box allows, and sigma1's as closely as the box allows along
+  it; when sigma2's line misses the box, its nearest corner;
+- ``"scale"``: the mass-flow vector scaled down until both valves fit;
+- ``"clip"``: each area clipped at +-A_max on its own (the printed "constrained by
+  A_max", which gives sigma2 up first).
+
+Under ``pressure`` and ``scale`` the flow-direction resolution sees the flows
+after the allocation. Each mass flow is then divided by the Lambda of the
+direction it produces, and the area saturated at +-A_max. The valve voltage
+follows from eq 51, clipped to 0-10 V.
 
 Standard library only: this module travels inside the FMUs.
 """
@@ -64,6 +75,9 @@ from .valve import flow_function, saturate_area, valve_voltage
 
 ACCELERATION_SOURCES = ("measured", "model")
 SURFACES = ("standard", "integral")
+SATURATIONS = ("pressure", "scale", "clip")
+"""Readings of a command the valves cannot give (D25): sigma2 kept first, the flow vector
+scaled, or each area clipped on its own."""
 
 
 @dataclass(frozen=True)
@@ -91,6 +105,10 @@ class ControllerParams:
     integral_limit: float = 0.0
     """Anti-windup of the integral surface: |integral of e| is clamped at this, rad s; 0 (the
     default): no clamp, the accumulation the paper warns of (D23)."""
+    saturation: str = "pressure"
+    """What the law does with mass flows the valves cannot give (D25): ``"pressure"`` keeps
+    sigma2's equation first, then sigma1's as closely as the valves allow; ``"scale"`` scales
+    the flow vector until both valves fit; ``"clip"`` clips each area on its own."""
     model: PlantParams = field(default_factory=PlantParams)
     """The plant model the controller inverts: TABLE I's constants by default."""
 
@@ -105,6 +123,9 @@ class ControllerParams:
         require(o, "surface", self.surface, self.surface in SURFACES, f"must be one of {SURFACES}")
         require(o, "integral_limit", self.integral_limit, self.integral_limit >= 0.0,
                 "must be >= 0 rad s (0: no anti-windup)")
+        require(o, "saturation", self.saturation, self.saturation in SATURATIONS,
+                "must be one of 'pressure' (sigma2 kept first), 'scale' (the flow vector scaled) "
+                "or 'clip' (each area clipped on its own)")
 
 
 class Reference(NamedTuple):
@@ -163,9 +184,10 @@ class ControlOutput(NamedTuple):
     sigma2: float
     """Pressure sliding variable, Pa (eq 32)."""
     mdot_F: float
-    """Mass flow the law asks of the flexors, kg/s."""
+    """Mass flow commanded to the flexors, kg/s: after the allocation (D25) under the
+    ``pressure`` and ``scale`` readings, as the law asks it under ``clip``."""
     mdot_E: float
-    """Mass flow the law asks of the extensors, kg/s."""
+    """Mass flow commanded to the extensors, kg/s (as ``mdot_F``)."""
     inflating_F: bool
     """Flow direction assumed for the flexors (hysteresis mode)."""
     inflating_E: bool
@@ -245,6 +267,74 @@ def area_for_flow(mdot: float, P: float, model: PlantParams) -> float:
     return saturate_area(mdot / lam, valve)
 
 
+def flow_box(P: float, model: PlantParams) -> tuple[float, float]:
+    """The mass flows one valve can give into a side at gauge ``P``: ``(lo, hi)``, kg/s.
+
+    ``hi = A_max Lambda(P_s, P)`` fills from the supply, only below it; ``lo = -A_max
+    Lambda(P, P_atm)`` exhausts to the atmosphere, only above it (else 0). ``lo <= 0 <= hi``.
+    """
+    gas, valve = model.gas, model.valve
+    p = P + gas.P_atm
+    if not p > 0.0:
+        raise ModelDomainError("P", P, f"must be above {-gas.P_atm:g} Pa gauge (a positive absolute pressure)",
+                               "controller")
+    p_s = valve.P_s + gas.P_atm
+    hi = valve.A_max * flow_function(p_s, p, gas, valve) if p_s > p else 0.0
+    lo = -valve.A_max * flow_function(p, gas.P_atm, gas, valve) if p > gas.P_atm else 0.0
+    return lo, hi
+
+
+def _clamp(x: float, lo: float, hi: float) -> float:
+    return max(lo, min(hi, x))
+
+
+def allocate(
+    w_F: float, w_E: float, box_F: tuple[float, float], box_E: tuple[float, float],
+    q: tuple[float, float, float, float], v: tuple[float, float], saturation: str,
+) -> tuple[float, float]:
+    """The mass flows to command when the law asks for ``(w_F, w_E)`` (D25).
+
+    ``box_F``/``box_E`` are the valves' flow boxes (:func:`flow_box`); ``q = (q1, q2, q3, q4)``
+    and ``v = (v1, v2)`` the law's equations, ``q1 w_F + q2 w_E = v1`` (sigma1's) and
+    ``q3 w_F + q4 w_E = v2`` (sigma2's, q3, q4 > 0), which ``(w_F, w_E)`` solves. A command
+    inside the box is returned unchanged.
+
+    - ``"pressure"``: on sigma2's line inside the box, the point nearest to sigma1's equation.
+      Along that line sigma1's residual is linear in w_F with slope det(Q)/q4 > 0, and zero at
+      the law's own w_F, so the best point is w_F clamped to the segment's w_F-range, and w_E
+      from sigma2's equation. When the line misses the box, the corner nearest to it: both
+      valves full open, filling (v2 above what the box reaches) or exhausting (below).
+    - ``"scale"``: ``s (w_F, w_E)`` with the largest ``s <= 1`` that fits both valves.
+    - ``"clip"``: each flow clipped to its own box.
+    """
+    (loF, hiF), (loE, hiE) = box_F, box_E
+    if loF <= w_F <= hiF and loE <= w_E <= hiE:
+        return w_F, w_E
+    if saturation == "clip":
+        return _clamp(w_F, loF, hiF), _clamp(w_E, loE, hiE)
+    if saturation == "scale":
+        s = 1.0
+        for w, lo, hi in ((w_F, loF, hiF), (w_E, loE, hiE)):
+            if w > hi:
+                s = min(s, hi / w)
+            elif w < lo:
+                s = min(s, lo / w)
+        return s * w_F, s * w_E
+    if saturation != "pressure":
+        raise ParameterError("allocate", "saturation", saturation, f"must be one of {SATURATIONS}")
+    _, _, q3, q4 = q
+    v2 = v[1]
+    # sigma2's line q3 w_F + q4 w_E = v2 crosses the box where w_F lies in [a, b].
+    a = max(loF, (v2 - q4 * hiE) / q3)
+    b = min(hiF, (v2 - q4 * loE) / q3)
+    if a > b:
+        if v2 > q3 * hiF + q4 * hiE:
+            return hiF, hiE
+        return loF, loE
+    f = _clamp(w_F, a, b)
+    return f, _clamp((v2 - q3 * f) / q4, loE, hiE)
+
+
 def smc_control(
     theta: float, dtheta: float, P_F: float, P_E: float, ref: Reference,
     params: ControllerParams, previous_modes: tuple[bool, bool] = (True, True),
@@ -272,11 +362,14 @@ def smc_control(
         raise ParameterError("smc_control", "ddtheta_measured", None,
                              "is required with acceleration='measured' (or use ControllerParams(acceleration='model'))")
 
+    allocated = params.saturation != "clip"
+    if allocated:
+        box_F, box_E = flow_box(P_F, m), flow_box(P_E, m)
     candidates = [previous_modes]
     for c in ((True, True), (True, False), (False, True), (False, False)):
         if c != previous_modes:
             candidates.append(c)
-    best, best_miss, last_det = None, math.inf, None
+    best, best_key, last_det = None, None, None
     for mF, mE in candidates:
         t = model_terms(theta, dtheta, P_F, P_E, mF, mE, m)
         acc = ddtheta_measured if measured else t.a
@@ -300,15 +393,31 @@ def smc_control(
             continue  # this flow-direction assumption gives the model no authority
         w_F = (q4 * v1 - q2 * v2) / det
         w_E = (q1 * v2 - q3 * v1) / det
+        rank = ()
+        if allocated:  # the direction resolution sees the flows the valves can give (D25)
+            a_F, a_E = allocate(w_F, w_E, box_F, box_E, (q1, q2, q3, q4), (v1, v2), params.saturation)
+            if (a_F, a_E) != (w_F, w_E):
+                # what the allocation gives up: sigma2's residual (rounding counted as met), then sigma1's
+                r2 = abs(q3 * a_F + q4 * a_E - v2)
+                r2 = 0.0 if r2 <= 1e-9 * (abs(v2) + q3 * abs(a_F) + q4 * abs(a_E)) else r2
+                rank = (1, r2, abs(q1 * a_F + q2 * a_E - v1))
+            else:
+                rank = (0,)
+            w_F, w_E = a_F, a_E
         # Flow that runs against the direction assumed for it, per side.
         miss = (0.0 if flow_mode(w_F, mF) == mF else abs(w_F)) + (0.0 if flow_mode(w_E, mE) == mE else abs(w_E))
-        if miss < best_miss:
-            best, best_miss = (w_F, w_E, sigma1, mF, mE), miss
-        if miss == 0.0:
+        key = (miss, *rank)
+        if best_key is None or key < best_key:
+            best, best_key = (w_F, w_E, sigma1, mF, mE), key
+        if miss == 0.0 and rank in ((), (0,)):
             break
     # With no self-consistent assumption (a flow sits on the boundary where B
-    # switches), the assumption whose flows contradict it least is kept; the
-    # reported modes are those of the flows actually commanded.
+    # switches), the assumption whose flows contradict it least is kept. Under the
+    # pressure and scale readings, among self-consistent assumptions one whose command
+    # the valves can give comes first, then the one that gives up least (sigma2's
+    # residual, then sigma1's): a flow held at zero by the box agrees with either mode,
+    # so the previous mode alone would decide (D25). The reported modes are those of
+    # the flows actually commanded.
     if best is None:
         raise ModelDomainError(
             "det_Q", last_det, "the model has lost control authority (d theta''/d P has the wrong sign)",
