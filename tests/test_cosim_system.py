@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from helpers import InProcess
 
-from pmexo_fmu.cosim import run_cosim, scenario_system
+from pmexo_fmu.cosim import StepSizes, run_cosim, scenario_system
 from pmexo_fmu.fmus import fmu_class
 from pmexo_fmu.monolithic import run_monolithic
 from pmexo_fmu.scenarios import build
@@ -69,18 +69,20 @@ def test_every_model_object_of_the_fmus_is_the_scenarios(setup_and_system):
 
 
 def test_both_engines_record_every_signal_alike(fmu_dir):
-    """Signal for signal, the co-simulation and the monolithic engine agree (within 20 %
-    RMS for the fast ones: accelerations, flows and commands differ most at the K(P)
-    jump, D3), while a signal recorded under another's name (a swapped pair) is off by
-    about its whole size."""
+    """Signal for signal, the co-simulation and the monolithic engine agree (within 10 %
+    RMS), while a signal recorded under another's name (a swapped pair) is off by about its
+    whole size. Both run at 0.25 ms: the push's release drives the valves to their limits
+    (D25), where at the default 1 ms the fast signals (accelerations, flows, commands) of
+    the two engines differ by up to about 27 % RMS, the co-simulation's 1 ms exchange delay;
+    at 0.25 ms both have converged (within about 4 %)."""
     setup = build("gait", {"human": "obstruct"}, stop_time=4.0)
-    mono = run_monolithic(setup)
-    cos = run_cosim(setup, str(fmu_dir), build=False)
+    mono = run_monolithic(setup, step=2.5e-4)
+    cos = run_cosim(setup, str(fmu_dir), StepSizes(pneumatics=2.5e-4, mechanics=2.5e-4, sensors=2.5e-4), build=False)
     assert cos.columns == mono.columns
     for name in mono.columns[1:]:
         a, b = cos[name], mono[name]
         scale = max(np.sqrt(np.mean(b ** 2)), 1e-12)
-        assert np.sqrt(np.mean((a - b) ** 2)) <= 0.2 * scale + 1e-9, name
+        assert np.sqrt(np.mean((a - b) ** 2)) <= 0.1 * scale + 1e-9, name
     # the pairs that would hide a swap are far apart
     for x, y in (("muscle_force.F_F", "muscle_force.F_E"), ("valve.mdot_F", "valve.mdot_E"),
                  ("muscle_pressure.P_F", "muscle_pressure.P_E"), ("controller.A_F", "controller.A_E")):

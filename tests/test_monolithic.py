@@ -29,12 +29,25 @@ def test_tracks_on_the_nominal_plant(p0, bound):
     assert m["rms_pressure_error_kpa"] < 0.5
 
 
-@pytest.mark.parametrize("p0", [360, 270, 180])
+@pytest.mark.parametrize("p0", [360, 270])
 def test_tracks_a_strapped_leg_with_measured_acceleration(p0):
     s = build("compliance", {"subject": "fig3", "acceleration": "measured", "p0_kpa": p0})
     m = _metrics(s, run_monolithic(s))
     assert m["rms_error_deg"] < 2.5
     assert m["max_error_deg"] < 6.0
+
+
+def test_at_180_kpa_the_pressure_is_kept_and_the_tracking_gives():
+    """At 180 kPa the law asks more than the valves give in parts of every cycle. The default
+    reading keeps sigma2 (D25): the average pressure stays within a few kPa of its set point
+    and the tracking gives (about 3 deg RMS); the independent clip keeps the tracking (about
+    1.3 deg) and lets the average pressure leave its set point by about 30 kPa."""
+    m = {}
+    for sat in ("pressure", "clip"):
+        s = build("compliance", {"subject": "fig3", "acceleration": "measured", "p0_kpa": 180, "saturation": sat})
+        m[sat] = _metrics(s, run_monolithic(s))
+    assert m["pressure"]["max_pressure_error_kpa"] < 5.0 < 20.0 < m["clip"]["max_pressure_error_kpa"]
+    assert m["clip"]["rms_error_deg"] < 2.0 < m["pressure"]["rms_error_deg"] < 4.0
 
 
 def test_model_acceleration_yields_under_the_unmodelled_leg():
