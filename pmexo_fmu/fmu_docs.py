@@ -63,6 +63,11 @@ Sampled every `period` (100 Hz) with zero-order hold (eq 31-51; derivation in
   of e (forward Euler at `period`, clamped at ±`integral_limit` if that is > 0; output `e_integral`)
 - mass flows ṁ = Q⁻¹(−H − S − [k₁ sat(σ₁/φ₁), k₂ sat(σ₂/φ₂)]), the flow directions resolved
   explicitly; areas A = ṁ/Λ saturated at ±A_max; voltages by eq 51, clipped to 0-10 V.
+- a command the valves cannot give (beyond ±A_max through the flow function at the present
+  pressures) is brought into their reach by `saturation` (D25): `pressure` (the default) meets
+  σ₂'s equation first, so the average pressure stays on its set point, then σ₁'s as closely as
+  the valves allow; `scale` scales both flows alike; `clip` clips each area on its own. Any other
+  value is refused: the first step discards with a message that names the three.
 
 Its outputs are direct feedthrough of its inputs at a sample instant: a master that
 orders the exchange by the declared dependencies applies the command without delay.""",

@@ -53,6 +53,7 @@ def run_metrics(setup: ScenarioSetup, result) -> dict:
     return {
         "window_rms_error_deg": float(np.sqrt(np.mean(err[w] ** 2))) if w.any() else float("nan"),
         "window_max_pressure_excess_kpa": float(np.max(p_excess[w])) if w.any() else float("nan"),
+        "window_max_pressure_deviation_kpa": float(np.max(np.abs(p_excess[w]))) if w.any() else float("nan"),
         "window_max_error_deg": float(np.max(np.abs(err[w]))) if w.any() else float("nan"),
         "window_mean_error_deg": float(np.mean(err[w])) if w.any() else float("nan"),
         "phase_lag_s": lag,

@@ -3,13 +3,14 @@ every trend judged from the metrics, over the conditions the paper leaves open.
 
 - Fig 3: the 178 cm / 75 kg subject, 5 s gait cycle, set point 200 -> 320 -> 360 kPa.
 - Fig 4: subjects S1-S5 at 360, 270, 180 kPa, relaxed and obstructing from the start of
-  swing to maximum flexion (at the default 15 N m, for the figure).
+  swing to maximum flexion (at 30 N m for the figure, a push beyond what 180 kPa can hold).
 - The compliance map: the obstruction torque, which the paper does not give, swept from
   0 to 50 N m at each pressure for S1-S5 (D20), with the torque authority each pressure
   leaves (D18).
 - Fig 5: the Fig 3 subject at 360 kPa, gait frequency 0.2 to 0.7 Hz.
-- The same experiments under each other reading the model offers (model acceleration,
-  dead-band valve, realistic sensing, continuous K), so that every trend is judged under
+- The same experiments under each other reading the model offers (the two other
+  saturation readings, model acceleration, dead-band valve, realistic sensing, continuous
+  K), so that every trend is judged under
   every reading and one that does not appear can be traced to its cause. No parameter is
   tuned.
 
@@ -29,22 +30,29 @@ from matplotlib.figure import Figure
 
 from .errors import PmexoError
 from .model.plant import torque_authority
-from .model.sources import SUBJECTS
+from .model.sources import SUBJECTS, HumanTorque
 from .results import save_figure
 from .scenarios import build
 from .sweep import Outcome, Task, json_safe, run_batch, trace_array, write_table
 
+_HUMAN = HumanTorque()
 PRESSURES = (360, 270, 180)
 FIG4_SUBJECTS = ("S1", "S2", "S3", "S4", "S5")
 FREQUENCIES = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
-FIG4_TORQUE = 15.0
-"""Obstruction torque of Fig 4's runs, N m: the scenario default (an assumption, D20)."""
+FIG4_TORQUE = 30.0
+"""Obstruction torque of Fig 4's runs, N m (an assumption, D20): beyond the torque 180 kPa
+can hold against (D18), so that the figure shows what the set point does to the compliance."""
 MAP_TORQUES = (0.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 50.0)
 """Obstruction torques of the compliance map, N m (0: the relaxed run)."""
 READING_MAP_TORQUES = (0.0, 10.0, 30.0, 50.0)
-"""The map under the other readings: fewer torques, subject S1 (to bound the run time)."""
+"""The map under the other readings: fewer torques (to bound the run time)."""
+SATURATION_READINGS = ("scale", "clip")
+"""The readings of infeasible commands beside the default (D25): their maps keep S1-S5."""
 READINGS = {
-    "default": ({}, "measured acceleration, ideal 1 kHz sensing (the default)"),
+    "default": ({}, "sigma2 kept first where the valves cannot give the command, measured acceleration, "
+                    "ideal 1 kHz sensing (the default)"),
+    "scale": ({"saturation": "scale"}, "an infeasible command's flow vector scaled until both valves fit (D25)"),
+    "clip": ({"saturation": "clip"}, "each valve area clipped at A_max on its own (D25)"),
     "model": ({"acceleration": "model"}, "model acceleration in sigma1 (eq 21)"),
     "deadband": ({"valve": "deadband"}, "dead-band valve (eq 51 through 4.745-5.255 V)"),
     "realistic": ({"sensors": "realistic"}, "realistic 1 kHz sensing (quantised angle, noisy pressures, "
@@ -69,8 +77,11 @@ def obstruct_name(pre: str, subject: str, p: int, torque: float) -> str:
 
 
 def map_layout(reading: str) -> tuple[tuple[str, ...], tuple[float, ...]]:
-    """Subjects and torques of a reading's compliance map."""
-    return (FIG4_SUBJECTS, MAP_TORQUES) if reading == "default" else (("S1",), READING_MAP_TORQUES)
+    """Subjects and torques of a reading's compliance map: every subject and torque by default,
+    every subject at fewer torques under the other saturation readings, S1 under the rest."""
+    if reading == "default":
+        return FIG4_SUBJECTS, MAP_TORQUES
+    return (FIG4_SUBJECTS if reading in SATURATION_READINGS else ("S1",)), READING_MAP_TORQUES
 
 
 def experiments(stop_time: float | None = None, readings: Sequence[str] = tuple(READINGS)) -> list[Task]:
@@ -85,7 +96,7 @@ def experiments(stop_time: float | None = None, readings: Sequence[str] = tuple(
             for s in FIG4_SUBJECTS:
                 tasks.append(Task(f"{pre}fig4-{s}-{p}-relaxed", "compliance",
                                   {"subject": s, "p0_kpa": p, "human": "relaxed", **ov}, stop_time,
-                                  trace=reading == "default"))
+                                  trace=reading in ("default", *SATURATION_READINGS)))
                 if reading == "default":
                     tasks.append(Task(f"fig4-{s}-{p}-obstruct", "compliance",
                                       {"subject": s, "p0_kpa": p, "human": "obstruct",
@@ -96,8 +107,9 @@ def experiments(stop_time: float | None = None, readings: Sequence[str] = tuple(
                 for T in torques:
                     name = obstruct_name(pre, s, p, T)
                     if name.startswith(f"{pre}map-"):
+                        trace = reading in SATURATION_READINGS and T == FIG4_TORQUE  # their Fig 4
                         tasks.append(Task(name, "compliance", {"subject": s, "p0_kpa": p, "human": "obstruct",
-                                                               "obstruct_torque_nm": T, **ov}, stop_time))
+                                                               "obstruct_torque_nm": T, **ov}, stop_time, trace=trace))
         for f in FREQUENCIES:
             tasks.append(Task(f"{pre}fig5-{f:g}", "bandwidth",
                               {"gait_frequency_hz": f, "subject": "fig3", "p0_kpa": 360, **ov}, stop_time,
@@ -138,8 +150,15 @@ def accuracy_by_pressure(outcomes, pre="", subjects=FIG4_SUBJECTS):
 
 
 def compliance_map(outcomes, pre="", subjects=FIG4_SUBJECTS, torques=MAP_TORQUES):
-    """Extra RMS error in the obstruction window (obstructed - relaxed, deg) by kPa and torque:
-    ``{"mean": {p: {T: deg}}, "by_subject": {s: {p: {T: deg}}}}`` (None where runs are missing)."""
+    """Fig 4 as the paper judges it, by kPa and torque (0: the relaxed run), under one reading:
+
+    - ``mean``/``by_subject``: the extra RMS error in the obstruction window (obstructed - relaxed), deg;
+    - ``window_rms``: the window's RMS error itself (absolute, as Fig 4 shows it), deg, mean of the subjects;
+    - ``backdrive``: the largest deviation in the window, deg, mean of the subjects;
+    - ``p0_excursion``: the average pressure's largest distance from its set point in the window, kPa,
+      largest over the subjects.
+
+    None where runs are missing."""
     by_subject = {}
     for s in subjects:
         by_subject[s] = {}
@@ -151,7 +170,19 @@ def compliance_map(outcomes, pre="", subjects=FIG4_SUBJECTS, torques=MAP_TORQUES
                 row[T] = None if ob is None or rel is None else ob - rel
             by_subject[s][p] = row
     mean = {p: {T: _mean([by_subject[s][p][T] for s in subjects]) for T in torques} for p in (180, 270, 360)}
-    return {"mean": mean, "by_subject": by_subject}
+
+    def over(key, agg):
+        out = {}
+        for p in (180, 270, 360):
+            out[p] = {}
+            for T in torques:
+                vals = [_m(outcomes, obstruct_name(pre, s, p, T), key) for s in subjects]
+                out[p][T] = None if None in vals else float(agg(vals))
+        return out
+
+    return {"mean": mean, "by_subject": by_subject, "window_rms": over("window_rms_error_deg", np.mean),
+            "backdrive": over("window_max_error_deg", np.mean),
+            "p0_excursion": over("window_max_pressure_deviation_kpa", np.max)}
 
 
 def ordering_torques(mean_map) -> tuple[list[float], list[float]]:
@@ -346,33 +377,11 @@ def figures(outcomes: Sequence[Outcome], out_dir: str) -> dict[str, list[str]]:
         ax[0].set_title(f"Fig 3: gait tracking with average-pressure steps (RMS error "
                         f"{x.metrics['rms_error_deg']:.2f} deg)", fontsize=10)
         made["fig3"] = _save(fig, out_dir, "fig3")
-    if any(k.startswith("fig4-") for k in o):
-        fig = Figure(figsize=(10, 9), layout="tight")
-        axes = fig.subplots(3, 2, sharex=True, sharey=True)
-        for r, p in enumerate(PRESSURES):
-            for c, h in enumerate(("relaxed", "obstruct")):
-                ax = axes[r, c]
-                ref_drawn = False
-                for i, s in enumerate(FIG4_SUBJECTS):
-                    x = o.get(f"fig4-{s}-{p}-{h}")
-                    if x is None:
-                        continue
-                    pct, th, ref = _last_cycle(x, 0.2)
-                    if not ref_drawn:
-                        ax.plot(pct, ref, "k--", lw=1, label="reference")
-                        ref_drawn = True
-                    ax.plot(pct, th, color=f"C{i}", lw=1.1, label=s)
-                if h == "obstruct":
-                    ax.axvspan(60, 72, color="gold", alpha=0.35, lw=0)
-                ax.set_title(f"({'ACE'[r] if c == 0 else 'BDF'[r]}) {p} kPa, {h}", fontsize=9)
-                ax.grid(alpha=0.3)
-                if c == 0:
-                    ax.set_ylabel("knee angle (deg)")
-                if r == 2:
-                    ax.set_xlabel("gait cycle (%)")
-        axes[0, 0].legend(fontsize=7, loc="upper left")
-        fig.suptitle("Fig 4: subjects S1-S5, relaxed and obstructing (window shaded)", fontsize=10)
-        made["fig4"] = _save(fig, out_dir, "fig4")
+    for reading in ("default", *SATURATION_READINGS):
+        pre = prefix(reading)
+        if any(k.startswith(f"{pre}fig4-") for k in o):
+            key = "fig4" if reading == "default" else f"fig4-{reading}"
+            made[key] = fig4_figure(o, pre, reading, out_dir, key)
     if any(k.startswith("fig5-") for k in o):
         fig = Figure(figsize=(11, 6), layout="tight")
         axes = fig.subplots(2, 3, sharex=True, sharey=True)
@@ -394,6 +403,51 @@ def figures(outcomes: Sequence[Outcome], out_dir: str) -> dict[str, list[str]]:
         fig.suptitle("Fig 5: gait frequency 0.2-0.7 Hz at 360 kPa", fontsize=10)
         made["fig5"] = _save(fig, out_dir, "fig5")
     return made
+
+
+def fig4_figure(o: dict, pre: str, reading: str, out_dir: str, stem: str) -> list[str]:
+    """Fig 4 as the paper lays it out: rows 360/270/180 kPa, columns relaxed/obstructing at
+    :data:`FIG4_TORQUE`, the last gait cycle of S1-S5 overlaid, the obstruction window shaded;
+    each panel gives the window's RMS error and the average pressure's largest distance from
+    its set point in the window (mean and largest of the subjects)."""
+    fig = Figure(figsize=(10, 9), layout="tight")
+    axes = fig.subplots(3, 2, sharex=True, sharey=True)
+    start, end = None, None
+    for r, p in enumerate(PRESSURES):
+        for c, h in enumerate(("relaxed", "obstruct")):
+            ax = axes[r, c]
+            ref_drawn = False
+            rms, dev = [], []
+            for i, s in enumerate(FIG4_SUBJECTS):
+                x = o.get(obstruct_name(pre, s, p, 0.0 if h == "relaxed" else FIG4_TORQUE))
+                if x is None:
+                    continue
+                pct, th, ref = _last_cycle(x, 0.2)
+                if not ref_drawn:
+                    ax.plot(pct, ref, "k--", lw=1, label="reference")
+                    ref_drawn = True
+                ax.plot(pct, th, color=f"C{i}", lw=1.1, label=s)
+                rms.append(x.metrics["window_rms_error_deg"])
+                dev.append(x.metrics["window_max_pressure_deviation_kpa"])
+                start = x.overrides.get("obstruct_start", _HUMAN.start)
+                end = x.overrides.get("obstruct_end", _HUMAN.end)
+            if start is not None:
+                ax.axvspan(100 * start, 100 * end, color="gold", alpha=0.35 if h == "obstruct" else 0.15, lw=0)
+            label = f"{FIG4_TORQUE:g} N m push" if h == "obstruct" else "relaxed"
+            ax.set_title(f"({'ACE'[r] if c == 0 else 'BDF'[r]}) {p} kPa, {label}", fontsize=9)
+            if rms:
+                ax.text(0.02, 0.04, f"window RMS {np.mean(rms):.1f} deg (mean)\n"
+                        f"average pressure within {max(dev):.0f} kPa of {p}", transform=ax.transAxes, fontsize=7.5,
+                        va="bottom", bbox=dict(facecolor="white", alpha=0.8, lw=0))
+            ax.grid(alpha=0.3)
+            if c == 0:
+                ax.set_ylabel("knee angle (deg)")
+            if r == 2:
+                ax.set_xlabel("gait cycle (%)")
+    axes[0, 0].legend(fontsize=7, loc="upper left")
+    fig.suptitle(f"Fig 4: subjects S1-S5, relaxed and obstructing (window shaded); saturation reading: "
+                 f"{'pressure (default)' if reading == 'default' else reading}", fontsize=10)
+    return _save(fig, out_dir, stem)
 
 
 def map_figure(cmap: dict, authority: dict, out_dir: str, torques=MAP_TORQUES) -> list[str]:
@@ -498,8 +552,9 @@ def report_markdown(report: dict, outcomes: Sequence[Outcome]) -> str:
         lines += ["## Every trend under every reading", "",
                   "The same experiments under each reading the model offers (scenario parameters in brackets). "
                   "The obstruction trend is judged over the swept torques: S1-S5 at "
-                  + ", ".join(f"{T:g}" for T in MAP_TORQUES[1:]) + " N m for the default reading, S1 at "
-                  + ", ".join(f"{T:g}" for T in READING_MAP_TORQUES[1:]) + " N m for the others.", ""]
+                  + ", ".join(f"{T:g}" for T in MAP_TORQUES[1:]) + " N m for the default reading, S1-S5 at "
+                  + ", ".join(f"{T:g}" for T in READING_MAP_TORQUES[1:]) + " N m for the other saturation readings ("
+                  + ", ".join(SATURATION_READINGS) + "), S1 at the same torques for the rest.", ""]
         head = "| trend | " + " | ".join(f"{k} ({', '.join(f'{a}={b}' for a, b in READINGS[k][0].items()) or 'defaults'})"
                                         for k in table) + " |"
         lines += [head, "|---|" + "---|" * len(table)]
@@ -508,6 +563,7 @@ def report_markdown(report: dict, outcomes: Sequence[Outcome]) -> str:
                 lines.append(f"| {claim} | " + " | ".join(_cell(table[k][i]) for k in table) + " |")
         lines.append("")
     lines += _mechanisms(report)
+    lines += _fig4_section(report)
     lines += _map_section(report, o)
     for key, title in (("fig3", "Fig 3: gait tracking and average-pressure steps"),
                        ("fig4", "Fig 4: compliance with five subjects"),
@@ -560,6 +616,38 @@ def report_markdown(report: dict, outcomes: Sequence[Outcome]) -> str:
     return "\n".join(lines)
 
 
+def _fig4_section(report: dict) -> list[str]:
+    """Fig 4 judged as the paper judges it, under each saturation reading that was run."""
+    table = report.get("trends_by_reading", {})
+    readings = [r for r in ("default", *SATURATION_READINGS) if r in table]
+    rows = []
+    for r in readings:
+        acc = table[r][0]["numbers"]["mean_rms_error_deg_by_kpa"]
+        cmap = table[r][1]["numbers"]["compliance_map"]
+        if FIG4_TORQUE not in cmap["mean"][180]:
+            continue
+        name = "pressure (default)" if r == "default" else r
+        for p in PRESSURES:
+            cells = [acc[p], cmap["window_rms"][p][0.0], cmap["window_rms"][p][FIG4_TORQUE], cmap["mean"][p][FIG4_TORQUE],
+                     cmap["backdrive"][p][FIG4_TORQUE], cmap["p0_excursion"][p][0.0],
+                     cmap["p0_excursion"][p][FIG4_TORQUE]]
+            rows.append(f"| {name} | {p} | " + " | ".join("n/a" if v is None else f"{v:.{0 if i >= 5 else 2}f}"
+                                                         for i, v in enumerate(cells)) + " |")
+    if not rows:
+        return []
+    return ["## Fig 4 judged as the paper judges it", "",
+            f"S1-S5, mean (pressure: largest of the subjects), obstruction window 60-72 % of the cycle, a "
+            f"{FIG4_TORQUE:g} N m push. The paper: accuracy and the deviation under obstruction fall as the average "
+            "pressure falls, and the average pressure is \"regulated at 360, 270 and 180 KPa\" while the subjects "
+            "push. The saturation reading decides what the controller gives up when the valves cannot give its "
+            "command (D25).", "",
+            "| saturation | kPa | RMS relaxed (deg) | window RMS relaxed (deg) | window RMS pushed (deg) | "
+            "extra (deg) | back-drive (deg) | pressure off set point relaxed (kPa) | pushed (kPa) |",
+            "|---|---|---|---|---|---|---|---|---|", *rows, "",
+            *[f"![Fig 4 under {r}]({'fig4' if r == 'default' else f'fig4-{r}'}.png)" for r in readings
+              if ('fig4' if r == 'default' else f'fig4-{r}') in report["figures"]], ""]
+
+
 def _map_section(report: dict, o: dict) -> list[str]:
     if "compliance_map" not in report["figures"]:
         return []
@@ -571,16 +659,16 @@ def _map_section(report: dict, o: dict) -> list[str]:
              "discomfort\"), so the deviation is measured over a sweep of the obstruction torque (D20): the extra RMS "
              "knee error in the obstruction window (60-72 % of the cycle) over the relaxed run's, mean of S1-S5.", "",
              "![compliance map](compliance_map.png)", "",
-             "| torque (N m) | " + " | ".join(f"{p} kPa: extra RMS (deg) | {p} kPa: pressure rise (kPa)"
+             "| torque (N m) | " + " | ".join(f"{p} kPa: extra RMS (deg) | {p} kPa: pressure off set point (kPa)"
                                              for p in PRESSURES) + " | ordering 180 > 270 > 360 |",
              "|---|" + "---|---|" * len(PRESSURES) + "---|"]
     for T in MAP_TORQUES:
         cells = []
         for p in PRESSURES:
             d = cmap["mean"][p][T]
-            rise = _mean([_m(o, obstruct_name("", s, p, T), "window_max_pressure_excess_kpa") for s in FIG4_SUBJECTS])
+            dev = cmap["p0_excursion"][p][T]
             cells.append(f"{d:.2f}" if d is not None else "n/a")
-            cells.append(f"{rise:+.0f}" if rise is not None else "n/a")
+            cells.append(f"{dev:.0f}" if dev is not None else "n/a")
         d = [cmap["mean"][p][T] for p in (180, 270, 360)]
         order = "" if T == 0.0 or None in d else ("holds" if _decreasing(d) else "no")
         lines.append(f"| {T:g} | " + " | ".join(cells) + f" | {order} |")
@@ -592,10 +680,10 @@ def _map_section(report: dict, o: dict) -> list[str]:
         a = auth[p]
         lines.append(f"| {p} kPa | " + " | ".join(f"{a['by_subject'][s]:.1f}" for s in FIG4_SUBJECTS)
                      + f" | {a['mean']:.1f} |")
-    lines += ["", "\"Pressure rise\" is the largest excess of the average pressure over its set point in the window "
-              "(mean of the subjects): where it is large, the controller has given up the set point to hold the "
-              "trajectory, so the set point no longer sets the joint's compliance and the held-pressure authority "
-              "no longer bounds the push it resists.", ""]
+    lines += ["", "\"Pressure off set point\" is the average pressure's largest distance from its set point in the "
+              "window (largest of the subjects): where it is large, the controller has given up the set point to hold "
+              "the trajectory, so the set point no longer sets the joint's compliance and the held-pressure authority "
+              "no longer bounds the push it resists (the `clip` reading, D25).", ""]
     by_s = cmap["by_subject"]
     lines += ["Per subject (extra window RMS, deg):", "",
               "| subject | kPa | " + " | ".join(f"{T:g} N m" for T in MAP_TORQUES[1:]) + " |",

@@ -76,3 +76,10 @@ def test_describe_lists_every_parameter():
     for key in resolve("compliance"):
         assert key in text
     assert "'S1'" in text  # the scenario's own default subject
+
+
+def test_an_unknown_saturation_reading_is_refused_by_name():
+    with pytest.raises(ScenarioError, match=r"'saturation' = 'clamp' is not one of \['pressure', 'scale', 'clip'\]"):
+        build("gait", {"saturation": "clamp"})
+    assert build("gait").controller.saturation == "pressure"
+    assert build("gait", {"saturation": "clip"}).controller.saturation == "clip"

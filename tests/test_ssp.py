@@ -241,3 +241,25 @@ def test_an_ssp_archive_by_another_name_is_read_as_an_archive(gait, tmp_path):
     renamed.write_bytes(ssp.read_bytes() if hasattr(ssp, "read_bytes") else open(ssp, "rb").read())
     back = read_ssp(renamed)
     assert [c.name for c in back.components] == [c.name for c in gait.components]
+
+
+def test_an_unknown_saturation_in_an_ssp_is_refused_with_the_three_readings(gait, tmp_path):
+    """The controller's saturation reading travels in the SSP as a string; an unknown one
+    stops the run at the controller's first step with the readings it takes (D25)."""
+    from orchestration.errors import CosimError
+
+    src = export_ssp(gait, tmp_path / "gait.ssp")
+    back = read_ssp(src)
+    assert dict(next(c for c in back.components if c.name == "controller").parameters)["saturation"] == "pressure"
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for name in zin.namelist():
+            data = zin.read(name)
+            if name == "SystemStructure.ssd":
+                data = data.replace(b'<ssv:String value="pressure"', b'<ssv:String value="clamp"')
+                assert b'"clamp"' in data
+            zout.writestr(name, data)
+    with pytest.raises(CosimError) as info:
+        run_system(read_ssp(bad), signals=["knee.theta"])
+    text = str(info.value) + " ".join(getattr(info.value, "messages", []))
+    assert "saturation" in text and "'pressure'" in text and "'scale'" in text and "'clip'" in text

@@ -194,3 +194,36 @@ def test_reproduce_refuses_a_selection_of_nothing_and_an_unknown_reading(tmp_pat
     with pytest.raises(PmexoError, match="unknown reading"):
         reproduce(str(tmp_path), readings=("default", "magic"))
     assert not any(tmp_path.iterdir())  # refused before anything ran or was written
+
+
+def test_fig4_is_judged_as_the_paper_judges_it_under_each_saturation_reading():
+    """The map gives the window's RMS error itself (mean of the subjects), the extra over the
+    relaxed run, the back-drive (mean of the largest deviations) and the average pressure's
+    largest distance from its set point (largest of the subjects); the report's Fig 4 table has
+    a row per reading and pressure with those numbers."""
+    from pmexo_fmu.reproduce import _fig4_section, compliance_map, map_layout
+
+    def runs(pre, scale):
+        subjects, torques = map_layout(pre.rstrip(":") or "default")
+        out = []
+        for i, s in enumerate(subjects):
+            for p in PRESSURES:
+                for T in torques:
+                    out.append(_fake(obstruct_name(pre, s, p, T), rms_error_deg=scale * (1 + (360 - p) / 180),
+                                     window_rms_error_deg=scale * (1.0 + T / 10 * (1 + (360 - p) / 90)),
+                                     window_max_error_deg=scale * (2.0 + T / 5) + i,
+                                     window_max_pressure_deviation_kpa=(T / 3 if pre else 1.0) + i))
+        return out
+
+    default, clip = runs("", 1.0), runs("clip:", 2.0)
+    cmap = compliance_map({o.name: o for o in clip}, "clip:", *map_layout("clip"))
+    assert map_layout("clip") == (FIG4_SUBJECTS, (0.0, 10.0, 30.0, 50.0))
+    assert cmap["window_rms"][180][30.0] == pytest.approx(2.0 * (1 + 3 * 3))
+    assert cmap["mean"][180][30.0] == pytest.approx(2.0 * 3 * 3)
+    assert cmap["backdrive"][180][30.0] == pytest.approx(2.0 * 8 + 2.0)  # mean over the subjects' + i
+    assert cmap["p0_excursion"][180][30.0] == pytest.approx(10.0 + 4)  # the largest subject
+    table = {"default": trends(default), "clip": trends(clip, "clip")}
+    lines = _fig4_section({"trends_by_reading": table, "figures": {}})
+    rows = [line for line in lines if line.startswith("| clip | 180 |") or line.startswith("| pressure (default) | 360 |")]
+    assert rows == ["| pressure (default) | 360 | 1.00 | 1.00 | 4.00 | 3.00 | 10.00 | 5 | 5 |",
+                    "| clip | 180 | 4.00 | 2.00 | 20.00 | 18.00 | 18.00 | 4 | 14 |"]

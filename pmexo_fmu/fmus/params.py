@@ -3,7 +3,7 @@
 A :class:`Group` declares, once, which FMU parameter sets which field of one model
 dataclass (with a unit, a range, a description and its source), and derives from
 that one declaration the ports (start values: the dataclass defaults, TABLE I and
-the decisions D1-D24 of docs/model.md), the object an FMU builds from its
+the decisions D1-D25 of docs/model.md), the object an FMU builds from its
 parameters (:meth:`Group.build`), and the parameter values that give a host's
 object (:meth:`Group.values`). A field whose FMU form differs says how both ways:
 the choices ``ValveParams.model``, ``ForceParams.k_switch``,
