@@ -276,21 +276,24 @@ def trends(outcomes_list: Sequence[Outcome], reading: str = "default") -> list[d
 
     subjects, torques = map_layout(reading)
     cmap = compliance_map(o, pre, subjects, torques)
-    holds, judged = ordering_torques(cmap["mean"])
+    # judged as Fig 4 shows it: the window's RMS error itself; the extra over the relaxed run beside it
+    holds, judged = ordering_torques(cmap["window_rms"])
+    extra_holds, _ = ordering_torques(cmap["mean"])
     if not judged:
         verdict = "not enough runs"
     else:
         verdict = "reproduced" if holds == judged else ("in part" if holds else "not reproduced")
     who = "mean of S1-S5" if len(subjects) > 1 else f"subject {subjects[0]}"
     top = max(judged) if judged else None
-    text = ("ordering 180 > 270 > 360 kPa holds at " + _ranges(holds, judged) + f" of {_ranges(judged, judged)} "
-            f"({who})") if judged else "no obstruction runs"
+    text = ("window RMS ordered 180 > 270 > 360 kPa at " + _ranges(holds, judged) + f" of {_ranges(judged, judged)}, "
+            f"the extra over the relaxed run at {_ranges(extra_holds, judged)} ({who})") if judged else "no obstruction runs"
     if top is not None:
-        text += "; extra window RMS at " + f"{top:g} N m: " + _fmt_p({p: cmap['mean'][p][top] for p in (180, 270, 360)},
-                                                                       " deg")
+        text += "; window RMS at " + f"{top:g} N m: " + _fmt_p({p: cmap['window_rms'][p][top] for p in (180, 270, 360)},
+                                                                " deg")
     out.append(_trend(CLAIMS[1], verdict, {"compliance_map": cmap, "ordering_holds_at_nm": holds,
-                                          "judged_at_nm": judged}, text,
-                      "the controller trades the average pressure for the trajectory (D18)"))
+                                          "extra_ordering_holds_at_nm": extra_holds, "judged_at_nm": judged}, text,
+                      "where the average pressure leaves its set point (saturation=clip, D25) the set point does not "
+                      "set the compliance"))
 
     ft = frequency_table(o, pre)
     vals = list(ft.values())
@@ -436,7 +439,7 @@ def fig4_figure(o: dict, pre: str, reading: str, out_dir: str, stem: str) -> lis
             label = f"{FIG4_TORQUE:g} N m push" if h == "obstruct" else "relaxed"
             ax.set_title(f"({'ACE'[r] if c == 0 else 'BDF'[r]}) {p} kPa, {label}", fontsize=9)
             if rms:
-                ax.text(0.02, 0.04, f"window RMS {np.mean(rms):.1f} deg (mean)\n"
+                ax.text(0.02, 0.42, f"window RMS {np.mean(rms):.1f} deg (mean)\n"
                         f"average pressure within {max(dev):.0f} kPa of {p}", transform=ax.transAxes, fontsize=7.5,
                         va="bottom", bbox=dict(facecolor="white", alpha=0.8, lw=0))
             ax.grid(alpha=0.3)
@@ -502,6 +505,13 @@ def reproduce(out_dir: str, jobs: int | None = None, scheduler: str | None = Non
     os.makedirs(out_dir, exist_ok=True)
     write_table(outcomes, out_dir, "runs")
     figs = figures(outcomes, out_dir)
+    return write_report(outcomes, out_dir, readings, figs, wall, jobs, scheduler)
+
+
+def write_report(outcomes: Sequence[Outcome], out_dir: str, readings: Sequence[str], figs: dict,
+                 wall: float, jobs: int | None = None, scheduler: str | None = None) -> dict:
+    """Judge the trends of ``outcomes`` under ``readings``, draw the compliance map, and write
+    ``reproduce.json`` and ``report.md`` (beside the figures ``figs`` already drawn); return the report."""
     table = reading_table(outcomes, readings)
     tr = table.get("default") or trends(outcomes)
     authority = authority_table()
@@ -660,7 +670,7 @@ def _map_section(report: dict, o: dict) -> list[str]:
              "knee error in the obstruction window (60-72 % of the cycle) over the relaxed run's, mean of S1-S5.", "",
              "![compliance map](compliance_map.png)", "",
              "| torque (N m) | " + " | ".join(f"{p} kPa: extra RMS (deg) | {p} kPa: pressure off set point (kPa)"
-                                             for p in PRESSURES) + " | ordering 180 > 270 > 360 |",
+                                             for p in PRESSURES) + " | ordering 180 > 270 > 360: window RMS / extra |",
              "|---|" + "---|---|" * len(PRESSURES) + "---|"]
     for T in MAP_TORQUES:
         cells = []
@@ -669,8 +679,12 @@ def _map_section(report: dict, o: dict) -> list[str]:
             dev = cmap["p0_excursion"][p][T]
             cells.append(f"{d:.2f}" if d is not None else "n/a")
             cells.append(f"{dev:.0f}" if dev is not None else "n/a")
-        d = [cmap["mean"][p][T] for p in (180, 270, 360)]
-        order = "" if T == 0.0 or None in d else ("holds" if _decreasing(d) else "no")
+        order = ""
+        if T != 0.0:
+            d = [cmap["window_rms"][p][T] for p in (180, 270, 360)]
+            x = [cmap["mean"][p][T] for p in (180, 270, 360)]
+            order = ("n/a" if None in d else ("holds" if _decreasing(d) else "no")) + " / " + (
+                "n/a" if None in x else ("holds" if _decreasing(x) else "no"))
         lines.append(f"| {T:g} | " + " | ".join(cells) + f" | {order} |")
     lines += ["", f"**The paper's ordering holds at:** {t['summary']}.", "",
               "Torque authority (D18): the flexion torque the muscles can give beyond what the reference needs, at a "
