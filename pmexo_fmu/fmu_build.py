@@ -38,6 +38,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
 from . import __version__
@@ -281,19 +282,49 @@ def _loader_or_warn(dest: Path) -> Path | None:
         return None
 
 
-def source_digest() -> str:
-    """A digest of everything a built FMU carries from this package: FMUs built from
-    other sources are stale."""
+PYTHONFMU_DIR = Path(pythonfmu.__file__).resolve().parent
+"""pythonfmu's installed package: its Python runtime and its libraries go into every FMU."""
+
+
+def _files(root: Path) -> list[Path]:
+    files = sorted(root.rglob("*")) if root.is_dir() else [root]
+    return [f for f in files if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc"]
+
+
+def source_digest(package_dir: str | os.PathLike = PACKAGE_DIR, pythonfmu_dir: str | os.PathLike = PYTHONFMU_DIR,
+                  python: str | None = None) -> str:
+    """A digest of everything that goes into an FMU: the build code (this module, with its
+    unit table and entry script), the loader's source, the files of this package the FMU
+    carries, pythonfmu's version and the files of it the FMU carries (its Python runtime and
+    its libraries), and the Python version (``python``, "3.11"; by default the running
+    one's). FMUs built with another digest are stale."""
+    package_dir, pythonfmu_dir = Path(package_dir), Path(pythonfmu_dir)
     h = hashlib.sha256()
-    h.update(LOADER_SOURCE.read_bytes())
+
+    def add(label: str, data: bytes) -> None:
+        h.update(f"{label}\0{len(data)}\0".encode())
+        h.update(data)
+
+    add("python", (python or f"{sys.version_info.major}.{sys.version_info.minor}").encode())
+    add("pythonfmu", pythonfmu_version(pythonfmu_dir).encode())
+    for f in _files(pythonfmu_dir):
+        if (f.suffix == ".py" and f.parent == pythonfmu_dir) or f.is_relative_to(pythonfmu_dir / "resources"):
+            add(f"pythonfmu/{f.relative_to(pythonfmu_dir)}", f.read_bytes())
+    add("fmu_build.py", (package_dir / "fmu_build.py").read_bytes())
+    add("native/loader.c", (package_dir / "native" / "loader.c").read_bytes())
     for name in _BUNDLED:
-        src = PACKAGE_DIR / name
-        files = sorted(src.rglob("*")) if src.is_dir() else [src]
-        for f in files:
-            if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc":
-                h.update(str(f.relative_to(PACKAGE_DIR)).encode())
-                h.update(f.read_bytes())
+        for f in _files(package_dir / name):
+            add(str(f.relative_to(package_dir)), f.read_bytes())
     return h.hexdigest()[:16]
+
+
+def pythonfmu_version(pythonfmu_dir: str | os.PathLike = PYTHONFMU_DIR) -> str:
+    """The version of the pythonfmu in ``pythonfmu_dir`` (from its ``_version.py``)."""
+    text = (Path(pythonfmu_dir) / "_version.py").read_text()
+    m = re.search(r"__version__\s*=\s*['\"]([^'\"]+)['\"]", text)
+    if not m:
+        raise BuildError(f"pythonfmu in {pythonfmu_dir}: no __version__ in _version.py")
+    return m.group(1)
 
 
 def built_digest(fmu_path: str | os.PathLike) -> str | None:

@@ -1,0 +1,72 @@
+"""The build cache's digest covers everything that goes into an FMU.
+
+``ensure_fmus`` and the API's cache folder (``fmus-<digest>``) reuse FMUs whose recorded
+digest equals :func:`~pmexo_fmu.fmu_build.source_digest`: a change in any input of the
+build (its code and unit table, the loader, the model, pythonfmu, the Python version)
+must give another digest, and so a rebuild.
+"""
+
+import shutil
+
+import pytest
+
+from pmexo_fmu import fmu_build
+from pmexo_fmu.fmu_build import PACKAGE_DIR, PYTHONFMU_DIR, built_digest, ensure_fmus, source_digest
+
+_IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc")
+
+
+def _edit(path, old: str, new: str) -> None:
+    text = path.read_text()
+    assert text.count(old) == 1, f"{old!r} is not once in {path}"
+    path.write_text(text.replace(old, new))
+
+
+@pytest.fixture
+def package_copy(tmp_path):
+    dest = tmp_path / "pmexo_fmu"
+    shutil.copytree(PACKAGE_DIR, dest, ignore=_IGNORE)
+    assert source_digest(dest) == source_digest()  # the copy is the same input
+    return dest
+
+
+EDITS = {
+    "a unit factor of the build": ("fmu_build.py", '"bar": ({"kg": 1, "m": -1, "s": -2}, 1.0e5, {})',
+                                   '"bar": ({"kg": 1, "m": -1, "s": -2}, 1.0e4, {})'),
+    "the entry script": ("fmu_build.py", "pythonfmu imports it", "pythonfmu loads it"),
+    "the loader": ("native/loader.c", "#define REAL_LIBRARY", "/* edited */\n#define REAL_LIBRARY"),
+    "the model": ("model/load.py", "\n", "\n# edited\n"),
+    "the gait data": ("data/knee_flexion_normative.csv", "\n", "\n\n"),
+}
+
+
+@pytest.mark.parametrize("what", sorted(EDITS))
+def test_the_digest_changes_with_each_part_of_the_build(what, package_copy):
+    path, old, new = EDITS[what]
+    target = package_copy / path
+    text = target.read_text()
+    target.write_text(text.replace(old, new, 1))
+    assert source_digest(package_copy) != source_digest()
+
+
+def test_the_digest_changes_with_pythonfmu_and_the_python_version(tmp_path):
+    copy = tmp_path / "pythonfmu"
+    shutil.copytree(PYTHONFMU_DIR, copy, ignore=_IGNORE)
+    assert source_digest(pythonfmu_dir=copy) == source_digest()
+    _edit(copy / "_version.py", fmu_build.pythonfmu_version(), "0.7.1")
+    assert source_digest(pythonfmu_dir=copy) != source_digest()
+    assert source_digest(python="3.12") != source_digest(python="3.11")
+
+
+def test_ensure_fmus_rebuilds_what_a_change_of_the_build_code_made_stale(package_copy, tmp_path, monkeypatch):
+    out = tmp_path / "fmus"
+    fmu = ensure_fmus(out, ["HumanTorque"])[0]
+    first = fmu.read_bytes()
+    assert ensure_fmus(out, ["HumanTorque"])[0].read_bytes() == first  # current: reused
+    # the build code changes (a unit factor), nothing of the model does
+    path, old, new = EDITS["a unit factor of the build"]
+    _edit(package_copy / path, old, new)
+    changed = source_digest(package_copy)
+    monkeypatch.setattr(fmu_build, "source_digest", lambda: changed)
+    ensure_fmus(out, ["HumanTorque"])
+    assert built_digest(fmu) == changed and fmu.read_bytes() != first  # rebuilt
