@@ -28,7 +28,7 @@ from .rundir import Interrupted, StopRequest, json_safe
 from .runner import ENGINES, USER_ERRORS, run_scenario, run_ssp
 from .scenarios import SCENARIOS, build, describe
 from .sweep import parse_grid, sweep
-from .validate import validate
+from .validate import python_support, validate
 
 
 def _parse_sets(items: list[str]) -> dict[str, str]:
@@ -138,7 +138,8 @@ def _validate(args) -> int:
         problems = validate(path)
         args.result[path] = problems
         total += len(problems)
-        print(f"{path}: {'ok' if not problems else f'{len(problems)} problem(s)'}")
+        support = python_support(path) if os.path.isfile(path) else None
+        print(f"{path}: {'ok' if not problems else f'{len(problems)} problem(s)'}" + (f" ({support})" if support else ""))
         for p in problems:
             print(f"  - {p}")
     return min(total, 125)

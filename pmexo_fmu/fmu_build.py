@@ -3,7 +3,10 @@
 ``build_fmus(out_dir)`` writes ``<out_dir>/<Name>.fmu`` for every FMU. Each FMU
 carries a minimal copy of this package (the standard-library model and the FMU
 classes, with the normative gait data) and pythonfmu's own runtime, so any host
-with a Python 3 interpreter runs it without pmexo-fmu installed.
+with a Python 3.8 to 3.13 (:data:`PYTHON_RANGE`) runs it without pmexo-fmu installed.
+Its entry module imports that copy from the FMU's own resources folder under a name
+private to the folder (:func:`entry_script`), so that FMUs of any builds run side by
+side in one interpreter, and beside a host's own ``pmexo_fmu``.
 
 pythonfmu writes no units, ranges, dependencies or initial unknowns; the build
 adds them from each class's declared ports: ``UnitDefinitions`` (with display
@@ -191,16 +194,143 @@ def complete_model_description(xml: bytes, cls) -> bytes:
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
-_SCRIPT = """\
-\"\"\"FMU entry module: pythonfmu imports it and instantiates the one slave class it names.\"\"\"
-from pmexo_fmu.fmus.{module} import {name}
+PYTHON_RANGE = ((3, 8), (3, 13))
+"""The Python versions a built FMU runs on (lowest, highest), whichever one it was built
+with: pythonfmu 0.7.0's runtime needs 3.8 (``typing.Literal``), and 3.13 is the newest
+tested. The loader and the entry module refuse any other with a message."""
 
-# pythonfmu 0.7.0 re-runs this file on every instantiation and then releases one
-# reference to this module's namespace that it never took. Taking one here on
-# every run keeps the namespace alive, so that any number of instances can be
-# created and freed in one process.
-globals().setdefault("_namespace_refs", []).append(globals())
+_SCRIPT = '''\
+"""Entry module of the @NAME@ FMU (pmexo-fmu @VERSION@, build @DIGEST@).
+
+pythonfmu 0.7.0 imports this module by the name in slavemodule.txt, runs this file again
+in its namespace at every instantiation (with the FMU's resources folder just put first on
+sys.path), and takes the slave class the file defines. Every pythonfmu FMU of a process
+shares one interpreter, so the class comes from the package this FMU carries, imported
+from its own resources folder under a name private to that folder: never a pmexo_fmu the
+host has (installed, on sys.path, or carried by another FMU). pythonfmu's runtime is the
+FMU's own copy too, unless the process's pythonfmu is the same files. The resources
+folder is taken off sys.path again, so that it does not shadow the host's imports.
 """
+import sys
+
+if not @LOWEST@ <= tuple(sys.version_info[:2]) <= @HIGHEST@:
+    raise ImportError("the @NAME@ FMU (pmexo-fmu @VERSION@) runs on Python @RANGE@; this process runs "
+                      "Python %s" % sys.version.split()[0])
+
+
+def _pmexo_slave_class(first):
+    """The slave class from the package in the resources folder being instantiated."""
+    import importlib
+    import importlib.machinery
+    import importlib.util
+    import os
+
+    entry = "@ENTRY@"
+    here = None
+    if not first and sys.path:  # pythonfmu has just put the resources folder first
+        try:
+            with open(os.path.join(sys.path[0], "slavemodule.txt")) as fh:
+                if fh.read().strip() == entry:
+                    here = sys.path.pop(0)
+        except (OSError, TypeError):
+            pass
+    if here is None:  # imported: the folder of this file
+        here = os.path.dirname(os.path.abspath(__file__))
+    folder = os.path.realpath(here)
+    namespace = globals()
+    copies = namespace.setdefault("_pmexo_copies", [])
+    for record in list(copies):
+        if not os.path.isdir(record[0]):  # its FMU was unzipped in a folder since removed
+            copies.remove(record)
+            for name in [n for n in sys.modules if n == record[1] or n.startswith(record[1] + ".")
+                         or n.startswith(record[1] + "_pythonfmu")]:
+                del sys.modules[name]
+        elif record[0] == folder:
+            return record[2]
+
+    def same_runtime(runtime):
+        loaded = sys.modules.get("pythonfmu")
+        origin = getattr(loaded, "__file__", None)
+        if loaded is None:
+            spec = importlib.machinery.PathFinder.find_spec(
+                "pythonfmu", [p for p in sys.path if isinstance(p, str) and os.path.realpath(p or ".") != folder])
+            origin = spec.origin if spec is not None else None
+        if not origin:
+            return False
+        theirs = os.path.dirname(origin)
+        for name in os.listdir(runtime):
+            if name.endswith(".py"):
+                try:
+                    with open(os.path.join(runtime, name), "rb") as a, open(os.path.join(theirs, name), "rb") as b:
+                        if a.read() != b.read():
+                            return False
+                except OSError:
+                    return False
+        return True
+
+    def package(name, path):
+        spec = importlib.util.spec_from_file_location(name, os.path.join(path, "__init__.py"),
+                                                      submodule_search_locations=[path])
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+        return module
+
+    base, n = "_pmexo_fmu_@DIGEST@_@SNAKE@", 1
+    while "%s_%d" % (base, n) in sys.modules:
+        n += 1
+    private = "%s_%d" % (base, n)
+    runtime = os.path.join(folder, "pythonfmu")
+    own_runtime = os.path.isfile(os.path.join(runtime, "__init__.py")) and not same_runtime(runtime)
+    saved = {}
+    if own_runtime:  # the FMU's pythonfmu under its own name while the package imports it
+        saved = dict((n, sys.modules.pop(n)) for n in list(sys.modules) if n == "pythonfmu" or n.startswith("pythonfmu."))
+    try:
+        if own_runtime:
+            package("pythonfmu", runtime)
+        package(private, os.path.join(folder, "pmexo_fmu"))
+        cls = getattr(importlib.import_module(private + ".fmus.@MODULE@"), "@NAME@")
+    except BaseException:
+        for name in [n for n in sys.modules if n == private or n.startswith(private + ".")]:
+            del sys.modules[name]
+        raise
+    finally:
+        if own_runtime:
+            own = dict((n, sys.modules.pop(n)) for n in list(sys.modules) if n == "pythonfmu" or n.startswith("pythonfmu."))
+            sys.modules.update(saved)
+            sys.modules.update((private + "_" + n, m) for n, m in own.items())
+    copies.append((folder, private, cls))
+    return cls
+
+
+@NAME@ = _pmexo_slave_class(globals() is locals())
+globals()["@NAME@"] = @NAME@  # pythonfmu takes the class from the module
+
+# pythonfmu 0.7.0 releases, after each run of this file, one reference to this module's
+# namespace that it never took. Taking one here on every run keeps the namespace alive,
+# so that any number of instances can be created and freed in one process.
+globals().setdefault("_namespace_refs", []).append(globals())
+'''
+
+
+def entry_module(name: str, digest: str) -> str:
+    """The name of an FMU's entry module: unique to the model and the build (pythonfmu
+    imports it by name, and one interpreter holds one module of a name)."""
+    return f"pmexo_{_snake(name)}_fmu_{digest}"
+
+
+def python_range_text() -> str:
+    """The supported Python versions as text: "3.8 to 3.13"."""
+    (a, b), (c, d) = PYTHON_RANGE
+    return f"{a}.{b} to {c}.{d}"
+
+
+def entry_script(name: str, digest: str) -> str:
+    """The source of the FMU ``name``'s entry module for a build of ``digest``."""
+    fields = {"@NAME@": name, "@MODULE@": FMU_CLASSES[name], "@SNAKE@": _snake(name), "@DIGEST@": digest,
+              "@ENTRY@": entry_module(name, digest), "@VERSION@": __version__, "@LOWEST@": repr(PYTHON_RANGE[0]),
+              "@HIGHEST@": repr(PYTHON_RANGE[1]), "@RANGE@": python_range_text()}
+    return re.sub("|".join(fields), lambda m: fields[m.group(0)], _SCRIPT)
 
 
 def _stage_package(dest: Path) -> Path:
@@ -243,11 +373,13 @@ def libpython() -> str:
 
 
 def compile_loader(dest: str | os.PathLike, python_version: str | None = None,
-                   libpython_path: str | None = None) -> Path:
+                   libpython_path: str | None = None, python_range=PYTHON_RANGE) -> Path:
     """Compile the FMU loader into ``dest``; raise :class:`BuildError` if it cannot be.
 
     ``python_version`` ("3.11") and ``libpython_path`` default to the running
-    interpreter's: the loader looks for that version's libpython."""
+    interpreter's: the loader looks for that version's libpython first, then for the
+    other versions of ``python_range`` (((3, 8), (3, 13)): lowest and highest), and
+    refuses a host's Python outside that range."""
     if not (sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")):
         raise BuildError(f"the loader is built for linux64 only, not {sys.platform} {platform.machine()}")
     cc = c_compiler()
@@ -255,12 +387,16 @@ def compile_loader(dest: str | os.PathLike, python_version: str | None = None,
         raise BuildError("no C compiler found (set CC, or install cc, gcc or clang)")
     version = python_version or f"{sys.version_info.major}.{sys.version_info.minor}"
     lib = libpython() if libpython_path is None else libpython_path
+    (lo_major, lo_minor), (hi_major, hi_minor) = python_range
+    if not (lo_major == hi_major == 3 and 0 <= lo_minor <= hi_minor):
+        raise BuildError(f"the loader's Python range {python_range!r} is not a range of Python 3 versions")
     for text in (version, lib):
         if '"' in text or "\\" in text:
             raise BuildError(f"cannot build the loader for {text!r}: quotes or backslashes in the name")
     dest = Path(dest)
     cmd = [cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", f'-DPMEXO_PY_VERSION="{version}"',
-           f'-DPMEXO_LIBPYTHON="{lib}"', "-o", str(dest), str(LOADER_SOURCE), "-ldl", "-lpthread"]
+           f'-DPMEXO_LIBPYTHON="{lib}"', f"-DPMEXO_PY_MIN={lo_minor}", f"-DPMEXO_PY_MAX={hi_minor}",
+           "-o", str(dest), str(LOADER_SOURCE), "-ldl", "-lpthread"]
     try:
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     except (OSError, subprocess.TimeoutExpired) as exc:
@@ -371,12 +507,10 @@ def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
         if loader is True:
             loader = _loader_or_warn(tmp / "loader.so")
         linux_lib = f"binaries/linux64/{name}.so"
-        scripts = tmp / "scripts"
-        scripts.mkdir()
-        # A script name unique to each FMU: pythonfmu imports it by name, and two
-        # FMUs with the same script name collide in one process (pythonfmu #228).
-        script = scripts / f"pmexo_{_snake(name)}_fmu.py"
-        script.write_text(_SCRIPT.format(module=FMU_CLASSES[name], name=name))
+        # Beside the package, as in the FMU's resources: the entry module imports the
+        # package from its own folder (pythonfmu imports it while it builds).
+        script = pkg.parent / f"{entry_module(name, digest)}.py"
+        script.write_text(entry_script(name, digest))
         raw = tmp / "raw"
         try:
             built = FmuBuilder.build_FMU(script, dest=raw / f"{name}.fmu", project_files=[pkg])
@@ -395,7 +529,9 @@ def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
                 zout.writestr("resources/pmexo_build.json", json.dumps({
                     "model": name, "version": __version__, "digest": digest,
                     "linux64_loader": bool(loader),
-                    "python": f"{sys.version_info.major}.{sys.version_info.minor}"}))
+                    "python": f"{sys.version_info.major}.{sys.version_info.minor}",
+                    "python_range": [".".join(map(str, v)) for v in PYTHON_RANGE],
+                    "entry_module": entry_module(name, digest)}))
         tmp_dest = dest.with_suffix(".fmu.part")
         tmp_dest.write_bytes(buf.getvalue())
         os.replace(tmp_dest, dest)

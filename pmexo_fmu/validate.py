@@ -11,6 +11,7 @@ The project's checks, on any FMI 2.0 FMU (not only pmexo's):
 
 from __future__ import annotations
 
+import json
 import os
 import xml.etree.ElementTree as ET
 import zipfile
@@ -50,6 +51,19 @@ def project_checks(fmu_path: str) -> list[str]:
     if de is None or de.get("stepSize") is None:
         problems.append("no DefaultExperiment with a stepSize")
     return problems
+
+
+def python_support(fmu_path: str) -> str | None:
+    """For an FMU built by pmexo: the Python versions it runs on and the one it was built
+    with ("runs on Python 3.8 to 3.13, built with 3.11"), from its ``pmexo_build.json``;
+    None for other FMUs (or FMUs built before the range was recorded)."""
+    try:
+        with zipfile.ZipFile(fmu_path) as z:
+            info = json.loads(z.read("resources/pmexo_build.json"))
+        lowest, highest = info["python_range"]
+        return f"runs on Python {lowest} to {highest}, built with {info['python']}"
+    except (OSError, KeyError, ValueError, TypeError, zipfile.BadZipFile):
+        return None
 
 
 def validate(fmu_path: str) -> list[str]:

@@ -2,6 +2,13 @@
 
 from __future__ import annotations
 
+import glob
+import os
+import re
+import shutil
+import subprocess
+import sys
+
 
 class InProcess:
     """A slave class instantiated in this process, driven by variable name.
@@ -134,3 +141,26 @@ def mock_backend(models: dict, calls: list):
         return MockInstance(component, models[component.fmu](), calls)
 
     return instantiate, describe
+
+
+def python_version_of(exe: str) -> str | None:
+    try:
+        r = subprocess.run([exe, "-c", "import sys; print('%d.%d' % sys.version_info[:2])"], capture_output=True,
+                           text=True, timeout=60)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return r.stdout.strip() if r.returncode == 0 and re.fullmatch(r"\d+\.\d+", r.stdout.strip()) else None
+
+
+def pythons_on_machine() -> dict[str, str]:
+    """Python version -> interpreter, for every Python 3 on this machine: the running one's
+    base interpreter, pyenv's versions and each python3.X on PATH."""
+    found = {f"{sys.version_info.major}.{sys.version_info.minor}": getattr(sys, "_base_executable", None) or sys.executable}
+    pyenv = os.environ.get("PYENV_ROOT") or os.path.expanduser("~/.pyenv")
+    candidates = sorted(glob.glob(os.path.join(pyenv, "versions", "*", "bin", "python3")))
+    candidates += [p for p in (shutil.which(f"python3.{m}") for m in range(30)) if p]
+    for exe in candidates:
+        v = python_version_of(exe)
+        if v and v.startswith("3.") and v not in found:
+            found[v] = exe
+    return found

@@ -33,7 +33,7 @@ def package_copy(tmp_path):
 EDITS = {
     "a unit factor of the build": ("fmu_build.py", '"bar": ({"kg": 1, "m": -1, "s": -2}, 1.0e5, {})',
                                    '"bar": ({"kg": 1, "m": -1, "s": -2}, 1.0e4, {})'),
-    "the entry script": ("fmu_build.py", "pythonfmu imports it", "pythonfmu loads it"),
+    "the entry script": ("fmu_build.py", "globals()[\"@NAME@\"] = @NAME@", "globals()[\"@NAME@\"] = (@NAME@)"),
     "the loader": ("native/loader.c", "#define REAL_LIBRARY", "/* edited */\n#define REAL_LIBRARY"),
     "the model": ("model/load.py", "\n", "\n# edited\n"),
     "the gait data": ("data/knee_flexion_normative.csv", "\n", "\n\n"),

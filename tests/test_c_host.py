@@ -7,6 +7,7 @@ libpython. The closed loop of ``gait`` matches the orchestrator's tick for tick.
 """
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -19,9 +20,11 @@ from fmpy import read_model_description
 
 from orchestration.master import Execution
 from pmexo_fmu.cosim import StepSizes, run_cosim, scenario_system
-from pmexo_fmu.fmu_build import build_fmu, compile_loader, libpython
+from pmexo_fmu.fmu_build import PYTHON_RANGE, build_fmu, compile_loader, libpython
 from pmexo_fmu.fmus import FMU_CLASSES
 from pmexo_fmu.scenarios import build
+
+from helpers import pythons_on_machine
 
 CC = shutil.which("cc") or shutil.which("gcc")
 HERE = Path(__file__).parent
@@ -119,15 +122,17 @@ def test_every_fmu_loads_and_steps_in_a_c_host_with_no_environment(name, fmu_dir
 
 
 def test_without_a_suitable_python_instantiate_fails_and_logs_what_it_tried(host, tmp_path):
-    # A loader built for a Python that does not exist, so that nothing it tries succeeds.
-    loader = compile_loader(tmp_path / "loader.so", python_version="3.99", libpython_path="/nonexistent/libpython3.99.so.1.0")
+    # A loader built for a Python that does not exist, and supporting only that one, so
+    # that nothing it tries succeeds.
+    loader = compile_loader(tmp_path / "loader.so", python_version="3.99", libpython_path="/nonexistent/libpython3.99.so.1.0",
+                            python_range=((3, 99), (3, 99)))
     fmu = build_fmu("KneeLoad", tmp_path / "fmus", loader=loader)
     plan = tmp_path / "plan.txt"
     plan.write_text(_fmu_line("knee", fmu, tmp_path) + "\nslots 1\nrun 0.001 1 1\n")
     r = subprocess.run([str(host), str(plan)], capture_output=True, text=True, env=CLEAN_ENV, timeout=120)
     assert r.returncode == 3
     # logged through the host's logger, as an error of the instance, saying what was looked for
-    assert "[knee 3 logStatusError] no Python 3.99 found" in r.stderr
+    assert "[knee 3 logStatusError] no Python 3.99 to 3.99 found" in r.stderr
     assert "/nonexistent/libpython3.99.so.1.0" in r.stderr and "libpython3.99.so.1.0:" in r.stderr
     assert "fmi2Instantiate returned NULL" in r.stderr
 
@@ -174,3 +179,64 @@ def test_the_loader_removes_pythonfmus_use_after_free_at_exit(fmu_dir, tmp_path)
     plain = build_fmu("KneeLoad", tmp_path / "plain", loader=None)
     assert _exit_errors(plain, tmp_path) >= 1
     assert _exit_errors(Path(fmu_dir) / "KneeLoad.fmu", tmp_path) == 0
+
+
+def _libpython_of(exe: str) -> str | None:
+    code = ("import os, sysconfig; v = sysconfig.get_config_var; "
+            "print(os.path.join(v('LIBDIR') or '', v('INSTSONAME') or ''))")
+    r = subprocess.run([exe, "-c", code], capture_output=True, text=True, timeout=60)
+    path = r.stdout.strip()
+    return path if r.returncode == 0 and ".so" in path and os.path.isfile(path) else None
+
+
+def _findable_without_help(version: str) -> bool:
+    """Whether the loader finds Python ``version`` under CLEAN_ENV on its own (its PATH, the
+    dynamic linker's cache)."""
+    cache = subprocess.run(["ldconfig", "-p"], capture_output=True, text=True).stdout if shutil.which("ldconfig") else ""
+    on_path = any(os.path.exists(os.path.join(d, f"python{version}")) for d in CLEAN_ENV["PATH"].split(":"))
+    return on_path or f"libpython{version}.so.1.0" in cache
+
+
+def test_a_c_host_without_the_builders_python_takes_another_says_which_and_runs(fmu_dir, host, tmp_path):
+    """A machine that lacks the Python the FMUs were built with: the loader is built for a
+    supported version this machine's loader search cannot find, and another supported
+    Python 3 (with its shared library) is put on PATH. The closed loop runs on that one and
+    matches the orchestrator."""
+    lowest, highest = PYTHON_RANGE
+    versions = [f"3.{m}" for m in range(lowest[1], highest[1] + 1)]
+    pythons = pythons_on_machine()
+    usable = {v: pythons[v] for v in versions if v in pythons and _libpython_of(pythons[v])}
+    missing = [v for v in versions if not _findable_without_help(v)]
+    if not usable or not missing:
+        pytest.skip(f"needs a supported Python 3 with a shared library ({sorted(usable)} found) and a supported "
+                    f"version the loader cannot find here ({missing} absent)")
+    built_for = missing[0]
+    other = max((v for v in usable if v != built_for), key=lambda v: int(v.split(".")[1]), default=None)
+    if other is None:
+        pytest.skip(f"no supported Python 3 other than {built_for} with a shared library on this machine")
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    os.symlink(pythons[other], bin_dir / f"python{other}")
+    env = {"PATH": f"{bin_dir}:{CLEAN_ENV['PATH']}"}
+    loader = compile_loader(tmp_path / "loader.so", python_version=built_for,
+                            libpython_path=f"/nonexistent/libpython{built_for}.so.1.0")
+
+    setup = build("assist", {}, 1.0)
+    system = scenario_system(setup, str(fmu_dir), StepSizes())
+    plan = _plan(system, tmp_path, ["knee.theta", "controller.U_F"], every=10)
+    for c in system.components:  # the unzipped FMUs the plan names get the loader built for the missing Python
+        model = read_model_description(c.fmu).coSimulation.modelIdentifier
+        shutil.copy(loader, tmp_path / Path(c.fmu).stem / "binaries" / "linux64" / f"{model}.so")
+    r = subprocess.run([str(host), plan], capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    took = re.findall(rf"logStatusWarning\] took Python (3\.\d+) \(([^)]+)\): Python {re.escape(built_for)}, which "
+                      r"this FMU was built with, was not found", r.stderr)
+    assert len(took) == 1, r.stderr[-3000:]  # said once, by the instance that loaded it
+    version, library = took[0]
+    assert version != built_for and version in versions and os.path.isfile(library)
+    assert version == other or _findable_without_help(version)  # the newest it could find
+    c_rows = np.array([[float(x) for x in line.split()] for line in r.stdout.split("\n") if line])
+    ref = run_cosim(setup, str(fmu_dir), build=False)
+    assert c_rows.shape[0] == len(ref["time"]) == 101
+    np.testing.assert_allclose(c_rows[:, 1], ref["knee.theta"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(c_rows[:, 2], ref["controller.U_F"], rtol=0, atol=1e-6)

@@ -240,7 +240,8 @@ def test_many_instances_of_one_fmu_in_one_process(fmu_dir):
 
 
 def test_fmus_carry_their_own_model(fmu_dir, tmp_path):
-    """With pmexo-fmu hidden from the host interpreter, the FMU imports the model it carries."""
+    """With pmexo-fmu hidden from the host interpreter, the FMU imports the model it carries,
+    under a private name, and leaves the host's names (and sys.path) as they were."""
     code = f"""
 import sys
 sys.meta_path[:] = [f for f in sys.meta_path if "pmexo" not in repr(f).lower() and "editable" not in repr(f).lower()]
@@ -250,16 +251,18 @@ try:
     raise SystemExit("pmexo_fmu is still importable from the host")
 except ImportError:
     pass
+path = list(sys.path)
 from fmpy import simulate_fmu
 r = simulate_fmu({str(fmu_dir / 'KneeLoad.fmu')!r}, stop_time=0.1, step_size=0.001, start_values={{'theta_start': 0.5}})
-import pmexo_fmu
-print(pmexo_fmu.__file__)
+print("pmexo_fmu" in sys.modules, sys.path == path)
+print(*[m.__file__ for n, m in sys.modules.items() if n.startswith("_pmexo_fmu_") and "." not in n])
 print(r['theta'][-1])
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
-    origin, theta = r.stdout.split()
-    assert "resources" in origin  # the copy inside the unzipped FMU
+    names, origin, theta = r.stdout.splitlines()
+    assert names == "False True"  # no pmexo_fmu for the host, no FMU folder left on sys.path
+    assert origin.endswith("/resources/pmexo_fmu/__init__.py")  # the copy inside the unzipped FMU
     assert float(theta) < 0.5  # gravity pulled it down
 
 
@@ -271,6 +274,9 @@ def test_cli_build_and_validate(tmp_path, capsys):
     assert main(["validate", str(tmp_path / "KneeLoad.fmu"), str(tmp_path / "HumanTorque.fmu")]) == 0
     out = capsys.readouterr().out
     assert "KneeLoad.fmu: ok" in out and "HumanTorque.fmu: ok" in out
+    # the Python versions the FMU runs on, and the one it was built with
+    built = f"{sys.version_info.major}.{sys.version_info.minor}"
+    assert f"KneeLoad.fmu: ok (runs on Python 3.8 to 3.13, built with {built})" in out
     assert main(["build", "--out", str(tmp_path), "Pump"]) == 2
     assert "unknown FMU 'Pump'" in capsys.readouterr().err
     assert main(["validate", str(tmp_path / "missing.fmu")]) == 1

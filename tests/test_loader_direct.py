@@ -17,6 +17,7 @@ from types import SimpleNamespace
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
+from pythonfmu import Fmi2Slave
 
 from orchestration.fmi import _LIVE, _callbacks, unzipped
 from pmexo_fmu.fmus import FMU_CLASSES, fmu_class
@@ -152,11 +153,14 @@ class Boom(BaseException):
     """Escapes a slave's own error handling, as an interrupt would."""
 
 
-def _slave_named(instance_name: str) -> PmexoSlave:
+def _slave_named(instance_name: str):
+    """The slave of an instance. An FMU runs the copy of the package it carries, under a
+    private name, so its slaves are instances of that copy's PmexoSlave, not of this process's."""
     import gc
 
-    found = [o for o in gc.get_objects() if isinstance(o, PmexoSlave) and o.instance_name == instance_name]
-    assert len(found) == 1
+    found = [o for o in gc.get_objects() if isinstance(o, Fmi2Slave) and getattr(o, "instance_name", None) == instance_name]
+    assert len(found) == 1 and [c.__name__ for c in type(found[0]).__mro__ if c.__name__ == "PmexoSlave"]
+    assert not isinstance(found[0], PmexoSlave)
     return found[0]
 
 
@@ -193,12 +197,16 @@ def test_a_slave_that_is_not_the_only_one_constructed_is_not_taken(fmu_dir, monk
     """Two registrations during one fmi2Instantiate (a slave that makes another) leave it
     unclear which one pythonfmu calls: the loader takes neither, and every call goes
     through pythonfmu's library, with the same answers."""
-    from pmexo_fmu.fmus import base
-
-    once = base._hand_to_loader
-    monkeypatch.setattr(base, "_hand_to_loader", lambda slave: (once(slave), once(slave)))
     fmu = str(fmu_dir / "MuscleForce.fmu")
     cls = fmu_class("MuscleForce")
+    first = Opened(fmu, "force-first", True)  # imports the FMU's copy of the package
+    try:
+        assert first.direct()
+        base = sys.modules[type(_slave_named("force-first")).__module__.rsplit(".", 1)[0] + ".base"]
+    finally:
+        first.close()
+    once = base._hand_to_loader
+    monkeypatch.setattr(base, "_hand_to_loader", lambda slave: (once(slave), once(slave)))
     twice, plain = Opened(fmu, "force-twice", True), Opened(fmu, "force-plain", False)
     try:
         assert not twice.direct()

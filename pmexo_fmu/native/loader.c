@@ -6,13 +6,17 @@
  * (a simulation tool, a test bench) that dlopens the FMU gets "undefined symbol".
  *
  * This loader exports the FMI 2.0 functions. At the first fmi2Instantiate it
- *   1. uses the Python already in the process if there is one, or else loads the
- *      shared libpython of the version the FMU was built for, with global symbols,
- *      trying in order: $PYTHONHOME/lib, the interpreter the FMU was built with,
- *      each python3.X on PATH, and the dynamic linker's own search;
- *   2. tells that interpreter where its home is (the prefix holding lib/python3.X/os.py
+ *   1. uses the Python already in the process if there is one (refusing, with a
+ *      message, a version outside PMEXO_PY_MIN..PMEXO_PY_MAX), or else loads a shared
+ *      libpython with global symbols: the version the FMU was built with, else each other
+ *      supported version, newest first; for each version trying in order $PYTHONHOME/lib,
+ *      the interpreter the FMU was built with (for its version), each python3.X on PATH,
+ *      and the dynamic linker's own search;
+ *   2. says through the host's logger which Python it took (a warning when it is not
+ *      the build's version; otherwise a message when logging is on);
+ *   3. tells that interpreter where its home is (the prefix holding lib/python3.X/os.py
  *      above the library found), unless PYTHONHOME is set or Python already runs;
- *   3. loads pythonfmu's library beside this file and forwards every call to it,
+ *   4. loads pythonfmu's library beside this file and forwards every call to it,
  *      except the three a co-simulation makes at every step (below).
  * When no suitable Python is found, fmi2Instantiate logs what it tried through the
  * host's logger and returns NULL.
@@ -35,8 +39,8 @@
  * pythonfmu's instance.
  *
  * Built by `pmexo build` with the machine's C compiler:
- *   cc -shared -fPIC -O2 -fvisibility=hidden -DPMEXO_PY_VERSION='"3.11"'
- *      -DPMEXO_LIBPYTHON='"/prefix/lib/libpython3.11.so.1.0"' loader.c -ldl -lpthread
+ *   cc -shared -fPIC -O2 -fvisibility=hidden -DPMEXO_PY_VERSION='"3.11"' -DPMEXO_PY_MIN=8
+ *      -DPMEXO_PY_MAX=13 -DPMEXO_LIBPYTHON='"/prefix/lib/libpython3.11.so.1.0"' loader.c -ldl -lpthread
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -58,7 +62,9 @@
 #define PMEXO_LIBPYTHON ""
 #endif
 #define REAL_LIBRARY "libpythonfmu-export.so"
-#define SONAME "libpython" PMEXO_PY_VERSION ".so.1.0"
+#ifndef PMEXO_PY_MIN
+#error "define PMEXO_PY_MIN and PMEXO_PY_MAX, the supported minor versions of Python 3, e.g. -DPMEXO_PY_MIN=8"
+#endif
 
 #define EXPORT __attribute__((visibility("default")))
 
@@ -90,7 +96,7 @@ static void *real_library;
 extern int __cxa_atexit(void (*)(void *), void *, void *);
 static char python_home[PATH_MAX];
 
-enum { fmi2OK = 0, fmi2Discard = 2, fmi2Fatal = 4 };
+enum { fmi2OK = 0, fmi2Warning = 1, fmi2Discard = 2, fmi2Fatal = 4 };
 enum { fmi2LastSuccessfulTime = 2, fmi2Terminated = 3 };
 
 /* -- the part of Python's C API the step calls use: functions (no macros, no struct
@@ -253,8 +259,8 @@ static int is_file(const char *path) {
     return stat(path, &st) == 0 && S_ISREG(st.st_mode);
 }
 
-/* The prefix above `library` that holds lib/python3.X/os.py, or "" when there is none. */
-static void home_of(const char *library, char *home, size_t size) {
+/* The prefix above `library` that holds lib/python<version>/os.py, or "" when there is none. */
+static void home_of(const char *library, const char *version, char *home, size_t size) {
     char dir[PATH_MAX], probe[PATH_MAX + 64];
     home[0] = '\0';
     if (!realpath(library, dir)) return;
@@ -262,7 +268,7 @@ static void home_of(const char *library, char *home, size_t size) {
         char *slash = strrchr(dir, '/');
         if (!slash || slash == dir) return;
         *slash = '\0';
-        snprintf(probe, sizeof probe, "%s/lib/python%s/os.py", dir, PMEXO_PY_VERSION);
+        snprintf(probe, sizeof probe, "%s/lib/python%s/os.py", dir, version);
         if (is_file(probe)) {
             snprintf(home, size, "%s", dir);
             return;
@@ -279,58 +285,94 @@ static void *try_open(const char *path, char *tried, size_t size) {
     return h;
 }
 
-/* Load libpython with global symbols; 0 on success, else `why` says what was tried. */
-static int load_python(char *why, size_t size) {
-    char tried[4096] = "", path[PATH_MAX + 64];
+/* The minor version of "3.X..." if X is in the supported range, else -1. */
+static int supported_minor(const char *version) {
+    if (version[0] != '3' || version[1] != '.' || version[2] < '0' || version[2] > '9') return -1;
+    int minor = atoi(version + 2);
+    return minor >= PMEXO_PY_MIN && minor <= PMEXO_PY_MAX ? minor : -1;
+}
+
+/* libpython of Python `version` ("3.12"): $PYTHONHOME/lib, the interpreter the FMU was
+ * built with (for the build's version), each python<version> on PATH, the dynamic
+ * linker's own search. */
+static void *open_python(const char *version, char *tried, size_t size) {
+    char soname[64], path[PATH_MAX + 64];
     void *h = NULL;
-
-    /* A Python already in the process (a Python host such as fmpy): pythonfmu's
-     * library runs on any Python 3 it finds there. */
-    const char *(*get_version)(void) = (const char *(*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
-    if (get_version) {
-        const char *v = get_version();
-        if (v[0] == '3' && v[1] == '.') return 0;
-        snprintf(why, size, "this process runs Python %.20s; the FMU needs Python 3", v);
-        return -1;
-    }
-
+    snprintf(soname, sizeof soname, "libpython%s.so.1.0", version);
     const char *env_home = getenv("PYTHONHOME");
     if (env_home && *env_home) {
-        snprintf(path, sizeof path, "%s/lib/%s", env_home, SONAME);
-        h = try_open(path, tried, sizeof tried);
+        snprintf(path, sizeof path, "%s/lib/%s", env_home, soname);
+        h = try_open(path, tried, size);
     }
-    if (!h && PMEXO_LIBPYTHON[0])
-        h = try_open(PMEXO_LIBPYTHON, tried, sizeof tried);
+    if (!h && PMEXO_LIBPYTHON[0] && strcmp(version, PMEXO_PY_VERSION) == 0)
+        h = try_open(PMEXO_LIBPYTHON, tried, size);
     if (!h) {
         const char *p = getenv("PATH");
         char *copy = p ? strdup(p) : NULL, *save = NULL;
         for (char *d = copy ? strtok_r(copy, ":", &save) : NULL; d && !h; d = strtok_r(NULL, ":", &save)) {
             char exe[PATH_MAX + 32], real[PATH_MAX];
-            snprintf(exe, sizeof exe, "%s/python%s", d, PMEXO_PY_VERSION);
+            snprintf(exe, sizeof exe, "%s/python%s", d, version);
             if (!is_file(exe) || !realpath(exe, real)) continue;
             char *slash = strrchr(real, '/');
             if (slash) *slash = '\0'; /* .../bin */
             slash = strrchr(real, '/');
             if (slash) *slash = '\0'; /* the prefix */
-            snprintf(path, sizeof path, "%s/lib/%s", real, SONAME);
-            if (is_file(path)) h = try_open(path, tried, sizeof tried);
+            snprintf(path, sizeof path, "%s/lib/%s", real, soname);
+            if (is_file(path)) h = try_open(path, tried, size);
         }
         free(copy);
     }
-    if (!h) h = try_open(SONAME, tried, sizeof tried); /* LD_LIBRARY_PATH, ld.so.cache, /lib, /usr/lib */
-    if (!h) {
-        snprintf(why, size,
-                 "no Python %s found: this FMU runs on the Python %s shared library (%s) and found none. Tried:%s\n"
-                 "Install Python %s with its shared library (e.g. the libpython%s package), "
-                 "or set PYTHONHOME to its prefix.",
-                 PMEXO_PY_VERSION, PMEXO_PY_VERSION, SONAME, tried, PMEXO_PY_VERSION, PMEXO_PY_VERSION);
+    if (!h) h = try_open(soname, tried, size); /* LD_LIBRARY_PATH, ld.so.cache, /lib, /usr/lib */
+    return h;
+}
+
+/* Load libpython with global symbols; 0 on success, else `why` says what was tried. What
+ * was taken, when the loader loaded a Python itself, goes into `taken` (a message for the
+ * host's log) and `*other` says whether it is another version than the build's. */
+static int load_python(char *why, size_t size, char *taken, size_t taken_size, int *other) {
+    char tried[12288] = "", version[16] = PMEXO_PY_VERSION;
+    void *h = NULL;
+    *other = 0;
+
+    /* A Python already in the process (a Python host such as fmpy): pythonfmu's
+     * library runs on any supported Python 3 it finds there. */
+    const char *(*get_version)(void) = (const char *(*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
+    if (get_version) {
+        const char *v = get_version();
+        if (supported_minor(v) >= 0) return 0;
+        snprintf(why, size, "this process runs Python %.*s; this FMU runs on Python 3.%d to 3.%d",
+                 (int)(strcspn(v, " ") < 20 ? strcspn(v, " ") : 20), v, PMEXO_PY_MIN, PMEXO_PY_MAX);
         return -1;
     }
 
+    /* The build's Python, else the other supported ones, newest first. */
+    if (supported_minor(PMEXO_PY_VERSION) >= 0) h = open_python(PMEXO_PY_VERSION, tried, sizeof tried);
+    for (int minor = PMEXO_PY_MAX; !h && minor >= PMEXO_PY_MIN; minor--) {
+        snprintf(version, sizeof version, "3.%d", minor);
+        if (strcmp(version, PMEXO_PY_VERSION) != 0) h = open_python(version, tried, sizeof tried);
+    }
+    if (!h) {
+        snprintf(why, size,
+                 "no Python 3.%d to 3.%d found: this FMU (built with Python %s) runs on a Python 3 shared library "
+                 "(libpython3.X.so.1.0) and found none. Tried:%s\n"
+                 "Install Python 3.%d to 3.%d with its shared library (e.g. the libpython3.X package), "
+                 "or set PYTHONHOME to its prefix.",
+                 PMEXO_PY_MIN, PMEXO_PY_MAX, PMEXO_PY_VERSION, tried, PMEXO_PY_MIN, PMEXO_PY_MAX);
+        return -1;
+    }
+
+    Dl_info info;
+    void *sym = dlsym(h, "Py_Initialize");
+    const char *file = sym && dladdr(sym, &info) && info.dli_fname ? info.dli_fname : "libpython";
+    *other = strcmp(version, PMEXO_PY_VERSION) != 0;
+    if (*other)
+        snprintf(taken, taken_size, "took Python %s (%s): Python %s, which this FMU was built with, was not found",
+                 version, file, PMEXO_PY_VERSION);
+    else
+        snprintf(taken, taken_size, "took Python %s (%s)", version, file);
+    const char *env_home = getenv("PYTHONHOME");
     if (!(env_home && *env_home)) {
-        Dl_info info;
-        void *sym = dlsym(h, "Py_Initialize");
-        if (sym && dladdr(sym, &info) && info.dli_fname) home_of(info.dli_fname, python_home, sizeof python_home);
+        if (file[0] == '/') home_of(file, version, python_home, sizeof python_home);
         if (python_home[0]) {
             wchar_t *(*decode)(const char *, size_t *) = (wchar_t *(*)(const char *, size_t *))dlsym(h, "Py_DecodeLocale");
             void (*set_home)(const wchar_t *) = (void (*)(const wchar_t *))dlsym(h, "Py_SetPythonHome");
@@ -341,9 +383,9 @@ static int load_python(char *why, size_t size) {
     return 0;
 }
 
-static int load_real(char *why, size_t size) {
+static int load_real(char *why, size_t size, char *taken, size_t taken_size, int *other) {
     if (real_library) return 0;
-    if (load_python(why, size)) return -1;
+    if (load_python(why, size, taken, taken_size, other)) return -1;
     Dl_info self;
     char path[PATH_MAX + 64];
     if (!dladdr((void *)&load_real, &self) || !self.dli_fname) {
@@ -590,10 +632,14 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c) {
 EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi2String guid,
                                      fmi2String resources, const fmi2CallbackFunctions *functions,
                                      fmi2Boolean visible, fmi2Boolean loggingOn) {
-    char why[6144] = "";
+    char why[16384] = "", taken[PATH_MAX + 160] = "";
+    int other = 0;
     pthread_mutex_lock(&load_lock);
-    int failed = load_real(why, sizeof why);
+    int failed = load_real(why, sizeof why, taken, sizeof taken, &other);
     pthread_mutex_unlock(&load_lock);
+    if (!failed && taken[0] && functions && functions->logger && (other || loggingOn))
+        functions->logger(functions->componentEnvironment, instanceName ? instanceName : "",
+                          other ? fmi2Warning : fmi2OK, other ? "logStatusWarning" : "logAll", "%s", taken);
     if (failed) {
         if (functions && functions->logger)
             functions->logger(functions->componentEnvironment, instanceName ? instanceName : "", fmi2Error,
