@@ -26,11 +26,13 @@ pythonfmu's library alone, and the build says what that means.
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import io
 import json
 import os
 import re
 import platform
+import py_compile
 import shutil
 import subprocess
 import sys
@@ -218,8 +220,11 @@ if not @LOWEST@ <= tuple(sys.version_info[:2]) <= @HIGHEST@:
                       "Python %s" % sys.version.split()[0])
 
 
+# pythonfmu compiles this file at every instantiation: the code that finds the class is
+# compiled from this text once, at the first run in this module's namespace.
+_PMEXO_CODE = r"""
 def _pmexo_slave_class(first):
-    """The slave class from the package in the resources folder being instantiated."""
+    # the slave class from the package in the resources folder being instantiated
     import importlib
     import importlib.machinery
     import importlib.util
@@ -301,7 +306,9 @@ def _pmexo_slave_class(first):
             sys.modules.update((private + "_" + n, m) for n, m in own.items())
     copies.append((folder, private, cls))
     return cls
-
+"""
+if "_pmexo_slave_class" not in globals():  # the first run of this file in this namespace
+    exec(compile(_PMEXO_CODE, __file__, "exec"), globals())
 
 @NAME@ = _pmexo_slave_class(globals() is locals())
 globals()["@NAME@"] = @NAME@  # pythonfmu takes the class from the module
@@ -490,6 +497,27 @@ def _snake(name: str) -> str:
     return re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower()
 
 
+_PACKAGES_RE = re.compile(r"resources/(pmexo_fmu|pythonfmu)/.*\.py$")
+"""The Python files of the FMU's packages, which it carries compiled for the build's Python too."""
+
+
+def _bytecode(arcname: str, source: bytes, tmp: Path) -> tuple[str, bytes]:
+    """The archive name and contents of the compiled form of the FMU's file ``arcname``, for
+    the running Python, checked against a hash of its source (not its time, which an unzip
+    does not keep): every FMU is unzipped into a fresh folder, and an import that finds no
+    current bytecode compiles every file of the package again."""
+    src = tmp / "bytecode" / arcname
+    src.parent.mkdir(parents=True, exist_ok=True)
+    src.write_bytes(source)
+    out = tmp / "bytecode" / "out.pyc"
+    try:
+        py_compile.compile(str(src), cfile=str(out), dfile=arcname, doraise=True,
+                           invalidation_mode=py_compile.PycInvalidationMode.CHECKED_HASH)
+    except py_compile.PyCompileError as exc:
+        raise BuildError(f"{arcname} does not compile: {exc.msg}") from exc
+    return importlib.util.cache_from_source(arcname), out.read_bytes()
+
+
 def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
               loader: Path | None | bool = True) -> Path:
     """Build one FMU into ``out_dir/<name>.fmu`` and return its path.
@@ -526,6 +554,8 @@ def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
                         zout.writestr(f"binaries/linux64/{LOADER_TARGET}", data)
                         data = Path(loader).read_bytes()
                     zout.writestr(item.filename, data)
+                    if _PACKAGES_RE.match(item.filename):
+                        zout.writestr(*_bytecode(item.filename, data, tmp))
                 zout.writestr("resources/pmexo_build.json", json.dumps({
                     "model": name, "version": __version__, "digest": digest,
                     "linux64_loader": bool(loader),
