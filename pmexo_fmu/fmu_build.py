@@ -26,6 +26,7 @@ pythonfmu's library alone, and the build says what that means.
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
 import importlib.util
 import io
 import json
@@ -425,7 +426,22 @@ def _loader_or_warn(dest: Path) -> Path | None:
         return None
 
 
-PYTHONFMU_DIR = Path(pythonfmu.__file__).resolve().parent
+def _installed_pythonfmu() -> Path:
+    """The folder of the installed pythonfmu distribution (its Python runtime and its
+    libraries), else of the imported module. Not simply the imported module's: a process
+    that has run a plain pythonfmu FMU has that FMU's resources folder first on sys.path
+    (pythonfmu puts it there), with a copy of pythonfmu's Python files but not its libraries,
+    and a process started from it (a sweep's worker) imports that copy."""
+    try:
+        folder = Path(importlib.metadata.distribution("pythonfmu").locate_file("pythonfmu")).resolve()
+        if (folder / "__init__.py").is_file():
+            return folder
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    return Path(pythonfmu.__file__).resolve().parent
+
+
+PYTHONFMU_DIR = _installed_pythonfmu()
 """pythonfmu's installed package: its Python runtime and its libraries go into every FMU."""
 
 
@@ -540,6 +556,11 @@ def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
         script = pkg.parent / f"{entry_module(name, digest)}.py"
         script.write_text(entry_script(name, digest))
         raw = tmp / "raw"
+        builder_dir = Path(sys.modules[FmuBuilder.__module__].__file__).resolve().parent
+        if builder_dir != PYTHONFMU_DIR or not (builder_dir / "resources" / "binaries").is_dir():
+            raise BuildError(f"cannot build {name}: this process imported pythonfmu from {builder_dir}, not the "
+                             f"installed {PYTHONFMU_DIR} (a copy an FMU carries, which has no libraries: pythonfmu "
+                             "puts an FMU's resources folder first on sys.path); build in a fresh process")
         try:
             built = FmuBuilder.build_FMU(script, dest=raw / f"{name}.fmu", project_files=[pkg])
         except Exception as exc:

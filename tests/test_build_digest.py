@@ -7,6 +7,8 @@ must give another digest, and so a rebuild.
 """
 
 import shutil
+import subprocess
+import sys
 
 import pytest
 
@@ -70,3 +72,25 @@ def test_ensure_fmus_rebuilds_what_a_change_of_the_build_code_made_stale(package
     monkeypatch.setattr(fmu_build, "source_digest", lambda: changed)
     ensure_fmus(out, ["HumanTorque"])
     assert built_digest(fmu) == changed and fmu.read_bytes() != first  # rebuilt
+
+
+def test_a_process_with_an_fmus_copy_of_pythonfmu_first_on_its_path_digests_and_refuses_to_build(tmp_path):
+    """A process that has run a plain pythonfmu FMU has its resources folder first on sys.path,
+    with pythonfmu's Python files but not its libraries (a sweep's worker inherits that path).
+    The digest is still the installed pythonfmu's (no rebuild of current FMUs), and a build
+    refuses, naming the copy, instead of writing FMUs without binaries."""
+    copy = tmp_path / "resources" / "pythonfmu"
+    copy.mkdir(parents=True)
+    for f in PYTHONFMU_DIR.glob("*.py"):  # what pythonfmu puts into an FMU
+        shutil.copy(f, copy)
+    code = (f"import sys; sys.path.insert(0, {str(copy.parent)!r}); import pythonfmu; "
+            f"assert pythonfmu.__file__.startswith({str(copy)!r}), pythonfmu.__file__; "
+            "from pmexo_fmu.fmu_build import BuildError, build_fmu, source_digest; print(source_digest())\n"
+            f"try:\n    build_fmu('HumanTorque', {str(tmp_path / 'out')!r}); print('built')\n"
+            "except BuildError as exc:\n    print(exc)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    digest, message = r.stdout.strip().split("\n", 1)
+    assert digest == source_digest()
+    assert message.startswith(f"cannot build HumanTorque: this process imported pythonfmu from {copy}")
+    assert not (tmp_path / "out" / "HumanTorque.fmu").exists()
