@@ -3,7 +3,10 @@
 ``build_fmus(out_dir)`` writes ``<out_dir>/<Name>.fmu`` for every FMU. Each FMU
 carries a minimal copy of this package (the standard-library model and the FMU
 classes, with the normative gait data) and pythonfmu's own runtime, so any host
-with a Python 3 interpreter runs it without pmexo-fmu installed.
+with a Python 3.8 to 3.13 (:data:`PYTHON_RANGE`) runs it without pmexo-fmu installed.
+Its entry module imports that copy from the FMU's own resources folder under a name
+private to the folder (:func:`entry_script`), so that FMUs of any builds run side by
+side in one interpreter, and beside a host's own ``pmexo_fmu``.
 
 pythonfmu writes no units, ranges, dependencies or initial unknowns; the build
 adds them from each class's declared ports: ``UnitDefinitions`` (with display
@@ -23,11 +26,14 @@ pythonfmu's library alone, and the build says what that means.
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
+import importlib.util
 import io
 import json
 import os
 import re
 import platform
+import py_compile
 import shutil
 import subprocess
 import sys
@@ -38,6 +44,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
 from . import __version__
@@ -190,16 +197,148 @@ def complete_model_description(xml: bytes, cls) -> bytes:
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
-_SCRIPT = """\
-\"\"\"FMU entry module: pythonfmu imports it and instantiates the one slave class it names.\"\"\"
-from pmexo_fmu.fmus.{module} import {name}
+PYTHON_RANGE = ((3, 8), (3, 13))
+"""The Python versions a built FMU runs on (lowest, highest), whichever one it was built
+with: pythonfmu 0.7.0's runtime needs 3.8 (``typing.Literal``), and 3.13 is the newest
+tested. The loader and the entry module refuse any other with a message."""
 
-# pythonfmu 0.7.0 re-runs this file on every instantiation and then releases one
-# reference to this module's namespace that it never took. Taking one here on
-# every run keeps the namespace alive, so that any number of instances can be
-# created and freed in one process.
-globals().setdefault("_namespace_refs", []).append(globals())
+_SCRIPT = '''\
+"""Entry module of the @NAME@ FMU (pmexo-fmu @VERSION@, build @DIGEST@).
+
+pythonfmu 0.7.0 imports this module by the name in slavemodule.txt, runs this file again
+in its namespace at every instantiation (with the FMU's resources folder just put first on
+sys.path), and takes the slave class the file defines. Every pythonfmu FMU of a process
+shares one interpreter, so the class comes from the package this FMU carries, imported
+from its own resources folder under a name private to that folder: never a pmexo_fmu the
+host has (installed, on sys.path, or carried by another FMU). pythonfmu's runtime is the
+FMU's own copy too, unless the process's pythonfmu is the same files. The resources
+folder is taken off sys.path again, so that it does not shadow the host's imports.
 """
+import sys
+
+if not @LOWEST@ <= tuple(sys.version_info[:2]) <= @HIGHEST@:
+    raise ImportError("the @NAME@ FMU (pmexo-fmu @VERSION@) runs on Python @RANGE@; this process runs "
+                      "Python %s" % sys.version.split()[0])
+
+
+# pythonfmu compiles this file at every instantiation: the code that finds the class is
+# compiled from this text once, at the first run in this module's namespace.
+_PMEXO_CODE = r"""
+def _pmexo_slave_class(first):
+    # the slave class from the package in the resources folder being instantiated
+    import importlib
+    import importlib.machinery
+    import importlib.util
+    import os
+
+    entry = "@ENTRY@"
+    here = None
+    if not first and sys.path:  # pythonfmu has just put the resources folder first
+        try:
+            with open(os.path.join(sys.path[0], "slavemodule.txt")) as fh:
+                if fh.read().strip() == entry:
+                    here = sys.path.pop(0)
+        except (OSError, TypeError):
+            pass
+    if here is None:  # imported: the folder of this file
+        here = os.path.dirname(os.path.abspath(__file__))
+    folder = os.path.realpath(here)
+    namespace = globals()
+    copies = namespace.setdefault("_pmexo_copies", [])
+    for record in list(copies):
+        if not os.path.isdir(record[0]):  # its FMU was unzipped in a folder since removed
+            copies.remove(record)
+            for name in [n for n in sys.modules if n == record[1] or n.startswith(record[1] + ".")
+                         or n.startswith(record[1] + "_pythonfmu")]:
+                del sys.modules[name]
+        elif record[0] == folder:
+            return record[2]
+
+    def same_runtime(runtime):
+        loaded = sys.modules.get("pythonfmu")
+        origin = getattr(loaded, "__file__", None)
+        if loaded is None:
+            spec = importlib.machinery.PathFinder.find_spec(
+                "pythonfmu", [p for p in sys.path if isinstance(p, str) and os.path.realpath(p or ".") != folder])
+            origin = spec.origin if spec is not None else None
+        if not origin:
+            return False
+        theirs = os.path.dirname(origin)
+        for name in os.listdir(runtime):
+            if name.endswith(".py"):
+                try:
+                    with open(os.path.join(runtime, name), "rb") as a, open(os.path.join(theirs, name), "rb") as b:
+                        if a.read() != b.read():
+                            return False
+                except OSError:
+                    return False
+        return True
+
+    def package(name, path):
+        spec = importlib.util.spec_from_file_location(name, os.path.join(path, "__init__.py"),
+                                                      submodule_search_locations=[path])
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+        return module
+
+    base, n = "_pmexo_fmu_@DIGEST@_@SNAKE@", 1
+    while "%s_%d" % (base, n) in sys.modules:
+        n += 1
+    private = "%s_%d" % (base, n)
+    runtime = os.path.join(folder, "pythonfmu")
+    own_runtime = os.path.isfile(os.path.join(runtime, "__init__.py")) and not same_runtime(runtime)
+    saved = {}
+    if own_runtime:  # the FMU's pythonfmu under its own name while the package imports it
+        saved = dict((n, sys.modules.pop(n)) for n in list(sys.modules) if n == "pythonfmu" or n.startswith("pythonfmu."))
+    try:
+        if own_runtime:
+            package("pythonfmu", runtime)
+        package(private, os.path.join(folder, "pmexo_fmu"))
+        cls = getattr(importlib.import_module(private + ".fmus.@MODULE@"), "@NAME@")
+    except BaseException:
+        for name in [n for n in sys.modules if n == private or n.startswith(private + ".")]:
+            del sys.modules[name]
+        raise
+    finally:
+        if own_runtime:
+            own = dict((n, sys.modules.pop(n)) for n in list(sys.modules) if n == "pythonfmu" or n.startswith("pythonfmu."))
+            sys.modules.update(saved)
+            sys.modules.update((private + "_" + n, m) for n, m in own.items())
+    copies.append((folder, private, cls))
+    return cls
+"""
+if "_pmexo_slave_class" not in globals():  # the first run of this file in this namespace
+    exec(compile(_PMEXO_CODE, __file__, "exec"), globals())
+
+@NAME@ = _pmexo_slave_class(globals() is locals())
+globals()["@NAME@"] = @NAME@  # pythonfmu takes the class from the module
+
+# pythonfmu 0.7.0 releases, after each run of this file, one reference to this module's
+# namespace that it never took. Taking one here on every run keeps the namespace alive,
+# so that any number of instances can be created and freed in one process.
+globals().setdefault("_namespace_refs", []).append(globals())
+'''
+
+
+def entry_module(name: str, digest: str) -> str:
+    """The name of an FMU's entry module: unique to the model and the build (pythonfmu
+    imports it by name, and one interpreter holds one module of a name)."""
+    return f"pmexo_{_snake(name)}_fmu_{digest}"
+
+
+def python_range_text() -> str:
+    """The supported Python versions as text: "3.8 to 3.13"."""
+    (a, b), (c, d) = PYTHON_RANGE
+    return f"{a}.{b} to {c}.{d}"
+
+
+def entry_script(name: str, digest: str) -> str:
+    """The source of the FMU ``name``'s entry module for a build of ``digest``."""
+    fields = {"@NAME@": name, "@MODULE@": FMU_CLASSES[name], "@SNAKE@": _snake(name), "@DIGEST@": digest,
+              "@ENTRY@": entry_module(name, digest), "@VERSION@": __version__, "@LOWEST@": repr(PYTHON_RANGE[0]),
+              "@HIGHEST@": repr(PYTHON_RANGE[1]), "@RANGE@": python_range_text()}
+    return re.sub("|".join(fields), lambda m: fields[m.group(0)], _SCRIPT)
 
 
 def _stage_package(dest: Path) -> Path:
@@ -242,11 +381,13 @@ def libpython() -> str:
 
 
 def compile_loader(dest: str | os.PathLike, python_version: str | None = None,
-                   libpython_path: str | None = None) -> Path:
+                   libpython_path: str | None = None, python_range=PYTHON_RANGE) -> Path:
     """Compile the FMU loader into ``dest``; raise :class:`BuildError` if it cannot be.
 
     ``python_version`` ("3.11") and ``libpython_path`` default to the running
-    interpreter's: the loader looks for that version's libpython."""
+    interpreter's: the loader looks for that version's libpython first, then for the
+    other versions of ``python_range`` (((3, 8), (3, 13)): lowest and highest), and
+    refuses a host's Python outside that range."""
     if not (sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")):
         raise BuildError(f"the loader is built for linux64 only, not {sys.platform} {platform.machine()}")
     cc = c_compiler()
@@ -254,12 +395,16 @@ def compile_loader(dest: str | os.PathLike, python_version: str | None = None,
         raise BuildError("no C compiler found (set CC, or install cc, gcc or clang)")
     version = python_version or f"{sys.version_info.major}.{sys.version_info.minor}"
     lib = libpython() if libpython_path is None else libpython_path
+    (lo_major, lo_minor), (hi_major, hi_minor) = python_range
+    if not (lo_major == hi_major == 3 and 0 <= lo_minor <= hi_minor):
+        raise BuildError(f"the loader's Python range {python_range!r} is not a range of Python 3 versions")
     for text in (version, lib):
         if '"' in text or "\\" in text:
             raise BuildError(f"cannot build the loader for {text!r}: quotes or backslashes in the name")
     dest = Path(dest)
     cmd = [cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", f'-DPMEXO_PY_VERSION="{version}"',
-           f'-DPMEXO_LIBPYTHON="{lib}"', "-o", str(dest), str(LOADER_SOURCE), "-ldl", "-lpthread"]
+           f'-DPMEXO_LIBPYTHON="{lib}"', f"-DPMEXO_PY_MIN={lo_minor}", f"-DPMEXO_PY_MAX={hi_minor}",
+           "-o", str(dest), str(LOADER_SOURCE), "-ldl", "-lpthread"]
     try:
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     except (OSError, subprocess.TimeoutExpired) as exc:
@@ -281,19 +426,64 @@ def _loader_or_warn(dest: Path) -> Path | None:
         return None
 
 
-def source_digest() -> str:
-    """A digest of everything a built FMU carries from this package: FMUs built from
-    other sources are stale."""
+def _installed_pythonfmu() -> Path:
+    """The folder of the installed pythonfmu distribution (its Python runtime and its
+    libraries), else of the imported module. Not simply the imported module's: a process
+    that has run a plain pythonfmu FMU has that FMU's resources folder first on sys.path
+    (pythonfmu puts it there), with a copy of pythonfmu's Python files but not its libraries,
+    and a process started from it (a sweep's worker) imports that copy."""
+    try:
+        folder = Path(importlib.metadata.distribution("pythonfmu").locate_file("pythonfmu")).resolve()
+        if (folder / "__init__.py").is_file():
+            return folder
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    return Path(pythonfmu.__file__).resolve().parent
+
+
+PYTHONFMU_DIR = _installed_pythonfmu()
+"""pythonfmu's installed package: its Python runtime and its libraries go into every FMU."""
+
+
+def _files(root: Path) -> list[Path]:
+    files = sorted(root.rglob("*")) if root.is_dir() else [root]
+    return [f for f in files if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc"]
+
+
+def source_digest(package_dir: str | os.PathLike = PACKAGE_DIR, pythonfmu_dir: str | os.PathLike = PYTHONFMU_DIR,
+                  python: str | None = None) -> str:
+    """A digest of everything that goes into an FMU: the build code (this module, with its
+    unit table and entry script), the loader's source, the files of this package the FMU
+    carries, pythonfmu's version and the files of it the FMU carries (its Python runtime and
+    its libraries), and the Python version (``python``, "3.11"; by default the running
+    one's). FMUs built with another digest are stale."""
+    package_dir, pythonfmu_dir = Path(package_dir), Path(pythonfmu_dir)
     h = hashlib.sha256()
-    h.update(LOADER_SOURCE.read_bytes())
+
+    def add(label: str, data: bytes) -> None:
+        h.update(f"{label}\0{len(data)}\0".encode())
+        h.update(data)
+
+    add("python", (python or f"{sys.version_info.major}.{sys.version_info.minor}").encode())
+    add("pythonfmu", pythonfmu_version(pythonfmu_dir).encode())
+    for f in _files(pythonfmu_dir):
+        if (f.suffix == ".py" and f.parent == pythonfmu_dir) or f.is_relative_to(pythonfmu_dir / "resources"):
+            add(f"pythonfmu/{f.relative_to(pythonfmu_dir)}", f.read_bytes())
+    add("fmu_build.py", (package_dir / "fmu_build.py").read_bytes())
+    add("native/loader.c", (package_dir / "native" / "loader.c").read_bytes())
     for name in _BUNDLED:
-        src = PACKAGE_DIR / name
-        files = sorted(src.rglob("*")) if src.is_dir() else [src]
-        for f in files:
-            if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc":
-                h.update(str(f.relative_to(PACKAGE_DIR)).encode())
-                h.update(f.read_bytes())
+        for f in _files(package_dir / name):
+            add(str(f.relative_to(package_dir)), f.read_bytes())
     return h.hexdigest()[:16]
+
+
+def pythonfmu_version(pythonfmu_dir: str | os.PathLike = PYTHONFMU_DIR) -> str:
+    """The version of the pythonfmu in ``pythonfmu_dir`` (from its ``_version.py``)."""
+    text = (Path(pythonfmu_dir) / "_version.py").read_text()
+    m = re.search(r"__version__\s*=\s*['\"]([^'\"]+)['\"]", text)
+    if not m:
+        raise BuildError(f"pythonfmu in {pythonfmu_dir}: no __version__ in _version.py")
+    return m.group(1)
 
 
 def built_digest(fmu_path: str | os.PathLike) -> str | None:
@@ -323,6 +513,27 @@ def _snake(name: str) -> str:
     return re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower()
 
 
+_PACKAGES_RE = re.compile(r"resources/(pmexo_fmu|pythonfmu)/.*\.py$")
+"""The Python files of the FMU's packages, which it carries compiled for the build's Python too."""
+
+
+def _bytecode(arcname: str, source: bytes, tmp: Path) -> tuple[str, bytes]:
+    """The archive name and contents of the compiled form of the FMU's file ``arcname``, for
+    the running Python, checked against a hash of its source (not its time, which an unzip
+    does not keep): every FMU is unzipped into a fresh folder, and an import that finds no
+    current bytecode compiles every file of the package again."""
+    src = tmp / "bytecode" / arcname
+    src.parent.mkdir(parents=True, exist_ok=True)
+    src.write_bytes(source)
+    out = tmp / "bytecode" / "out.pyc"
+    try:
+        py_compile.compile(str(src), cfile=str(out), dfile=arcname, doraise=True,
+                           invalidation_mode=py_compile.PycInvalidationMode.CHECKED_HASH)
+    except py_compile.PyCompileError as exc:
+        raise BuildError(f"{arcname} does not compile: {exc.msg}") from exc
+    return importlib.util.cache_from_source(arcname), out.read_bytes()
+
+
 def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
               loader: Path | None | bool = True) -> Path:
     """Build one FMU into ``out_dir/<name>.fmu`` and return its path.
@@ -340,13 +551,16 @@ def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
         if loader is True:
             loader = _loader_or_warn(tmp / "loader.so")
         linux_lib = f"binaries/linux64/{name}.so"
-        scripts = tmp / "scripts"
-        scripts.mkdir()
-        # A script name unique to each FMU: pythonfmu imports it by name, and two
-        # FMUs with the same script name collide in one process (pythonfmu #228).
-        script = scripts / f"pmexo_{_snake(name)}_fmu.py"
-        script.write_text(_SCRIPT.format(module=FMU_CLASSES[name], name=name))
+        # Beside the package, as in the FMU's resources: the entry module imports the
+        # package from its own folder (pythonfmu imports it while it builds).
+        script = pkg.parent / f"{entry_module(name, digest)}.py"
+        script.write_text(entry_script(name, digest))
         raw = tmp / "raw"
+        builder_dir = Path(sys.modules[FmuBuilder.__module__].__file__).resolve().parent
+        if builder_dir != PYTHONFMU_DIR or not (builder_dir / "resources" / "binaries").is_dir():
+            raise BuildError(f"cannot build {name}: this process imported pythonfmu from {builder_dir}, not the "
+                             f"installed {PYTHONFMU_DIR} (a copy an FMU carries, which has no libraries: pythonfmu "
+                             "puts an FMU's resources folder first on sys.path); build in a fresh process")
         try:
             built = FmuBuilder.build_FMU(script, dest=raw / f"{name}.fmu", project_files=[pkg])
         except Exception as exc:
@@ -361,10 +575,14 @@ def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
                         zout.writestr(f"binaries/linux64/{LOADER_TARGET}", data)
                         data = Path(loader).read_bytes()
                     zout.writestr(item.filename, data)
+                    if _PACKAGES_RE.match(item.filename):
+                        zout.writestr(*_bytecode(item.filename, data, tmp))
                 zout.writestr("resources/pmexo_build.json", json.dumps({
                     "model": name, "version": __version__, "digest": digest,
                     "linux64_loader": bool(loader),
-                    "python": f"{sys.version_info.major}.{sys.version_info.minor}"}))
+                    "python": f"{sys.version_info.major}.{sys.version_info.minor}",
+                    "python_range": [".".join(map(str, v)) for v in PYTHON_RANGE],
+                    "entry_module": entry_module(name, digest)}))
         tmp_dest = dest.with_suffix(".fmu.part")
         tmp_dest.write_bytes(buf.getvalue())
         os.replace(tmp_dest, dest)
