@@ -10,6 +10,9 @@ Python API (:mod:`pmexo_fmu.api`: ``run``, ``run_ssp``, ``load``, ``compare``,
     r = pm.run("gait", stop_time=5)
 """
 
+import sys as _sys
+import types as _types
+
 __version__ = "0.1.0"
 
 _API = {"run": "api", "run_ssp": "api", "load": "api", "scenarios": "api", "Result": "api",
@@ -27,3 +30,18 @@ def __getattr__(name):
 
 def __dir__():
     return sorted(list(globals()) + list(_API))
+
+
+class _Package(_types.ModuleType):
+    """The package, whose API functions are never replaced by a submodule of the same
+    name: importing ``pmexo_fmu.compare`` or ``pmexo_fmu.scenarios`` would otherwise bind
+    the module to ``pmexo_fmu.compare``, and ``pm.compare([...])`` would call a module.
+    The submodules stay importable by name (``from pmexo_fmu.scenarios import SCENARIOS``)."""
+
+    def __setattr__(self, name, value):
+        if name in _API and isinstance(value, _types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+_sys.modules[__name__].__class__ = _Package

@@ -79,3 +79,17 @@ def test_sweep_keeps_each_runs_series_on_request(tmp_path, capsys):
         assert json.loads((out / "runs" / name / "columns.json").read_text())["columns"][1]["name"] == cols[1]
     a, b = (read_results(str(out / "runs" / n / "results.csv"))[1] for n in runs)
     assert not np.array_equal(a, b)  # two different runs
+
+
+def test_api_functions_are_not_shadowed_by_submodules_of_the_same_name():
+    # pmexo_fmu.compare and pmexo_fmu.scenarios are modules too: importing them (as any
+    # other API call does) must leave pm.compare and pm.scenarios the functions.
+    code = ("import types, pmexo_fmu as pm\n"
+            "pm.run  # the API, which imports the compare and scenarios modules\n"
+            "import pmexo_fmu.compare, pmexo_fmu.scenarios\n"
+            "from pmexo_fmu.scenarios import SCENARIOS\n"
+            "print(callable(pm.compare), callable(pm.scenarios), isinstance(pm.scenarios, types.ModuleType),\n"
+            "      sorted(pm.scenarios()) == sorted(SCENARIOS))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["True", "True", "False", "True"]
