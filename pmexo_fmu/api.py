@@ -5,9 +5,11 @@
 >>> r.metrics["rms_error_deg"]                 # the summary's metrics, units in their names
 >>> r["knee.theta"], r.units["knee.theta"]     # SI arrays and their units ("rad")
 >>> r.get("knee.theta", "deg")                 # in a display unit
->>> r.plot("gait.png"); r.save("results/gait") # a figure; the files the CLI writes
+>>> fig = r.plot()                              # a matplotlib Figure (r.plot("gait.png") saves it)
+>>> r.save("results/gait")                     # the files the CLI writes
 
-Nothing is written unless asked (``out=`` or :meth:`Result.save`). The FMUs a
+Nothing is written unless asked (``out=``, :meth:`Result.save`, a path to
+:meth:`Result.plot` or ``compare(..., figure=PATH)``). The FMUs a
 co-simulation needs are built once into :func:`default_fmu_dir` (a per-user cache,
 not the current folder) unless ``fmu_dir`` is given. See docs/api.md.
 """
@@ -22,17 +24,17 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .compare import load_run
+from .compare import compare, load_run
 from .cosim import StepSizes
 from .errors import PmexoError
 from .fmu_build import source_digest
-from .results import DISPLAY_UNITS, CsvRecorder, column_info, plot_tracking, write_columns
+from .results import DISPLAY_UNITS, CsvRecorder, column_info, tracking_figure, write_columns
 from .rundir import json_safe
 from .runner import prepare_scenario, run_scenario, summarise
 from .runner import run_ssp as _run_ssp
-from .scenarios import SCENARIOS, describe
+from .scenarios import SCENARIOS, scenario_info
 
-__all__ = ["Result", "run", "run_ssp", "scenarios", "default_fmu_dir", "load"]
+__all__ = ["Result", "run", "run_ssp", "scenarios", "default_fmu_dir", "load", "compare"]
 
 
 def default_fmu_dir() -> str:
@@ -105,8 +107,9 @@ class Result:
         df.attrs["units"] = dict(self.units)
         return df
 
-    def plot(self, path: str = "tracking.png", title: str | None = None) -> str:
-        """Draw the tracking figure (knee angle, its error, average pressure) to ``path``."""
+    def plot(self, path: str | None = None, title: str | None = None):
+        """The tracking figure (knee angle, its error, average pressure) as a matplotlib
+        ``Figure``; saved to ``path`` only if one is given."""
         need = ("knee.theta", "reference.theta_ref")
         if not all(n in self.columns or any(c.endswith("." + n.split(".")[1]) for c in self.columns) for n in need):
             raise PmexoError("this run has no knee angle and reference to plot; plot its arrays with matplotlib")
@@ -115,7 +118,10 @@ class Result:
             title = f"{what} ({self.summary.get('engine', '')})"
             if "rms_error_deg" in self.summary:
                 title += f": RMS knee error {self.summary['rms_error_deg']:.3f} deg"
-        return plot_tracking(self.columns, self.data, path, title)
+        fig = tracking_figure(self.columns, self.data, title)
+        if path is not None:
+            fig.savefig(path, dpi=120)
+        return fig
 
     def save(self, folder: str, figure: bool = True) -> str:
         """Write ``results.csv``, ``columns.json``, ``summary.json`` (and ``tracking.png``)
@@ -155,7 +161,7 @@ def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float
         out: str | None = None, figure: bool = True) -> Result:
     """Run a scenario (``pmexo scenarios`` lists them and their parameters).
 
-    ``set``: scenario parameters, as ``--set`` takes them (``{"p0": 270e3}``);
+    ``set``: scenario parameters, as ``--set`` takes them (``{"p0_kpa": 270}``);
     ``engine``: ``"cosim"`` (the FMUs, ``steps``, ``algorithm``) or ``"monolithic"``
     (``integrator``, ``step``). With ``out`` the run is also written to that folder,
     exactly as ``pmexo run`` writes it (and a failed run leaves what it recorded).
@@ -201,6 +207,7 @@ def load(folder: str, summary: dict | None = None) -> Result:
     return _result(r.columns, r.data, summary if summary is not None else r.summary, r.units)
 
 
-def scenarios() -> dict[str, str]:
-    """Every scenario's name and description, with its parameters and their defaults."""
-    return {name: describe(name) for name in SCENARIOS}
+def scenarios(name: str | None = None) -> dict[str, dict[str, Any]]:
+    """Every scenario (or only ``name``) as data: ``{name: {"description": ..., "parameters":
+    {key: {"default", "unit", "type", "choices", "description"}}}}``."""
+    return {n: scenario_info(n) for n in ([name] if name is not None else SCENARIOS)}

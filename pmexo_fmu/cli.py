@@ -18,7 +18,7 @@ from . import __version__
 from .beyond import assist_study, integral_study
 from .converge import run_study
 from .cosim import StepSizes, scenario_system
-from .compare import compare
+from .compare import compare, default_figure_path
 from .crosscheck import crosscheck
 from .errors import PmexoError
 from .fmu_build import BuildWarning, build_fmus, ensure_fmus
@@ -26,7 +26,7 @@ from .monolithic import INTEGRATORS
 from .reproduce import READINGS, reproduce
 from .rundir import Interrupted, StopRequest, json_safe
 from .runner import ENGINES, USER_ERRORS, run_scenario, run_ssp
-from .scenarios import SCENARIOS, build, describe
+from .scenarios import SCENARIOS, build, describe, scenario_info
 from .sweep import parse_grid, sweep
 from .validate import validate
 
@@ -267,7 +267,8 @@ def main(argv: list[str] | None = None) -> int:
     cp.add_argument("--signals", metavar="NAMES",
                     help="comma-separated signals to plot (default: knee.theta and the pressures)")
     cp.add_argument("--labels", metavar="NAMES", help="comma-separated legend labels (default: folder names)")
-    cp.add_argument("--out", help="figure to write (default: compare.png in the first run's folder)")
+    cp.add_argument("--out", help="figure to write (default: compare-NAME.png beside the first run's folder "
+                                  "NAME, e.g. results/compare-gait.png)")
 
     st = add("study", help="beyond the paper: 'integral' (the integral surface after a release) or "
                            "'assist' (the gait-assessment module against the fixed set point)")
@@ -353,11 +354,10 @@ def _run(args) -> int:
         if args.command == "scenarios":
             names = [args.name] if args.name else list(SCENARIOS)
             for n in names:
-                if n not in SCENARIOS:
-                    raise PmexoError(f"unknown scenario {n!r}; choose one of {sorted(SCENARIOS)}")
+                scenario_info(n)  # refuses an unknown name with the closest one
                 print(describe(n))
                 print()
-            args.result = {n: describe(n) for n in names}
+            args.result = {n: scenario_info(n) for n in names}
             return 0
         if args.command == "export-ssp":
             setup = build(args.scenario, _parse_sets(args.set), args.stop_time)
@@ -372,7 +372,7 @@ def _run(args) -> int:
         if args.command == "compare":
             signals = [x.strip() for x in args.signals.split(",") if x.strip()] if args.signals else None
             labels = [x.strip() for x in args.labels.split(",")] if args.labels else None
-            rep = compare(args.runs, signals, labels, out)
+            rep = compare(args.runs, signals, labels, out or default_figure_path(args.runs[0]))
             _print_compare(rep)
             args.result = rep
             return 0
@@ -496,10 +496,8 @@ def _print_compare(rep: dict) -> None:
         print(f"  {r['label']}: {r['rows']} rows{m}")
     for label, diffs in rep["differences"].items():
         print(f"{label} - {rep['baseline']} (RMS / max difference):")
-        for name in rep["signals"]:  # the plotted ones; --json has every common signal
-            d = diffs.get(name)
-            if d:
-                print(f"  {name:28s} {d['rms']:.4g} / {d['max']:.4g} {d['unit']}")
+        for name, d in diffs.items():  # every common signal
+            print(f"  {name:28s} {d['rms']:.4g} / {d['max']:.4g} {d['unit']}")
     print(f"wrote {rep['figure']}")
 
 

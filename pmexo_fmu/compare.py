@@ -91,10 +91,9 @@ def differences(base: Run, other: Run, signals: Sequence[str] | None = None) -> 
     return out
 
 
-def compare(paths: Sequence[str], signals: Sequence[str] | None = None, labels: Sequence[str] | None = None,
-            figure: str | None = None) -> dict[str, Any]:
-    """Compare runs against the first: a report of the differences, and the overlay
-    figure written to ``figure`` (default ``compare.png`` beside the first run)."""
+def _load(paths: Sequence[str], labels: Sequence[str] | None) -> list[Run]:
+    if isinstance(paths, (str, os.PathLike)):
+        raise PmexoError(f"compare takes a list of runs, the baseline first (got the single path {paths!r})")
     if len(paths) < 2:
         raise PmexoError("compare needs at least two runs: a baseline and one to compare with it")
     if labels is not None and len(labels) != len(paths):
@@ -106,6 +105,17 @@ def compare(paths: Sequence[str], signals: Sequence[str] | None = None, labels: 
         seen[r.label] = n + 1
         if n:
             r.label = f"{r.label} ({n + 1})"
+    return runs
+
+
+def compare(paths: Sequence[str], signals: Sequence[str] | None = None, labels: Sequence[str] | None = None,
+            figure: str | None = None) -> dict[str, Any]:
+    """Compare runs against the first: a report of the differences of every common
+    signal. Nothing is written unless ``figure`` names a file: the overlay figure of
+    ``signals`` (default: the knee angle and both pressures) is then saved there and
+    ``report["figure"]`` is its path (None otherwise); :func:`compare_figure` draws it
+    as a matplotlib Figure."""
+    runs = _load(paths, labels)
     base = runs[0]
     plot = list(signals) if signals else [s for s in DEFAULT_SIGNALS if all(s in r.columns for r in runs)]
     for s in plot:
@@ -124,15 +134,31 @@ def compare(paths: Sequence[str], signals: Sequence[str] | None = None, labels: 
                                                             "rms_pressure_error_kpa") if k in r.summary}})
     for r in runs[1:]:
         report["differences"][r.label] = differences(base, r)
-    if figure is None:
-        folder = base.path if os.path.isdir(base.path) else os.path.dirname(base.path) or "."
-        figure = os.path.join(folder, "compare.png")
-    _plot(runs, plot, figure)
-    report["figure"] = figure
+    report["figure"] = None
+    if figure is not None:
+        _plot(runs, plot).savefig(figure, dpi=110)
+        report["figure"] = figure
     return report
 
 
-def _plot(runs: Sequence[Run], signals: Sequence[str], path: str) -> None:
+def compare_figure(paths: Sequence[str], signals: Sequence[str] | None = None,
+                   labels: Sequence[str] | None = None) -> Figure:
+    """The overlay figure :func:`compare` saves, as a matplotlib Figure (nothing written)."""
+    runs = _load(paths, labels)
+    plot = list(signals) if signals else [s for s in DEFAULT_SIGNALS if all(s in r.columns for r in runs)]
+    return _plot(runs, plot)
+
+
+def default_figure_path(baseline: str) -> str:
+    """Where ``pmexo compare`` saves its figure unless told: ``compare-NAME.png`` beside
+    the baseline's folder (never inside a run folder, which holds only its run's files)."""
+    folder = baseline if os.path.isdir(baseline) else os.path.dirname(baseline) or "."
+    folder = os.path.normpath(folder)
+    name = os.path.basename(folder) if folder not in (".", os.sep) else "run"
+    return os.path.join(os.path.dirname(folder), f"compare-{name}.png")
+
+
+def _plot(runs: Sequence[Run], signals: Sequence[str]) -> Figure:
     n = len(signals)
     fig = Figure(figsize=(9, 2.3 * (n + 1)), layout="constrained")
     axes = fig.subplots(n + 1, 1, sharex=True)
@@ -162,4 +188,4 @@ def _plot(runs: Sequence[Run], signals: Sequence[str], path: str) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     fig.suptitle(f"compared with {base.label}", fontsize=10)
-    fig.savefig(path, dpi=110)
+    return fig

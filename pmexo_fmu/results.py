@@ -226,9 +226,15 @@ def save_figure(fig: Figure, out_dir: str, stem: str, dpi: int = 130) -> list[st
 def plot_tracking(
     columns: Sequence[str], data: np.ndarray, path: str, title: str = "",
 ) -> str:
+    """:func:`tracking_figure` saved to ``path``. Returns ``path``."""
+    tracking_figure(columns, data, title).savefig(path, dpi=120)
+    return path
+
+
+def tracking_figure(columns: Sequence[str], data: np.ndarray, title: str = "") -> Figure:
     """Knee angle vs reference, its error, and average pressure vs set point.
 
-    Intervals where the human torque is non-zero are shaded. Returns ``path``.
+    Intervals where the human torque is non-zero are shaded.
     """
 
     t = _col(columns, data, "time")
@@ -263,5 +269,4 @@ def plot_tracking(
         axis.grid(alpha=0.3)
     if title:
         ax[0].set_title(title, fontsize=10)
-    fig.savefig(path, dpi=120)
-    return path
+    return fig

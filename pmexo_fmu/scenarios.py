@@ -15,6 +15,7 @@ Standard library only.
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -237,15 +238,14 @@ def parse_schedule(text: str, scenario: str = "gait") -> tuple[tuple[float, floa
 def resolve(name: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """A scenario's parameter values: defaults, then ``overrides`` (text or values)."""
     if name not in SCENARIOS:
-        raise ScenarioError(f"unknown scenario {name!r}; choose one of {sorted(SCENARIOS)}")
+        raise ScenarioError(f"unknown scenario {name!r}; {closest(name, SCENARIOS)}")
     sc = SCENARIOS[name]
     specs = sc.specs
     values = sc.defaults()
     for key, value in (overrides or {}).items():
         if key not in specs:
-            raise ScenarioError(
-                f"scenario {name!r} has no parameter {key!r}; its parameters are: {', '.join(sorted(specs))}"
-            )
+            raise ScenarioError(f"scenario {name!r} has no parameter {key!r}; {closest(key, specs)} "
+                                f"('pmexo scenarios {name}' lists them all)")
         spec = specs[key]
         values[key] = spec.parse(value, name) if isinstance(value, str) else spec.check(value, name)
     return values
@@ -391,3 +391,41 @@ def describe(name: str) -> str:
         choices = f" [{'|'.join(map(str, spec.choices))}]" if spec.choices else ""
         lines.append(f"  {key} = {d[key]!r}{choices}  {spec.help}")
     return "\n".join(lines)
+
+
+def closest(name: str, names) -> str:
+    """``did you mean 'x'?`` with the closest of ``names`` (difflib), else the choices."""
+    names = list(names)
+    tail = name.rpartition(".")[2]  # controller.lambda -> lambda
+    starts = sorted((n for n in names if tail and n.startswith(tail)), key=len)  # p0 -> p0_kpa
+    match = starts[:1] or difflib.get_close_matches(tail, names, n=1, cutoff=0.6)
+    if match:
+        return f"did you mean {match[0]!r}?"
+    names = sorted(names)
+    return f"choose one of: {', '.join(names)}" if len(names) <= 8 else f"none is close (of {len(names)})"
+
+
+_UNITS = {"lam": "1/s", "k1": "rad/s^3", "phi1": "rad/s^2", "k2": "Pa/s", "phi2": "Pa",
+          "p0_schedule_kpa": "s:kPa"}
+_SUFFIX_UNITS = (("_kpa_per_deg", "kPa/deg"), ("_kpa_s", "kPa/s"), ("_deg_s", "deg s"), ("_kpa", "kPa"),
+                 ("_hz", "Hz"), ("_nm", "N m"), ("_deg", "deg"), ("_s", "s"), ("cycles", "gait cycles"))
+
+
+def parameter_unit(key: str) -> str | None:
+    """A scenario parameter's unit, from its name (``p0_kpa`` -> kPa); None: a number or a choice."""
+    if key in _UNITS:
+        return _UNITS[key]
+    return next((u for suffix, u in _SUFFIX_UNITS if key.endswith(suffix)), None)
+
+
+def scenario_info(name: str) -> dict[str, Any]:
+    """One scenario as data: its description and, per parameter, its default, unit,
+    type, choices and description (what ``pmexo scenarios --json`` prints)."""
+    if name not in SCENARIOS:
+        raise ScenarioError(f"unknown scenario {name!r}; {closest(name, SCENARIOS)}")
+    sc = SCENARIOS[name]
+    d = sc.defaults()
+    return {"description": sc.description, "parameters": {
+        key: {"default": d[key], "unit": parameter_unit(key), "type": spec.kind.__name__,
+              "choices": list(spec.choices) or None, "description": spec.help}
+        for key, spec in sorted(sc.specs.items())}}

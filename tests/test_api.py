@@ -93,3 +93,45 @@ def test_api_functions_are_not_shadowed_by_submodules_of_the_same_name():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["True", "True", "False", "True"]
+
+
+def test_scenarios_are_data():
+    info = pm.scenarios()
+    p0 = info["compliance"]["parameters"]["p0_kpa"]
+    assert p0["default"] == 360.0 and p0["unit"] == "kPa" and p0["type"] == "float"
+    assert info["compliance"]["parameters"]["subject"]["default"] == "S1"  # the scenario's own default
+    assert "S5" in info["compliance"]["parameters"]["subject"]["choices"]
+    assert info["gait"]["parameters"]["stop_time_s"]["unit"] == "s"
+    assert info["gait"]["parameters"]["lam"]["unit"] == "1/s"
+    assert list(pm.scenarios("gait")) == ["gait"]
+
+
+@pytest.mark.parametrize("key, closest", [("p0", "p0_kpa"), ("lambda", "lam"), ("controller.lambda", "lam"),
+                                          ("subjct", "subject")])
+def test_an_unknown_name_is_answered_with_the_closest(key, closest):
+    with pytest.raises(PmexoError) as info:
+        pm.run("compliance", set={key: 1}, engine="monolithic")
+    msg = str(info.value)
+    assert f"did you mean {closest!r}?" in msg and "acceleration_cutoff_hz" not in msg  # not all 30
+    with pytest.raises(PmexoError, match="did you mean 'gait'"):
+        pm.scenarios("giat")
+
+
+def test_plot_returns_a_figure_and_compare_writes_nothing_unless_asked(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    monkeypatch.chdir(tmp_path)
+    r = pm.run("gait", stop_time=0.3, engine="monolithic")
+    fig = r.plot()
+    assert isinstance(fig, Figure) and len(fig.axes) == 3
+    assert os.listdir(tmp_path) == []
+    assert isinstance(r.plot("t.png"), Figure) and (tmp_path / "t.png").stat().st_size > 10_000
+    r.save("a", figure=False)
+    pm.run("gait", stop_time=0.3, engine="monolithic", set={"lam": 15}).save("b", figure=False)
+    before = sorted(str(p) for p in tmp_path.rglob("*"))
+    rep = pm.compare(["a", "b"])
+    assert sorted(str(p) for p in tmp_path.rglob("*")) == before and rep["figure"] is None
+    assert rep["differences"]["b"]["knee.theta"]["rms"] > 0.0
+    assert set(rep["differences"]["b"]) == set(r.signals)  # every common signal, not the plotted three
+    rep = pm.compare(["a", "b"], figure="cmp.png")
+    assert rep["figure"] == "cmp.png" and (tmp_path / "cmp.png").stat().st_size > 10_000

@@ -174,6 +174,7 @@ def test_compare_runs(tmp_path, capsys, fmu_dir):
     assert rep["differences"]["mono"]["knee.theta"]["rms"] == pytest.approx(expected, rel=1e-9)
     assert rep["differences"]["mono"]["knee.theta"]["unit"] == "deg" and expected > 1e-4
     assert rep["differences"]["same"]["knee.theta"]["rms"] == 0.0  # a run is deterministic
-    assert (tmp_path / "cosim" / "compare.png").stat().st_size > 10_000
+    assert (tmp_path / "compare-cosim.png").stat().st_size > 10_000  # beside the run folder, not in it
+    assert "compare.png" not in os.listdir(tmp_path / "cosim")
     assert main(["compare", str(tmp_path / "cosim")]) == 2
     assert "at least two runs" in capsys.readouterr().err
