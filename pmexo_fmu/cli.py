@@ -1,4 +1,11 @@
-"""The ``pmexo`` command."""
+"""The ``pmexo`` command.
+
+Only what the parser needs is imported at start (the standard library and the
+scenario names), so that ``pmexo --version`` and every ``--help`` answer at once;
+each command imports its own modules (numpy, scipy, matplotlib, fmpy through them)
+when it runs. The option choices below are the values of the modules that use
+them (``tests/test_cli_options.py`` checks that they stay equal).
+"""
 
 from __future__ import annotations
 
@@ -9,26 +16,23 @@ import os
 import sys
 import warnings
 
-from orchestration.errors import CosimError, SimulationError
-from orchestration.master import ALGORITHMS, MAX_TICKS
-from orchestration.ssp import export_ssp
-from orchestration.system import check_system
+from orchestration.errors import CosimError, OrchestrationError, SimulationError
 
 from . import __version__
-from .beyond import assist_study, integral_study
-from .converge import run_study
-from .cosim import StepSizes, scenario_system
-from .compare import compare, default_figure_path
-from .crosscheck import crosscheck
 from .errors import PmexoError
-from .fmu_build import BuildWarning, build_fmus, ensure_fmus
-from .monolithic import INTEGRATORS
-from .reproduce import READINGS, reproduce
 from .rundir import Interrupted, StopRequest, json_safe
-from .runner import ENGINES, USER_ERRORS, run_scenario, run_ssp
-from .scenarios import SCENARIOS, build, describe, scenario_info
-from .sweep import parse_grid, sweep
-from .validate import validate
+from .scenarios import SCENARIOS
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+"""orchestration.master.ALGORITHMS"""
+MAX_TICKS = 100_000_000
+"""orchestration.master.MAX_TICKS"""
+ENGINES = ("cosim", "monolithic")
+"""pmexo_fmu.runner.ENGINES"""
+INTEGRATORS = ("rk4", "solve_ivp")
+"""pmexo_fmu.monolithic.INTEGRATORS"""
+USER_ERRORS = (PmexoError, OrchestrationError)
+"""pmexo_fmu.runner.USER_ERRORS"""
 
 
 def _parse_sets(items: list[str]) -> dict[str, str]:
@@ -93,6 +97,7 @@ def _batch_progress(outcome, done, total):
 
 
 def _steps(args):
+    from .cosim import StepSizes
 
     d = StepSizes()
     return StepSizes(args.pneumatics_step or d.pneumatics, args.mechanics_step or d.mechanics)
@@ -125,6 +130,8 @@ def _print_summary(summary: dict, out: str) -> None:
 
 
 def _validate(args) -> int:
+    from .validate import validate
+
     paths = args.fmus
     if not paths:
         folder = "fmus"
@@ -257,8 +264,9 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--out", default=os.path.join("results", "reproduce"), help="output directory (results/reproduce)")
     rp.add_argument("--only", metavar="PREFIXES", help="run only these experiments, e.g. fig3,fig5")
     rp.add_argument("--stop-time", type=_positive_float, help="shorten every run (s), e.g. for a quick look")
-    rp.add_argument("--readings", metavar="NAMES", default=",".join(READINGS),
-                    help=f"model readings to judge every trend under (default: all of {','.join(READINGS)})")
+    rp.add_argument("--readings", metavar="NAMES",
+                    help="model readings to judge every trend under, comma-separated (default: all; "
+                         "docs/reproduce.md lists them)")
     _add_batch_args(rp)
 
     cp = add("compare", help="compare recorded runs: differences per signal and an overlay figure")
@@ -283,7 +291,8 @@ def main(argv: list[str] | None = None) -> int:
     default_show = warnings.showwarning
 
     def show(message, category, filename, lineno, file=None, line=None):
-        if issubclass(category, BuildWarning):
+        build = sys.modules.get("pmexo_fmu.fmu_build")  # a BuildWarning comes only from there
+        if build is not None and issubclass(category, build.BuildWarning):
             print(f"pmexo: warning: {message}", file=sys.stderr)
         else:
             default_show(message, category, filename, lineno, file, line)
@@ -344,6 +353,8 @@ def _run(args) -> int:
     batch_progress = _batch_progress if progress else None
     try:
         if args.command == "build":
+            from .fmu_build import build_fmus
+
             paths = build_fmus(args.out, args.names or None)
             for path in paths:
                 print(f"built {path}")
@@ -352,6 +363,8 @@ def _run(args) -> int:
         if args.command == "validate":
             return _validate(args)
         if args.command == "scenarios":
+            from .scenarios import describe, scenario_info
+
             names = [args.name] if args.name else list(SCENARIOS)
             for n in names:
                 scenario_info(n)  # refuses an unknown name with the closest one
@@ -360,6 +373,13 @@ def _run(args) -> int:
             args.result = {n: scenario_info(n) for n in names}
             return 0
         if args.command == "export-ssp":
+            from orchestration.ssp import export_ssp
+            from orchestration.system import check_system
+
+            from .cosim import scenario_system
+            from .fmu_build import ensure_fmus
+            from .scenarios import build
+
             setup = build(args.scenario, _parse_sets(args.set), args.stop_time)
             ensure_fmus(args.fmu_dir)
             system = scenario_system(setup, args.fmu_dir, _steps(args))
@@ -370,6 +390,8 @@ def _run(args) -> int:
             args.result = {"ssp": str(path)}
             return 0
         if args.command == "compare":
+            from .compare import compare, default_figure_path
+
             signals = [x.strip() for x in args.signals.split(",") if x.strip()] if args.signals else None
             labels = [x.strip() for x in args.labels.split(",")] if args.labels else None
             rep = compare(args.runs, signals, labels, out or default_figure_path(args.runs[0]))
@@ -377,6 +399,8 @@ def _run(args) -> int:
             args.result = rep
             return 0
         if args.command == "sweep":
+            from .sweep import parse_grid, sweep
+
             out = out or os.path.join("results", f"sweep-{args.scenario}")
             if args.jobs is not None and args.jobs < 1:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
@@ -397,6 +421,8 @@ def _run(args) -> int:
                             "error": x.error} for x in outcomes]
             return 1 if bad else 0
         if args.command == "study":
+            from .beyond import assist_study, integral_study
+
             out = args.out or os.path.join("results", f"study-{args.name}")
             fn = integral_study if args.name == "integral" else assist_study
             if args.jobs is not None and args.jobs < 1:
@@ -408,10 +434,12 @@ def _run(args) -> int:
             args.result = rep
             return 0
         if args.command == "reproduce":
+            from .reproduce import READINGS, reproduce
+
             if args.jobs is not None and args.jobs < 1:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
             only = [s.strip() for s in args.only.split(",")] if args.only else None
-            readings = [s.strip() for s in args.readings.split(",") if s.strip()]
+            readings = [s.strip() for s in args.readings.split(",") if s.strip()] if args.readings else list(READINGS)
             rep = reproduce(out, args.jobs, args.scheduler, args.fmu_dir, only, args.stop_time, batch_progress,
                             readings)
             n = rep["runs"]
@@ -424,12 +452,16 @@ def _run(args) -> int:
             args.result = rep
             return 1 if rep["failed"] else 0
         if args.command == "crosscheck":
+            from .crosscheck import crosscheck
+
             out = out or os.path.join("results", f"crosscheck-{args.scenario}")
             args.result = crosscheck(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, args.fmu_dir,
                                      verbose=progress)
             print(f"wrote {out}/crosscheck.json, crosscheck.md, crosscheck.png")
             return 0
         if args.command == "converge":
+            from .converge import run_study
+
             out = out or os.path.join("results", f"converge-{args.scenario}")
             try:
                 steps = [_step(s) for s in args.steps.split(",")]
@@ -443,6 +475,8 @@ def _run(args) -> int:
                                     args.tolerance, args.algorithm, args.fmu_dir, verbose=progress, window=window)
             return 0
         # run
+        from .runner import run_scenario, run_ssp
+
         ssp_only = [f"--{n.replace('_', '-')}" for n in ("start_values", "output_interval", "output_variables")
                     if getattr(args, n)]
         if args.ssp:

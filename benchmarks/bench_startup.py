@@ -1,0 +1,52 @@
+"""Start-up time of the ``pmexo`` command: ``--version``, ``--help`` and every ``COMMAND --help``.
+
+Run: ``python benchmarks/bench_startup.py`` (``--source DIR`` times another checkout of the
+package, e.g. an older version unpacked with ``git archive``). Each case runs in a fresh
+Python process (``python -m pmexo_fmu.cli ...``); prints the best of ``--repeat`` wall
+times, with ``import fmpy`` and the bare interpreter for scale. Not a test: nothing here
+gates CI.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+COMMANDS = ("run", "scenarios", "build", "validate", "export-ssp", "converge", "crosscheck", "sweep",
+            "reproduce", "compare", "study")
+
+
+def seconds(argv: list[str], env: dict, cwd: str) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(argv, env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--repeat", type=int, default=5, help="runs of each case; the best counts")
+    ap.add_argument("--source", help="import pmexo_fmu from this folder instead of the installed one")
+    args = ap.parse_args()
+    env = dict(os.environ)
+    if args.source:
+        env["PYTHONPATH"] = os.path.abspath(args.source)
+    cli = [sys.executable, "-m", "pmexo_fmu.cli"]
+    cases = {"pmexo --version": cli + ["--version"], "pmexo --help": cli + ["--help"]}
+    cases.update({f"pmexo {c} --help": cli + [c, "--help"] for c in COMMANDS})
+    cases["python -c 'import fmpy' (for scale)"] = [sys.executable, "-c", "import fmpy"]
+    cases["python -c pass (the interpreter alone)"] = [sys.executable, "-c", "pass"]
+    with tempfile.TemporaryDirectory() as cwd:  # not the checkout: python -m would import from it
+        best = {name: min(seconds(argv, env, cwd) for _ in range(args.repeat)) for name, argv in cases.items()}
+    print(f"pmexo start-up, best of {args.repeat}, wall s ({args.source or 'installed package'})")
+    for name, s in best.items():
+        print(f"  {name:44s} {s:6.3f} s")
+    worst = max(s for name, s in best.items() if name.startswith("pmexo"))
+    print(f"  slowest pmexo case                           {worst:6.3f} s")
+
+
+if __name__ == "__main__":
+    main()
