@@ -164,8 +164,8 @@ def _versions() -> str:
             f"Python {sys.version_info.major}.{sys.version_info.minor}.{sys.version_info.micro})")
 
 
-def main(argv: list[str] | None = None) -> int:
-
+def parser() -> argparse.ArgumentParser:
+    """The command's parser: every command and option (what ``--help`` lists)."""
     ap = argparse.ArgumentParser(
         prog="pmexo",
         description="Co-simulate the pneumatic-muscle knee exoskeleton and its MIMO sliding-mode controller.",
@@ -206,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
                         "the 1 ms sensing period; 0.001); with --ssp: the base step of an SSP that gives none")
     g = run.add_argument_group("SSP systems (--ssp), as fmpy's simulate names them")
     g.add_argument("--start-values", nargs="+", metavar="NAME VALUE", default=[],
-                   help="start values of component parameters, e.g. --start-values knee.J 0.7 controller.lambda 20")
+                   help="start values of component parameters, e.g. --start-values knee.J 0.7 controller.lam 20")
     g.add_argument("--output-interval", type=_positive_float, metavar="S",
                    help="record every S seconds (default: the longest component step)")
     g.add_argument("--output-variables", nargs="+", metavar="NAME", default=None,
@@ -263,7 +263,9 @@ def main(argv: list[str] | None = None) -> int:
     rp = add("reproduce", help="run the paper's experiments (Fig 3-5): figures, report, trends")
     rp.add_argument("--out", default=os.path.join("results", "reproduce"), help="output directory (results/reproduce)")
     rp.add_argument("--only", metavar="PREFIXES", help="run only these experiments, e.g. fig3,fig5")
-    rp.add_argument("--stop-time", type=_positive_float, help="shorten every run (s), e.g. for a quick look")
+    rp.add_argument("--stop-time", type=_positive_float,
+                    help="shorten every run (s), e.g. for a quick look; the settling left out of the metrics "
+                         "then spans at most half of each run")
     rp.add_argument("--readings", metavar="NAMES",
                     help="model readings to judge every trend under, comma-separated (default: all; "
                          "docs/reproduce.md lists them)")
@@ -287,7 +289,11 @@ def main(argv: list[str] | None = None) -> int:
     _add_fmu_dir(st)
     st.add_argument("--jobs", type=int, help="local worker processes (default: all cores)")
 
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
     default_show = warnings.showwarning
 
     def show(message, category, filename, lineno, file=None, line=None):

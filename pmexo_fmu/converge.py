@@ -69,6 +69,13 @@ def observed_orders(points: list[Point], key: str) -> list[float]:
     return out
 
 
+def within_text(best_ms: float | None, tolerance: float) -> str:
+    """What a sweep says of its largest step within the tolerance (or that none is)."""
+    if best_ms is None:
+        return f"no step within {tolerance:g} deg"
+    return f"largest step within {tolerance:g} deg: {best_ms:g} ms"
+
+
 def run_study(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
               steps=(0.25e-3, 0.5e-3, 1e-3, 2e-3, 5e-3), tolerance: float = 0.1,
               algorithm: str = "gauss-seidel", fmu_dir: str = "fmus", verbose: bool = False,
@@ -125,8 +132,7 @@ def run_study(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
         floor = len(finest) == 2 and finest[1].rms_diff_deg < 1.3 * finest[0].rms_diff_deg
         report["sweeps"][sweep] = {"observed_orders": orders, "largest_step_ms_within_tolerance": best[sweep],
                                    "floor": floor}
-        say(f"{sweep}: observed order {', '.join(f'{o:.2f}' for o in orders)}; largest step within "
-            f"{tolerance:g} deg: {best[sweep] if best[sweep] is not None else 'none'} ms")
+        say(f"{sweep}: observed order {', '.join(f'{o:.2f}' for o in orders)}; {within_text(best[sweep], tolerance)}")
         if floor:
             say("  the two finest steps differ by less than 30 %: the difference no longer shrinks with the "
                 "step. A discrete switch of the model (a flow direction flipping the damping law, a valve "

@@ -32,7 +32,7 @@ from .model.plant import torque_authority
 from .model.sources import SUBJECTS
 from .results import save_figure
 from .scenarios import build
-from .sweep import Outcome, Task, json_safe, run_batch, trace_array, write_table
+from .sweep import Outcome, Task, json_safe, run_batch, shortened, trace_array, write_table
 
 PRESSURES = (360, 270, 180)
 FIG4_SUBJECTS = ("S1", "S2", "S3", "S4", "S5")
@@ -102,7 +102,7 @@ def experiments(stop_time: float | None = None, readings: Sequence[str] = tuple(
             tasks.append(Task(f"{pre}fig5-{f:g}", "bandwidth",
                               {"gait_frequency_hz": f, "subject": "fig3", "p0_kpa": 360, **ov}, stop_time,
                               trace=reading == "default"))
-    return tasks
+    return shortened(tasks, stop_time)
 
 
 # -- trends ----------------------------------------------------------------------------------

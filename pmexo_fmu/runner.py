@@ -133,8 +133,11 @@ def prepare_scenario(name: str, overrides: dict[str, Any] | None = None, stop_ti
     if engine == "monolithic" and integrator not in INTEGRATORS:
         raise PmexoError(f"unknown integrator {integrator!r}; choose one of {INTEGRATORS}")
     setup = build(name, overrides, stop_time)
+    parameters = dict(setup.values)
+    if "stop_time_s" in parameters:  # the scenario's own stop time, which stop_time replaces
+        parameters["stop_time_s"] = setup.stop_time
     summary: dict[str, Any] = {
-        "scenario": name, "engine": engine, "version": __version__, "parameters": setup.values,
+        "scenario": name, "engine": engine, "version": __version__, "parameters": parameters,
         "stop_time_s": setup.stop_time, "controller_period_s": setup.controller.period,
     }
     if engine == "monolithic":

@@ -23,7 +23,7 @@ import multiprocessing as mp
 import os
 import re
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -37,7 +37,7 @@ from .metrics import run_metrics
 from .monolithic import run_monolithic
 from .results import CsvRecorder, tracking_metrics, write_columns
 from .rundir import StopRequest, json_safe
-from .scenarios import build, resolve
+from .scenarios import MIN_METRICS_WINDOW, build, resolve
 
 
 @dataclass
@@ -71,6 +71,22 @@ class Outcome:
 
 TRACE = ("time", "knee.theta", "reference.theta_ref", "muscle_pressure.P_F", "muscle_pressure.P_E",
          "reference.P0_ref", "human.tau_h")
+
+
+def shortened(tasks: Sequence[Task], stop_time: float | None) -> list[Task]:
+    """``tasks``, each cut to ``stop_time`` (None: as they are) with its settling left out of
+    the metrics shortened to fit: at most half the run, and at least MIN_METRICS_WINDOW
+    measured (a quick look at 5 s of a 0.2 Hz scenario would otherwise settle over all of it)."""
+    if stop_time is None:
+        return list(tasks)
+    out = []
+    for t in tasks:
+        values = resolve(t.scenario, t.overrides)
+        settle_s = min(values["settle_cycles"] / values["gait_frequency_hz"],
+                       max(0.0, min(0.5 * stop_time, stop_time - MIN_METRICS_WINDOW)))
+        out.append(replace(t, stop_time=stop_time, overrides={
+            **t.overrides, "settle_cycles": round(settle_s * values["gait_frequency_hz"], 9)}))
+    return out
 
 
 def expand_grid(grid: dict[str, Sequence[Any]]) -> list[dict[str, Any]]:
