@@ -82,7 +82,7 @@ class Result:
     def metrics(self) -> dict[str, Any]:
         """The summary's metrics (``rms_error_deg``, ``segments``, ...): units in their names."""
         skip = {"scenario", "system", "engine", "algorithm", "version", "parameters", "files", "status",
-                "step_sizes_s", "ssp", "warnings", "integrator", "step_s"}
+                "step_sizes_s", "ssp", "warnings", "integrator", "step_s", "fmu_dir"}
         return {k: v for k, v in self.summary.items() if k not in skip}
 
     def get(self, name: str, unit: str | None = None) -> np.ndarray:
@@ -156,8 +156,8 @@ def _result(columns, data, summary, units=None) -> Result:
 
 
 def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float | None = None,
-        engine: str = "cosim", steps: StepSizes | None = None, algorithm: str = "gauss-seidel",
-        integrator: str = "rk4", step: float = 1.0e-3, fmu_dir: str | None = None,
+        engine: str = "cosim", steps: StepSizes | None = None, algorithm: str | None = None,
+        integrator: str | None = None, step: float | None = None, fmu_dir: str | None = None,
         out: str | None = None, figure: bool = True) -> Result:
     """Run a scenario (``pmexo scenarios`` lists them and their parameters).
 
@@ -165,8 +165,18 @@ def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float
     ``engine``: ``"cosim"`` (the FMUs, ``steps``, ``algorithm``) or ``"monolithic"``
     (``integrator``, ``step``). With ``out`` the run is also written to that folder,
     exactly as ``pmexo run`` writes it (and a failed run leaves what it recorded).
-    Raises :class:`pmexo_fmu.errors.PmexoError` for bad input.
+    Raises :class:`pmexo_fmu.errors.PmexoError` for bad input, and for an argument the
+    engine would not use (``algorithm`` with ``engine="monolithic"``, ``step`` with
+    ``"cosim"``, ...): nothing given is silently ignored.
     """
+    given = {"steps": steps, "algorithm": algorithm, "fmu_dir": fmu_dir, "integrator": integrator, "step": step}
+    unused = [k for k in (("steps", "algorithm", "fmu_dir") if engine == "monolithic" else ("integrator", "step"))
+              if given[k] is not None]
+    if unused and engine in ("cosim", "monolithic"):
+        takes = "integrator= and step=" if engine == "monolithic" else "steps= and algorithm="
+        raise PmexoError(f"{', '.join(k + '=' for k in unused)} {'does' if len(unused) == 1 else 'do'} not apply to "
+                         f"engine={engine!r}, which takes {takes}")
+    algorithm, integrator, step = algorithm or "gauss-seidel", integrator or "rk4", step or 1.0e-3
     fmu_dir = fmu_dir or default_fmu_dir()
     if out is not None:
         summary = run_scenario(scenario, out, dict(set or {}), stop_time, engine, integrator, step, figure=figure,

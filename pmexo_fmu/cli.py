@@ -69,10 +69,11 @@ def _add_scenario_args(p) -> None:
     p.add_argument("--stop-time", type=_positive_float, help="simulated time, s (overrides the scenario's)")
 
 
-def _add_cosim_args(p) -> None:
+def _add_cosim_args(p, algorithm: bool = True) -> None:
     g = p.add_argument_group("co-simulation")
-    g.add_argument("--algorithm", choices=tuple(ALGORITHMS), default="gauss-seidel",
-                   help="exchange: dependency-ordered (default) or libcosim's Jacobi")
+    g.add_argument("--algorithm", choices=tuple(ALGORITHMS),  # None: not given (gauss-seidel)
+                   help="exchange: dependency-ordered (default) or libcosim's Jacobi" if algorithm
+                   else argparse.SUPPRESS)  # export-ssp: refused with a hint (an SSP holds no algorithm)
     g.add_argument("--pneumatics-step", type=_step, metavar="S", help="ValveFlow, MusclePressure step, s (0.001)")
     g.add_argument("--mechanics-step", type=_step, metavar="S",
                    help="MuscleForce, KneeLoad, HumanTorque step, s (0.001)")
@@ -80,7 +81,7 @@ def _add_cosim_args(p) -> None:
 
 
 def _add_fmu_dir(p) -> None:
-    p.add_argument("--fmu-dir", default="fmus",
+    p.add_argument("--fmu-dir",  # None: not given (fmus)
                    help="where the FMUs are; built there if missing or built from other sources (fmus)")
 
 
@@ -197,7 +198,7 @@ def parser() -> argparse.ArgumentParser:
                                    "results/SCENARIO-monolithic, results/NAME-ssp for --ssp NAME.ssp)")
     _add_scenario_args(run)
     _add_cosim_args(run)
-    run.add_argument("--max-ticks", type=int, default=MAX_TICKS, metavar="N",
+    run.add_argument("--max-ticks", type=int, metavar="N",
                      help=f"refuse a co-simulation of more base steps than this before it starts ({MAX_TICKS:.0e})")
     g = run.add_argument_group("monolithic engine")
     g.add_argument("--integrator", choices=INTEGRATORS, help="plant integrator (rk4)")
@@ -227,7 +228,7 @@ def parser() -> argparse.ArgumentParser:
     ex.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
     ex.add_argument("--out", required=True, metavar="FILE.ssp", help="the archive to write (FMUs included)")
     _add_scenario_args(ex)
-    _add_cosim_args(ex)
+    _add_cosim_args(ex, algorithm=False)
 
     cv = add("converge", help="step-size study of the co-simulation against the monolithic engine")
     cv.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
@@ -353,7 +354,64 @@ def _main(args) -> int:
         return 2
 
 
+def _refuse_unused(args) -> None:
+    """Refuse, by name and with what to use instead, every option given that this command,
+    engine or input would not use: nothing given is silently ignored."""
+    given = lambda *names: [f"--{n.replace('_', '-')}" for n in names if getattr(args, n, None) not in (None, [], False)]
+    refused = []  # (options, why and what instead)
+    cmd = args.command
+    if cmd == "run" and args.ssp and args.scenario:
+        raise PmexoError(f"--ssp does not apply to 'pmexo run {args.scenario}': give a scenario or --ssp FILE, "
+                         "not both")
+    if cmd == "run" and args.ssp:
+        refused += [
+            ([f"--engine {args.engine}"] if args.engine != "cosim" else [],
+             "another engine; an SSP system runs with the co-simulation engine"),
+            (given("set"), "a scenario's parameters; an SSP system takes --start-values COMPONENT.VAR VALUE "
+                           "(e.g. --start-values controller.lam 20)"),
+            (given("pneumatics_step", "mechanics_step"),
+             "a scenario's step groups; an SSP system's component steps are its own (export the scenario with "
+             "them: pmexo export-ssp SCENARIO --pneumatics-step S --out FILE.ssp), --step sets its base step"),
+            (given("fmu_dir"), "where a scenario's FMUs are; an SSP system carries its own"),
+            (given("integrator"), "the monolithic engine's; an SSP system runs with the co-simulation engine"),
+        ]
+    elif cmd == "run":
+        refused.append((given("start_values", "output_interval", "output_variables"),
+                        "an SSP run's start values and recording; a scenario takes --set KEY=VALUE "
+                        f"(see 'pmexo scenarios{' ' + args.scenario if args.scenario else ''}') and records "
+                        "one row per controller sample"))
+        if args.engine == "monolithic":
+            refused.append((given("algorithm", "pneumatics_step", "mechanics_step", "fmu_dir", "max_ticks"),
+                            "the co-simulation engine's; the monolithic engine takes --integrator and --step "
+                            "(or drop --engine monolithic)"))
+        else:
+            refused.append((given("integrator", "step"), "the monolithic engine's; the co-simulation takes "
+                                                         "--pneumatics-step and --mechanics-step"))
+    elif cmd == "export-ssp":
+        refused.append((given("algorithm"), "the exchange, which an SSP does not hold: choose it when the system "
+                                            f"runs, pmexo run --ssp FILE.ssp --algorithm {args.algorithm}"))
+    elif cmd in ("sweep", "study") and args.engine == "monolithic":
+        refused.append((given("fmu_dir"), "where the co-simulation's FMUs are; the monolithic engine needs none"))
+    if cmd in ("sweep", "reproduce") and args.scheduler:
+        refused.append((given("jobs"), "the local worker processes; with --scheduler the Dask cluster's workers "
+                                       "run the tasks"))
+    for options, why in refused:
+        if options:
+            what = f"{cmd} --ssp" if cmd == "run" and args.ssp else \
+                f"{cmd} --engine {args.engine}" if getattr(args, "engine", "cosim") != "cosim" else cmd
+            raise PmexoError(f"{', '.join(options)} {'does' if len(options) == 1 else 'do'} not apply to "
+                             f"'pmexo {what}': {'it sets' if len(options) == 1 else 'they set'} {why}")
+    # the defaults of the options left out (None above: not given)
+    if getattr(args, "fmu_dir", "") is None:
+        args.fmu_dir = "fmus"
+    if getattr(args, "algorithm", "") is None:
+        args.algorithm = "gauss-seidel"
+    if getattr(args, "max_ticks", "") is None:
+        args.max_ticks = MAX_TICKS
+
+
 def _run(args) -> int:
+    _refuse_unused(args)
     out = getattr(args, "out", None)
     progress = not args.quiet and not args.json
     batch_progress = _batch_progress if progress else None
@@ -483,13 +541,7 @@ def _run(args) -> int:
         # run
         from .runner import run_scenario, run_ssp
 
-        ssp_only = [f"--{n.replace('_', '-')}" for n in ("start_values", "output_interval", "output_variables")
-                    if getattr(args, n)]
-        if args.ssp:
-            if args.scenario:
-                raise PmexoError("give a scenario or --ssp FILE, not both")
-            if args.engine != "cosim":
-                raise PmexoError("an SSP system runs with the co-simulation engine only")
+        if args.ssp:  # _refuse_unused has refused the options it does not take
             stem = os.path.splitext(os.path.basename(args.ssp.rstrip("/")))[0]
             out = out or os.path.join("results", f"{stem}-ssp")
             summary = run_ssp(args.ssp, out, args.stop_time, args.algorithm, args.output_interval,
@@ -498,12 +550,6 @@ def _run(args) -> int:
         else:
             if not args.scenario:
                 raise PmexoError("give a scenario (one of: " + ", ".join(SCENARIOS) + ") or --ssp FILE")
-            if ssp_only:
-                raise PmexoError(f"{', '.join(ssp_only)} apply to --ssp runs; a scenario takes --set KEY=VALUE "
-                                 f"(see 'pmexo scenarios {args.scenario}')")
-            if args.engine == "cosim" and (args.integrator or args.step):
-                raise PmexoError("--integrator and --step apply to the monolithic engine; the co-simulation "
-                                 "takes --pneumatics-step and --mechanics-step")
             out = out or os.path.join("results", args.scenario if args.engine == "cosim"
                                       else f"{args.scenario}-{args.engine}")
             summary = run_scenario(

@@ -145,7 +145,7 @@ def prepare_scenario(name: str, overrides: dict[str, Any] | None = None, stop_ti
         check_monolithic(setup, integrator, step)
     else:
         steps = (steps or StepSizes()).resolved(setup.controller.period, setup.sensors.period)
-        summary.update(algorithm=algorithm, step_sizes_s={
+        summary.update(algorithm=algorithm, fmu_dir=os.path.abspath(fmu_dir), step_sizes_s={
             "pneumatics": steps.pneumatics, "mechanics": steps.mechanics, "sensors": steps.sensors,
             "controller": steps.controller, "base": steps.base})
         ensure_fmus(fmu_dir, log=(lambda m: print(f"pmexo: {m}", file=sys.stderr)) if log else None)

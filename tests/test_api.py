@@ -135,3 +135,22 @@ def test_plot_returns_a_figure_and_compare_writes_nothing_unless_asked(tmp_path,
     assert set(rep["differences"]["b"]) == set(r.signals)  # every common signal, not the plotted three
     rep = pm.compare(["a", "b"], figure="cmp.png")
     assert rep["figure"] == "cmp.png" and (tmp_path / "cmp.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("engine, kw", [("monolithic", {"algorithm": "jacobi"}), ("monolithic", {"fmu_dir": "x"}),
+                                        ("monolithic", {"steps": "any"}), ("cosim", {"integrator": "solve_ivp"}),
+                                        ("cosim", {"step": 0.0005})])
+def test_an_argument_the_engine_would_not_use_is_refused(engine, kw, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (name,) = kw
+    with pytest.raises(PmexoError, match=f"{name}= does not apply to engine='{engine}'"):
+        pm.run("gait", stop_time=0.05, engine=engine, out="r", **kw)
+    assert os.listdir(tmp_path) == []
+
+
+def test_the_arguments_the_engine_takes_act():
+    a = pm.run("gait", stop_time=0.1, engine="monolithic")
+    b = pm.run("gait", stop_time=0.1, engine="monolithic", step=0.0005)
+    c = pm.run("gait", stop_time=0.1, engine="monolithic", integrator="solve_ivp")
+    assert b.summary["step_s"] == 0.0005 and not np.array_equal(a.data, b.data)
+    assert c.summary["integrator"] == "solve_ivp" and not np.array_equal(a.data, c.data)

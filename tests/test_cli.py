@@ -33,17 +33,19 @@ def test_run_writes_results_summary_and_figure(tmp_path, capsys):
     (["run", "nowhere"], "unknown scenario 'nowhere'"),
     (["run", "gait", "--engine", "monolithic", "--step", "0.004", "--stop-time", "1"],
      "not a whole multiple of the integration step"),
-    (["run", "gait", "--step", "0.0005"], "--integrator and --step apply to the monolithic engine"),
+    (["run", "gait", "--step", "0.0005"], "--step does not apply to 'pmexo run': it sets the monolithic engine's"),
     (["run", "gait", "--pneumatics-step", "0.0015", "--stop-time", "1"], "is not a whole multiple of its step 0.0015 s"),
     (["run", "gait", "--pneumatics-step", "2"], "steps are in seconds: for 2 ms write 0.002"),
-    (["run", "gait", "--start-values", "knee.J", "0.7"], "--start-values apply to --ssp runs"),
-    (["run", "--ssp", "x.ssp", "--engine", "monolithic"], "with the co-simulation engine only"),
+    (["run", "gait", "--start-values", "knee.J", "0.7"], "--start-values does not apply to 'pmexo run'"),
+    (["run", "--ssp", "x.ssp", "--engine", "monolithic"], "an SSP system runs with the co-simulation engine"),
     (["run"], "give a scenario"),
     (["run", "compliance", "--set", "p0_kpa=700"], "not below the supply pressure"),
     (["scenarios", "nowhere"], "unknown scenario"),
 ])
 def test_bad_input_exits_2_with_a_clear_message(tmp_path, capsys, args, message, fmu_dir):
-    extra = ["--out", str(tmp_path), "--fmu-dir", str(fmu_dir)] if args[0] == "run" else []
+    extra = ["--out", str(tmp_path)] if args[0] == "run" else []
+    if args[0] == "run" and "monolithic" not in args and "--ssp" not in args:
+        extra += ["--fmu-dir", str(fmu_dir)]
     try:
         code = main(args + extra)
     except SystemExit as exc:  # refused by the parser
@@ -142,7 +144,7 @@ def test_cli_conventions(tmp_path, capsys, fmu_dir):
     os.chdir(tmp_path)
     try:
         assert main(args + ["-q"]) == 0
-        assert main(args + ["-q", "--engine", "monolithic"]) == 0
+        assert main(args[:4] + ["--no-figure", "-q", "--engine", "monolithic"]) == 0  # no FMUs: no --fmu-dir
     finally:
         os.chdir(cwd)
     assert (tmp_path / "results" / "gait" / "summary.json").exists()
@@ -159,7 +161,8 @@ def test_a_closed_pipe_ends_quietly(tmp_path):
 def test_compare_runs(tmp_path, capsys, fmu_dir):
     base = ["run", "gait", "--stop-time", "1", "--fmu-dir", str(fmu_dir), "-q", "--no-figure"]
     assert main(base + ["--out", str(tmp_path / "cosim")]) == 0
-    assert main(base + ["--out", str(tmp_path / "mono"), "--engine", "monolithic"]) == 0
+    mono = [a for a in base if a not in ("--fmu-dir", str(fmu_dir))]  # the monolithic engine needs no FMUs
+    assert main(mono + ["--out", str(tmp_path / "mono"), "--engine", "monolithic"]) == 0
     assert main(base + ["--out", str(tmp_path / "same")]) == 0
     assert main(["compare", str(tmp_path / "cosim"), str(tmp_path / "mono"), str(tmp_path / "same"), "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
