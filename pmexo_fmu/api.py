@@ -29,7 +29,7 @@ from .cosim import StepSizes
 from .errors import PmexoError
 from .fmu_build import source_digest
 from .results import DISPLAY_UNITS, CsvRecorder, column_info, tracking_figure, write_columns
-from .rundir import json_safe
+from .rundir import DERIVED_FILES, RUN_FILES, check_folder, json_safe
 from .runner import prepare_scenario, run_scenario, summarise
 from .runner import run_ssp as _run_ssp
 from .scenarios import SCENARIOS, scenario_info
@@ -82,7 +82,7 @@ class Result:
     def metrics(self) -> dict[str, Any]:
         """The summary's metrics (``rms_error_deg``, ``segments``, ...): units in their names."""
         skip = {"scenario", "system", "engine", "algorithm", "version", "parameters", "files", "status",
-                "step_sizes_s", "ssp", "warnings", "integrator", "step_s", "fmu_dir"}
+                "step_sizes_s", "ssp", "warnings", "integrator", "step_s", "fmu_dir", "start_values", "signals"}
         return {k: v for k, v in self.summary.items() if k not in skip}
 
     def get(self, name: str, unit: str | None = None) -> np.ndarray:
@@ -123,10 +123,16 @@ class Result:
             fig.savefig(path, dpi=120)
         return fig
 
-    def save(self, folder: str, figure: bool = True) -> str:
+    def save(self, folder: str, figure: bool = True, overwrite: bool = False) -> str:
         """Write ``results.csv``, ``columns.json``, ``summary.json`` (and ``tracking.png``)
-        into ``folder``, as ``pmexo run`` writes them. Returns ``folder``."""
+        into ``folder``, as ``pmexo run`` writes them (an earlier run's files removed first; a
+        folder holding a run of another configuration refused unless ``overwrite``). Returns
+        ``folder``."""
+        check_folder(folder, self.summary, overwrite)
         os.makedirs(folder, exist_ok=True)
+        for name in RUN_FILES + DERIVED_FILES:
+            if os.path.exists(os.path.join(folder, name)):
+                os.remove(os.path.join(folder, name))
         with CsvRecorder(os.path.join(folder, "results.csv"), self.columns) as rec:
             for row in self.data:
                 rec(row)
@@ -158,13 +164,14 @@ def _result(columns, data, summary, units=None) -> Result:
 def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float | None = None,
         engine: str = "cosim", steps: StepSizes | None = None, algorithm: str | None = None,
         integrator: str | None = None, step: float | None = None, fmu_dir: str | None = None,
-        out: str | None = None, figure: bool = True) -> Result:
+        out: str | None = None, figure: bool = True, overwrite: bool = False) -> Result:
     """Run a scenario (``pmexo scenarios`` lists them and their parameters).
 
     ``set``: scenario parameters, as ``--set`` takes them (``{"p0_kpa": 270}``);
     ``engine``: ``"cosim"`` (the FMUs, ``steps``, ``algorithm``) or ``"monolithic"``
     (``integrator``, ``step``). With ``out`` the run is also written to that folder,
-    exactly as ``pmexo run`` writes it (and a failed run leaves what it recorded).
+    exactly as ``pmexo run`` writes it (and a failed run leaves what it recorded); a folder
+    holding a run of another configuration is refused unless ``overwrite``.
     Raises :class:`pmexo_fmu.errors.PmexoError` for bad input, and for an argument the
     engine would not use (``algorithm`` with ``engine="monolithic"``, ``step`` with
     ``"cosim"``, ...): nothing given is silently ignored.
@@ -180,7 +187,7 @@ def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float
     fmu_dir = fmu_dir or default_fmu_dir()
     if out is not None:
         summary = run_scenario(scenario, out, dict(set or {}), stop_time, engine, integrator, step, figure=figure,
-                               steps=steps, algorithm=algorithm, fmu_dir=fmu_dir)
+                               steps=steps, algorithm=algorithm, fmu_dir=fmu_dir, overwrite=overwrite)
         return load(out, summary)
     setup, summary, simulate = prepare_scenario(scenario, dict(set or {}), stop_time, engine, integrator, step,
                                                 steps, algorithm, fmu_dir)
@@ -192,7 +199,7 @@ def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float
 def run_ssp(path: str, *, stop_time: float | None = None, algorithm: str = "gauss-seidel",
             output_interval: float | None = None, step: float | None = None,
             start_values: Mapping[str, Any] | None = None, signals: Sequence[str] | None = None,
-            out: str | None = None) -> Result:
+            out: str | None = None, overwrite: bool = False) -> Result:
     """Co-simulate any SSP system (``.ssp``, ``.ssd`` or folder), as ``pmexo run --ssp``.
 
     ``start_values`` override the SSP's parameter values (``{"knee.J": 0.7}``);
@@ -202,7 +209,8 @@ def run_ssp(path: str, *, stop_time: float | None = None, algorithm: str = "gaus
     """
     if out is not None:
         summary = _run_ssp(path, out, stop_time, algorithm, output_interval, figure=True, step=step,
-                           start_values=dict(start_values or {}), signals=list(signals) if signals else None)
+                           start_values=dict(start_values or {}), signals=list(signals) if signals else None,
+                           overwrite=overwrite)
         return load(out, summary)
     with tempfile.TemporaryDirectory(prefix="pmexo_api_") as tmp:
         summary = _run_ssp(path, tmp, stop_time, algorithm, output_interval, figure=False, step=step,

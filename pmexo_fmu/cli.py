@@ -213,6 +213,9 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--output-variables", nargs="+", metavar="NAME", default=None,
                    help="record only these outputs, component.variable (default: every exchanged output)")
     run.add_argument("--no-figure", action="store_true", help="do not draw tracking.png")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace the run of another configuration that the output folder holds "
+                          "(without it such a folder is refused, with the difference)")
 
     sc = add("scenarios", help="list the scenarios and their parameters")
     sc.add_argument("name", nargs="?", help="show one scenario only")
@@ -546,7 +549,8 @@ def _run(args) -> int:
             out = out or os.path.join("results", f"{stem}-ssp")
             summary = run_ssp(args.ssp, out, args.stop_time, args.algorithm, args.output_interval,
                               figure=not args.no_figure, progress=progress, max_ticks=args.max_ticks, step=args.step,
-                              start_values=_start_values(args.start_values), signals=args.output_variables)
+                              start_values=_start_values(args.start_values), signals=args.output_variables,
+                              overwrite=args.overwrite)
         else:
             if not args.scenario:
                 raise PmexoError("give a scenario (one of: " + ", ".join(SCENARIOS) + ") or --ssp FILE")
@@ -555,7 +559,7 @@ def _run(args) -> int:
             summary = run_scenario(
                 args.scenario, out, _parse_sets(args.set), args.stop_time, args.engine, args.integrator or "rk4",
                 args.step or 1.0e-3, figure=not args.no_figure, progress=progress, steps=_steps(args),
-                algorithm=args.algorithm, fmu_dir=args.fmu_dir, max_ticks=args.max_ticks,
+                algorithm=args.algorithm, fmu_dir=args.fmu_dir, max_ticks=args.max_ticks, overwrite=args.overwrite,
             )
     except (SimulationError, CosimError) as exc:
         if args.debug:

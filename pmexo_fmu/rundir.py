@@ -1,8 +1,9 @@
 """A run's output folder that never lies, and interrupts that stop a run cleanly.
 
 :class:`RunFolder` makes the folder this run's alone while it writes (an exclusive lock:
-a second run into it is refused), removes the files an earlier run left there before
-anything is written, and writes ``summary.json`` with ``"status": "running"`` first, so
+a second run into it is refused), refuses a folder that holds another command's results,
+files that are not a run's, or a run of another configuration (unless ``overwrite``:
+:func:`check_folder`), removes the files an earlier run left there before anything is written, and writes ``summary.json`` with ``"status": "running"`` first, so
 that a summary never describes other data than the results beside it.
 
 :class:`StopRequest` turns SIGINT and SIGTERM into a flag that the run checks between
@@ -26,6 +27,84 @@ from .errors import PmexoError
 RUN_FILES = ("results.csv", "summary.json", "tracking.png", "columns.json")
 """What a run writes into its folder: removed from the folder before a run starts."""
 LOCK = ".pmexo.lock"
+DERIVED_FILES = ("compare.png", "summary.json.tmp")
+"""Files made from a run's own files (an earlier version's compare figure): removed with them."""
+CONFIGURATION = ("scenario", "system", "ssp", "engine", "algorithm", "integrator", "step_s", "stop_time_s",
+                 "step_sizes_s", "base_step_s", "output_interval_s", "start_values", "signals", "parameters")
+"""The summary fields that make a run's configuration: a folder holding a run whose
+configuration differs in any of them is not replaced without ``overwrite``."""
+OTHER_COMMANDS = {"sweep.json": "pmexo sweep", "converge.json": "pmexo converge",
+                  "crosscheck.json": "pmexo crosscheck", "reproduce.json": "pmexo reproduce",
+                  "integral.json": "pmexo study integral", "assist.json": "pmexo study assist"}
+"""A file that marks a folder as another command's."""
+
+
+def _flat(value, prefix: str = "") -> dict[str, Any]:
+    if isinstance(value, dict):
+        out = {}
+        for k, v in value.items():
+            out.update(_flat(v, f"{prefix}{k}."))
+        return out
+    return {prefix[:-1]: value}
+
+
+def configuration(summary: dict[str, Any]) -> dict[str, Any]:
+    """A run's configuration from its summary, flat (``parameters.lam``), as JSON reads it back."""
+    picked = {k: summary[k] for k in CONFIGURATION if k in summary}
+    flat = _flat(json.loads(json.dumps(json_safe(picked))))
+    flat.pop("step_sizes_s.base", None)  # derived from the others
+    flat.pop("parameters.stop_time_s", None)  # the same as stop_time_s
+    return flat
+
+
+def _token(key: str, value) -> str:
+    """A short folder-name part for one difference: jacobi, lam15, pneumatics0.5ms, 2s."""
+    name = key.rpartition(".")[2]
+    if key.startswith("step_sizes_s.") and isinstance(value, (int, float)):
+        return f"{name}{value * 1e3:g}ms"
+    if key in ("algorithm", "engine", "integrator"):
+        return str(value)
+    if key == "stop_time_s" and isinstance(value, (int, float)):
+        return f"{value:g}s"
+    text = f"{name}{value:g}" if isinstance(value, float) else f"{name}{value}"
+    return "".join(c if c.isalnum() or c in ".-_" else "_" for c in text)
+
+
+def check_folder(path: str, summary: dict[str, Any], overwrite: bool = False, configuration_too: bool = True) -> None:
+    """Refuse ``path`` for a run of ``summary``'s configuration if it holds another
+    command's results, files that are not a run's, or (unless ``overwrite``) a run of another
+    configuration; the message names the folder and the difference."""
+    if not os.path.isdir(path):
+        return
+    names = set(os.listdir(path))
+    other = sorted(OTHER_COMMANDS[n] for n in names & set(OTHER_COMMANDS))
+    if other:
+        raise PmexoError(f"{path!r} holds the results of {other[0]}: a run's folder holds only its own run's "
+                         "files; give this run another --out")
+    foreign = sorted(names - set(RUN_FILES) - set(DERIVED_FILES) - {LOCK})
+    if foreign:
+        shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+        raise PmexoError(f"{path!r} holds files that are not a run's ({shown}): a run's folder holds only its "
+                         "own run's files; give this run an empty folder or a run's (--out)")
+    if overwrite or not configuration_too or "summary.json" not in names:
+        return
+    try:
+        with open(os.path.join(path, "summary.json")) as fh:
+            before = configuration(json.load(fh))
+    except (OSError, ValueError) as exc:
+        raise PmexoError(f"{path!r} holds a summary.json that cannot be read ({exc}); replace it with "
+                         "--overwrite, or give this run another --out") from None
+    now = configuration(summary)
+    diff = [k for k in sorted(set(before) | set(now)) if before.get(k) != now.get(k)]
+    if not diff:
+        return  # the same configuration: run again in place
+    shown = "; ".join(f"{k}: {before.get(k, '(none)')!r} there, {now.get(k, '(none)')!r} here" for k in diff[:4])
+    more = f"; and {len(diff) - 4} more" if len(diff) > 4 else ""
+    tokens = [_token(k, now[k]) for k in diff if now.get(k) is not None][:3]
+    suggestion = f"{os.path.normpath(path)}-{'-'.join(tokens)}" if tokens else f"{os.path.normpath(path)}-2"
+    raise PmexoError(f"{path!r} holds a run of another configuration ({shown}{more}); this run would have "
+                     f"replaced it: give it another folder (--out {suggestion}) or replace that run with "
+                     "--overwrite")
 
 
 def json_safe(value):
@@ -44,15 +123,18 @@ def json_safe(value):
 class RunFolder:
     """The output folder of one run (a context manager); see the module docstring."""
 
-    def __init__(self, path: str, summary: dict[str, Any]):
+    def __init__(self, path: str, summary: dict[str, Any], overwrite: bool = False):
         self.path = path
         self.summary = summary
+        self.overwrite = overwrite
         self._fd: int | None = None
 
     def file(self, name: str) -> str:
         return os.path.join(self.path, name)
 
     def __enter__(self) -> "RunFolder":
+        # what never changes while another run writes, before the lock file is made; the rest under the lock
+        check_folder(self.path, self.summary, self.overwrite, configuration_too=False)
         if os.path.exists(self.path) and not os.path.isdir(self.path):
             raise PmexoError(f"the output folder {self.path!r} is a file: give --out a folder")
         try:
@@ -75,9 +157,14 @@ class RunFolder:
             raise
         self._fd = fd
         try:
+            check_folder(self.path, self.summary, self.overwrite)
+        except PmexoError:
+            self._release()
+            raise
+        try:
             os.ftruncate(fd, 0)
             os.write(fd, f"{os.getpid()}\n".encode())
-            for name in RUN_FILES:
+            for name in RUN_FILES + DERIVED_FILES:
                 try:
                     os.remove(self.file(name))
                 except FileNotFoundError:

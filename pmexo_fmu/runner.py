@@ -101,6 +101,7 @@ def run_scenario(
     algorithm: str = "gauss-seidel",
     fmu_dir: str = "fmus",
     max_ticks: int = MAX_TICKS,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """Run one scenario and write its files into ``out_dir``; return the summary.
 
@@ -115,7 +116,7 @@ def run_scenario(
     """
     setup, summary, simulate = prepare_scenario(name, overrides, stop_time, engine, integrator, step, steps,
                                                 algorithm, fmu_dir, max_ticks, log=progress)
-    with RunFolder(out_dir, summary) as folder:
+    with RunFolder(out_dir, summary, overwrite) as folder:
         result = _recorded(folder, columns_for(setup), Progress(setup.stop_time, progress, name), simulate)
         summary.update(summarise(setup, result.columns, result.data, result.wall_time))
         return _finish(folder, summary, result, figure, f"{name} ({engine})")
@@ -163,7 +164,8 @@ def prepare_scenario(name: str, overrides: dict[str, Any] | None = None, stop_ti
 def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: str = "gauss-seidel",
             record_step: float | None = None, figure: bool = True, progress: bool = False,
             max_ticks: int = MAX_TICKS, step: float | None = None,
-            start_values: dict[str, Any] | None = None, signals: list[str] | None = None) -> dict[str, Any]:
+            start_values: dict[str, Any] | None = None, signals: list[str] | None = None,
+            overwrite: bool = False) -> dict[str, Any]:
     """Co-simulate any SSP system and record every output (or ``signals``); tracking
     metrics and the figure are added when the system has the pmexo signals
     (``*.theta`` ...). ``start_values`` (``{"component.variable": value}``) override the
@@ -183,6 +185,7 @@ def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: 
         "ssp": os.path.abspath(path), "system": system.name, "engine": "cosim", "algorithm": algorithm,
         "version": __version__, "stop_time_s": duration, "base_step_s": system.experiment.base_step,
         "step_sizes_s": {c.name: c.step for c in system.components}, "output_interval_s": record_step,
+        "start_values": dict(start_values or {}), "signals": list(signals) if signals is not None else None,
     }
     Execution.check(system, algorithm, max_ticks=max_ticks)  # before the folder is touched
     available = exchanged_outputs(system)
@@ -193,7 +196,7 @@ def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: 
         if unknown:
             raise PmexoError(f"--output-variables: {', '.join(unknown)} not outputs of {system.name}; "
                              f"it has {', '.join(available[:12])}{' ...' if len(available) > 12 else ''}")
-    with RunFolder(out_dir, summary) as folder:
+    with RunFolder(out_dir, summary, overwrite) as folder:
         result, warnings = _recorded(
             folder, ("time",) + tuple(signals), Progress(duration, progress, system.name),
             lambda rec, bar: run_system(system, algorithm, signals, record_step, rec, bar, max_ticks=max_ticks))

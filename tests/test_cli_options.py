@@ -27,7 +27,7 @@ A, R = "acts", "refused"
 COMMON = {"--debug": A, "-q": A, "--json": A}
 
 # command -> kind -> (base arguments, {option: outcome})
-RUN_SCENARIO = {"--ssp": R, "--out": A, "--set": A, "--stop-time": A, "--no-figure": A,
+RUN_SCENARIO = {"--ssp": R, "--out": A, "--set": A, "--stop-time": A, "--no-figure": A, "--overwrite": A,
                 "--start-values": R, "--output-interval": R, "--output-variables": R}
 OUTCOMES = {
     "run": {
@@ -38,7 +38,7 @@ OUTCOMES = {
             **RUN_SCENARIO, "--engine": A, "--algorithm": R, "--pneumatics-step": R, "--mechanics-step": R,
             "--fmu-dir": R, "--max-ticks": R, "--integrator": A, "--step": A}),
         "ssp": (["run", "--ssp", "SSP"], {
-            "--ssp": A, "--out": A, "--set": R, "--stop-time": A, "--no-figure": A, "--engine": R,
+            "--ssp": A, "--out": A, "--set": R, "--stop-time": A, "--no-figure": A, "--overwrite": A, "--engine": R,
             "--algorithm": A, "--pneumatics-step": R, "--mechanics-step": R, "--fmu-dir": R, "--max-ticks": A,
             "--integrator": R, "--step": A, "--start-values": A, "--output-interval": A,
             "--output-variables": A}),
@@ -88,7 +88,7 @@ VALUES = {
     "--output-variables": ["knee.theta"], "--tolerance": ["0.5"], "--steps": ["0.001,0.002"],
     "--window": ["0:1"], "--grid": ["lam=30"], "--jobs": ["2"], "--scheduler": ["tcp://other:2"],
     "--keep-series": [], "--only": ["fig5"], "--readings": ["model"], "--signals": ["knee.theta"],
-    "--labels": ["x,y"], "-q": [], "--json": [], "--debug": [],
+    "--labels": ["x,y"], "-q": [], "--json": [], "--debug": [], "--overwrite": [],
 }
 
 
@@ -168,9 +168,12 @@ def _quick(argv):
     return argv + extra
 
 
-def _outcome(argv, capsys, recorded):
-    """What the command did: its exit status, a digest of its stdout, what it wrote or passed on."""
+def _outcome(argv, capsys, recorded, holding=None):
+    """What the command did: its exit status, a digest of its stdout, what it wrote or passed on
+    (into ``out``, which holds a copy of the run folder ``holding`` first if given)."""
     recorded.clear()
+    if holding is not None:
+        shutil.copytree(holding, "out")
     code = cli.main(_quick(argv))
     out, err = capsys.readouterr()
     kind = "empty" if not out else "json" if out.lstrip().startswith(("{", "[")) else "text"
@@ -272,6 +275,11 @@ def test_an_option_that_acts_changes_what_the_command_does(command, kind, option
         assert cli.main(_quick(bad)) == 2
         with pytest.raises(PmexoError):
             cli.main(_quick(bad + ["--debug"]))
+        return
+    if option == "--overwrite":  # replaces the run of another configuration the folder holds
+        without = _outcome(base, capsys, recorded, holding="b")
+        with_it = _outcome(argv, capsys, recorded, holding="b")
+        assert without[0] == 2 and with_it[0] == 0, with_it[4]
         return
     if (command, kind) not in WITHOUT:  # each base once: the runs are deterministic
         WITHOUT[command, kind] = _outcome(base, capsys, recorded)

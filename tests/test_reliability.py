@@ -61,8 +61,9 @@ def test_two_runs_into_one_folder_the_second_is_refused(fmu_dir, tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "ok" and summary["stop_time_s"] == 60.0
     assert whole_rows(out / "results.csv") == summary["rows"] == 6001
-    # the lock was released with the run: the folder takes a new one
-    assert pmexo("run", "gait", "--stop-time", "1", "--out", str(out), "--fmu-dir", str(fmu_dir)).returncode == 0
+    # the lock was released with the run: the folder takes a new one (of another stop time: --overwrite)
+    assert pmexo("run", "gait", "--stop-time", "1", "--out", str(out), "--fmu-dir", str(fmu_dir),
+                 "--overwrite").returncode == 0
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
@@ -71,7 +72,7 @@ def test_a_signal_stops_the_run_and_the_folder_says_so(fmu_dir, tmp_path, sig, c
     # an earlier, complete run in the same folder, with other parameters
     assert pmexo("run", "gait", "--stop-time", "1", "--set", "lam=9", "--out", str(out), "--fmu-dir",
                  str(fmu_dir)).returncode == 0
-    proc = subprocess.Popen([PMEXO, "run", "gait", "--out", str(out), "--fmu-dir", str(fmu_dir)],
+    proc = subprocess.Popen([PMEXO, "run", "gait", "--out", str(out), "--fmu-dir", str(fmu_dir), "--overwrite"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
     while time.time() < deadline:
@@ -114,7 +115,8 @@ def test_a_refused_run_touches_no_file_and_no_figure_clears_a_stale_one(fmu_dir,
     (("--set", "supply_kpa=1e5"), "ValveParams.P_s"),
 ])
 def test_bad_runs_end_in_one_line_that_names_what_to_change(fmu_dir, tmp_path, args, message):
-    r = pmexo("run", "compliance" if "settle_cycles=1000" in args else "gait", "--fmu-dir", str(fmu_dir),
+    fmus = () if "monolithic" in args else ("--fmu-dir", str(fmu_dir))  # the monolithic engine uses none
+    r = pmexo("run", "compliance" if "settle_cycles=1000" in args else "gait", *fmus,
               *(() if "--out" in args else ("--out", str(tmp_path / "x"))), *args)
     assert r.returncode == 2, r.stderr
     assert message in r.stderr and "Traceback" not in r.stderr
