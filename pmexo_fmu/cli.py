@@ -194,8 +194,9 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--ssp", metavar="FILE", help="run any SSP system (.ssp, .ssd or folder) instead of a scenario")
     run.add_argument("--engine", choices=ENGINES, default="cosim",
                      help="cosim: the FMUs with the co-simulation master (default); monolithic: one ODE")
-    run.add_argument("--out", help="output directory (default: results/SCENARIO for cosim, "
-                                   "results/SCENARIO-monolithic, results/NAME-ssp for --ssp NAME.ssp)")
+    run.add_argument("--out", help="output directory (default: results/SCENARIO for cosim, results/SCENARIO-"
+                                   "monolithic, with what of the engine is not the default, e.g. "
+                                   "results/gait-jacobi; results/NAME-ssp for --ssp NAME.ssp)")
     _add_scenario_args(run)
     _add_cosim_args(run)
     run.add_argument("--max-ticks", type=int, metavar="N",
@@ -554,8 +555,7 @@ def _run(args) -> int:
         else:
             if not args.scenario:
                 raise PmexoError("give a scenario (one of: " + ", ".join(SCENARIOS) + ") or --ssp FILE")
-            out = out or os.path.join("results", args.scenario if args.engine == "cosim"
-                                      else f"{args.scenario}-{args.engine}")
+            out = out or os.path.join("results", default_run_name(args))
             summary = run_scenario(
                 args.scenario, out, _parse_sets(args.set), args.stop_time, args.engine, args.integrator or "rk4",
                 args.step or 1.0e-3, figure=not args.no_figure, progress=progress, steps=_steps(args),
@@ -571,6 +571,29 @@ def _run(args) -> int:
     _print_summary(summary, out)
     args.result = summary
     return 0
+
+
+def default_run_name(args) -> str:
+    """A scenario run's default folder name: the scenario, then what of the engine and its
+    settings is not the default (gait, gait-monolithic, gait-jacobi, gait-pneumatics0.5ms,
+    gait-monolithic-solve_ivp), so that runs of other settings never share a folder. The
+    scenario parameters are not in it: another --set into the same folder is refused, naming
+    the difference (pmexo_fmu.rundir.check_folder)."""
+    parts = [args.scenario]
+    if args.engine != "cosim":
+        parts.append(args.engine)
+        if args.integrator and args.integrator != "rk4":
+            parts.append(args.integrator)
+        if args.step and args.step != 1.0e-3:
+            parts.append(f"step{args.step * 1e3:g}ms")
+    else:
+        if args.algorithm != "gauss-seidel":
+            parts.append(args.algorithm)
+        for group in ("pneumatics", "mechanics"):
+            step = getattr(args, f"{group}_step")
+            if step and step != 1.0e-3:
+                parts.append(f"{group}{step * 1e3:g}ms")
+    return "-".join(parts)
 
 
 def _start_values(items: list[str]) -> dict[str, str]:

@@ -24,11 +24,11 @@ def test_a_run_of_another_configuration_is_not_replaced_without_overwrite(tmp_pa
     first = _csv(folder)
     assert main(RUN) == 0 and _csv(folder) == first  # the same configuration: run again in place
     capsys.readouterr()
-    assert main(RUN + ["--set", "lam=15", "--integrator", "solve_ivp"]) == 2
+    assert main(RUN + ["--set", "lam=15", "--stop-time", "0.2"]) == 2
     err = capsys.readouterr().err
     assert "'results/gait-monolithic' holds a run of another configuration" in err
-    assert "integrator: 'rk4' there, 'solve_ivp' here" in err and "parameters.lam: 8.0 there, 15.0 here" in err
-    assert "--out results/gait-monolithic-solve_ivp-lam15" in err and "--overwrite" in err
+    assert "parameters.lam: 8.0 there, 15.0 here" in err and "stop_time_s: 0.3 there, 0.2 here" in err
+    assert "--out results/gait-monolithic-lam15-0.2s" in err and "--overwrite" in err
     assert _csv(folder) == first  # untouched
     assert main(RUN + ["--set", "lam=15", "--overwrite"]) == 0
     assert _csv(folder) != first and json.loads((folder / "summary.json").read_text())["parameters"]["lam"] == 15.0
@@ -67,3 +67,19 @@ def test_the_api_refuses_the_same_way(tmp_path):
         other.save(str(tmp_path / "r"))
     other.save(str(tmp_path / "r"), overwrite=True, figure=False)
     assert pm.load(str(tmp_path / "r")).data.shape[0] == other.data.shape[0] != r.data.shape[0]
+
+
+@pytest.mark.parametrize("args, name", [
+    (["gait"], "gait"), (["gait", "--engine", "monolithic"], "gait-monolithic"),
+    (["gait", "--algorithm", "jacobi"], "gait-jacobi"),
+    (["gait", "--pneumatics-step", "0.0005", "--mechanics-step", "0.002"], "gait-pneumatics0.5ms-mechanics2ms"),
+    (["gait", "--pneumatics-step", "0.001"], "gait"),  # the default, given
+    (["gait", "--engine", "monolithic", "--integrator", "solve_ivp"], "gait-monolithic-solve_ivp"),
+    (["compliance", "--engine", "monolithic", "--step", "0.0005"], "compliance-monolithic-step0.5ms"),
+])
+def test_default_folder_names_are_short_and_differ_by_engine_settings(args, name):
+    from pmexo_fmu.cli import _refuse_unused, default_run_name, parser
+
+    parsed = parser().parse_args(["run"] + args)
+    _refuse_unused(parsed)  # fills in the defaults of the options not given
+    assert default_run_name(parsed) == name
