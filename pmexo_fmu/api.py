@@ -6,7 +6,7 @@
 >>> r["knee.theta"], r.units["knee.theta"]     # SI arrays and their units ("rad")
 >>> r.get("knee.theta", "deg")                 # in a display unit
 >>> fig = r.plot()                              # a matplotlib Figure (r.plot("gait.png") saves it)
->>> r.save("results/gait")                     # the files the CLI writes
+>>> r.save("results/gait-5s")                  # the files the CLI writes
 
 Nothing is written unless asked (``out=``, :meth:`Result.save`, a path to
 :meth:`Result.plot` or ``compare(..., figure=PATH)``). The FMUs a
