@@ -99,18 +99,19 @@ PARSED_ONLY = {
 }
 TEMPLATES = ("./your_host",)  # a block that shows how to start a host of yours
 
-PREAMBLE = '''
-import pmexo_fmu as _pm
-import pmexo_fmu.api as _api
-def _short(scenario, set=None, **kw):  # every run 0.3 s, measured from its start
-    kw["stop_time"] = 0.3
-    return _api.run(scenario, {**(set or {}), "settle_cycles": 0}, **kw)
-def _short_ssp(path, **kw):
-    kw["stop_time"] = 0.3
-    return _api.run_ssp(path, **kw)
-_pm.run = _short
-_pm.run_ssp = _short_ssp
-'''
+def _short_run(scenario, set=None, **kw):
+    """pm.run for the doc examples: every run 0.3 s, measured from its start."""
+    import pmexo_fmu.api as api
+
+    return api.run(scenario, {**(set or {}), "settle_cycles": 0}, **{**kw, "stop_time": 0.3})
+
+
+def _short_run_ssp(path, **kw):
+    import pmexo_fmu.api as api
+
+    return api.run_ssp(path, **{**kw, "stop_time": 0.3})
+
+
 # python block (file, index) -> (replacements, check run in the block's namespace)
 PYTHON = {
     ("README.md", 0): ([], "assert isinstance(_values[-1][0], float) and _values[-1][1].shape == r.time.shape"),
@@ -198,8 +199,11 @@ def test_the_example_runs_and_does_what_it_says(path, lang, example, workspace, 
     for a, b in replacements:
         assert a in body, f"{path} python block {index} no longer has {a!r}"
         body = body.replace(a, b)
+    import pmexo_fmu
+
+    monkeypatch.setattr(pmexo_fmu, "run", _short_run)  # restored after the test
+    monkeypatch.setattr(pmexo_fmu, "run_ssp", _short_run_ssp)
     ns: dict = {"os": os, "_values": []}
-    exec(PREAMBLE, ns)
     lines = body.splitlines()
     for stmt in ast.parse(body).body:
         src = "\n".join(lines[stmt.lineno - 1:stmt.end_lineno])
