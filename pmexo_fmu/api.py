@@ -5,9 +5,11 @@
 >>> r.metrics["rms_error_deg"]                 # the summary's metrics, units in their names
 >>> r["knee.theta"], r.units["knee.theta"]     # SI arrays and their units ("rad")
 >>> r.get("knee.theta", "deg")                 # in a display unit
->>> r.plot("gait.png"); r.save("results/gait") # a figure; the files the CLI writes
+>>> fig = r.plot()                              # a matplotlib Figure (r.plot("gait.png") saves it)
+>>> r.save("results/gait-5s")                  # the files the CLI writes
 
-Nothing is written unless asked (``out=`` or :meth:`Result.save`). The FMUs a
+Nothing is written unless asked (``out=``, :meth:`Result.save`, a path to
+:meth:`Result.plot` or ``compare(..., figure=PATH)``). The FMUs a
 co-simulation needs are built once into :func:`default_fmu_dir` (a per-user cache,
 not the current folder) unless ``fmu_dir`` is given. See docs/api.md.
 """
@@ -22,17 +24,17 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .compare import load_run
+from .compare import compare, load_run
 from .cosim import StepSizes
 from .errors import PmexoError
 from .fmu_build import source_digest
-from .results import DISPLAY_UNITS, CsvRecorder, column_info, plot_tracking, write_columns
-from .rundir import json_safe
+from .results import DISPLAY_UNITS, CsvRecorder, column_info, tracking_figure, write_columns
+from .rundir import DERIVED_FILES, RUN_FILES, check_folder, json_safe
 from .runner import prepare_scenario, run_scenario, summarise
 from .runner import run_ssp as _run_ssp
-from .scenarios import SCENARIOS, describe
+from .scenarios import SCENARIOS, scenario_info
 
-__all__ = ["Result", "run", "run_ssp", "scenarios", "default_fmu_dir", "load"]
+__all__ = ["Result", "run", "run_ssp", "scenarios", "default_fmu_dir", "load", "compare"]
 
 
 def default_fmu_dir() -> str:
@@ -80,7 +82,7 @@ class Result:
     def metrics(self) -> dict[str, Any]:
         """The summary's metrics (``rms_error_deg``, ``segments``, ...): units in their names."""
         skip = {"scenario", "system", "engine", "algorithm", "version", "parameters", "files", "status",
-                "step_sizes_s", "ssp", "warnings", "integrator", "step_s"}
+                "step_sizes_s", "ssp", "warnings", "integrator", "step_s", "fmu_dir", "start_values", "signals"}
         return {k: v for k, v in self.summary.items() if k not in skip}
 
     def get(self, name: str, unit: str | None = None) -> np.ndarray:
@@ -105,8 +107,9 @@ class Result:
         df.attrs["units"] = dict(self.units)
         return df
 
-    def plot(self, path: str = "tracking.png", title: str | None = None) -> str:
-        """Draw the tracking figure (knee angle, its error, average pressure) to ``path``."""
+    def plot(self, path: str | None = None, title: str | None = None):
+        """The tracking figure (knee angle, its error, average pressure) as a matplotlib
+        ``Figure``; saved to ``path`` only if one is given."""
         need = ("knee.theta", "reference.theta_ref")
         if not all(n in self.columns or any(c.endswith("." + n.split(".")[1]) for c in self.columns) for n in need):
             raise PmexoError("this run has no knee angle and reference to plot; plot its arrays with matplotlib")
@@ -115,12 +118,21 @@ class Result:
             title = f"{what} ({self.summary.get('engine', '')})"
             if "rms_error_deg" in self.summary:
                 title += f": RMS knee error {self.summary['rms_error_deg']:.3f} deg"
-        return plot_tracking(self.columns, self.data, path, title)
+        fig = tracking_figure(self.columns, self.data, title)
+        if path is not None:
+            fig.savefig(path, dpi=120)
+        return fig
 
-    def save(self, folder: str, figure: bool = True) -> str:
+    def save(self, folder: str, figure: bool = True, overwrite: bool = False) -> str:
         """Write ``results.csv``, ``columns.json``, ``summary.json`` (and ``tracking.png``)
-        into ``folder``, as ``pmexo run`` writes them. Returns ``folder``."""
+        into ``folder``, as ``pmexo run`` writes them (an earlier run's files removed first; a
+        folder holding a run of another configuration refused unless ``overwrite``). Returns
+        ``folder``."""
+        check_folder(folder, self.summary, overwrite)
         os.makedirs(folder, exist_ok=True)
+        for name in RUN_FILES + DERIVED_FILES:
+            if os.path.exists(os.path.join(folder, name)):
+                os.remove(os.path.join(folder, name))
         with CsvRecorder(os.path.join(folder, "results.csv"), self.columns) as rec:
             for row in self.data:
                 rec(row)
@@ -150,21 +162,32 @@ def _result(columns, data, summary, units=None) -> Result:
 
 
 def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float | None = None,
-        engine: str = "cosim", steps: StepSizes | None = None, algorithm: str = "gauss-seidel",
-        integrator: str = "rk4", step: float = 1.0e-3, fmu_dir: str | None = None,
-        out: str | None = None, figure: bool = True) -> Result:
+        engine: str = "cosim", steps: StepSizes | None = None, algorithm: str | None = None,
+        integrator: str | None = None, step: float | None = None, fmu_dir: str | None = None,
+        out: str | None = None, figure: bool = True, overwrite: bool = False) -> Result:
     """Run a scenario (``pmexo scenarios`` lists them and their parameters).
 
-    ``set``: scenario parameters, as ``--set`` takes them (``{"p0": 270e3}``);
+    ``set``: scenario parameters, as ``--set`` takes them (``{"p0_kpa": 270}``);
     ``engine``: ``"cosim"`` (the FMUs, ``steps``, ``algorithm``) or ``"monolithic"``
     (``integrator``, ``step``). With ``out`` the run is also written to that folder,
-    exactly as ``pmexo run`` writes it (and a failed run leaves what it recorded).
-    Raises :class:`pmexo_fmu.errors.PmexoError` for bad input.
+    exactly as ``pmexo run`` writes it (and a failed run leaves what it recorded); a folder
+    holding a run of another configuration is refused unless ``overwrite``.
+    Raises :class:`pmexo_fmu.errors.PmexoError` for bad input, and for an argument the
+    engine would not use (``algorithm`` with ``engine="monolithic"``, ``step`` with
+    ``"cosim"``, ...): nothing given is silently ignored.
     """
+    given = {"steps": steps, "algorithm": algorithm, "fmu_dir": fmu_dir, "integrator": integrator, "step": step}
+    unused = [k for k in (("steps", "algorithm", "fmu_dir") if engine == "monolithic" else ("integrator", "step"))
+              if given[k] is not None]
+    if unused and engine in ("cosim", "monolithic"):
+        takes = "integrator= and step=" if engine == "monolithic" else "steps= and algorithm="
+        raise PmexoError(f"{', '.join(k + '=' for k in unused)} {'does' if len(unused) == 1 else 'do'} not apply to "
+                         f"engine={engine!r}, which takes {takes}")
+    algorithm, integrator, step = algorithm or "gauss-seidel", integrator or "rk4", step or 1.0e-3
     fmu_dir = fmu_dir or default_fmu_dir()
     if out is not None:
         summary = run_scenario(scenario, out, dict(set or {}), stop_time, engine, integrator, step, figure=figure,
-                               steps=steps, algorithm=algorithm, fmu_dir=fmu_dir)
+                               steps=steps, algorithm=algorithm, fmu_dir=fmu_dir, overwrite=overwrite)
         return load(out, summary)
     setup, summary, simulate = prepare_scenario(scenario, dict(set or {}), stop_time, engine, integrator, step,
                                                 steps, algorithm, fmu_dir)
@@ -176,7 +199,7 @@ def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float
 def run_ssp(path: str, *, stop_time: float | None = None, algorithm: str = "gauss-seidel",
             output_interval: float | None = None, step: float | None = None,
             start_values: Mapping[str, Any] | None = None, signals: Sequence[str] | None = None,
-            out: str | None = None) -> Result:
+            out: str | None = None, overwrite: bool = False) -> Result:
     """Co-simulate any SSP system (``.ssp``, ``.ssd`` or folder), as ``pmexo run --ssp``.
 
     ``start_values`` override the SSP's parameter values (``{"knee.J": 0.7}``);
@@ -186,7 +209,8 @@ def run_ssp(path: str, *, stop_time: float | None = None, algorithm: str = "gaus
     """
     if out is not None:
         summary = _run_ssp(path, out, stop_time, algorithm, output_interval, figure=True, step=step,
-                           start_values=dict(start_values or {}), signals=list(signals) if signals else None)
+                           start_values=dict(start_values or {}), signals=list(signals) if signals else None,
+                           overwrite=overwrite)
         return load(out, summary)
     with tempfile.TemporaryDirectory(prefix="pmexo_api_") as tmp:
         summary = _run_ssp(path, tmp, stop_time, algorithm, output_interval, figure=False, step=step,
@@ -201,6 +225,7 @@ def load(folder: str, summary: dict | None = None) -> Result:
     return _result(r.columns, r.data, summary if summary is not None else r.summary, r.units)
 
 
-def scenarios() -> dict[str, str]:
-    """Every scenario's name and description, with its parameters and their defaults."""
-    return {name: describe(name) for name in SCENARIOS}
+def scenarios(name: str | None = None) -> dict[str, dict[str, Any]]:
+    """Every scenario (or only ``name``) as data: ``{name: {"description": ..., "parameters":
+    {key: {"default", "unit", "type", "choices", "description"}}}}``."""
+    return {n: scenario_info(n) for n in ([name] if name is not None else SCENARIOS)}

@@ -1,4 +1,11 @@
-"""The ``pmexo`` command."""
+"""The ``pmexo`` command.
+
+Only what the parser needs is imported at start (the standard library and the
+scenario names), so that ``pmexo --version`` and every ``--help`` answer at once;
+each command imports its own modules (numpy, scipy, matplotlib, fmpy through them)
+when it runs. The option choices below are the values of the modules that use
+them (``tests/test_cli_options.py`` checks that they stay equal).
+"""
 
 from __future__ import annotations
 
@@ -9,26 +16,23 @@ import os
 import sys
 import warnings
 
-from orchestration.errors import CosimError, SimulationError
-from orchestration.master import ALGORITHMS, MAX_TICKS
-from orchestration.ssp import export_ssp
-from orchestration.system import check_system
+from orchestration.errors import CosimError, OrchestrationError, SimulationError
 
 from . import __version__
-from .beyond import assist_study, integral_study
-from .converge import run_study
-from .cosim import StepSizes, scenario_system
-from .compare import compare
-from .crosscheck import crosscheck
 from .errors import PmexoError
-from .fmu_build import BuildWarning, build_fmus, ensure_fmus
-from .monolithic import INTEGRATORS
-from .reproduce import READINGS, reproduce
 from .rundir import Interrupted, StopRequest, json_safe
-from .runner import ENGINES, USER_ERRORS, run_scenario, run_ssp
-from .scenarios import SCENARIOS, build, describe
-from .sweep import parse_grid, sweep
-from .validate import python_support, validate
+from .scenarios import SCENARIOS
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+"""orchestration.master.ALGORITHMS"""
+MAX_TICKS = 100_000_000
+"""orchestration.master.MAX_TICKS"""
+ENGINES = ("cosim", "monolithic")
+"""pmexo_fmu.runner.ENGINES"""
+INTEGRATORS = ("rk4", "solve_ivp")
+"""pmexo_fmu.monolithic.INTEGRATORS"""
+USER_ERRORS = (PmexoError, OrchestrationError)
+"""pmexo_fmu.runner.USER_ERRORS"""
 
 
 def _parse_sets(items: list[str]) -> dict[str, str]:
@@ -65,10 +69,11 @@ def _add_scenario_args(p) -> None:
     p.add_argument("--stop-time", type=_positive_float, help="simulated time, s (overrides the scenario's)")
 
 
-def _add_cosim_args(p) -> None:
+def _add_cosim_args(p, algorithm: bool = True) -> None:
     g = p.add_argument_group("co-simulation")
-    g.add_argument("--algorithm", choices=tuple(ALGORITHMS), default="gauss-seidel",
-                   help="exchange: dependency-ordered (default) or libcosim's Jacobi")
+    g.add_argument("--algorithm", choices=tuple(ALGORITHMS),  # None: not given (gauss-seidel)
+                   help="exchange: dependency-ordered (default) or libcosim's Jacobi" if algorithm
+                   else argparse.SUPPRESS)  # export-ssp: refused with a hint (an SSP holds no algorithm)
     g.add_argument("--pneumatics-step", type=_step, metavar="S", help="ValveFlow, MusclePressure step, s (0.001)")
     g.add_argument("--mechanics-step", type=_step, metavar="S",
                    help="MuscleForce, KneeLoad, HumanTorque step, s (0.001)")
@@ -76,7 +81,7 @@ def _add_cosim_args(p) -> None:
 
 
 def _add_fmu_dir(p) -> None:
-    p.add_argument("--fmu-dir", default="fmus",
+    p.add_argument("--fmu-dir",  # None: not given (fmus)
                    help="where the FMUs are; built there if missing or built from other sources (fmus)")
 
 
@@ -93,6 +98,7 @@ def _batch_progress(outcome, done, total):
 
 
 def _steps(args):
+    from .cosim import StepSizes
 
     d = StepSizes()
     return StepSizes(args.pneumatics_step or d.pneumatics, args.mechanics_step or d.mechanics)
@@ -125,6 +131,8 @@ def _print_summary(summary: dict, out: str) -> None:
 
 
 def _validate(args) -> int:
+    from .validate import python_support, validate
+
     paths = args.fmus
     if not paths:
         folder = "fmus"
@@ -158,8 +166,8 @@ def _versions() -> str:
             f"Python {sys.version_info.major}.{sys.version_info.minor}.{sys.version_info.micro})")
 
 
-def main(argv: list[str] | None = None) -> int:
-
+def parser() -> argparse.ArgumentParser:
+    """The command's parser: every command and option (what ``--help`` lists)."""
     ap = argparse.ArgumentParser(
         prog="pmexo",
         description="Co-simulate the pneumatic-muscle knee exoskeleton and its MIMO sliding-mode controller.",
@@ -187,11 +195,12 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--ssp", metavar="FILE", help="run any SSP system (.ssp, .ssd or folder) instead of a scenario")
     run.add_argument("--engine", choices=ENGINES, default="cosim",
                      help="cosim: the FMUs with the co-simulation master (default); monolithic: one ODE")
-    run.add_argument("--out", help="output directory (default: results/SCENARIO for cosim, "
-                                   "results/SCENARIO-monolithic, results/NAME-ssp for --ssp NAME.ssp)")
+    run.add_argument("--out", help="output directory (default: results/SCENARIO for cosim, results/SCENARIO-"
+                                   "monolithic, with what of the engine is not the default, e.g. "
+                                   "results/gait-jacobi; results/NAME-ssp for --ssp NAME.ssp)")
     _add_scenario_args(run)
     _add_cosim_args(run)
-    run.add_argument("--max-ticks", type=int, default=MAX_TICKS, metavar="N",
+    run.add_argument("--max-ticks", type=int, metavar="N",
                      help=f"refuse a co-simulation of more base steps than this before it starts ({MAX_TICKS:.0e})")
     g = run.add_argument_group("monolithic engine")
     g.add_argument("--integrator", choices=INTEGRATORS, help="plant integrator (rk4)")
@@ -200,12 +209,15 @@ def main(argv: list[str] | None = None) -> int:
                         "the 1 ms sensing period; 0.001); with --ssp: the base step of an SSP that gives none")
     g = run.add_argument_group("SSP systems (--ssp), as fmpy's simulate names them")
     g.add_argument("--start-values", nargs="+", metavar="NAME VALUE", default=[],
-                   help="start values of component parameters, e.g. --start-values knee.J 0.7 controller.lambda 20")
+                   help="start values of component parameters, e.g. --start-values knee.J 0.7 controller.lam 20")
     g.add_argument("--output-interval", type=_positive_float, metavar="S",
                    help="record every S seconds (default: the longest component step)")
     g.add_argument("--output-variables", nargs="+", metavar="NAME", default=None,
                    help="record only these outputs, component.variable (default: every exchanged output)")
     run.add_argument("--no-figure", action="store_true", help="do not draw tracking.png")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace the run of another configuration that the output folder holds "
+                          "(without it such a folder is refused, with the difference)")
 
     sc = add("scenarios", help="list the scenarios and their parameters")
     sc.add_argument("name", nargs="?", help="show one scenario only")
@@ -221,7 +233,7 @@ def main(argv: list[str] | None = None) -> int:
     ex.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
     ex.add_argument("--out", required=True, metavar="FILE.ssp", help="the archive to write (FMUs included)")
     _add_scenario_args(ex)
-    _add_cosim_args(ex)
+    _add_cosim_args(ex, algorithm=False)
 
     cv = add("converge", help="step-size study of the co-simulation against the monolithic engine")
     cv.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
@@ -257,9 +269,12 @@ def main(argv: list[str] | None = None) -> int:
     rp = add("reproduce", help="run the paper's experiments (Fig 3-5): figures, report, trends")
     rp.add_argument("--out", default=os.path.join("results", "reproduce"), help="output directory (results/reproduce)")
     rp.add_argument("--only", metavar="PREFIXES", help="run only these experiments, e.g. fig3,fig5")
-    rp.add_argument("--stop-time", type=_positive_float, help="shorten every run (s), e.g. for a quick look")
-    rp.add_argument("--readings", metavar="NAMES", default=",".join(READINGS),
-                    help=f"model readings to judge every trend under (default: all of {','.join(READINGS)})")
+    rp.add_argument("--stop-time", type=_positive_float,
+                    help="shorten every run (s), e.g. for a quick look; the settling left out of the metrics "
+                         "then spans at most half of each run")
+    rp.add_argument("--readings", metavar="NAMES",
+                    help="model readings to judge every trend under, comma-separated (default: all; "
+                         "docs/reproduce.md lists them)")
     _add_batch_args(rp)
 
     cp = add("compare", help="compare recorded runs: differences per signal and an overlay figure")
@@ -268,7 +283,8 @@ def main(argv: list[str] | None = None) -> int:
     cp.add_argument("--signals", metavar="NAMES",
                     help="comma-separated signals to plot (default: knee.theta and the pressures)")
     cp.add_argument("--labels", metavar="NAMES", help="comma-separated legend labels (default: folder names)")
-    cp.add_argument("--out", help="figure to write (default: compare.png in the first run's folder)")
+    cp.add_argument("--out", help="figure to write (default: compare-NAME.png beside the first run's folder "
+                                  "NAME, e.g. results/compare-gait.png)")
 
     st = add("study", help="beyond the paper: 'integral' (the integral surface after a release) or "
                            "'assist' (the gait-assessment module against the fixed set point)")
@@ -279,11 +295,16 @@ def main(argv: list[str] | None = None) -> int:
     _add_fmu_dir(st)
     st.add_argument("--jobs", type=int, help="local worker processes (default: all cores)")
 
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
     default_show = warnings.showwarning
 
     def show(message, category, filename, lineno, file=None, line=None):
-        if issubclass(category, BuildWarning):
+        build = sys.modules.get("pmexo_fmu.fmu_build")  # a BuildWarning comes only from there
+        if build is not None and issubclass(category, build.BuildWarning):
             print(f"pmexo: warning: {message}", file=sys.stderr)
         else:
             default_show(message, category, filename, lineno, file, line)
@@ -338,12 +359,71 @@ def _main(args) -> int:
         return 2
 
 
+def _refuse_unused(args) -> None:
+    """Refuse, by name and with what to use instead, every option given that this command,
+    engine or input would not use: nothing given is silently ignored."""
+    given = lambda *names: [f"--{n.replace('_', '-')}" for n in names if getattr(args, n, None) not in (None, [], False)]
+    refused = []  # (options, why and what instead)
+    cmd = args.command
+    if cmd == "run" and args.ssp and args.scenario:
+        raise PmexoError(f"--ssp does not apply to 'pmexo run {args.scenario}': give a scenario or --ssp FILE, "
+                         "not both")
+    if cmd == "run" and args.ssp:
+        refused += [
+            ([f"--engine {args.engine}"] if args.engine != "cosim" else [],
+             "another engine; an SSP system runs with the co-simulation engine"),
+            (given("set"), "a scenario's parameters; an SSP system takes --start-values COMPONENT.VAR VALUE "
+                           "(e.g. --start-values controller.lam 20)"),
+            (given("pneumatics_step", "mechanics_step"),
+             "a scenario's step groups; an SSP system's component steps are its own (export the scenario with "
+             "them: pmexo export-ssp SCENARIO --pneumatics-step S --out FILE.ssp), --step sets its base step"),
+            (given("fmu_dir"), "where a scenario's FMUs are; an SSP system carries its own"),
+            (given("integrator"), "the monolithic engine's; an SSP system runs with the co-simulation engine"),
+        ]
+    elif cmd == "run":
+        refused.append((given("start_values", "output_interval", "output_variables"),
+                        "an SSP run's start values and recording; a scenario takes --set KEY=VALUE "
+                        f"(see 'pmexo scenarios{' ' + args.scenario if args.scenario else ''}') and records "
+                        "one row per controller sample"))
+        if args.engine == "monolithic":
+            refused.append((given("algorithm", "pneumatics_step", "mechanics_step", "fmu_dir", "max_ticks"),
+                            "the co-simulation engine's; the monolithic engine takes --integrator and --step "
+                            "(or drop --engine monolithic)"))
+        else:
+            refused.append((given("integrator", "step"), "the monolithic engine's; the co-simulation takes "
+                                                         "--pneumatics-step and --mechanics-step"))
+    elif cmd == "export-ssp":
+        refused.append((given("algorithm"), "the exchange, which an SSP does not hold: choose it when the system "
+                                            f"runs, pmexo run --ssp FILE.ssp --algorithm {args.algorithm}"))
+    elif cmd in ("sweep", "study") and args.engine == "monolithic":
+        refused.append((given("fmu_dir"), "where the co-simulation's FMUs are; the monolithic engine needs none"))
+    if cmd in ("sweep", "reproduce") and args.scheduler:
+        refused.append((given("jobs"), "the local worker processes; with --scheduler the Dask cluster's workers "
+                                       "run the tasks"))
+    for options, why in refused:
+        if options:
+            what = f"{cmd} --ssp" if cmd == "run" and args.ssp else \
+                f"{cmd} --engine {args.engine}" if getattr(args, "engine", "cosim") != "cosim" else cmd
+            raise PmexoError(f"{', '.join(options)} {'does' if len(options) == 1 else 'do'} not apply to "
+                             f"'pmexo {what}': {'it sets' if len(options) == 1 else 'they set'} {why}")
+    # the defaults of the options left out (None above: not given)
+    if getattr(args, "fmu_dir", "") is None:
+        args.fmu_dir = "fmus"
+    if getattr(args, "algorithm", "") is None:
+        args.algorithm = "gauss-seidel"
+    if getattr(args, "max_ticks", "") is None:
+        args.max_ticks = MAX_TICKS
+
+
 def _run(args) -> int:
+    _refuse_unused(args)
     out = getattr(args, "out", None)
     progress = not args.quiet and not args.json
     batch_progress = _batch_progress if progress else None
     try:
         if args.command == "build":
+            from .fmu_build import build_fmus
+
             paths = build_fmus(args.out, args.names or None)
             for path in paths:
                 print(f"built {path}")
@@ -352,15 +432,23 @@ def _run(args) -> int:
         if args.command == "validate":
             return _validate(args)
         if args.command == "scenarios":
+            from .scenarios import describe, scenario_info
+
             names = [args.name] if args.name else list(SCENARIOS)
             for n in names:
-                if n not in SCENARIOS:
-                    raise PmexoError(f"unknown scenario {n!r}; choose one of {sorted(SCENARIOS)}")
+                scenario_info(n)  # refuses an unknown name with the closest one
                 print(describe(n))
                 print()
-            args.result = {n: describe(n) for n in names}
+            args.result = {n: scenario_info(n) for n in names}
             return 0
         if args.command == "export-ssp":
+            from orchestration.ssp import export_ssp
+            from orchestration.system import check_system
+
+            from .cosim import scenario_system
+            from .fmu_build import ensure_fmus
+            from .scenarios import build
+
             setup = build(args.scenario, _parse_sets(args.set), args.stop_time)
             ensure_fmus(args.fmu_dir)
             system = scenario_system(setup, args.fmu_dir, _steps(args))
@@ -371,13 +459,17 @@ def _run(args) -> int:
             args.result = {"ssp": str(path)}
             return 0
         if args.command == "compare":
+            from .compare import compare, default_figure_path
+
             signals = [x.strip() for x in args.signals.split(",") if x.strip()] if args.signals else None
             labels = [x.strip() for x in args.labels.split(",")] if args.labels else None
-            rep = compare(args.runs, signals, labels, out)
+            rep = compare(args.runs, signals, labels, out or default_figure_path(args.runs[0]))
             _print_compare(rep)
             args.result = rep
             return 0
         if args.command == "sweep":
+            from .sweep import parse_grid, sweep
+
             out = out or os.path.join("results", f"sweep-{args.scenario}")
             if args.jobs is not None and args.jobs < 1:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
@@ -398,6 +490,8 @@ def _run(args) -> int:
                             "error": x.error} for x in outcomes]
             return 1 if bad else 0
         if args.command == "study":
+            from .beyond import assist_study, integral_study
+
             out = args.out or os.path.join("results", f"study-{args.name}")
             fn = integral_study if args.name == "integral" else assist_study
             if args.jobs is not None and args.jobs < 1:
@@ -409,10 +503,12 @@ def _run(args) -> int:
             args.result = rep
             return 0
         if args.command == "reproduce":
+            from .reproduce import READINGS, reproduce
+
             if args.jobs is not None and args.jobs < 1:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
             only = [s.strip() for s in args.only.split(",")] if args.only else None
-            readings = [s.strip() for s in args.readings.split(",") if s.strip()]
+            readings = [s.strip() for s in args.readings.split(",") if s.strip()] if args.readings else list(READINGS)
             rep = reproduce(out, args.jobs, args.scheduler, args.fmu_dir, only, args.stop_time, batch_progress,
                             readings)
             n = rep["runs"]
@@ -425,12 +521,16 @@ def _run(args) -> int:
             args.result = rep
             return 1 if rep["failed"] else 0
         if args.command == "crosscheck":
+            from .crosscheck import crosscheck
+
             out = out or os.path.join("results", f"crosscheck-{args.scenario}")
             args.result = crosscheck(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, args.fmu_dir,
                                      verbose=progress)
             print(f"wrote {out}/crosscheck.json, crosscheck.md, crosscheck.png")
             return 0
         if args.command == "converge":
+            from .converge import run_study
+
             out = out or os.path.join("results", f"converge-{args.scenario}")
             try:
                 steps = [_step(s) for s in args.steps.split(",")]
@@ -444,33 +544,23 @@ def _run(args) -> int:
                                     args.tolerance, args.algorithm, args.fmu_dir, verbose=progress, window=window)
             return 0
         # run
-        ssp_only = [f"--{n.replace('_', '-')}" for n in ("start_values", "output_interval", "output_variables")
-                    if getattr(args, n)]
-        if args.ssp:
-            if args.scenario:
-                raise PmexoError("give a scenario or --ssp FILE, not both")
-            if args.engine != "cosim":
-                raise PmexoError("an SSP system runs with the co-simulation engine only")
+        from .runner import run_scenario, run_ssp
+
+        if args.ssp:  # _refuse_unused has refused the options it does not take
             stem = os.path.splitext(os.path.basename(args.ssp.rstrip("/")))[0]
             out = out or os.path.join("results", f"{stem}-ssp")
             summary = run_ssp(args.ssp, out, args.stop_time, args.algorithm, args.output_interval,
                               figure=not args.no_figure, progress=progress, max_ticks=args.max_ticks, step=args.step,
-                              start_values=_start_values(args.start_values), signals=args.output_variables)
+                              start_values=_start_values(args.start_values), signals=args.output_variables,
+                              overwrite=args.overwrite)
         else:
             if not args.scenario:
                 raise PmexoError("give a scenario (one of: " + ", ".join(SCENARIOS) + ") or --ssp FILE")
-            if ssp_only:
-                raise PmexoError(f"{', '.join(ssp_only)} apply to --ssp runs; a scenario takes --set KEY=VALUE "
-                                 f"(see 'pmexo scenarios {args.scenario}')")
-            if args.engine == "cosim" and (args.integrator or args.step):
-                raise PmexoError("--integrator and --step apply to the monolithic engine; the co-simulation "
-                                 "takes --pneumatics-step and --mechanics-step")
-            out = out or os.path.join("results", args.scenario if args.engine == "cosim"
-                                      else f"{args.scenario}-{args.engine}")
+            out = out or os.path.join("results", default_run_name(args))
             summary = run_scenario(
                 args.scenario, out, _parse_sets(args.set), args.stop_time, args.engine, args.integrator or "rk4",
                 args.step or 1.0e-3, figure=not args.no_figure, progress=progress, steps=_steps(args),
-                algorithm=args.algorithm, fmu_dir=args.fmu_dir, max_ticks=args.max_ticks,
+                algorithm=args.algorithm, fmu_dir=args.fmu_dir, max_ticks=args.max_ticks, overwrite=args.overwrite,
             )
     except (SimulationError, CosimError) as exc:
         if args.debug:
@@ -482,6 +572,29 @@ def _run(args) -> int:
     _print_summary(summary, out)
     args.result = summary
     return 0
+
+
+def default_run_name(args) -> str:
+    """A scenario run's default folder name: the scenario, then what of the engine and its
+    settings is not the default (gait, gait-monolithic, gait-jacobi, gait-pneumatics0.5ms,
+    gait-monolithic-solve_ivp), so that runs of other settings never share a folder. The
+    scenario parameters are not in it: another --set into the same folder is refused, naming
+    the difference (pmexo_fmu.rundir.check_folder)."""
+    parts = [args.scenario]
+    if args.engine != "cosim":
+        parts.append(args.engine)
+        if args.integrator and args.integrator != "rk4":
+            parts.append(args.integrator)
+        if args.step and args.step != 1.0e-3:
+            parts.append(f"step{args.step * 1e3:g}ms")
+    else:
+        if args.algorithm != "gauss-seidel":
+            parts.append(args.algorithm)
+        for group in ("pneumatics", "mechanics"):
+            step = getattr(args, f"{group}_step")
+            if step and step != 1.0e-3:
+                parts.append(f"{group}{step * 1e3:g}ms")
+    return "-".join(parts)
 
 
 def _start_values(items: list[str]) -> dict[str, str]:
@@ -497,10 +610,8 @@ def _print_compare(rep: dict) -> None:
         print(f"  {r['label']}: {r['rows']} rows{m}")
     for label, diffs in rep["differences"].items():
         print(f"{label} - {rep['baseline']} (RMS / max difference):")
-        for name in rep["signals"]:  # the plotted ones; --json has every common signal
-            d = diffs.get(name)
-            if d:
-                print(f"  {name:28s} {d['rms']:.4g} / {d['max']:.4g} {d['unit']}")
+        for name, d in diffs.items():  # every common signal
+            print(f"  {name:28s} {d['rms']:.4g} / {d['max']:.4g} {d['unit']}")
     print(f"wrote {rep['figure']}")
 
 

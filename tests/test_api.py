@@ -79,3 +79,78 @@ def test_sweep_keeps_each_runs_series_on_request(tmp_path, capsys):
         assert json.loads((out / "runs" / name / "columns.json").read_text())["columns"][1]["name"] == cols[1]
     a, b = (read_results(str(out / "runs" / n / "results.csv"))[1] for n in runs)
     assert not np.array_equal(a, b)  # two different runs
+
+
+def test_api_functions_are_not_shadowed_by_submodules_of_the_same_name():
+    # pmexo_fmu.compare and pmexo_fmu.scenarios are modules too: importing them (as any
+    # other API call does) must leave pm.compare and pm.scenarios the functions.
+    code = ("import types, pmexo_fmu as pm\n"
+            "pm.run  # the API, which imports the compare and scenarios modules\n"
+            "import pmexo_fmu.compare, pmexo_fmu.scenarios\n"
+            "from pmexo_fmu.scenarios import SCENARIOS\n"
+            "print(callable(pm.compare), callable(pm.scenarios), isinstance(pm.scenarios, types.ModuleType),\n"
+            "      sorted(pm.scenarios()) == sorted(SCENARIOS))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["True", "True", "False", "True"]
+
+
+def test_scenarios_are_data():
+    info = pm.scenarios()
+    p0 = info["compliance"]["parameters"]["p0_kpa"]
+    assert p0["default"] == 360.0 and p0["unit"] == "kPa" and p0["type"] == "float"
+    assert info["compliance"]["parameters"]["subject"]["default"] == "S1"  # the scenario's own default
+    assert "S5" in info["compliance"]["parameters"]["subject"]["choices"]
+    assert info["gait"]["parameters"]["stop_time_s"]["unit"] == "s"
+    assert info["gait"]["parameters"]["lam"]["unit"] == "1/s"
+    assert list(pm.scenarios("gait")) == ["gait"]
+
+
+@pytest.mark.parametrize("key, closest", [("p0", "p0_kpa"), ("lambda", "lam"), ("controller.lambda", "lam"),
+                                          ("subjct", "subject")])
+def test_an_unknown_name_is_answered_with_the_closest(key, closest):
+    with pytest.raises(PmexoError) as info:
+        pm.run("compliance", set={key: 1}, engine="monolithic")
+    msg = str(info.value)
+    assert f"did you mean {closest!r}?" in msg and "acceleration_cutoff_hz" not in msg  # not all 30
+    with pytest.raises(PmexoError, match="did you mean 'gait'"):
+        pm.scenarios("giat")
+
+
+def test_plot_returns_a_figure_and_compare_writes_nothing_unless_asked(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    monkeypatch.chdir(tmp_path)
+    r = pm.run("gait", stop_time=0.3, engine="monolithic")
+    fig = r.plot()
+    assert isinstance(fig, Figure) and len(fig.axes) == 3
+    assert os.listdir(tmp_path) == []
+    assert isinstance(r.plot("t.png"), Figure) and (tmp_path / "t.png").stat().st_size > 10_000
+    r.save("a", figure=False)
+    pm.run("gait", stop_time=0.3, engine="monolithic", set={"lam": 15}).save("b", figure=False)
+    before = sorted(str(p) for p in tmp_path.rglob("*"))
+    rep = pm.compare(["a", "b"])
+    assert sorted(str(p) for p in tmp_path.rglob("*")) == before and rep["figure"] is None
+    assert rep["differences"]["b"]["knee.theta"]["rms"] > 0.0
+    assert set(rep["differences"]["b"]) == set(r.signals)  # every common signal, not the plotted three
+    rep = pm.compare(["a", "b"], figure="cmp.png")
+    assert rep["figure"] == "cmp.png" and (tmp_path / "cmp.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("engine, kw", [("monolithic", {"algorithm": "jacobi"}), ("monolithic", {"fmu_dir": "x"}),
+                                        ("monolithic", {"steps": "any"}), ("cosim", {"integrator": "solve_ivp"}),
+                                        ("cosim", {"step": 0.0005})])
+def test_an_argument_the_engine_would_not_use_is_refused(engine, kw, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (name,) = kw
+    with pytest.raises(PmexoError, match=f"{name}= does not apply to engine='{engine}'"):
+        pm.run("gait", stop_time=0.05, engine=engine, out="r", **kw)
+    assert os.listdir(tmp_path) == []
+
+
+def test_the_arguments_the_engine_takes_act():
+    a = pm.run("gait", stop_time=0.1, engine="monolithic")
+    b = pm.run("gait", stop_time=0.1, engine="monolithic", step=0.0005)
+    c = pm.run("gait", stop_time=0.1, engine="monolithic", integrator="solve_ivp")
+    assert b.summary["step_s"] == 0.0005 and not np.array_equal(a.data, b.data)
+    assert c.summary["integrator"] == "solve_ivp" and not np.array_equal(a.data, c.data)
