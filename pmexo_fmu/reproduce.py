@@ -737,14 +737,15 @@ def _mechanisms(report: dict) -> list[str]:
 MECHANISM_TEXT = (
     "With the measured acceleration in sigma1 the controller inverts the muscles' pressure-dependent force "
     "law (eq 6) through its model, so the closed loop's stiffness is set by lambda and k1/phi1, not by the "
-    "muscles' pressure: the average pressure shows only where it limits the torque (the torque authority "
-    "below, D18) or where the valve's dead band takes flow away at low pressures. With the model "
-    "acceleration the loop is a spring J*lambda^2 against the unmodelled leg at every pressure (D11).",
-    "Under a push the controller keeps the trajectory first: the average pressure rises above its set point "
-    "in the window (the 'pressure rise' column of the compliance map, largest at 180 kPa), so the set point "
-    "does not set the joint's compliance and the deviation is the sliding surface's, nearly the same at every "
-    "pressure. The held-pressure torque authority would order the pressures as the paper does; the controller "
-    "does not hold the pressure.",
+    "muscles' pressure: the average pressure shows where it limits the torque (the torque authority below, "
+    "D18) while the controller holds it (saturation=pressure, D25), or where the valve's dead band takes flow "
+    "away at low pressures. With the model acceleration the loop is a spring J*lambda^2 against the unmodelled "
+    "leg at every pressure (D11).",
+    "Where the average pressure leaves its set point under a push (the 'pressure off set point' column of the "
+    "compliance map; with saturation=clip the law keeps the trajectory first and the pressure rises, D25), the set "
+    "point does not set the joint's compliance and the deviation is the sliding surface's, nearly the same at every "
+    "pressure. Where no valve saturates (low torques) the deviation is the unsaturated loop's finite rejection of "
+    "the push, set by lambda and k1/phi1 through the measured acceleration, not by the pressure (D18).",
     "At the higher frequencies the error is the knee swinging past the reference (Fig 5: the flexion peak "
     "and the loading response), not lag, which stays within about 1 % of the cycle: the controller inverts "
     "TABLE I's inertia and gravity, not those of the strapped leg (D17), and the mismatch weighs more as the "
