@@ -343,8 +343,7 @@ def test_pressure_allocation_matches_a_brute_force_search_of_the_flow_box():
     infeasible = 0
     for P_F, P_E, (q1, q2, q3, q4), v1, v2, (wF, wE) in _random_commands(300):
         bF, bE = _true_box(P_F), _true_box(P_E)
-        f, e = allocate(wF, wE, flow_box(P_F, MODEL), flow_box(P_E, MODEL), (q1, q2, q3, q4), (v1, v2),
-                        "pressure")
+        f, e = allocate(wF, wE, flow_box(P_F, MODEL), flow_box(P_E, MODEL), q3, q4, v2, "pressure")
         tol_F, tol_E = 1e-9 * (bF[1] - bF[0]) + 1e-15, 1e-9 * (bE[1] - bE[0]) + 1e-15
         assert bF[0] - tol_F <= f <= bF[1] + tol_F and bE[0] - tol_E <= e <= bE[1] + tol_E
         gF, gE = np.linspace(*bF, 401), np.linspace(*bE, 401)
@@ -364,20 +363,37 @@ def test_pressure_allocation_matches_a_brute_force_search_of_the_flow_box():
     assert infeasible > 100  # the search saw many commands beyond the valves
 
 
-@pytest.mark.parametrize("saturation", SATURATIONS)
-def test_a_feasible_command_passes_unchanged_under_every_reading(saturation):
-    for P_F, P_E, (q1, q2, q3, q4), v1, v2, (wF, wE) in _random_commands(200, seed=3):
-        bF, bE = flow_box(P_F, MODEL), flow_box(P_E, MODEL)
-        wF, wE = 0.5 * wF, 0.5 * wE
-        if bF[0] <= wF <= bF[1] and bE[0] <= wE <= bE[1]:
-            v = (q1 * wF + q2 * wE, q3 * wF + q4 * wE)
-            assert allocate(wF, wE, bF, bE, (q1, q2, q3, q4), v, saturation) == (wF, wE)
+def test_a_feasible_command_passes_unchanged_under_every_reading():
+    """At every controller sample of a recorded push at 180 kPa where the command the law asks
+    for lies inside the valves' flow box, the three readings give the same output, bit for
+    bit; where it does not, they part."""
+    from pmexo_fmu.monolithic import run_monolithic
+    from pmexo_fmu.scenarios import build
+
+    setup = build("compliance", {"subject": "S1", "p0_kpa": 180, "human": "obstruct", "obstruct_torque_nm": 30.0,
+                                 "settle_cycles": 0}, stop_time=5.0)
+    r = run_monolithic(setup)
+    feasible = parted = 0
+    for k in range(0, len(r["time"]), 2):
+        g = lambda c: float(r[c][k])
+        ref = Reference(*(g(f"reference.{n}") for n in ("theta_ref", "dtheta_ref", "ddtheta_ref", "dddtheta_ref",
+                                                         "P0_ref", "dP0_ref")))
+        x = tuple(g(f"sensors.{n}_meas") for n in ("theta", "dtheta", "P_F", "P_E"))
+        u = {s: smc_control(*x, ref, ControllerParams(saturation=s), ddtheta_measured=g("sensors.ddtheta_meas"))
+             for s in SATURATIONS}
+        bF, bE = flow_box(x[2], MODEL), flow_box(x[3], MODEL)
+        if bF[0] <= u["clip"].mdot_F <= bF[1] and bE[0] <= u["clip"].mdot_E <= bE[1]:
+            feasible += 1
+            assert u["pressure"] == u["clip"] == u["scale"], r["time"][k]
+        else:
+            parted += u["pressure"] != u["clip"]
+    assert feasible > 150 and parted > 5
 
 
 def test_scale_keeps_the_direction_and_fits_both_valves():
     bF, bE = flow_box(300e3, MODEL), flow_box(200e3, MODEL)
     wF, wE = 3.0 * bF[1], 0.5 * bE[0]
-    f, e = allocate(wF, wE, bF, bE, (1.0, -1.0, 1.0, 1.0), (wF - wE, wF + wE), "scale")
+    f, e = allocate(wF, wE, bF, bE, 1.0, 1.0, wF + wE, "scale")
     assert f == pytest.approx(bF[1], rel=1e-12) and e / f == pytest.approx(wE / wF, rel=1e-12)
 
 

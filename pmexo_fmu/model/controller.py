@@ -290,13 +290,13 @@ def _clamp(x: float, lo: float, hi: float) -> float:
 
 def allocate(
     w_F: float, w_E: float, box_F: tuple[float, float], box_E: tuple[float, float],
-    q: tuple[float, float, float, float], v: tuple[float, float], saturation: str,
+    q3: float, q4: float, v2: float, saturation: str,
 ) -> tuple[float, float]:
-    """The mass flows to command when the law asks for ``(w_F, w_E)`` (D25).
+    """The mass flows to command when the law asks for ``(w_F, w_E)`` (D25), under the
+    ``pressure`` or ``scale`` reading (``clip`` saturates each area in :func:`area_for_flow`).
 
-    ``box_F``/``box_E`` are the valves' flow boxes (:func:`flow_box`); ``q = (q1, q2, q3, q4)``
-    and ``v = (v1, v2)`` the law's equations, ``q1 w_F + q2 w_E = v1`` (sigma1's) and
-    ``q3 w_F + q4 w_E = v2`` (sigma2's, q3, q4 > 0), which ``(w_F, w_E)`` solves. A command
+    ``box_F``/``box_E`` are the valves' flow boxes (:func:`flow_box`); ``q3 w_F + q4 w_E = v2``
+    is sigma2's equation (q3, q4 > 0), which ``(w_F, w_E)`` solves with sigma1's. A command
     inside the box is returned unchanged.
 
     - ``"pressure"``: on sigma2's line inside the box, the point nearest to sigma1's equation.
@@ -305,13 +305,10 @@ def allocate(
       from sigma2's equation. When the line misses the box, the corner nearest to it: both
       valves full open, filling (v2 above what the box reaches) or exhausting (below).
     - ``"scale"``: ``s (w_F, w_E)`` with the largest ``s <= 1`` that fits both valves.
-    - ``"clip"``: each flow clipped to its own box.
     """
     (loF, hiF), (loE, hiE) = box_F, box_E
     if loF <= w_F <= hiF and loE <= w_E <= hiE:
         return w_F, w_E
-    if saturation == "clip":
-        return _clamp(w_F, loF, hiF), _clamp(w_E, loE, hiE)
     if saturation == "scale":
         s = 1.0
         for w, lo, hi in ((w_F, loF, hiF), (w_E, loE, hiE)):
@@ -321,9 +318,7 @@ def allocate(
                 s = min(s, lo / w)
         return s * w_F, s * w_E
     if saturation != "pressure":
-        raise ParameterError("allocate", "saturation", saturation, f"must be one of {SATURATIONS}")
-    _, _, q3, q4 = q
-    v2 = v[1]
+        raise ParameterError("allocate", "saturation", saturation, "must be 'pressure' or 'scale'")
     # sigma2's line q3 w_F + q4 w_E = v2 crosses the box where w_F lies in [a, b].
     a = max(loF, (v2 - q4 * hiE) / q3)
     b = min(hiF, (v2 - q4 * loE) / q3)
@@ -395,7 +390,7 @@ def smc_control(
         w_E = (q1 * v2 - q3 * v1) / det
         rank = ()
         if allocated:  # the direction resolution sees the flows the valves can give (D25)
-            a_F, a_E = allocate(w_F, w_E, box_F, box_E, (q1, q2, q3, q4), (v1, v2), params.saturation)
+            a_F, a_E = allocate(w_F, w_E, box_F, box_E, q3, q4, v2, params.saturation)
             if (a_F, a_E) != (w_F, w_E):
                 # what the allocation gives up: sigma2's residual (rounding counted as met), then sigma1's
                 r2 = abs(q3 * a_F + q4 * a_E - v2)
