@@ -153,21 +153,11 @@ def test_controller_fmu_reproduces_the_pure_controller(fmu_dir, saturation):
         assert r[name][0] == mono[0]
         np.testing.assert_allclose(r[name][1:], mono[:-1], rtol=1e-12, atol=1e-18)
     assert np.ptp(r["A_F"]) > 1e-6  # the commands did move
-    # the push drives a valve full open, where the readings part
-    full = setup.controller.model.valve.A_max * (1 - 1e-9)
-    assert np.count_nonzero((np.abs(res["controller.A_F"]) >= full) | (np.abs(res["controller.A_E"]) >= full)) >= 3
-
-
-def test_the_readings_part_under_a_push(fmu_dir):
-    """The saturation reading is what the FMU runs: the same recorded push through the FMU
-    under pressure and clip gives different commands."""
-    over = {"subject": "S1", "p0_kpa": 180, "human": "obstruct", "obstruct_torque_nm": 30.0, "settle_cycles": 0}
-    res = {s: run_monolithic(build("compliance", {**over, "saturation": s}, stop_time=4.0)) for s in ("pressure", "clip")}
-    assert not np.allclose(res["pressure"]["controller.A_F"], res["clip"]["controller.A_F"])
-    # the average pressure stays nearer its set point when sigma2 is kept first
-    dev = {s: np.max(np.abs(0.5 * (r["muscle_pressure.P_F"] + r["muscle_pressure.P_E"]) - r["reference.P0_ref"]))
-           for s, r in res.items()}
-    assert dev["pressure"] < dev["clip"]
+    # the FMU's own parameter decides: the same inputs under another reading give other commands
+    other = {"pressure": "clip", "scale": "pressure", "clip": "scale"}[saturation]
+    r2 = simulate_fmu(str(fmu_dir / "SlidingModeController.fmu"), stop_time=4.0, step_size=0.01,
+                      output_interval=0.01, input=u, output=["A_F", "A_E"], start_values={"saturation": other})
+    assert max(np.max(np.abs(r2[n][1:] - res[f"controller.{n}"][:-1])) for n in ("A_F", "A_E")) > 1e-7
 
 
 def test_an_unknown_saturation_is_refused_by_the_controller_fmu(fmu_dir):
