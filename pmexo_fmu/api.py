@@ -16,7 +16,6 @@ not the current folder) unless ``fmu_dir`` is given. See docs/api.md.
 
 from __future__ import annotations
 
-import json
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -29,7 +28,7 @@ from .cosim import StepSizes
 from .errors import PmexoError
 from .fmu_build import source_digest
 from .results import DISPLAY_UNITS, CsvRecorder, column_info, tracking_figure, write_columns
-from .rundir import DERIVED_FILES, RUN_FILES, check_folder, json_safe
+from .rundir import RunFolder
 from .runner import prepare_scenario, run_scenario, summarise
 from .runner import run_ssp as _run_ssp
 from .scenarios import SCENARIOS, scenario_info
@@ -128,24 +127,19 @@ class Result:
         into ``folder``, as ``pmexo run`` writes them (an earlier run's files removed first; a
         folder holding a run of another configuration refused unless ``overwrite``). Returns
         ``folder``."""
-        check_folder(folder, self.summary, overwrite)
-        os.makedirs(folder, exist_ok=True)
-        for name in RUN_FILES + DERIVED_FILES:
-            if os.path.exists(os.path.join(folder, name)):
-                os.remove(os.path.join(folder, name))
-        with CsvRecorder(os.path.join(folder, "results.csv"), self.columns) as rec:
-            for row in self.data:
-                rec(row)
-        write_columns(os.path.join(folder, "columns.json"), self.columns, self.units)
-        files = {"results": "results.csv", "columns": "columns.json"}
-        if figure:
-            try:
-                self.plot(os.path.join(folder, "tracking.png"))
-                files["figure"] = "tracking.png"
-            except PmexoError:
-                pass
-        with open(os.path.join(folder, "summary.json"), "w") as f:
-            json.dump(json_safe({**self.summary, "files": files}), f, indent=2, allow_nan=False)
+        with RunFolder(folder, dict(self.summary), overwrite) as out:
+            with CsvRecorder(out.file("results.csv"), self.columns) as rec:
+                for row in self.data:
+                    rec(row)
+            write_columns(out.file("columns.json"), self.columns, self.units)
+            files = {"results": "results.csv", "columns": "columns.json"}
+            if figure:
+                try:
+                    self.plot(out.file("tracking.png"))
+                    files["figure"] = "tracking.png"
+                except PmexoError:
+                    pass
+            out.write_summary(files=files, status=self.summary.get("status", "ok"))
         return folder
 
     def __repr__(self) -> str:

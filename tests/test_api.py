@@ -39,6 +39,7 @@ def test_save_and_load_round_trip(tmp_path):
     back = pm.load(folder)
     assert back.columns == r.columns and np.array_equal(back.data, r.data)
     assert back.units == r.units and back.summary["rms_error_deg"] == r.summary["rms_error_deg"]
+    assert back.summary["status"] == r.summary["status"] == "ok"  # not the "running" of a folder being written
     assert (tmp_path / "saved" / "tracking.png").stat().st_size > 10_000
     out = pm.run("gait", stop_time=0.3, engine="monolithic", out=str(tmp_path / "cli"))
     assert np.array_equal(out.data, r.data)  # written as pmexo run writes it, read back
