@@ -108,6 +108,22 @@ def _load(paths: Sequence[str], labels: Sequence[str] | None) -> list[Run]:
     return runs
 
 
+def _plot_signals(runs, signals: Sequence[str] | None) -> list[str]:
+    """The signals to overlay: ``signals`` (each recorded in every run), or the default ones
+    every run has, or else the first three the runs have in common."""
+    plot = list(signals) if signals else [s for s in DEFAULT_SIGNALS if all(s in r.columns for r in runs)]
+    for s in plot:
+        missing = [r.label for r in runs if s not in r.columns]
+        if missing:
+            raise PmexoError(f"signal {s!r} is not recorded in {', '.join(missing)}")
+    if not plot:
+        common = [c for c in runs[0].columns[1:] if all(c in r.columns for r in runs)]
+        if not common:
+            raise PmexoError("the runs have no signal in common")
+        plot = common[:3]
+    return plot
+
+
 def compare(paths: Sequence[str], signals: Sequence[str] | None = None, labels: Sequence[str] | None = None,
             figure: str | None = None) -> dict[str, Any]:
     """Compare runs against the first: a report of the differences of every common
@@ -117,16 +133,7 @@ def compare(paths: Sequence[str], signals: Sequence[str] | None = None, labels: 
     as a matplotlib Figure."""
     runs = _load(paths, labels)
     base = runs[0]
-    plot = list(signals) if signals else [s for s in DEFAULT_SIGNALS if all(s in r.columns for r in runs)]
-    for s in plot:
-        missing = [r.label for r in runs if s not in r.columns]
-        if missing:
-            raise PmexoError(f"signal {s!r} is not recorded in {', '.join(missing)}")
-    if not plot:
-        common = [c for c in base.columns[1:] if all(c in r.columns for r in runs)]
-        if not common:
-            raise PmexoError("the runs have no signal in common")
-        plot = common[:3]
+    plot = _plot_signals(runs, signals)
     report: dict[str, Any] = {"baseline": base.label, "signals": plot, "runs": [], "differences": {}}
     for r in runs:
         report["runs"].append({"label": r.label, "path": r.path, "rows": int(r.data.shape[0]),
@@ -145,8 +152,7 @@ def compare_figure(paths: Sequence[str], signals: Sequence[str] | None = None,
                    labels: Sequence[str] | None = None) -> Figure:
     """The overlay figure :func:`compare` saves, as a matplotlib Figure (nothing written)."""
     runs = _load(paths, labels)
-    plot = list(signals) if signals else [s for s in DEFAULT_SIGNALS if all(s in r.columns for r in runs)]
-    return _plot(runs, plot)
+    return _plot(runs, _plot_signals(runs, signals))
 
 
 def default_figure_path(baseline: str) -> str:
