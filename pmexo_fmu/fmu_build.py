@@ -535,12 +535,12 @@ def _bytecode(arcname: str, source: bytes, tmp: Path) -> tuple[str, bytes]:
 
 
 def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
-              loader: Path | None | bool = True) -> Path:
+              loader: Path | None | bool = True, digest: str | None = None) -> Path:
     """Build one FMU into ``out_dir/<name>.fmu`` and return its path.
 
     ``loader``: the compiled loader to use, True to compile one, None or False for
-    pythonfmu's Linux library alone."""
-    digest = source_digest()
+    pythonfmu's Linux library alone. ``digest``: :func:`source_digest`, if the caller has it."""
+    digest = digest or source_digest()
     cls = fmu_class(name)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -598,4 +598,5 @@ def build_fmus(out_dir: str | os.PathLike = "fmus", names=None) -> list[Path]:
     with tempfile.TemporaryDirectory(prefix="pmexo_stage_") as tmp:
         staged = _stage_package(Path(tmp) / "pkg")
         loader = _loader_or_warn(Path(tmp) / "loader.so")
-        return [build_fmu(n, out_dir, staged, loader) for n in names]
+        digest = source_digest()
+        return [build_fmu(n, out_dir, staged, loader, digest) for n in names]
