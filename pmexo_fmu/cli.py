@@ -435,11 +435,10 @@ def _run(args) -> int:
             from .scenarios import describe, scenario_info
 
             names = [args.name] if args.name else list(SCENARIOS)
+            args.result = {n: scenario_info(n) for n in names}  # refuses an unknown name with the closest one
             for n in names:
-                scenario_info(n)  # refuses an unknown name with the closest one
                 print(describe(n))
                 print()
-            args.result = {n: scenario_info(n) for n in names}
             return 0
         if args.command == "export-ssp":
             from orchestration.ssp import export_ssp
