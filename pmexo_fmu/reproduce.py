@@ -415,7 +415,6 @@ def fig4_figure(o: dict, pre: str, reading: str, out_dir: str, stem: str) -> lis
     its set point in the window (mean and largest of the subjects)."""
     fig = Figure(figsize=(10, 9), layout="tight")
     axes = fig.subplots(3, 2, sharex=True, sharey=True)
-    start, end = None, None
     for r, p in enumerate(PRESSURES):
         for c, h in enumerate(("relaxed", "obstruct")):
             ax = axes[r, c]
@@ -432,10 +431,8 @@ def fig4_figure(o: dict, pre: str, reading: str, out_dir: str, stem: str) -> lis
                 ax.plot(pct, th, color=f"C{i}", lw=1.1, label=s)
                 rms.append(x.metrics["window_rms_error_deg"])
                 dev.append(x.metrics["window_max_pressure_deviation_kpa"])
-                start = x.overrides.get("obstruct_start", _HUMAN.start)
-                end = x.overrides.get("obstruct_end", _HUMAN.end)
-            if start is not None:
-                ax.axvspan(100 * start, 100 * end, color="gold", alpha=0.35 if h == "obstruct" else 0.15, lw=0)
+            # the experiments keep the scenario's window (the metrics' window)
+            ax.axvspan(100 * _HUMAN.start, 100 * _HUMAN.end, color="gold", alpha=0.35 if h == "obstruct" else 0.15, lw=0)
             label = f"{FIG4_TORQUE:g} N m push" if h == "obstruct" else "relaxed"
             ax.set_title(f"({'ACE'[r] if c == 0 else 'BDF'[r]}) {p} kPa, {label}", fontsize=9)
             if rms:
