@@ -42,7 +42,7 @@ for each assumption of the two flow directions (the previous one first) until th
 signs of the solution agree with the assumption (if none does, a flow sits on
 the boundary where B switches, and the assumption whose flows contradict it
 least is kept). A command the valves cannot give is then brought into their
-flow box by the ``saturation`` reading (D25; :func:`allocate`):
+flow box by the ``saturation`` reading (D25; :func:`allocate` for the first two):
 
 - ``"pressure"`` (the default): sigma2's equation q3 mdot_F + q4 mdot_E = v2 met
   exactly where the box allows, and sigma1's as closely as the box allows along
