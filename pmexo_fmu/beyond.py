@@ -25,7 +25,7 @@ from matplotlib.figure import Figure
 
 from .errors import PmexoError
 from .results import save_figure
-from .rundir import json_safe
+from .rundir import StudyFolder, json_safe
 from .scenarios import build
 from .sweep import Task, run_batch
 
@@ -142,9 +142,17 @@ def release_metrics(tr: dict[str, Sequence[float]], frequency: float, window_end
 
 def integral_study(out_dir: str, engine: str = "cosim", fmu_dir: str = "fmus", jobs: int | None = None,
                    pressures: Sequence[float] = PRESSURES_KPA, torques: Sequence[float] = OBSTRUCT_TORQUES_NM,
-                   subject: str = "S1", cycles: int = 3, figure: bool = True) -> dict:
-    """The integral-surface safety study (module docstring); writes integral.json/.md/.png."""
-    os.makedirs(out_dir, exist_ok=True)
+                   subject: str = "S1", cycles: int = 3, figure: bool = True, overwrite: bool = False) -> dict:
+    """The integral-surface safety study (module docstring); writes integral.json/.md/.png into
+    ``out_dir``, a :class:`~pmexo_fmu.rundir.StudyFolder` (a study of another configuration there
+    is replaced only with ``overwrite``)."""
+    configuration = {"engine": engine, "pressures_kpa": list(pressures), "torques_nm": list(torques),
+                     "subject": subject, "cycles": cycles}
+    with StudyFolder(out_dir, "pmexo study integral", configuration, overwrite):
+        return _integral_into(out_dir, engine, fmu_dir, jobs, pressures, torques, subject, cycles, figure)
+
+
+def _integral_into(out_dir, engine, fmu_dir, jobs, pressures, torques, subject, cycles, figure) -> dict:
     base = {"subject": subject, "human": "obstruct", "cycles": cycles}
     conds = [(p, tq, s) for p in pressures for tq in torques for s in SURFACES_STUDIED]
     relaxed = [(p, s) for p in pressures for s in SURFACES_STUDIED]
@@ -317,10 +325,16 @@ def per_cycle(tr: dict[str, Sequence[float]], frequency: float) -> list[dict[str
 
 def assist_study(out_dir: str, engine: str = "cosim", fmu_dir: str = "fmus", jobs: int | None = None,
                  tolerances: Sequence[float] = ASSIST_TOLERANCES_DEG, overrides: dict | None = None,
-                 figure: bool = True) -> dict:
+                 figure: bool = True, overwrite: bool = False) -> dict:
     """The training run with the GaitAssessment module against the fixed set point; writes
-    assist.json/.md/.png."""
-    os.makedirs(out_dir, exist_ok=True)
+    assist.json/.md/.png into ``out_dir``, a :class:`~pmexo_fmu.rundir.StudyFolder` (a study of
+    another configuration there is replaced only with ``overwrite``)."""
+    configuration = {"engine": engine, "tolerances_deg": list(tolerances), "set": dict(overrides or {})}
+    with StudyFolder(out_dir, "pmexo study assist", configuration, overwrite):
+        return _assist_into(out_dir, engine, fmu_dir, jobs, tolerances, overrides, figure)
+
+
+def _assist_into(out_dir, engine, fmu_dir, jobs, tolerances, overrides, figure) -> dict:
     base = dict(overrides or {})
     variants = [("fixed", {**base, "assessment": "off"})]
     variants += [(f"module (tolerance {tol:g} deg)", {**base, "assessment": "on", "aan_tolerance_deg": tol})

@@ -247,6 +247,8 @@ def parser() -> argparse.ArgumentParser:
     cv.add_argument("--algorithm", choices=tuple(ALGORITHMS), default="gauss-seidel",
                     help="exchange of the co-simulation under study (gauss-seidel)")
     _add_fmu_dir(cv)
+    cv.add_argument("--overwrite", action="store_true",
+                    help="replace the results of another configuration that the output folder holds")
 
     xc = add("crosscheck", help="run a scenario's exported SSP in libcosim and in this master; compare "
                                 "(needs the [crosscheck] extra)")
@@ -254,6 +256,8 @@ def parser() -> argparse.ArgumentParser:
     xc.add_argument("--out", help="output directory (default: results/crosscheck-SCENARIO)")
     _add_scenario_args(xc)
     _add_fmu_dir(xc)
+    xc.add_argument("--overwrite", action="store_true",
+                    help="replace the results of another configuration that the output folder holds")
 
     sw = add("sweep", help="run a scenario over the cartesian product of parameter values")
     sw.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
@@ -265,6 +269,8 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--engine", choices=ENGINES, default="cosim", help="engine of every run (cosim)")
     sw.add_argument("--keep-series", action="store_true",
                     help="also keep each run's time series, as runs/NAME/results.csv with columns.json")
+    sw.add_argument("--overwrite", action="store_true",
+                    help="replace the results of another configuration that the output folder holds")
 
     rp = add("reproduce", help="run the paper's experiments (Fig 3-5): figures, report, trends")
     rp.add_argument("--out", default=os.path.join("results", "reproduce"), help="output directory (results/reproduce)")
@@ -276,6 +282,8 @@ def parser() -> argparse.ArgumentParser:
                     help="model readings to judge every trend under, comma-separated (default: all; "
                          "docs/reproduce.md lists them)")
     _add_batch_args(rp)
+    rp.add_argument("--overwrite", action="store_true",
+                    help="replace the results of another configuration that the output folder holds")
 
     cp = add("compare", help="compare recorded runs: differences per signal and an overlay figure")
     cp.add_argument("runs", nargs="+", metavar="RUN", help="run folders (with results.csv) or results.csv files; "
@@ -294,6 +302,8 @@ def parser() -> argparse.ArgumentParser:
                     help="engine of every run (cosim; monolithic is about 10x faster)")
     _add_fmu_dir(st)
     st.add_argument("--jobs", type=int, help="local worker processes (default: all cores)")
+    st.add_argument("--overwrite", action="store_true",
+                    help="replace the results of another configuration that the output folder holds")
 
     return ap
 
@@ -474,7 +484,7 @@ def _run(args) -> int:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
             outcomes = sweep(args.scenario, parse_grid(args.grid), out, _parse_sets(args.set), args.stop_time,
                              args.engine, args.jobs, args.scheduler, args.fmu_dir, batch_progress,
-                             keep_series=args.keep_series)
+                             keep_series=args.keep_series, overwrite=args.overwrite)
             bad = [x for x in outcomes if x.status != "ok"]
             print(f"{len(outcomes) - len(bad)} of {len(outcomes)} runs ok; wrote {out}/sweep.csv, {out}/sweep.json"
                   + (f", {out}/runs/" if args.keep_series else ""))
@@ -495,7 +505,7 @@ def _run(args) -> int:
             fn = integral_study if args.name == "integral" else assist_study
             if args.jobs is not None and args.jobs < 1:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
-            rep = fn(out, args.engine, args.fmu_dir, args.jobs)
+            rep = fn(out, args.engine, args.fmu_dir, args.jobs, overwrite=args.overwrite)
             if args.name == "integral":
                 print(f"paper's claim: {rep['verdict']['paper_claim']}")
             print(f"wrote {out}/{args.name}.md, {args.name}.json, {args.name}.png")
@@ -509,7 +519,7 @@ def _run(args) -> int:
             only = [s.strip() for s in args.only.split(",")] if args.only else None
             readings = [s.strip() for s in args.readings.split(",") if s.strip()] if args.readings else list(READINGS)
             rep = reproduce(out, args.jobs, args.scheduler, args.fmu_dir, only, args.stop_time, batch_progress,
-                            readings)
+                            readings, overwrite=args.overwrite)
             n = rep["runs"]
             print(f"{n} run{'s' if n != 1 else ''} in {rep['wall_time_s']:.1f} s with {rep['jobs']} worker(s)")
             for t in rep["trends"]:
@@ -524,7 +534,7 @@ def _run(args) -> int:
 
             out = out or os.path.join("results", f"crosscheck-{args.scenario}")
             args.result = crosscheck(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, args.fmu_dir,
-                                     verbose=progress)
+                                     verbose=progress, overwrite=args.overwrite)
             print(f"wrote {out}/crosscheck.json, crosscheck.md, crosscheck.png")
             return 0
         if args.command == "converge":
@@ -540,7 +550,8 @@ def _run(args) -> int:
             if window is not None and (len(window) != 2 or not window[0] < window[1]):
                 raise PmexoError(f"--window {args.window!r}: expected START:END with START < END")
             args.result = run_study(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, steps,
-                                    args.tolerance, args.algorithm, args.fmu_dir, verbose=progress, window=window)
+                                    args.tolerance, args.algorithm, args.fmu_dir, verbose=progress, window=window,
+                                    overwrite=args.overwrite)
             return 0
         # run
         from .runner import run_scenario, run_ssp

@@ -28,6 +28,7 @@ from .cosim import StepSizes, run_cosim
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .monolithic import run_monolithic
+from .rundir import StudyFolder
 from .scenarios import build
 
 
@@ -79,8 +80,11 @@ def within_text(best_ms: float | None, tolerance: float) -> str:
 def run_study(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
               steps=(0.25e-3, 0.5e-3, 1e-3, 2e-3, 5e-3), tolerance: float = 0.1,
               algorithm: str = "gauss-seidel", fmu_dir: str = "fmus", verbose: bool = False,
-              window: tuple[float, float] | None = None) -> dict:
-    """Run the study, write ``converge.json``, ``converge.csv`` and ``converge.png``; return the report."""
+              window: tuple[float, float] | None = None, overwrite: bool = False) -> dict:
+    """Run the study, write ``converge.json``, ``converge.csv`` and ``converge.png``; return the report.
+
+    ``out_dir`` is a :class:`~pmexo_fmu.rundir.StudyFolder`: a folder holding a study of
+    another configuration is replaced only with ``overwrite``."""
     say = print if verbose else (lambda *a, **k: None)
     setup = build(name, overrides, stop_time)
     if window is not None and not (0.0 <= window[0] < window[1] <= setup.stop_time + 1e-12):
@@ -92,7 +96,14 @@ def run_study(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
         if h <= 0 or abs(n - round(n)) > 1e-9:
             raise PmexoError(f"step {h * 1e3:g} ms does not divide the controller period {period * 1e3:g} ms")
     ensure_fmus(fmu_dir)
-    os.makedirs(out_dir, exist_ok=True)
+    configuration = {"scenario": name, "set": dict(overrides or {}), "stop_time_s": stop_time, "steps_s": steps,
+                     "tolerance_deg": tolerance, "algorithm": algorithm, "window_s": list(window) if window else None}
+    with StudyFolder(out_dir, "pmexo converge", configuration, overwrite):
+        return _measure(name, setup, out_dir, steps, tolerance, algorithm, fmu_dir, say, window)
+
+
+def _measure(name, setup, out_dir, steps, tolerance, algorithm, fmu_dir, say, window) -> dict:
+    stop_time = setup.stop_time
     say(f"reference: monolithic engine, solve_ivp DOP853 rtol 1e-10, {stop_time:g} s of {name}")
     ref = run_monolithic(setup, integrator="solve_ivp", rtol=1e-10)
     rk4 = run_monolithic(setup)

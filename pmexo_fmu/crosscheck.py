@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from dataclasses import asdict
 from typing import Sequence
 
 import numpy as np
@@ -26,6 +27,7 @@ from .cosim import StepSizes, scenario_system
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .monolithic import run_monolithic
+from .rundir import StudyFolder
 from .scenarios import build
 from .signals import SIGNALS
 
@@ -92,12 +94,23 @@ def _diff(a: RunResult, b: RunResult, name: str, stride_a: int = 1, stride_b: in
 
 
 def crosscheck(name: str, out_dir: str, overrides=None, stop_time: float = 10.0, fmu_dir: str = "fmus",
-               steps: StepSizes = StepSizes(), figure: bool = True, verbose: bool = False) -> dict:
-    """Run the cross-check; write ``crosscheck.json``, ``crosscheck.md`` (and ``.png``); return the report."""
+               steps: StepSizes = StepSizes(), figure: bool = True, verbose: bool = False,
+               overwrite: bool = False) -> dict:
+    """Run the cross-check; write ``crosscheck.json``, ``crosscheck.md`` (and ``.png``); return the report.
+
+    ``out_dir`` is a :class:`~pmexo_fmu.rundir.StudyFolder`: a folder holding a cross-check of
+    another configuration is replaced only with ``overwrite``."""
     say = print if verbose else (lambda *a, **k: None)
     setup = build(name, overrides, stop_time)
     ensure_fmus(fmu_dir)
-    os.makedirs(out_dir, exist_ok=True)
+    configuration = {"scenario": name, "set": dict(overrides or {}), "stop_time_s": stop_time,
+                     "step_sizes_s": asdict(steps)}
+    with StudyFolder(out_dir, "pmexo crosscheck", configuration, overwrite):
+        return _crosscheck_into(name, setup, out_dir, fmu_dir, steps, figure, say)
+
+
+def _crosscheck_into(name, setup, out_dir, fmu_dir, steps, figure, say) -> dict:
+    stop_time = setup.stop_time
     ssp = export_ssp(scenario_system(setup, fmu_dir, steps), os.path.join(out_dir, f"{name}.ssp"))
     signals = list(SIGNALS)
     say(f"libcosim: {ssp}")

@@ -32,6 +32,7 @@ from .errors import PmexoError
 from .model.plant import torque_authority
 from .model.sources import SUBJECTS, HumanTorque
 from .results import save_figure
+from .rundir import StudyFolder
 from .scenarios import build
 from .sweep import Outcome, Task, json_safe, run_batch, shortened, trace_array, write_table
 
@@ -483,10 +484,11 @@ def map_figure(cmap: dict, authority: dict, out_dir: str, torques=MAP_TORQUES) -
 
 def reproduce(out_dir: str, jobs: int | None = None, scheduler: str | None = None, fmu_dir: str = "fmus",
               only: Sequence[str] | None = None, stop_time: float | None = None, progress=None,
-              readings: Sequence[str] = tuple(READINGS)) -> dict:
+              readings: Sequence[str] = tuple(READINGS), overwrite: bool = False) -> dict:
     """Run the experiments (or those whose names start with one of ``only``) under
     ``readings``; write the table, figures, ``reproduce.json`` and ``report.md`` into
-    ``out_dir``; return the report."""
+    ``out_dir`` (a :class:`~pmexo_fmu.rundir.StudyFolder`: results of another configuration
+    there are replaced only with ``overwrite``); return the report."""
     unknown = [r for r in readings if r not in READINGS]
     if unknown:
         raise PmexoError(f"unknown reading(s) {unknown}; choose from {list(READINGS)}")
@@ -496,13 +498,14 @@ def reproduce(out_dir: str, jobs: int | None = None, scheduler: str | None = Non
         if not tasks:
             raise PmexoError(f"--only {','.join(only)} selects no run; run names start with "
                              "fig3, fig4, map, fig5 or a reading's prefix (model:, deadband:, ...)")
-    t0 = time.perf_counter()
-    outcomes = run_batch(tasks, jobs, scheduler, fmu_dir, progress)
-    wall = time.perf_counter() - t0
-    os.makedirs(out_dir, exist_ok=True)
-    write_table(outcomes, out_dir, "runs")
-    figs = figures(outcomes, out_dir)
-    return write_report(outcomes, out_dir, readings, figs, wall, jobs, scheduler)
+    configuration = {"only": list(only) if only else None, "stop_time_s": stop_time, "readings": list(readings)}
+    with StudyFolder(out_dir, "pmexo reproduce", configuration, overwrite):
+        t0 = time.perf_counter()
+        outcomes = run_batch(tasks, jobs, scheduler, fmu_dir, progress)
+        wall = time.perf_counter() - t0
+        write_table(outcomes, out_dir, "runs")
+        figs = figures(outcomes, out_dir)
+        return write_report(outcomes, out_dir, readings, figs, wall, jobs, scheduler)
 
 
 def write_report(outcomes: Sequence[Outcome], out_dir: str, readings: Sequence[str], figs: dict,

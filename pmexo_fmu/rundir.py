@@ -1,5 +1,9 @@
 """A run's output folder that never lies, and interrupts that stop a run cleanly.
 
+:class:`StudyFolder` is the same contract for the commands that write a study (sweep,
+converge, crosscheck, reproduce, study): their ``study.json`` records the command, its
+configuration and how it ended.
+
 :class:`RunFolder` makes the folder this run's alone while it writes (an exclusive lock:
 a second run into it is refused), refuses a folder that holds another command's results,
 files that are not a run's, or a run of another configuration (unless ``overwrite``:
@@ -15,11 +19,14 @@ SIGINT stops at once.
 from __future__ import annotations
 
 import errno
-import math
 import fcntl
+import fnmatch
 import json
+import math
 import os
+import shutil
 import signal
+import time
 from typing import Any
 
 from .errors import PmexoError
@@ -35,8 +42,20 @@ CONFIGURATION = ("scenario", "system", "ssp", "engine", "algorithm", "integrator
 configuration differs in any of them is not replaced without ``overwrite``."""
 OTHER_COMMANDS = {"sweep.json": "pmexo sweep", "converge.json": "pmexo converge",
                   "crosscheck.json": "pmexo crosscheck", "reproduce.json": "pmexo reproduce",
-                  "integral.json": "pmexo study integral", "assist.json": "pmexo study assist"}
+                  "integral.json": "pmexo study integral", "assist.json": "pmexo study assist",
+                  "study.json": "a study command (pmexo sweep, converge, crosscheck, reproduce or study)"}
 """A file that marks a folder as another command's."""
+STUDY_RECORD = "study.json"
+STUDY_FILES = {
+    "pmexo sweep": ("sweep.csv", "sweep.csv.tmp", "sweep.json", "runs"),
+    "pmexo converge": ("converge.json", "converge.csv", "converge.png"),
+    "pmexo crosscheck": ("crosscheck.json", "crosscheck.md", "crosscheck.png", "*.ssp"),
+    "pmexo reproduce": ("report.md", "reproduce.json", "runs.csv", "runs.json", "*.png", "*.svg"),
+    "pmexo study integral": ("integral.json", "integral.md", "integral.png", "integral.svg"),
+    "pmexo study assist": ("assist.json", "assist.md", "assist.png", "assist.svg"),
+}
+"""What each study command writes into its folder (names or patterns): removed from the folder
+before it runs again; anything else there is not its own."""
 
 
 def _flat(value, prefix: str = "") -> dict[str, Any]:
@@ -66,6 +85,8 @@ def _token(key: str, value) -> str:
         return str(value)
     if key == "stop_time_s" and isinstance(value, (int, float)):
         return f"{value:g}s"
+    if isinstance(value, (list, tuple)):
+        value = "_".join(f"{x:g}" if isinstance(x, float) else str(x) for x in value)
     text = f"{name}{value:g}" if isinstance(value, float) else f"{name}{value}"
     return "".join(c if c.isalnum() or c in ".-_" else "_" for c in text)
 
@@ -94,7 +115,12 @@ def check_folder(path: str, summary: dict[str, Any], overwrite: bool = False, co
     except (OSError, ValueError) as exc:
         raise PmexoError(f"{path!r} holds a summary.json that cannot be read ({exc}); replace it with "
                          "--overwrite, or give this run another --out") from None
-    now = configuration(summary)
+    _refuse_difference(path, before, configuration(summary))
+
+
+def _refuse_difference(path: str, before: dict[str, Any], now: dict[str, Any], what: str = "a run") -> None:
+    """Refuse ``path`` if the configuration ``before`` found there differs from ``now``; the
+    message names the differences and a folder to use instead."""
     diff = [k for k in sorted(set(before) | set(now)) if before.get(k) != now.get(k)]
     if not diff:
         return  # the same configuration: run again in place
@@ -102,8 +128,8 @@ def check_folder(path: str, summary: dict[str, Any], overwrite: bool = False, co
     more = f"; and {len(diff) - 4} more" if len(diff) > 4 else ""
     tokens = [_token(k, now[k]) for k in diff if now.get(k) is not None][:3]
     suggestion = f"{os.path.normpath(path)}-{'-'.join(tokens)}" if tokens else f"{os.path.normpath(path)}-2"
-    raise PmexoError(f"{path!r} holds a run of another configuration ({shown}{more}); this run would have "
-                     f"replaced it: give it another folder (--out {suggestion}) or replace that run with "
+    raise PmexoError(f"{path!r} holds {what} of another configuration ({shown}{more}); this one would have "
+                     f"replaced it: give it another folder (--out {suggestion}) or replace it with "
                      "--overwrite")
 
 
@@ -118,6 +144,35 @@ def json_safe(value):
     if value is None or isinstance(value, (str, int, bool)):
         return value
     return str(value)
+
+
+def _make_folder(path: str) -> None:
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise PmexoError(f"the output folder {path!r} is a file: give --out a folder")
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as exc:
+        raise PmexoError(f"cannot create the output folder {path!r}: {exc.strerror or exc}") from None
+    if not os.path.isdir(path):
+        raise PmexoError(f"the output folder {path!r} is a file: give --out a folder")
+
+
+def _lock(path: str) -> int:
+    """Hold ``path`` exclusively (its lock file, locked): the open descriptor."""
+    try:
+        fd = os.open(os.path.join(path, LOCK), os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise PmexoError(f"cannot write into {path!r}: {exc.strerror or exc}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as exc:
+        os.close(fd)
+        if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+            raise PmexoError(f"{path!r} is being written by another run: give this one another --out") from None
+        raise
+    os.ftruncate(fd, 0)
+    os.write(fd, f"{os.getpid()}\n".encode())
+    return fd
 
 
 class RunFolder:
@@ -135,35 +190,14 @@ class RunFolder:
     def __enter__(self) -> "RunFolder":
         # what never changes while another run writes, before the lock file is made; the rest under the lock
         check_folder(self.path, self.summary, self.overwrite, configuration_too=False)
-        if os.path.exists(self.path) and not os.path.isdir(self.path):
-            raise PmexoError(f"the output folder {self.path!r} is a file: give --out a folder")
-        try:
-            os.makedirs(self.path, exist_ok=True)
-        except OSError as exc:
-            raise PmexoError(f"cannot create the output folder {self.path!r}: {exc.strerror or exc}") from None
-        if not os.path.isdir(self.path):
-            raise PmexoError(f"the output folder {self.path!r} is a file: give --out a folder")
-        try:
-            fd = os.open(self.file(LOCK), os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError as exc:
-            raise PmexoError(f"cannot write into {self.path!r}: {exc.strerror or exc}") from None
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            os.close(fd)
-            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                raise PmexoError(f"{self.path!r} is being written by another run: give this one another --out") \
-                    from None
-            raise
-        self._fd = fd
+        _make_folder(self.path)
+        self._fd = _lock(self.path)
         try:
             check_folder(self.path, self.summary, self.overwrite)
         except PmexoError:
             self._release()
             raise
         try:
-            os.ftruncate(fd, 0)
-            os.write(fd, f"{os.getpid()}\n".encode())
             for name in RUN_FILES + DERIVED_FILES:
                 try:
                     os.remove(self.file(name))
@@ -200,6 +234,117 @@ class RunFolder:
         # opened it and one that creates a new one hold the folder at the same time.
         if self._fd is not None:
             os.close(self._fd)  # releases the lock
+            self._fd = None
+
+
+class StudyFolder:
+    """The output folder of one study command (a context manager): the contract of
+    :class:`RunFolder` for ``command`` (a key of :data:`STUDY_FILES`).
+
+    The folder is held exclusively while the study runs. It is refused if it holds a run's or
+    another command's results, or files the command does not write; one that holds this
+    command's results of another ``configuration`` (a JSON-able dict of the arguments that
+    decide the results) is replaced only with ``overwrite``. The earlier results are removed
+    before anything is written, and ``study.json`` records the command, the configuration and
+    the status: ``running``, then ``ok``, ``failed`` (with the error) or ``interrupted``.
+    """
+
+    def __init__(self, path: str, command: str, configuration: dict[str, Any], overwrite: bool = False):
+        if command not in STUDY_FILES:
+            raise ValueError(f"unknown study command {command!r}")
+        self.path = path
+        self.command = command
+        self.record = {"command": command, "configuration": json.loads(json.dumps(json_safe(configuration)))}
+        self.overwrite = overwrite
+        self._fd: int | None = None
+
+    def _own(self, name: str) -> bool:
+        return name in (STUDY_RECORD, STUDY_RECORD + ".tmp") or any(fnmatch.fnmatchcase(name, pat) for pat in STUDY_FILES[self.command])
+
+    def _check(self) -> list[str]:
+        """The names of this command's earlier files in the folder, after refusing what is not its own."""
+        names = sorted(set(os.listdir(self.path)) - {LOCK})
+        if "summary.json" in names or "results.csv" in names:
+            raise PmexoError(f"{self.path!r} holds a run's results (pmexo run): a study's folder holds only its "
+                             "own files; give this one another --out")
+        markers = {n for n in OTHER_COMMANDS if n != STUDY_RECORD and OTHER_COMMANDS[n] != self.command}
+        other = sorted(OTHER_COMMANDS[n] for n in set(names) & markers)
+        before = self._read_record() if STUDY_RECORD in names else None
+        if before is not None and before.get("command") != self.command:
+            other.insert(0, str(before.get("command")))
+        if other:
+            raise PmexoError(f"{self.path!r} holds the results of {other[0]}: a study's folder holds only its own "
+                             "files; give this one another --out")
+        foreign = [n for n in names if not self._own(n)]
+        if foreign:
+            shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+            raise PmexoError(f"{self.path!r} holds files that {self.command} does not write ({shown}): give it an "
+                             "empty folder or one of its own (--out)")
+        if names and not self.overwrite:
+            if before is None:
+                raise PmexoError(f"{self.path!r} holds results of {self.command} with no record of their "
+                                 f"configuration ({STUDY_RECORD}); replace them with --overwrite, or give this "
+                                 "one another --out")
+            _refuse_difference(self.path, _flat(before.get("configuration") or {}),
+                               _flat(self.record["configuration"]), f"the results of {self.command}")
+        return names
+
+    def _read_record(self) -> dict[str, Any]:
+        try:
+            with open(os.path.join(self.path, STUDY_RECORD)) as fh:
+                record = json.load(fh)
+            if not isinstance(record, dict):
+                raise ValueError("not a JSON object")
+            return record
+        except (OSError, ValueError) as exc:
+            raise PmexoError(f"{self.path!r} holds a {STUDY_RECORD} that cannot be read ({exc}); replace it "
+                             "with --overwrite, or give this one another --out") from None
+
+    def __enter__(self) -> "StudyFolder":
+        _make_folder(self.path)
+        self._fd = _lock(self.path)
+        try:
+            for name in self._check():
+                target = os.path.join(self.path, name)
+                if os.path.isdir(target) and not os.path.islink(target):
+                    shutil.rmtree(target)
+                else:
+                    os.remove(target)
+            self.write(status="running", started=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        except PmexoError:
+            self._release()
+            raise
+        except OSError as exc:
+            self._release()
+            raise PmexoError(f"cannot prepare the output folder {self.path!r}: {exc.strerror or exc}"
+                             f"{f' ({exc.filename})' if exc.filename else ''}") from None
+        return self
+
+    def write(self, **fields) -> None:
+        """Update ``study.json`` and write it whole."""
+        self.record.update(fields)
+        tmp = os.path.join(self.path, STUDY_RECORD + ".tmp")
+        with open(tmp, "w") as fh:
+            json.dump(json_safe(self.record), fh, indent=2, allow_nan=False)
+            fh.write("\n")
+        os.replace(tmp, os.path.join(self.path, STUDY_RECORD))
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            if exc is None:
+                self.write(status="ok")
+            elif isinstance(exc, KeyboardInterrupt):
+                self.write(status="interrupted", signal=getattr(exc, "signal_name", "SIGINT"))
+            else:
+                self.write(status="failed", error=str(exc) or type(exc).__name__)
+        except OSError:
+            pass  # the original error goes on; the folder cannot be written any more
+        finally:
+            self._release()
+
+    def _release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
             self._fd = None
 
 

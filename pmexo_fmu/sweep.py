@@ -36,7 +36,7 @@ from .fmu_build import ensure_fmus
 from .metrics import run_metrics
 from .monolithic import run_monolithic
 from .results import CsvRecorder, tracking_metrics, write_columns
-from .rundir import StopRequest, json_safe
+from .rundir import StopRequest, StudyFolder, json_safe
 from .scenarios import MIN_METRICS_WINDOW, build, resolve
 
 
@@ -352,7 +352,7 @@ def _write_series(folder: str, columns, data) -> None:
 def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dict[str, Any] | None = None,
           stop_time: float | None = None, engine: str = "cosim", jobs: int | None = None,
           scheduler: str | None = None, fmu_dir: str = "fmus", progress=None,
-          keep_series: bool = False) -> list[Outcome]:
+          keep_series: bool = False, overwrite: bool = False) -> list[Outcome]:
     """Run a scenario over the cartesian product of ``grid``; write ``sweep.csv`` and ``sweep.json``.
 
     With ``keep_series`` each run's time series is also written, as it ends, to
@@ -360,6 +360,9 @@ def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dic
 
     ``sweep.csv`` grows by a row as each run ends; when the batch is interrupted, the
     runs that finished stay in both files and the interrupt is then re-raised.
+
+    ``out_dir`` is a :class:`~pmexo_fmu.rundir.StudyFolder`: a folder holding a sweep of
+    another configuration is replaced only with ``overwrite``.
     """
     points = expand_grid(grid)
     tasks = []
@@ -369,10 +372,13 @@ def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dic
         resolve(scenario, overrides)  # a bad key or value fails before anything runs
         label = ",".join(f"{k}={v}" for k, v in p.items()) or scenario
         tasks.append(Task(label, scenario, overrides, stop_time, engine, series=keep_series))
-    try:
-        os.makedirs(out_dir, exist_ok=True)
-    except OSError as exc:
-        raise PmexoError(f"cannot create the output folder {out_dir!r}: {exc.strerror or exc}") from None
+    configuration = {"scenario": scenario, "grid": {k: list(v) for k, v in grid.items()}, "set": dict(base or {}),
+                     "stop_time_s": stop_time, "engine": engine, "keep_series": keep_series}
+    with StudyFolder(out_dir, "pmexo sweep", configuration, overwrite):
+        return _sweep_into(out_dir, tasks, jobs, scheduler, fmu_dir, progress)
+
+
+def _sweep_into(out_dir, tasks, jobs, scheduler, fmu_dir, progress) -> list[Outcome]:
     rows = _Rows(os.path.join(out_dir, "sweep.csv"))
     finished: dict[str, Outcome] = {}
 

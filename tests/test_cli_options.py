@@ -51,31 +51,33 @@ OUTCOMES = {
         "--mechanics-step": A, "--fmu-dir": A})},
     "converge": {"-": (["converge", "gait"], {
         "--out": A, "--set": A, "--stop-time": A, "--tolerance": A, "--steps": A, "--window": A,
-        "--algorithm": A, "--fmu-dir": A})},
-    "crosscheck": {"-": (["crosscheck", "gait"], {"--out": A, "--set": A, "--stop-time": A, "--fmu-dir": A})},
+        "--algorithm": A, "--fmu-dir": A, "--overwrite": A})},
+    "crosscheck": {"-": (["crosscheck", "gait"], {"--out": A, "--set": A, "--stop-time": A, "--fmu-dir": A,
+                                                  "--overwrite": A})},
     "sweep": {
         "cosim": (["sweep", "gait", "--grid", "lam=10,20"], {
             "--grid": A, "--out": A, "--set": A, "--stop-time": A, "--jobs": A, "--scheduler": A, "--fmu-dir": A,
-            "--engine": A, "--keep-series": A}),
+            "--engine": A, "--keep-series": A, "--overwrite": A}),
         "monolithic": (["sweep", "gait", "--grid", "lam=10,20", "--engine", "monolithic"], {
             "--grid": A, "--out": A, "--set": A, "--stop-time": A, "--jobs": A, "--scheduler": A, "--fmu-dir": R,
-            "--engine": A, "--keep-series": A}),
+            "--engine": A, "--keep-series": A, "--overwrite": A}),
         "scheduler": (["sweep", "gait", "--grid", "lam=10,20", "--scheduler", "tcp://h:1"], {
             "--grid": A, "--out": A, "--set": A, "--stop-time": A, "--jobs": R, "--scheduler": A, "--fmu-dir": A,
-            "--engine": A, "--keep-series": A}),
+            "--engine": A, "--keep-series": A, "--overwrite": A}),
     },
     "reproduce": {
         "local": (["reproduce"], {"--out": A, "--only": A, "--stop-time": A, "--readings": A, "--jobs": A,
-                                  "--scheduler": A, "--fmu-dir": A}),
+                                  "--scheduler": A, "--fmu-dir": A, "--overwrite": A}),
         "scheduler": (["reproduce", "--scheduler", "tcp://h:1"], {
             "--out": A, "--only": A, "--stop-time": A, "--readings": A, "--jobs": R, "--scheduler": A,
-            "--fmu-dir": A}),
+            "--fmu-dir": A, "--overwrite": A}),
     },
     "compare": {"-": (["compare", "a", "b"], {"--signals": A, "--labels": A, "--out": A})},
     "study": {
-        "cosim": (["study", "integral"], {"--out": A, "--engine": A, "--fmu-dir": A, "--jobs": A}),
+        "cosim": (["study", "integral"], {"--out": A, "--engine": A, "--fmu-dir": A, "--jobs": A,
+                                          "--overwrite": A}),
         "monolithic": (["study", "integral", "--engine", "monolithic"], {
-            "--out": A, "--engine": A, "--fmu-dir": R, "--jobs": A}),
+            "--out": A, "--engine": A, "--fmu-dir": R, "--jobs": A, "--overwrite": A}),
     },
 }
 
@@ -276,7 +278,7 @@ def test_an_option_that_acts_changes_what_the_command_does(command, kind, option
         with pytest.raises(PmexoError):
             cli.main(_quick(bad + ["--debug"]))
         return
-    if option == "--overwrite":  # replaces the run of another configuration the folder holds
+    if option == "--overwrite" and command == "run":  # replaces the run of another configuration there
         without = _outcome(base, capsys, recorded, holding="b")
         with_it = _outcome(argv, capsys, recorded, holding="b")
         assert without[0] == 2 and with_it[0] == 0, with_it[4]
