@@ -273,7 +273,8 @@ def parser() -> argparse.ArgumentParser:
                     help="replace the results of another configuration that the output folder holds")
 
     rp = add("reproduce", help="run the paper's experiments (Fig 3-5): figures, report, trends")
-    rp.add_argument("--out", default=os.path.join("results", "reproduce"), help="output directory (results/reproduce)")
+    rp.add_argument("--out", help="output directory (default: results/reproduce, followed by the --only prefixes, "
+                                  "--stop-time and --readings given, e.g. results/reproduce-fig3_fig5)")
     rp.add_argument("--only", metavar="PREFIXES", help="run only these experiments, e.g. fig3,fig5")
     rp.add_argument("--stop-time", type=_positive_float,
                     help="shorten every run (s), e.g. for a quick look; the settling left out of the metrics "
@@ -518,6 +519,7 @@ def _run(args) -> int:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
             only = [s.strip() for s in args.only.split(",")] if args.only else None
             readings = [s.strip() for s in args.readings.split(",") if s.strip()] if args.readings else list(READINGS)
+            out = out or os.path.join("results", default_reproduce_name(only, args.stop_time, args.readings and readings))
             rep = reproduce(out, args.jobs, args.scheduler, args.fmu_dir, only, args.stop_time, batch_progress,
                             readings, overwrite=args.overwrite)
             n = rep["runs"]
@@ -604,6 +606,20 @@ def default_run_name(args) -> str:
             step = getattr(args, f"{group}_step")
             if step and step != 1.0e-3:
                 parts.append(f"{group}{step * 1e3:g}ms")
+    return "-".join(parts)
+
+
+def default_reproduce_name(only, stop_time, readings) -> str:
+    """``pmexo reproduce``'s default folder name: reproduce, then what of the selection is not
+    the default (reproduce-fig3_fig5, reproduce-5s, reproduce-default_clip), so that a part or a
+    quick look never meets the whole set's results."""
+    parts = ["reproduce"]
+    if only:
+        parts.append("_".join("".join(c if c.isalnum() or c in ".-_" else "_" for c in o) for o in only))
+    if stop_time:
+        parts.append(f"{stop_time:g}s")
+    if readings:
+        parts.append("_".join(readings))
     return "-".join(parts)
 
 

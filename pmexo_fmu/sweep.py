@@ -373,7 +373,7 @@ def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dic
         label = ",".join(f"{k}={v}" for k, v in p.items()) or scenario
         tasks.append(Task(label, scenario, overrides, stop_time, engine, series=keep_series))
     configuration = {"scenario": scenario, "grid": {k: list(v) for k, v in grid.items()}, "set": dict(base or {}),
-                     "stop_time_s": stop_time, "engine": engine, "keep_series": keep_series}
+                     "stop_time_s": stop_time, "engine": engine}
     with StudyFolder(out_dir, "pmexo sweep", configuration, overwrite):
         return _sweep_into(out_dir, tasks, jobs, scheduler, fmu_dir, progress)
 

@@ -55,8 +55,8 @@ COMMANDS = {
         [], lambda out, ws: "gait-monolithic - gait (RMS / max difference):" in out
         and "sensors.ddtheta_meas" in out and _files(ws, "results/compare-gait.png")),  # every signal
     "pmexo reproduce --jobs 2": (["--only", "fig5-0.2", "--readings", "default", "--stop-time", "0.3"],
-                                 lambda out, ws: _files(ws, "results/reproduce/report.md",
-                                                        "results/reproduce/reproduce.json")),
+                                 lambda out, ws: _files(ws, "results/reproduce-fig5-0.2-0.3s-default/report.md",
+                                                        "results/reproduce-fig5-0.2-0.3s-default/reproduce.json")),
     "pmexo run bandwidth --set gait_frequency_hz=0.6": (
         SHORT_RUN, lambda out, ws: _json(ws, "results/bandwidth/summary.json")["parameters"]["gait_frequency_hz"]
         == 0.6),
