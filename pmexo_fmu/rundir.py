@@ -26,6 +26,7 @@ import math
 import os
 import shutil
 import signal
+import stat
 import time
 from typing import Any
 
@@ -157,12 +158,28 @@ def _make_folder(path: str) -> None:
         raise PmexoError(f"the output folder {path!r} is a file: give --out a folder")
 
 
+def _refuse_links(path: str, names=None) -> None:
+    """Refuse ``path`` if any entry in it is a symbolic link: a run's or study's folder holds
+    only the files it writes, and writing or removing through a link would reach a file elsewhere."""
+    for name in sorted(os.listdir(path) if names is None else names):
+        if os.path.islink(os.path.join(path, name)):
+            raise PmexoError(f"{os.path.join(path, name)!r} is a symbolic link: a run's folder holds no links "
+                             "(a run would write through it); remove it, or give this run another --out")
+
+
 def _lock(path: str) -> int:
     """Hold ``path`` exclusively (its lock file, locked): the open descriptor."""
-    try:
-        fd = os.open(os.path.join(path, LOCK), os.O_RDWR | os.O_CREAT, 0o644)
+    _refuse_links(path)
+    try:  # never through a link: a lock planted as one would truncate the file it names
+        fd = os.open(os.path.join(path, LOCK), os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
     except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            _refuse_links(path, [LOCK])
         raise PmexoError(f"cannot write into {path!r}: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise PmexoError(f"{os.path.join(path, LOCK)!r} is not a regular file: remove it, or give this run "
+                         "another --out")
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError as exc:
