@@ -10,7 +10,7 @@ files that are not a run's, or a run of another configuration (unless ``overwrit
 :func:`check_folder`), removes the files an earlier run left there before anything is written, and writes ``summary.json`` with ``"status": "running"`` first, so
 that a summary never describes other data than the results beside it.
 
-:class:`StopRequest` turns SIGINT and SIGTERM into a flag that the run checks between
+:class:`StopRequest` turns SIGINT, SIGTERM and SIGHUP into a flag that the run checks between
 FMI calls (:meth:`StopRequest.check`), so that an interrupt is never raised inside an
 FMU's own Python code (where pythonfmu would report it as ``fmi2Fatal``). A second
 SIGINT stops at once.
@@ -366,7 +366,7 @@ class StudyFolder:
 
 
 class Interrupted(KeyboardInterrupt):
-    """A run stopped by SIGINT or SIGTERM; ``signal_name`` says which."""
+    """A run stopped by one of the :data:`STOP_SIGNALS`; ``signal_name`` says which."""
 
     def __init__(self, signal_name: str):
         self.signal_name = signal_name
@@ -374,18 +374,22 @@ class Interrupted(KeyboardInterrupt):
 
     @property
     def exit_code(self) -> int:
-        return 128 + (signal.SIGTERM if self.signal_name == "SIGTERM" else signal.SIGINT)
+        return 128 + int(getattr(signal, self.signal_name, signal.SIGINT))
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""The signals that stop a run cleanly: Ctrl-C, a kill, and the terminal going away."""
 
 
 class StopRequest:
-    """SIGINT and SIGTERM as a flag while installed (a context manager; main thread only)."""
+    """The :data:`STOP_SIGNALS` as a flag while installed (a context manager; main thread only)."""
 
     requested: str | None = None
 
     def __enter__(self) -> "StopRequest":
         StopRequest.requested = None
         self._old = {}
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in STOP_SIGNALS:
             self._old[sig] = signal.signal(sig, self._handler)
         return self
 
