@@ -23,7 +23,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .compare import compare, load_run
+from .compare import check_figure_path, compare, load_run
 from .cosim import StepSizes
 from .errors import PmexoError
 from .fmu_build import source_digest
@@ -117,9 +117,14 @@ class Result:
             title = f"{what} ({self.summary.get('engine', '')})"
             if "rms_error_deg" in self.summary:
                 title += f": RMS knee error {self.summary['rms_error_deg']:.3f} deg"
+        if path is not None:
+            check_figure_path(path)
         fig = tracking_figure(self.columns, self.data, title)
         if path is not None:
-            fig.savefig(path, dpi=120)
+            try:
+                fig.savefig(path, dpi=120)
+            except OSError as exc:
+                raise PmexoError(f"cannot write the figure {path!r}: {exc.strerror or exc}") from None
         return fig
 
     def save(self, folder: str, figure: bool = True, overwrite: bool = False) -> str:
@@ -155,6 +160,44 @@ def _result(columns, data, summary, units=None) -> Result:
                   {c["name"]: c["description"] for c in info})
 
 
+_NUMBER = "a number"
+_TEXT = "a text"
+_PATH = "a path (str or os.PathLike)"
+_ARGUMENT_KINDS = {
+    "scenario": _TEXT, "engine": _TEXT, "algorithm": _TEXT, "integrator": _TEXT, "path": _PATH,
+    "stop_time": _NUMBER, "step": _NUMBER, "output_interval": _NUMBER, "fmu_dir": _PATH, "out": _PATH,
+    "figure": "True or False", "overwrite": "True or False", "set": "a mapping (dict) of parameter names to values",
+    "start_values": "a mapping (dict) of component.variable names to values",
+    "steps": "a pmexo_fmu.cosim.StepSizes(pneumatics=..., mechanics=...)",
+    "signals": "a list of signal names",
+}
+
+
+def _is(kind: str, value) -> bool:
+    if kind == _NUMBER:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind == _TEXT:
+        return isinstance(value, str)
+    if kind == _PATH:
+        return isinstance(value, (str, os.PathLike))
+    if kind == "True or False":
+        return isinstance(value, bool)
+    if kind.startswith("a mapping"):
+        return isinstance(value, Mapping)
+    if kind.startswith("a pmexo_fmu.cosim.StepSizes"):
+        return isinstance(value, StepSizes)
+    return isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value)
+
+
+def _check_types(**arguments) -> None:
+    """Refuse an argument of the wrong type by name, as the CLI does: never coerced (a text
+    iterated as a list, True taken as 1)."""
+    for name, value in arguments.items():
+        kind = _ARGUMENT_KINDS[name]
+        if value is not None and not _is(kind, value):
+            raise PmexoError(f"{name}= takes {kind}, not {value!r} ({type(value).__name__})")
+
+
 def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float | None = None,
         engine: str = "cosim", steps: StepSizes | None = None, algorithm: str | None = None,
         integrator: str | None = None, step: float | None = None, fmu_dir: str | None = None,
@@ -170,6 +213,9 @@ def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float
     engine would not use (``algorithm`` with ``engine="monolithic"``, ``step`` with
     ``"cosim"``, ...): nothing given is silently ignored.
     """
+    _check_types(scenario=scenario, set=set, stop_time=stop_time, engine=engine, steps=steps,
+                 algorithm=algorithm, integrator=integrator, step=step, fmu_dir=fmu_dir, out=out, figure=figure,
+                 overwrite=overwrite)
     given = {"steps": steps, "algorithm": algorithm, "fmu_dir": fmu_dir, "integrator": integrator, "step": step}
     unused = [k for k in (("steps", "algorithm", "fmu_dir") if engine == "monolithic" else ("integrator", "step"))
               if given[k] is not None]
@@ -201,6 +247,8 @@ def run_ssp(path: str, *, stop_time: float | None = None, algorithm: str = "gaus
     a subset of the outputs. Without ``out`` the files go to a temporary folder that
     is removed when the run is read back.
     """
+    _check_types(path=path, stop_time=stop_time, algorithm=algorithm, output_interval=output_interval, step=step,
+                 start_values=start_values, signals=signals, out=out, overwrite=overwrite)
     if out is not None:
         summary = _run_ssp(path, out, stop_time, algorithm, output_interval, figure=True, step=step,
                            start_values=dict(start_values or {}), signals=list(signals) if signals else None,

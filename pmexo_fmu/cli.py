@@ -41,7 +41,10 @@ def _parse_sets(items: list[str]) -> dict[str, str]:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise PmexoError(f"--set expects KEY=VALUE, got {item!r}")
-        out[key.strip()] = value.strip()
+        key = key.strip()
+        if key in out:
+            raise PmexoError(f"--set {key} is given twice ({out[key]!r}, then {value.strip()!r}): give it once")
+        out[key] = value.strip()
     return out
 
 
@@ -429,6 +432,8 @@ def _refuse_unused(args) -> None:
 def _run(args) -> int:
     _refuse_unused(args)
     out = getattr(args, "out", None)
+    if out is not None and not out.strip():
+        raise PmexoError(f"--out {out!r} names no folder or file: give a path, or leave --out out for the default")
     progress = not args.quiet and not args.json
     batch_progress = _batch_progress if progress else None
     try:
@@ -517,7 +522,7 @@ def _run(args) -> int:
 
             if args.jobs is not None and args.jobs < 1:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
-            only = [s.strip() for s in args.only.split(",")] if args.only else None
+            only = [s.strip() for s in args.only.split(",")] if args.only is not None else None
             readings = [s.strip() for s in args.readings.split(",") if s.strip()] if args.readings else list(READINGS)
             out = out or os.path.join("results", default_reproduce_name(only, args.stop_time, args.readings and readings))
             rep = reproduce(out, args.jobs, args.scheduler, args.fmu_dir, only, args.stop_time, batch_progress,

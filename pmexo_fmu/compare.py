@@ -131,6 +131,8 @@ def compare(paths: Sequence[str], signals: Sequence[str] | None = None, labels: 
     ``signals`` (default: the knee angle and both pressures) is then saved there and
     ``report["figure"]`` is its path (None otherwise); :func:`compare_figure` draws it
     as a matplotlib Figure."""
+    if figure is not None:
+        check_figure_path(figure)
     runs = _load(paths, labels)
     base = runs[0]
     plot = _plot_signals(runs, signals)
@@ -143,9 +145,21 @@ def compare(paths: Sequence[str], signals: Sequence[str] | None = None, labels: 
         report["differences"][r.label] = differences(base, r)
     report["figure"] = None
     if figure is not None:
-        _plot(runs, plot).savefig(figure, dpi=110)
+        try:
+            _plot(runs, plot).savefig(figure, dpi=110)
+        except OSError as exc:
+            raise PmexoError(f"cannot write the figure {figure!r}: {exc.strerror or exc}") from None
         report["figure"] = figure
     return report
+
+
+def check_figure_path(path) -> None:
+    """Refuse a figure path whose extension matplotlib cannot write, before any work."""
+    ext = os.path.splitext(str(path))[1].lstrip(".").lower()
+    supported = Figure().canvas.get_supported_filetypes()
+    if ext not in supported:
+        raise PmexoError(f"cannot write a figure as {path!r}: give it one of the extensions "
+                         f"{', '.join('.' + e for e in sorted(supported))}")
 
 
 def compare_figure(paths: Sequence[str], signals: Sequence[str] | None = None,

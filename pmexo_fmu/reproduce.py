@@ -492,8 +492,11 @@ def reproduce(out_dir: str, jobs: int | None = None, scheduler: str | None = Non
     unknown = [r for r in readings if r not in READINGS]
     if unknown:
         raise PmexoError(f"unknown reading(s) {unknown}; choose from {list(READINGS)}")
+    if only is not None and (isinstance(only, str) or not all(isinstance(o, str) and o.strip() for o in only)):
+        raise PmexoError(f"--only {','.join(only) if not isinstance(only, str) else only!r} names an empty prefix "
+                         "(or is not a list of them): give run-name prefixes, comma-separated (fig3,fig5)")
     tasks = experiments(stop_time, readings)
-    if only:
+    if only is not None:
         tasks = [t for t in tasks if any(t.name.startswith(o) for o in only)]
         if not tasks:
             raise PmexoError(f"--only {','.join(only)} selects no run; run names start with "

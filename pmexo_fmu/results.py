@@ -11,6 +11,7 @@ import csv
 import json
 import math
 import os
+import warnings
 from typing import Any, Sequence
 
 import numpy as np
@@ -131,10 +132,25 @@ def write_columns(path: str, columns: Sequence[str], units: dict[str, str | None
 
 
 def read_results(path: str) -> tuple[tuple[str, ...], np.ndarray]:
-    """(columns, data) of a ``results.csv``."""
-    with open(path, newline="") as fh:
-        header = tuple(next(csv.reader(fh)))
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    """(columns, data) of a ``results.csv``; one that is empty, has no ``time`` column or
+    rows that are not numbers of the header's count is refused, naming the file."""
+    try:
+        with open(path, newline="") as fh:
+            header = tuple(next(csv.reader(fh), ()))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise PmexoError(f"{path}: cannot be read ({exc})") from None
+    if not header or header[0] != "time":
+        raise PmexoError(f"{path}: not a results.csv (its first line is not a header starting with 'time')")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # no rows: an empty table, said by its shape
+        try:
+            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        except ValueError as exc:
+            raise PmexoError(f"{path}: a row is not {len(header)} numbers ({exc})") from None
+    if data.size == 0:
+        data = np.zeros((0, len(header)))
+    if data.shape[1] != len(header):
+        raise PmexoError(f"{path}: rows of {data.shape[1]} values under a header of {len(header)} columns")
     return header, data
 
 

@@ -63,17 +63,21 @@ class ParamSpec:
         return self.check(value, scenario)
 
     def check(self, value: Any, scenario: str) -> Any:
+        if self.kind is str and not isinstance(value, str):
+            raise ScenarioError(f"scenario {scenario!r}: parameter {self.name!r} expects text, got {value!r}")
         if self.choices and value not in self.choices:
             raise ScenarioError(
                 f"scenario {scenario!r}: parameter {self.name!r} = {value!r} is not one of {list(self.choices)}"
             )
         if self.kind in (float, int):
-            try:
-                value = self.kind(value)
-            except (TypeError, ValueError):
+            # a bool, a text or a list is not a number here, and a fraction is not an integer:
+            # never coerced (True would run as 1.0, 6.5 harmonics as 6)
+            integral = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or (self.kind is int and not integral):
                 raise ScenarioError(
                     f"scenario {scenario!r}: parameter {self.name!r} expects {self.kind.__name__}, got {value!r}"
-                ) from None
+                )
+            value = self.kind(value)
             if not math.isfinite(value):
                 raise ScenarioError(f"scenario {scenario!r}: parameter {self.name!r} = {value!r} must be finite")
         return value

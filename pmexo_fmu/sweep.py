@@ -364,6 +364,10 @@ def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dic
     ``out_dir`` is a :class:`~pmexo_fmu.rundir.StudyFolder`: a folder holding a sweep of
     another configuration is replaced only with ``overwrite``.
     """
+    both = sorted(set(grid) & set(base or {}))
+    if both:
+        raise PmexoError(f"{both[0]} is given to both the grid (--grid) and the fixed values (--set): the grid "
+                         "gives it its values; drop it from --set")
     points = expand_grid(grid)
     tasks = []
     for p in points:

@@ -10,6 +10,7 @@ import sys
 import pytest
 
 from pmexo_fmu.cli import main
+from pmexo_fmu.errors import PmexoError
 
 RUN = ["run", "gait", "--engine", "monolithic", "--stop-time", "0.2", "--no-figure", "-q"]
 
@@ -37,3 +38,65 @@ def test_a_link_planted_in_a_study_folder_is_refused_by_name(tmp_path, capsys):
                  "--out", str(folder)]) == 2
     assert "is a symbolic link" in capsys.readouterr().err
     assert victim.read_text() == "not the study's"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (RUN + ["--set", "lam=8", "--set", "lam=9"], "--set lam is given twice ('8', then '9')"),
+    (RUN + ["--out", ""], "--out '' names no folder or file"),
+    (["reproduce", "--only", ",", "--stop-time", "0.2"], "--only ',' names an empty prefix"),
+    (["reproduce", "--only", "fig3,", "--stop-time", "0.2"], "--only 'fig3,' names an empty prefix"),
+    (["sweep", "gait", "--grid", "lam=8,9", "--set", "lam=10", "--engine", "monolithic"],
+     "lam is given to both the grid (--grid) and the fixed values (--set)"),
+    (["compare", "a", "a", "--out", "fig.xyz"], "cannot write a figure as 'fig.xyz': give it one of the extensions"),
+])
+def test_an_ambiguous_or_empty_option_is_refused_before_anything_runs(tmp_path, monkeypatch, capsys, argv, message):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+    assert os.listdir(tmp_path) == []  # nothing ran, nothing was written
+
+
+@pytest.mark.parametrize("content, message", [
+    ("", "not a results.csv"),
+    ("time,knee.theta\n0,1,2\n", "rows of 3 values under a header of 2 columns"),
+    ("time,knee.theta\n0,x\n", "a row is not 2 numbers"),
+])
+def test_a_broken_results_csv_is_refused_by_name(tmp_path, capsys, content, message):
+    good = tmp_path / "good"
+    assert main(RUN + ["--out", str(good)]) == 0
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "results.csv").write_text(content)
+    assert main(["compare", str(good), str(bad), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad / 'results.csv'}: {message}" in err and "Traceback" not in err
+    import pmexo_fmu as pm
+
+    with pytest.raises(PmexoError, match=message):
+        pm.load(str(bad))
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"set": {"lam": True}}, "parameter 'lam' expects float, got True"),
+    ({"set": {"harmonics": 6.5}}, "parameter 'harmonics' expects int, got 6.5"),
+    ({"set": {"subject": ["S1"]}}, "parameter 'subject' expects text, got ['S1']"),
+    ({"set": "lam=8"}, "set= takes a mapping (dict) of parameter names to values, not 'lam=8' (str)"),
+    ({"steps": 0.001}, "steps= takes a pmexo_fmu.cosim.StepSizes"),
+    ({"stop_time": "5"}, "stop_time= takes a number, not '5' (str)"),
+    ({"figure": 1, "out": "x"}, "figure= takes True or False, not 1 (int)"),
+])
+def test_the_api_refuses_a_value_of_the_wrong_type_by_name(tmp_path, monkeypatch, kwargs, message):
+    import pmexo_fmu as pm
+
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(PmexoError) as info:
+        pm.run("gait", **{"stop_time": 0.05, **kwargs})
+    assert message in str(info.value)
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_whole_number_given_as_a_float_is_still_an_integer():
+    import pmexo_fmu as pm
+
+    r = pm.run("gait", set={"harmonics": 6.0, "lam": 8}, stop_time=0.05, engine="monolithic")
+    assert r.summary["parameters"]["harmonics"] == 6 and isinstance(r.summary["parameters"]["harmonics"], int)
