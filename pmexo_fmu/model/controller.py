@@ -78,6 +78,9 @@ SURFACES = ("standard", "integral")
 SATURATIONS = ("pressure", "scale", "clip")
 """Readings of a command the valves cannot give (D25): sigma2 kept first, the flow vector
 scaled, or each area clipped on its own."""
+SATURATION_REQUIREMENT = ("must be one of 'pressure' (sigma2 kept first), 'scale' (the flow vector scaled) "
+                          "or 'clip' (each area clipped on its own)")
+"""What a saturation reading must be (the C controller's message too)."""
 
 
 @dataclass(frozen=True)
@@ -123,9 +126,7 @@ class ControllerParams:
         require(o, "surface", self.surface, self.surface in SURFACES, f"must be one of {SURFACES}")
         require(o, "integral_limit", self.integral_limit, self.integral_limit >= 0.0,
                 "must be >= 0 rad s (0: no anti-windup)")
-        require(o, "saturation", self.saturation, self.saturation in SATURATIONS,
-                "must be one of 'pressure' (sigma2 kept first), 'scale' (the flow vector scaled) "
-                "or 'clip' (each area clipped on its own)")
+        require(o, "saturation", self.saturation, self.saturation in SATURATIONS, SATURATION_REQUIREMENT)
 
 
 class Reference(NamedTuple):
