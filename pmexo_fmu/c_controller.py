@@ -39,6 +39,7 @@ import zipfile
 from pathlib import Path
 
 from . import __version__
+from .fmu_build import BuildWarning, c_compiler, complete_model_description, source_digest
 from .model.common import PA_PER_BAR, P_GAUGE_MAX
 from .model.controller import SATURATION_REQUIREMENT, SATURATIONS
 from .model.valve import ValveParams
@@ -58,10 +59,6 @@ FLOAT_FLAGS = ("-ffp-contract=off",)
 """No fused multiply-add: the C law rounds each operation as the Python controller does."""
 MINGW = "x86_64-w64-mingw32-gcc"
 """The mingw-w64 cross compiler the build uses for ``binaries/win64`` where it is installed."""
-
-
-class CBuildWarning(UserWarning):
-    """The C FMU was built with less than it could have (no binary for a platform)."""
 
 
 def python_class():
@@ -245,16 +242,12 @@ def _skeleton(guid_text: str) -> bytes:
 
 def model_description(guid_text: str) -> bytes:
     """The C FMU's model description (see the module docstring)."""
-    from .fmu_build import complete_model_description
-
     return complete_model_description(_skeleton(guid_text), python_class())
 
 
 def c_digest() -> str:
     """A digest of everything the C FMU is made of: the C sources, this module, and the
     Python FMU's declarations and build code (:func:`~pmexo_fmu.fmu_build.source_digest`)."""
-    from .fmu_build import source_digest
-
     h = hashlib.sha256(source_digest().encode())
     for f in sorted(SOURCE_DIR.iterdir()):
         if f.is_file():
@@ -308,8 +301,6 @@ def _linux_host() -> bool:
 def build_c_fmu(out_dir: str | os.PathLike = "fmus", log=None) -> Path:
     """Build ``<out_dir>/SlidingModeControllerC.fmu`` (see the module docstring); ``log``
     (a function of one text) hears which compiler built which binary."""
-    from .fmu_build import c_compiler
-
     digest = c_digest()
     guid_text = guid(digest)
     out_dir = Path(out_dir)
@@ -322,10 +313,10 @@ def build_c_fmu(out_dir: str | os.PathLike = "fmus", log=None) -> Path:
         cc = c_compiler()
         if not _linux_host():
             warnings.warn(f"{MODEL_NAME}: no linux64 binary built on {sys.platform} {platform.machine()}: the FMU "
-                          "carries its sources for a tool to compile", CBuildWarning, stacklevel=2)
+                          "carries its sources for a tool to compile", BuildWarning, stacklevel=2)
         elif cc is None:
             warnings.warn(f"{MODEL_NAME}: no C compiler found (set CC, or install cc, gcc or clang): the FMU "
-                          "carries its sources alone, with no linux64 binary", CBuildWarning, stacklevel=2)
+                          "carries its sources alone, with no linux64 binary", BuildWarning, stacklevel=2)
         else:
             lib = compile_library(src, tmp / f"{MODEL_NAME}.so", cc)
             binaries[f"binaries/linux64/{MODEL_NAME}.so"] = str(lib)

@@ -424,7 +424,7 @@ def _run(args) -> int:
         if args.command == "build":
             from .fmu_build import build_fmus
 
-            paths = build_fmus(args.out, args.names or None)
+            paths = build_fmus(args.out, args.names or None, log=None if args.json or args.quiet else print)
             for path in paths:
                 print(f"built {path}")
             args.result = {"fmus": [str(p) for p in paths]}

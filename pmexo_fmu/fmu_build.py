@@ -499,9 +499,14 @@ def ensure_fmus(fmu_dir: str | os.PathLike = "fmus", names=None, log=None) -> li
     """Build the FMUs that are missing from ``fmu_dir`` or were built from other sources."""
     if os.path.exists(fmu_dir) and not os.path.isdir(fmu_dir):
         raise BuildError(f"the FMU folder {os.fspath(fmu_dir)!r} is a file: give --fmu-dir a folder")
-    names = list(names or FMU_CLASSES)
+    names = list(names or (*FMU_CLASSES, *NATIVE_FMUS))
     digest = source_digest()
-    stale = [n for n in names if built_digest(Path(fmu_dir) / f"{n}.fmu") != digest]
+    stale = [n for n in names if n in FMU_CLASSES and built_digest(Path(fmu_dir) / f"{n}.fmu") != digest]
+    if any(n in NATIVE_FMUS for n in names):
+        from . import c_controller
+
+        if c_controller.built_digest(Path(fmu_dir) / f"{c_controller.MODEL_NAME}.fmu") != c_controller.c_digest():
+            stale.append(c_controller.MODEL_NAME)
     if stale:
         if log:
             log(f"building {', '.join(stale)} into {fmu_dir}")
@@ -589,14 +594,26 @@ def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
     return dest
 
 
-def build_fmus(out_dir: str | os.PathLike = "fmus", names=None) -> list[Path]:
-    """Build every FMU (or ``names``) into ``out_dir``."""
-    names = list(names or FMU_CLASSES)
+NATIVE_FMUS = ("SlidingModeControllerC",)
+"""The FMUs in C, with no Python (:mod:`pmexo_fmu.c_controller`), built beside the pythonfmu ones."""
+
+
+def build_fmus(out_dir: str | os.PathLike = "fmus", names=None, log=None) -> list[Path]:
+    """Build every FMU (or ``names``) into ``out_dir``; ``log`` hears what compiled the C FMU's binaries."""
+    names = list(names or (*FMU_CLASSES, *NATIVE_FMUS))
     for n in names:
-        if n not in FMU_CLASSES:
-            raise BuildError(f"unknown FMU {n!r}; the pmexo FMUs are {sorted(FMU_CLASSES)}")
-    with tempfile.TemporaryDirectory(prefix="pmexo_stage_") as tmp:
-        staged = _stage_package(Path(tmp) / "pkg")
-        loader = _loader_or_warn(Path(tmp) / "loader.so")
-        digest = source_digest()
-        return [build_fmu(n, out_dir, staged, loader, digest) for n in names]
+        if n not in FMU_CLASSES and n not in NATIVE_FMUS:
+            raise BuildError(f"unknown FMU {n!r}; the pmexo FMUs are {sorted((*FMU_CLASSES, *NATIVE_FMUS))}")
+    python = [n for n in names if n in FMU_CLASSES]
+    built = {}
+    if python:
+        with tempfile.TemporaryDirectory(prefix="pmexo_stage_") as tmp:
+            staged = _stage_package(Path(tmp) / "pkg")
+            loader = _loader_or_warn(Path(tmp) / "loader.so")
+            digest = source_digest()
+            built = {n: build_fmu(n, out_dir, staged, loader, digest) for n in python}
+    if any(n in NATIVE_FMUS for n in names):
+        from .c_controller import build_c_fmu
+
+        built["SlidingModeControllerC"] = build_c_fmu(out_dir, log)
+    return [built[n] for n in names]
