@@ -137,8 +137,8 @@ def complete_model_description(xml: bytes, cls) -> bytes:
                 typ.set("max", _g(p.max))
             if p.derivative is not None:
                 typ.set("derivative", str(index[p.derivative]))
-            if "start" in typ.attrib:
-                typ.set("start", _g(float(typ.get("start"))))
+            if "start" in typ.attrib:  # the port's own start: pythonfmu writes 16 digits, one short of some
+                typ.set("start", _g(p.start))
         elif p.type == "Integer" and (p.min is not None or p.max is not None):
             if p.min is not None:
                 typ.set("min", str(int(p.min)))
