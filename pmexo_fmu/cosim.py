@@ -17,6 +17,7 @@ from orchestration.master import MAX_TICKS, TimeEvent
 from orchestration.run import RunResult, run_system
 from orchestration.system import Component, Connection, Experiment, System, step_gcd
 
+from .controller_fmus import controller_fmu
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .fmus import fmu_class
@@ -116,7 +117,7 @@ def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSize
         params = {}
         for v in values:
             params.update(v)
-        model = COMPONENTS[name]
+        model = controller_fmu(setup) if name == "controller" else COMPONENTS[name]  # python or c
         return Component(name, fmu_path(fmu_dir, model), getattr(st, STEP_GROUPS[name]), params)
 
     components = [

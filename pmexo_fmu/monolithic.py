@@ -24,6 +24,7 @@ from scipy.integrate import solve_ivp
 from orchestration.errors import SimulationError
 from orchestration.run import RunResult
 
+from .controller_fmus import refuse_in_monolithic
 from .errors import ModelDomainError, ScenarioError
 from .model.assessment import assess
 from .model.controller import Reference, smc_control
@@ -52,6 +53,7 @@ def check_monolithic(setup: ScenarioSetup, integrator: str = "rk4", step: float 
     per controller period, RK4 steps per sensor sample)."""
     if integrator not in INTEGRATORS:
         raise ScenarioError(f"unknown integrator {integrator!r}; choose one of {INTEGRATORS}")
+    refuse_in_monolithic(setup)  # controller=c is an FMU
     period = setup.controller.period
     sp = setup.sensors
     if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0.0):

@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .errors import ParameterError, ScenarioError
+from .controller_fmus import CONTROLLER_FMUS
+from .controller_fmus import DEFAULT as CONTROLLER_DEFAULT
 from .model.assessment import AssessmentParams
 from .model.controller import ACCELERATION_SOURCES, SATURATIONS, SURFACES, ControllerParams
 from .model.force import K_SWITCHES, ForceParams
@@ -123,6 +125,8 @@ COMMON = _specs(
               "integral of e (D23; the surface the paper rejects for safety)", str, SURFACES),
     ParamSpec("integral_limit_deg_s", math.degrees(_CTRL.integral_limit),
               "integral surface: anti-windup clamp of the integral of e, deg s (0: none)"),
+    ParamSpec("controller", CONTROLLER_DEFAULT, "the controller FMU of a co-simulation: python (SlidingModeController) "
+              "or c (SlidingModeControllerC, the same law in C with no Python)", str, tuple(CONTROLLER_FMUS)),
     ParamSpec("saturation", _CTRL.saturation, "SMC command beyond the valves: pressure (sigma2 kept first, "
               "then sigma1; D25), scale (the flow vector scaled) or clip (each area clipped on its own)",
               str, SATURATIONS),

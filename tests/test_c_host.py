@@ -240,3 +240,87 @@ def test_a_c_host_without_the_builders_python_takes_another_says_which_and_runs(
     assert c_rows.shape[0] == len(ref["time"]) == 101
     np.testing.assert_allclose(c_rows[:, 1], ref["knee.theta"], rtol=0, atol=1e-9)
     np.testing.assert_allclose(c_rows[:, 2], ref["controller.U_F"], rtol=0, atol=1e-6)
+
+
+# -- the C controller (SlidingModeControllerC): no Python in it ---------------------------------
+
+GAIT_STOP = 30.0
+C_MODEL = "SlidingModeControllerC"
+
+
+@pytest.fixture(scope="module")
+def gait_loops(fmu_dir):
+    """30 s of gait co-simulated by the orchestrator with the Python and with the C controller."""
+    py = run_cosim(build("gait", {}, GAIT_STOP), str(fmu_dir), build=False)
+    c = run_cosim(build("gait", {"controller": "c"}, GAIT_STOP), str(fmu_dir), build=False)
+    return py, c
+
+
+def _rms_deg(a, b) -> float:
+    return float(np.sqrt(np.mean(np.degrees(a - b) ** 2)))
+
+
+def test_the_closed_loop_with_the_c_controller_equals_the_python_controllers(fmu_dir, gait_loops):
+    system = scenario_system(build("gait", {"controller": "c"}, 1.0), str(fmu_dir))
+    assert Path(system.component("controller").fmu).name == f"{C_MODEL}.fmu"
+    py, c = gait_loops
+    assert len(py["time"]) == len(c["time"]) == round(GAIT_STOP / 0.01) + 1
+    assert _rms_deg(c["knee.theta"], py["knee.theta"]) < 1e-6
+    for name in py.columns[1:]:  # every recorded signal of the loop, not the angle alone
+        np.testing.assert_allclose(c[name], py[name], rtol=1e-9, atol=1e-12 * max(1.0, np.max(np.abs(py[name]))),
+                                   err_msg=name)
+    # a loop that tracks: the knee follows the reference through the three set points
+    assert np.ptp(py["knee.theta"]) > np.radians(40) and _rms_deg(py["knee.theta"], py["reference.theta_ref"]) < 3.0
+
+
+def test_the_closed_loop_with_the_c_controller_runs_in_a_c_host_with_no_environment(fmu_dir, host, tmp_path,
+                                                                                     gait_loops):
+    setup = build("gait", {"controller": "c"}, GAIT_STOP)
+    system = scenario_system(setup, str(fmu_dir), StepSizes())
+    plan = _plan(system, tmp_path, ["knee.theta", "controller.U_F"], every=10)
+    r = subprocess.run([str(host), plan], capture_output=True, text=True, env=CLEAN_ENV, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    # every pythonfmu instance took its loader's direct calls; the C controller has no loader, no Python
+    assert sorted(line for line in r.stderr.splitlines() if "direct step calls" in line) == \
+        sorted(f"{c.name}: direct step calls 1" for c in system.components if c.name != "controller")
+    rows = np.array([[float(x) for x in line.split()] for line in r.stdout.split("\n") if line])
+    py, c = gait_loops
+    assert rows.shape[0] == len(c["time"])
+    np.testing.assert_allclose(rows[:, 1], c["knee.theta"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rows[:, 2], c["controller.U_F"], rtol=0, atol=1e-9)
+    assert _rms_deg(rows[:, 1], py["knee.theta"]) < 1e-6
+
+
+def _controller_alone_plan(fmu_dir, model, dest) -> Path:
+    """The controller alone in the C host, its inputs held at a state off the reference."""
+    md = read_model_description(str(Path(fmu_dir) / f"{model}.fmu"))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    inputs = {"theta": 0.1, "dtheta": 0.2, "P_F": 3.0e5, "P_E": 2.0e5, "theta_ref": 0.15, "dtheta_ref": 0.1,
+              "ddtheta_ref": 0.5, "dddtheta_ref": 0.0, "P0_ref": 2.6e5, "dP0_ref": 0.0, "ddtheta": 1.0}
+    lines = [_fmu_line("controller", Path(fmu_dir) / f"{model}.fmu", dest), "slots 2"]
+    lines += [f"op set 0 R {vr[n]} -1 1.0 {v!r}" for n, v in inputs.items()]
+    lines += [f"op get 0 R {vr['A_F']} 0", f"op get 0 R {vr['sigma1']} 1", "run 0.01 50 10 0 1"]
+    plan = dest / "plan.txt"
+    plan.write_text("\n".join(lines) + "\n")
+    return plan
+
+
+def test_the_c_controller_runs_in_a_c_host_that_loads_no_python(fmu_dir, host, tmp_path):
+    """Alone in the C host, the C controller gives the Python controller's outputs, and the
+    dynamic linker loads no libpython into the process (it does for the Python FMU)."""
+    runs = {}
+    for model in ("SlidingModeController", C_MODEL):
+        dest = tmp_path / model
+        dest.mkdir()
+        plan = _controller_alone_plan(fmu_dir, model, dest)
+        r = subprocess.run([str(host), str(plan)], capture_output=True, text=True,
+                           env={**CLEAN_ENV, "LD_DEBUG": "libs"}, timeout=120)
+        assert r.returncode == 0, r.stderr[-3000:]
+        runs[model] = r
+    loaded = {m: re.findall(r"calling init: (\S+)", r.stderr) for m, r in runs.items()}
+    assert any("libpython" in lib for lib in loaded["SlidingModeController"])
+    assert loaded[C_MODEL] and not any("libpython" in lib for lib in loaded[C_MODEL]), loaded[C_MODEL]
+    rows = {m: np.array([[float(x) for x in line.split()] for line in r.stdout.split("\n") if line])
+            for m, r in runs.items()}
+    assert rows[C_MODEL].shape == (6, 3) and np.all(rows[C_MODEL][:, 1] != 0.0)
+    np.testing.assert_array_equal(rows[C_MODEL], rows["SlidingModeController"])
