@@ -16,6 +16,9 @@ the cases taking turns so that a change in the load falls on all of them:
   the floor set by the FMI calls and the FMUs themselves, and so what the master
   adds on top of them;
 - the monolithic engine (RK4 at 1 ms);
+- the orchestrator and the bare hand loop again with the C controller
+  (``--set controller=c``: SlidingModeControllerC, the same law in C) in place of the
+  Python one;
 
 then the real-time factor, and the peak resident memory of a 60 s run recording
 every output at every base tick (in a fresh process, against a 1 s run).
@@ -203,16 +206,19 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as fmu_dir:
         build_fmus(fmu_dir)
         setup = build("gait", stop_time=args.stop_time)
+        setup_c = build("gait", {"controller": "c"}, stop_time=args.stop_time)
         bare = without_sensors(scenario_system(setup, fmu_dir))
         # The cases take turns, each repeat running every one, so that a change in the
         # machine's load falls on all of them alike; the best of each counts.
-        orch, no_sensors, floor, bare, mono = best_in_turn(args.repeat, [
+        orch, no_sensors, floor, bare, mono, orch_c, bare_c = best_in_turn(args.repeat, [
             lambda: run_cosim(setup, fmu_dir, build=False).wall_time,
             lambda: run_system(bare, signals=[s for s in SIGNALS if not s.startswith("sensors.")],
                                record_step=0.01)[0].wall_time,
             lambda: hand_loop(setup, fmu_dir),
             lambda: hand_loop(setup, fmu_dir, bare=True),
             lambda: run_monolithic(setup).wall_time,
+            lambda: run_cosim(setup_c, fmu_dir, build=False).wall_time,
+            lambda: hand_loop(setup_c, fmu_dir, bare=True),
         ])
         mem60 = peak_memory(fmu_dir, 60.0)
         mem1 = peak_memory(fmu_dir, 1.0)
@@ -223,10 +229,13 @@ def main() -> None:
     print(f"  hand-written fmpy loop        {floor:7.3f} s   real-time factor {T / floor:6.1f}")
     print(f"  the same, bare C calls        {bare:7.3f} s   real-time factor {T / bare:6.1f}")
     print(f"  monolithic engine (RK4 1 ms)  {mono:7.3f} s   real-time factor {T / mono:6.1f}")
+    print(f"  orchestrator, C controller    {orch_c:7.3f} s   real-time factor {T / orch_c:6.1f}")
+    print(f"  bare hand loop, C controller  {bare_c:7.3f} s   real-time factor {T / bare_c:6.1f}")
     print(f"  orchestrator / hand loop      {orch / floor:7.2f}   (goal <= 1.25)")
     print(f"  orchestrator / bare hand loop {orch / bare:7.2f}   (what the master adds to the calls themselves)")
     print(f"  orchestrator / monolithic     {orch / mono:7.2f}   (goal <= 2.0)")
     print(f"  with / without Sensors stage  {orch / no_sensors:7.2f}   (the cost of the 1 kHz sensing FMU)")
+    print(f"  C / Python controller         {orch_c / orch:7.2f}   (orchestrator; bare hand loop: {bare_c / bare:.2f})")
     print(f"  peak RSS, 60 s with every output at every tick: {mem60['maxrss_mb']:.0f} MB "
           f"({mem60['rows']} rows x {mem60['columns']} columns); 1 s: {mem1['maxrss_mb']:.0f} MB")
 

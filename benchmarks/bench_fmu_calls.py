@@ -17,7 +17,11 @@ Each FMU is measured twice in this one run, on two instances side by side:
 
 The last row is a trivial pythonfmu FMU (4 inputs, 4 outputs, methods that do
 nothing, pythonfmu's library alone): the cost of a call through pythonfmu's C++
-layer and ctypes with no model code. Not a test.
+layer and ctypes with no model code.
+
+Then the C controller, SlidingModeControllerC (the same law in C, its own binary, no
+Python), beside the Python controller through its loader, with the ratio of their cycles.
+Not a test.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from fmpy.fmi2 import FMU2Slave
 from pythonfmu.builder import FmuBuilder
 
 from orchestration.fmi import unzipped
+from pmexo_fmu.c_controller import MODEL_NAME as C_CONTROLLER
 from pmexo_fmu.fmu_build import build_fmus
 from pmexo_fmu.fmus import FMU_CLASSES, fmu_class
 
@@ -134,6 +139,7 @@ def main() -> None:
               f"  {'cycle':>6s}")
         print(f"{'FMU':24s} {'in':>3s} {'out':>3s}  " + " ".join(f"{c:>7s}" for c in cols) + "  "
               + " ".join(f"{c:>7s}" for c in cols) + f"  {'ratio':>6s}")
+        results = {}
         for name in [*FMU_CLASSES, "Trivial"]:
             if name == "Trivial":
                 ins, outs, h = [f"u{i}" for i in range(4)], [f"y{i}" for i in range(4)], 1e-3
@@ -154,6 +160,22 @@ def main() -> None:
                     loader.close()
             print(f"{name:24s} {len(ins):3d} {len(outs):3d}  " + " ".join(f"{x:7.2f}" for x in d) + "  "
                   + " ".join(f"{x:7.2f}" for x in p) + f"  {d[3] / p[3]:6.2f}")
+            results[name] = d
+        cls = fmu_class("SlidingModeController")  # the C controller has the same ports
+        ins = [p.name for p in cls.PORTS if p.causality == "input"]
+        outs = [p.name for p in cls.PORTS if p.causality == "output"]
+        native = Bare(f"{tmp}/{C_CONTROLLER}.fmu", f"{C_CONTROLLER}-c", None)
+        try:
+            c = measure(native, ins, outs, cls.DEFAULT_STEP, args.n, args.repeat)
+        finally:
+            native.close()
+        py = results["SlidingModeController"]
+        print()
+        print(f"{'the controller in C and in Python':40s}  " + " ".join(f"{x:>7s}" for x in cols) + "  (us per call)")
+        print(f"{'SlidingModeController (Python, loader)':40s}  " + " ".join(f"{x:7.2f}" for x in py))
+        print(f"{C_CONTROLLER + ' (C, no Python)':40s}  " + " ".join(f"{x:7.2f}" for x in c))
+        print(f"cycle (setReal + doStep + getReal): the C controller takes {c[3] / py[3]:.3f} of the Python one's time "
+              f"({py[3] / c[3]:.0f}x faster)")
 
 
 if __name__ == "__main__":

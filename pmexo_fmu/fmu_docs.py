@@ -15,8 +15,13 @@ import tempfile
 import numpy as np
 from fmpy import simulate_fmu
 
-from .fmu_build import build_fmus
+from .fmu_build import NATIVE_FMUS, build_fmus
 from .fmus import FMU_CLASSES, fmu_class
+
+PORTS_OF = {"SlidingModeControllerC": "SlidingModeController"}
+"""A C FMU -> the Python FMU whose declarations it takes (its ports, parameters, law)."""
+PAGES = (*FMU_CLASSES, *NATIVE_FMUS)
+"""Every FMU with a page."""
 
 EQUATIONS = {
     "ValveFlow": """\
@@ -148,6 +153,53 @@ REFERENCE_RUNS = {
 }
 
 
+REFERENCE_RUNS["SlidingModeControllerC"] = REFERENCE_RUNS["SlidingModeController"]
+EQUATIONS["SlidingModeControllerC"] = EQUATIONS["SlidingModeController"]
+
+NATIVE = {
+    "SlidingModeControllerC": """\
+The sliding-mode controller of [SlidingModeController](SlidingModeController.md) in C (C99, no
+dependency beyond libm, no Python): the same law, both sliding surfaces, both acceleration
+readings, the three saturation readings, the 100 Hz sampling with zero-order hold and its
+warning of a communication step that does not divide the period, and the same answers to bad
+input (the same messages, a discard at the next step). Its ports, value references, units,
+ranges, start values and default experiment are those of the Python FMU, generated from the
+same declarations (`pmexo_fmu/c_controller.py`); the test suite compares the two model
+descriptions port by port and the two FMUs' outputs on recorded inputs (equal to 1e-9
+relative at every sample), and the closed loop of 30 s of `gait` with either (equal to 1e-6°
+RMS). Chosen in a scenario with `--set controller=c`.
+
+It carries:
+
+- `sources/` (listed in the model description's `<SourceFiles>`): `smc_fmu.c` (the FMI
+  functions), `smc_law.c` (the law), `smc_law.h`, `pmexo_fmi2.h` (the FMI 2.0 types) and
+  `smc_model.h` (generated: the variables and the parameter table). A tool that imports
+  source FMUs compiles the two `.c` files for its own platform; by hand,
+  `cc -shared -fPIC -O2 -std=c99 -ffp-contract=off -o SlidingModeControllerC.so smc_fmu.c smc_law.c -lm`.
+  They compile warning-free with `-std=c99 -pedantic -Wall -Wextra -Werror` under gcc and clang.
+- `binaries/linux64/SlidingModeControllerC.so`, compiled by `pmexo build` with the machine's
+  C compiler (`$CC`, `cc`, `gcc` or `clang`; without one the FMU carries its sources alone
+  and the build warns);
+- `binaries/win64/SlidingModeControllerC.dll` where the build machine has mingw-w64
+  (`x86_64-w64-mingw32-gcc`): cross-compiled, built and checked as a PE32+ DLL exporting the
+  FMI functions, not run here.
+
+`needsExecutionTool` is false; it cannot get or set its state (as the Python FMU).""",
+}
+"""What a C FMU's page says of its form, before its equations."""
+
+
+def _cls(name: str):
+    return fmu_class(PORTS_OF.get(name, name))
+
+
+def _summary(name: str) -> str:
+    if name in NATIVE:
+        return ("The MIMO sliding-mode controller (eq 31-51) in C with no Python: the same law, ports and "
+                "parameters as SlidingModeController.")
+    return " ".join((fmu_class(name).__doc__ or "").split("\n\n")[0].split())
+
+
 def reference_result(fmu_path: str, name: str) -> np.ndarray:
     """Run an FMU on its reference input with fmpy and return the recorded outputs."""
     spec = REFERENCE_RUNS[name]
@@ -165,7 +217,7 @@ def reference_result(fmu_path: str, name: str) -> np.ndarray:
 
 def port_table(name: str) -> str:
     """Markdown table of an FMU's ports."""
-    cls = fmu_class(name)
+    cls = _cls(name)
     rows = ["| name | causality | type | unit | start | range | meaning |", "|---|---|---|---|---|---|---|"]
     order = {"input": 0, "output": 1, "local": 2, "parameter": 3}
     for p in sorted(cls.PORTS, key=lambda p: order[p.causality]):
@@ -184,17 +236,19 @@ def port_table(name: str) -> str:
 
 def document(name: str) -> str:
     """The Markdown page of one FMU."""
-    cls = fmu_class(name)
+    cls = _cls(name)
     spec = REFERENCE_RUNS[name]
-    summary = " ".join((cls.__doc__ or "").split("\n\n")[0].split())
+    summary = _summary(name)
     starts = ", ".join(f"`{k}` = {v!r}" for k, v in spec["start"].items()) or "defaults"
     inputs = ", ".join(f"`{k}`" for k in spec["inputs"]) or "none"
+    form = f"\n\n## The C FMU\n\n{NATIVE[name]}" if name in NATIVE else ""
+    kind = "source FMU in C" if name in NATIVE else "FMU"
     return f"""# {name}
 
 {summary}
 
-FMI 2.0 co-simulation FMU, built by `pmexo build` (model identifier `{name}`). Default
-communication step {cls.DEFAULT_STEP:g} s. Units are SI; pressures are gauge.
+FMI 2.0 co-simulation {kind}, built by `pmexo build` (model identifier `{name}`). Default
+communication step {cls.DEFAULT_STEP:g} s. Units are SI; pressures are gauge.{form}
 
 ## Equations
 
@@ -224,11 +278,11 @@ def index() -> str:
     """The Markdown index of the FMU pages."""
     lines = ["# The pmexo FMUs", "",
              "FMI 2.0 co-simulation FMUs built with pythonfmu by `pmexo build`, one per stage of the",
-             "plant, the controller and the scenario sources. Each page gives the equations, the port",
-             "table (name, causality, unit, range, meaning, direct dependencies) and a reference result.", ""]
-    for name in FMU_CLASSES:
-        summary = " ".join((fmu_class(name).__doc__ or "").split("\n\n")[0].split())
-        lines.append(f"- [{name}]({name}.md): {summary}")
+             "plant, the controller and the scenario sources, and the controller again as a source FMU",
+             "in C. Each page gives the equations, the port table (name, causality, unit, range,",
+             "meaning, direct dependencies) and a reference result.", ""]
+    for name in PAGES:
+        lines.append(f"- [{name}]({name}.md): {_summary(name)}")
     return "\n".join(lines) + "\n"
 
 
@@ -236,7 +290,7 @@ def write_docs(docs_dir: str, fmu_dir: str) -> None:
     os.makedirs(docs_dir, exist_ok=True)
     with open(os.path.join(docs_dir, "README.md"), "w") as fh:
         fh.write(index())
-    for name in FMU_CLASSES:
+    for name in PAGES:
         with open(os.path.join(docs_dir, f"{name}.md"), "w") as fh:
             fh.write(document(name))
         write_csv(os.path.join(docs_dir, f"{name}_ref.csv"),

@@ -215,3 +215,8 @@ def test_the_c_fmu_has_no_python_in_it(fmu_dir, tmp_path):
     syms = subprocess.run([readelf, "--dyn-syms", "-W", str(lib)], capture_output=True, text=True, check=True).stdout
     assert not re.search(r"\bPy\w+", syms) and "dlopen" not in syms
     assert " fmi2DoStep" in syms and " fmi2Instantiate" in syms
+
+
+def test_the_c_fmus_documented_reference_result_is_the_python_fmus():
+    docs = Path(__file__).parent.parent / "docs" / "fmus"
+    assert (docs / f"{C}_ref.csv").read_bytes() == (docs / f"{PY}_ref.csv").read_bytes()

@@ -5,8 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from pmexo_fmu.fmu_docs import document, index, reference_result
-from pmexo_fmu.fmus import FMU_CLASSES
+from pmexo_fmu.fmu_docs import PAGES, document, index, reference_result
 
 DOCS = os.path.join(os.path.dirname(__file__), "..", "docs", "fmus")
 
@@ -16,13 +15,13 @@ def test_index_is_current():
         assert fh.read() == index(), "regenerate with: python -m pmexo_fmu.fmu_docs"
 
 
-@pytest.mark.parametrize("name", list(FMU_CLASSES))
+@pytest.mark.parametrize("name", list(PAGES))
 def test_page_is_current(name):
     with open(os.path.join(DOCS, f"{name}.md")) as fh:
         assert fh.read() == document(name), "regenerate with: python -m pmexo_fmu.fmu_docs"
 
 
-@pytest.mark.parametrize("name", list(FMU_CLASSES))
+@pytest.mark.parametrize("name", list(PAGES))
 def test_fmu_reproduces_its_reference_result(fmu_dir, name):
     ref = np.genfromtxt(os.path.join(DOCS, f"{name}_ref.csv"), delimiter=",", names=True)
     res = reference_result(str(fmu_dir / f"{name}.fmu"), name)
