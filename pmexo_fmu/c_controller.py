@@ -39,7 +39,8 @@ import zipfile
 from pathlib import Path
 
 from . import __version__
-from .fmu_build import BuildWarning, c_compiler, complete_model_description, source_digest
+from . import fmu_build
+from .fmus import fmu_class
 from .model.common import PA_PER_BAR, P_GAUGE_MAX
 from .model.controller import SATURATION_REQUIREMENT, SATURATIONS
 from .model.valve import ValveParams
@@ -62,8 +63,6 @@ MINGW = "x86_64-w64-mingw32-gcc"
 
 
 def python_class():
-    from .fmus import fmu_class
-
     return fmu_class(PYTHON_MODEL)
 
 
@@ -242,13 +241,13 @@ def _skeleton(guid_text: str) -> bytes:
 
 def model_description(guid_text: str) -> bytes:
     """The C FMU's model description (see the module docstring)."""
-    return complete_model_description(_skeleton(guid_text), python_class())
+    return fmu_build.complete_model_description(_skeleton(guid_text), python_class())
 
 
 def c_digest() -> str:
     """A digest of everything the C FMU is made of: the C sources, this module, and the
     Python FMU's declarations and build code (:func:`~pmexo_fmu.fmu_build.source_digest`)."""
-    h = hashlib.sha256(source_digest().encode())
+    h = hashlib.sha256(fmu_build.source_digest().encode())
     for f in sorted(SOURCE_DIR.iterdir()):
         if f.is_file():
             h.update(f"{f.name}\0".encode() + f.read_bytes())
@@ -310,13 +309,13 @@ def build_c_fmu(out_dir: str | os.PathLike = "fmus", log=None) -> Path:
     with tempfile.TemporaryDirectory(prefix="pmexo_cbuild_") as tmp:
         tmp = Path(tmp)
         src = write_sources(tmp / "sources", guid_text)
-        cc = c_compiler()
+        cc = fmu_build.c_compiler()
         if not _linux_host():
             warnings.warn(f"{MODEL_NAME}: no linux64 binary built on {sys.platform} {platform.machine()}: the FMU "
-                          "carries its sources for a tool to compile", BuildWarning, stacklevel=2)
+                          "carries its sources for a tool to compile", fmu_build.BuildWarning, stacklevel=2)
         elif cc is None:
             warnings.warn(f"{MODEL_NAME}: no C compiler found (set CC, or install cc, gcc or clang): the FMU "
-                          "carries its sources alone, with no linux64 binary", BuildWarning, stacklevel=2)
+                          "carries its sources alone, with no linux64 binary", fmu_build.BuildWarning, stacklevel=2)
         else:
             lib = compile_library(src, tmp / f"{MODEL_NAME}.so", cc)
             binaries[f"binaries/linux64/{MODEL_NAME}.so"] = str(lib)

@@ -503,8 +503,6 @@ def ensure_fmus(fmu_dir: str | os.PathLike = "fmus", names=None, log=None) -> li
     digest = source_digest()
     stale = [n for n in names if n in FMU_CLASSES and built_digest(Path(fmu_dir) / f"{n}.fmu") != digest]
     if any(n in NATIVE_FMUS for n in names):
-        from . import c_controller
-
         if c_controller.built_digest(Path(fmu_dir) / f"{c_controller.MODEL_NAME}.fmu") != c_controller.c_digest():
             stale.append(c_controller.MODEL_NAME)
     if stale:
@@ -613,7 +611,10 @@ def build_fmus(out_dir: str | os.PathLike = "fmus", names=None, log=None) -> lis
             digest = source_digest()
             built = {n: build_fmu(n, out_dir, staged, loader, digest) for n in python}
     if any(n in NATIVE_FMUS for n in names):
-        from .c_controller import build_c_fmu
-
-        built["SlidingModeControllerC"] = build_c_fmu(out_dir, log)
+        built[c_controller.MODEL_NAME] = c_controller.build_c_fmu(out_dir, log)
     return [built[n] for n in names]
+
+
+# The C FMU's build uses this module's helpers (the completed model description, the compiler,
+# the digest): imported last, as a module, so that either module may be imported first.
+from . import c_controller  # noqa: E402

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pmexo_fmu import c_controller
+from pmexo_fmu import c_controller, fmu_build
 from pmexo_fmu.fmu_build import BuildWarning, build_fmus
 from pmexo_fmu.validate import validate
 
@@ -108,7 +108,7 @@ def test_the_c_fmu_validates_clean(fmu_dir):
 
 
 def test_without_a_compiler_the_build_warns_and_ships_the_sources(tmp_path, monkeypatch):
-    monkeypatch.setattr(c_controller, "c_compiler", lambda: None)
+    monkeypatch.setattr(fmu_build, "c_compiler", lambda: None)
     monkeypatch.setattr(c_controller, "MINGW", "no-such-mingw-gcc")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -126,9 +126,9 @@ def test_without_a_compiler_the_build_warns_and_ships_the_sources(tmp_path, monk
 def test_pmexo_build_says_which_compiler_built_the_binary(tmp_path, capsys):
     from pmexo_fmu.cli import main
 
-    if c_controller.c_compiler() is None or not LINUX:
+    if fmu_build.c_compiler() is None or not LINUX:
         pytest.skip("needs a C compiler on Linux")
     assert main(["build", "--out", str(tmp_path), C]) == 0
     out = capsys.readouterr().out
-    assert f"{C}: linux64 binary compiled with {c_controller.c_compiler()}" in out
+    assert f"{C}: linux64 binary compiled with {fmu_build.c_compiler()}" in out
     assert f"built {tmp_path / (C + '.fmu')}" in out
