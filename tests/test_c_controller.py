@@ -220,3 +220,24 @@ def test_the_c_fmu_has_no_python_in_it(fmu_dir, tmp_path):
 def test_the_c_fmus_documented_reference_result_is_the_python_fmus():
     docs = Path(__file__).parent.parent / "docs" / "fmus"
     assert (docs / f"{C}_ref.csv").read_bytes() == (docs / f"{PY}_ref.csv").read_bytes()
+
+
+def test_a_reset_c_instance_starts_again_from_its_start_values(fmu_dir):
+    u, _ = recorded_inputs("compliance", {**OBSTRUCT, "p0_kpa": 270, "surface": "integral"}, 1.0)
+    ins = list(INPUTS)
+    runs = []
+    with FmuInstance(str(fmu_dir / f"{C}.fmu"), "probe") as inst:
+        for _ in range(2):
+            inst.set({"surface_integral": True})
+            inst.setup(0.0)
+            inst.enter_initialization()
+            inst.exit_initialization()
+            got = []
+            for row in u:
+                inst.set({n: float(row[n]) for n in ins})
+                got.append(inst.get(["A_F", "e_integral"])["A_F"])
+                inst.step(float(row["time"]), 0.01)
+            runs.append(got)
+            inst.slave.reset()  # the flow directions, the integral of e and the parameters as instantiated
+            assert not inst.get(["surface_integral"])["surface_integral"]
+    assert runs[0] == runs[1] and np.ptp(runs[0]) > 0

@@ -324,3 +324,14 @@ def test_the_c_controller_runs_in_a_c_host_that_loads_no_python(fmu_dir, host, t
             for m, r in runs.items()}
     assert rows[C_MODEL].shape == (6, 3) and np.all(rows[C_MODEL][:, 1] != 0.0)
     np.testing.assert_array_equal(rows[C_MODEL], rows["SlidingModeController"])
+
+
+@pytest.mark.skipif(VALGRIND is None, reason="needs valgrind")
+def test_the_c_controller_has_no_memory_error_or_leak(fmu_dir, host, tmp_path):
+    """The C controller alone in the C host under valgrind: no invalid access, every
+    allocation freed (the host frees its instance)."""
+    plan = _controller_alone_plan(fmu_dir, C_MODEL, tmp_path)
+    r = subprocess.run([VALGRIND, "-q", "--error-exitcode=9", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect,possible",
+                        str(host), str(plan)], capture_output=True, text=True, env=CLEAN_ENV, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert len(r.stdout.split("\n")) > 5
