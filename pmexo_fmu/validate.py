@@ -55,11 +55,15 @@ def project_checks(fmu_path: str) -> list[str]:
 
 def python_support(fmu_path: str) -> str | None:
     """For an FMU built by pmexo: the Python versions it runs on and the one it was built
-    with ("runs on Python 3.8 to 3.13, built with 3.11"), from its ``pmexo_build.json``;
-    None for other FMUs (or FMUs built before the range was recorded)."""
+    with ("runs on Python 3.8 to 3.13, built with 3.11"), from its ``pmexo_build.json``; for
+    the C controller, the platforms of its binaries; None for other FMUs (or FMUs built before the range was recorded)."""
     try:
         with zipfile.ZipFile(fmu_path) as z:
             info = json.loads(z.read("resources/pmexo_build.json"))
+        if "binaries" in info:  # the C controller: no Python (pmexo_fmu/c_controller.py)
+            platforms = sorted({b.split("/")[1] for b in info["binaries"]})
+            return (f"C sources, no Python; binaries: {', '.join(platforms)}" if platforms
+                    else "C sources, no Python; no binary: compile its sources/")
         lowest, highest = info["python_range"]
         return f"runs on Python {lowest} to {highest}, built with {info['python']}"
     except (OSError, KeyError, ValueError, TypeError, zipfile.BadZipFile):

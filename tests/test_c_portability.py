@@ -16,7 +16,7 @@ import pytest
 
 from pmexo_fmu import c_controller, fmu_build
 from pmexo_fmu.fmu_build import BuildWarning, build_fmus
-from pmexo_fmu.validate import validate
+from pmexo_fmu.validate import python_support, validate
 
 from test_c_controller import C, PY, OBSTRUCT, assert_equal_at_every_sample, drive, recorded_inputs
 
@@ -105,6 +105,10 @@ def test_the_c_fmu_validates_clean(fmu_dir):
     assert validate(path) == []
     r = subprocess.run([sys.executable, "-m", "fmpy", "validate", path], capture_output=True, text=True)
     assert r.returncode == 0 and "No problems found" in r.stdout, r.stdout + r.stderr
+    platforms = ["linux64"] if LINUX else []
+    if shutil.which(c_controller.MINGW):
+        platforms.append("win64")
+    assert python_support(path) == f"C sources, no Python; binaries: {', '.join(platforms)}"
 
 
 def test_without_a_compiler_the_build_warns_and_ships_the_sources(tmp_path, monkeypatch):
@@ -121,6 +125,7 @@ def test_without_a_compiler_the_build_warns_and_ships_the_sources(tmp_path, monk
     assert not any(n.startswith("binaries/") for n in names)
     assert {f"sources/{f}" for f in c_controller.SOURCE_FILES} <= names
     assert validate(str(fmu)) == []
+    assert python_support(str(fmu)) == "C sources, no Python; no binary: compile its sources/"
 
 
 def test_pmexo_build_says_which_compiler_built_the_binary(tmp_path, capsys):
