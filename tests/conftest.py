@@ -33,3 +33,15 @@ def integrator_fmu(tmp_path_factory):
     out = tmp_path_factory.mktemp("integrator")
     src = os.path.join(os.path.dirname(__file__), "fmu_sources", "pmexo_test_integrator.py")
     return str(FmuBuilder.build_FMU(src, dest=out))
+
+
+@pytest.fixture(scope="session")
+def c_binary(fmu_dir):
+    """Skip a test of the C controller FMU when the build had no C compiler (its FMU then
+    carries its sources alone, and the build warned)."""
+    import sys
+    import zipfile
+
+    with zipfile.ZipFile(fmu_dir / "SlidingModeControllerC.fmu") as z:
+        if not sys.platform.startswith("linux") or "binaries/linux64/SlidingModeControllerC.so" not in z.namelist():
+            pytest.skip("the C controller FMU has no linux64 binary here (no C compiler at build time)")

@@ -19,6 +19,7 @@ from pmexo_fmu.monolithic import run_monolithic
 from pmexo_fmu.scenarios import build
 
 PY, C = "SlidingModeController", "SlidingModeControllerC"
+pytestmark = pytest.mark.usefixtures("c_binary")
 INPUTS = {"theta": "sensors.theta_meas", "dtheta": "sensors.dtheta_meas", "ddtheta": "sensors.ddtheta_meas",
           "P_F": "sensors.P_F_meas", "P_E": "sensors.P_E_meas", "theta_ref": "reference.theta_ref",
           "dtheta_ref": "reference.dtheta_ref", "ddtheta_ref": "reference.ddtheta_ref",

@@ -44,7 +44,7 @@ def test_the_two_model_descriptions_agree_port_by_port(fmu_dir):
     assert sources == list(c_controller.SOURCE_FILES) and all(f"sources/{s}" in files for s in sources)
 
 
-def test_the_c_fmu_starts_from_the_declared_start_values(fmu_dir):
+def test_the_c_fmu_starts_from_the_declared_start_values(fmu_dir, c_binary):
     """The generated header's table, read back through FMI: every input's and parameter's
     value before initialization is the model description's start, by its value reference
     (an output read computes the sample)."""
@@ -67,7 +67,7 @@ def test_the_c_fmu_starts_from_the_declared_start_values(fmu_dir):
                 assert (got.decode() if isinstance(got, bytes) else got) == start, name
 
 
-def test_an_input_range_of_the_description_is_the_one_the_c_fmu_enforces(fmu_dir):
+def test_an_input_range_of_the_description_is_the_one_the_c_fmu_enforces(fmu_dir, c_binary):
     root, _ = description(fmu_dir, C)
     ranged = [(sv.get("name"), float(sv[0].get("min")), float(sv[0].get("max"))) for sv in root.find("ModelVariables")
               if sv.get("causality") == "input" and sv[0].get("min") is not None]

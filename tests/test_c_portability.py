@@ -41,7 +41,7 @@ def _with_binary(fmu: Path, library: Path, dest: Path) -> Path:
 
 
 @pytest.mark.parametrize("compiler", ["gcc", "clang"])
-def test_the_sources_compile_warning_free_and_give_the_same_outputs(compiler, fmu_dir, tmp_path):
+def test_the_sources_compile_warning_free_and_give_the_same_outputs(compiler, fmu_dir, tmp_path, c_binary):
     cc = shutil.which(compiler)
     if cc is None or not LINUX:
         pytest.skip(f"needs {compiler} on Linux (.ci/run installs it)")

@@ -26,7 +26,7 @@ def test_the_monolithic_engine_refuses_the_c_controller_by_name():
         run_monolithic(build("gait", {"controller": "c"}, 0.1))
 
 
-def test_an_exported_ssp_carries_the_chosen_controller(fmu_dir, tmp_path, capsys):
+def test_an_exported_ssp_carries_the_chosen_controller(fmu_dir, c_binary, tmp_path, capsys):
     out = tmp_path / "gait-c.ssp"
     assert main(["export-ssp", "gait", "--set", "controller=c", "--stop-time", "1", "--fmu-dir", str(fmu_dir),
                  "--out", str(out)]) == 0
@@ -39,7 +39,7 @@ def test_an_exported_ssp_carries_the_chosen_controller(fmu_dir, tmp_path, capsys
     np.testing.assert_allclose(r.get("knee.theta"), ref["knee.theta"], rtol=0, atol=1e-12)
 
 
-def test_the_python_api_runs_either_controller(fmu_dir):
+def test_the_python_api_runs_either_controller(fmu_dir, c_binary):
     runs = {k: pm.run("compliance", set={"controller": k, "cycles": 1, "settle_cycles": 0}, fmu_dir=str(fmu_dir),
                       figure=False) for k in ("python", "c")}
     assert runs["c"].summary["parameters"]["controller"] == "c"  # recorded with the run

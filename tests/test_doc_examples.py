@@ -121,7 +121,9 @@ PYTHON = {
                              "assert sorted(os.listdir('results/gait-10s')) == ['.pmexo.lock', 'columns.json', "
                              "'results.csv', 'summary.json', 'tracking.png']\n"
                              "assert isinstance(_values[-1], dict) and _values[-1]['gait']['parameters']"
-                             "['p0_ramp_s']['unit'] == 's'"),
+                             "['p0_ramp_s']['unit'] == 's'\n"
+                             "assert c.summary['parameters']['controller'] == 'c' and "
+                             "abs(c['knee.theta'] - r['knee.theta']).max() < 1e-9"),
     ("docs/using-fmus.md", 0): ([], "assert r['theta'][0] == 0.5 and r.dtype.names == ('time', 'theta', 'dtheta')"),
     ("docs/using-fmus.md", 1): ([("int(10e9)", "int(0.3e9)")], "assert ex.status().current_time == int(0.3e9)"),
 }

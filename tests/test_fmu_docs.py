@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from pmexo_fmu.fmu_docs import PAGES, document, index, reference_result
+from pmexo_fmu.fmu_docs import NATIVE, PAGES, document, index, reference_result
 
 DOCS = os.path.join(os.path.dirname(__file__), "..", "docs", "fmus")
 
@@ -22,7 +22,9 @@ def test_page_is_current(name):
 
 
 @pytest.mark.parametrize("name", list(PAGES))
-def test_fmu_reproduces_its_reference_result(fmu_dir, name):
+def test_fmu_reproduces_its_reference_result(fmu_dir, name, request):
+    if name in NATIVE:
+        request.getfixturevalue("c_binary")  # skips where the build had no C compiler
     ref = np.genfromtxt(os.path.join(DOCS, f"{name}_ref.csv"), delimiter=",", names=True)
     res = reference_result(str(fmu_dir / f"{name}.fmu"), name)
     assert ref.dtype.names == res.dtype.names and len(ref) == len(res) > 50
