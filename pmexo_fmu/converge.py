@@ -24,6 +24,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import NullFormatter
 
+from .controller_fmus import reference_setup
 from .cosim import StepSizes, run_cosim
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
@@ -94,8 +95,8 @@ def run_study(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
     ensure_fmus(fmu_dir)
     os.makedirs(out_dir, exist_ok=True)
     say(f"reference: monolithic engine, solve_ivp DOP853 rtol 1e-10, {stop_time:g} s of {name}")
-    ref = run_monolithic(setup, integrator="solve_ivp", rtol=1e-10)
-    rk4 = run_monolithic(setup)
+    ref = run_monolithic(reference_setup(setup), integrator="solve_ivp", rtol=1e-10)  # the Python law, also
+    rk4 = run_monolithic(reference_setup(setup))  # with controller=c
     rk4_diff = float(np.degrees(np.sqrt(np.mean((rk4["knee.theta"] - ref["knee.theta"]) ** 2))))
     say(f"  monolithic RK4 at 1 ms differs from it by {rk4_diff:.2e} deg RMS")
     fine = steps[0]

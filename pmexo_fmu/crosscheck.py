@@ -22,6 +22,7 @@ from matplotlib.figure import Figure
 from orchestration.run import RunResult, run_system
 from orchestration.ssp import export_ssp, read_ssp
 
+from .controller_fmus import reference_setup
 from .cosim import StepSizes, scenario_system
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
@@ -107,7 +108,7 @@ def crosscheck(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
     jac, _ = run_system(system, "jacobi", signals)
     gs, _ = run_system(system, "gauss-seidel", signals)
     say("monolithic engine (RK4 1 ms)")
-    mono = run_monolithic(setup)
+    mono = run_monolithic(reference_setup(setup))  # the Python law, also with controller=c
     base = system.experiment.base_step
     every = int(round(setup.controller.period / base))
     per_signal = {}

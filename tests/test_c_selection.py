@@ -9,6 +9,7 @@ import pytest
 import pmexo_fmu as pm
 from orchestration.ssp import read_ssp
 from pmexo_fmu.cli import main
+from pmexo_fmu.controller_fmus import reference_setup
 from pmexo_fmu.cosim import run_cosim, scenario_system
 from pmexo_fmu.errors import ScenarioError
 from pmexo_fmu.monolithic import run_monolithic
@@ -51,3 +52,25 @@ def test_the_python_api_runs_either_controller(fmu_dir, c_binary):
     assert systems["c"].connections == systems["python"].connections
     for a, b in zip(systems["c"].components, systems["python"].components):
         assert a.parameters == b.parameters and (a.fmu == b.fmu) == (a.name != "controller")
+
+
+def test_the_monolithic_reference_of_a_c_controller_run_is_the_python_law():
+    setup = build("gait", {"controller": "c"}, 0.5)
+    ref = reference_setup(setup)
+    assert ref.values["controller"] == "python" and setup.values["controller"] == "c"
+    assert {k: v for k, v in ref.values.items() if k != "controller"} == \
+        {k: v for k, v in setup.values.items() if k != "controller"}
+    assert ref.controller == setup.controller and reference_setup(ref) is ref
+    run_monolithic(ref)  # runs; the setup itself is refused (above)
+
+
+def test_libcosim_runs_the_c_controller_as_this_master_does(fmu_dir, c_binary, tmp_path):
+    """The cross-check with controller=c: libcosim runs the exported system with the C
+    controller, and this master's Jacobi mode gives its trajectory to rounding."""
+    pytest.importorskip("libcosimpy")
+    from pmexo_fmu.crosscheck import crosscheck
+
+    r = crosscheck("gait", str(tmp_path), {"controller": "c"}, stop_time=1.0, fmu_dir=str(fmu_dir), figure=False)
+    assert "resources/SlidingModeControllerC.fmu" in zipfile.ZipFile(r["ssp"]).namelist()
+    assert r["knee_angle"]["jacobi_vs_libcosim_max_rad"] <= 1e-9
+    assert r["knee_angle"]["gauss_seidel_vs_monolithic"]["rms_deg"] < 0.05
