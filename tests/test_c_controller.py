@@ -167,6 +167,17 @@ BAD = {
 }
 
 
+PARAMETER_CHECKS = {  # each check the parameter classes make beyond the ports' ranges (configure refuses them)
+    "gamma": 1.0, "R": 0.0, "T": 0.0, "P_atm": 0.0, "A_max": 0.0, "P_s": 0.0, "C_f": 0.0, "C_r": 1.0, "r": 0.0,
+    "a3": 0.0, "J": 0.0, "stop_flexion": -1.0, "lam": 0.0, "k1": 0.0, "phi1": 0.0, "k2": 0.0, "phi2": 0.0,
+    "period": 0.0,
+}
+for _name, _value in PARAMETER_CHECKS.items():
+    BAD[f"parameter {_name}"] = [("set", {_name: _value}), ("setup", None), ("init", None), ("step", (0.0, 0.01))]
+BAD["two bad parameters: the first class's check is said"] = [
+    ("set", {"lam": 0.0, "gamma": 0.5, "J": 0.0}), ("setup", None), ("init", None), ("step", (0.0, 0.01))]
+
+
 @pytest.mark.parametrize("case", list(BAD))
 def test_bad_input_gets_the_python_fmus_answer_from_the_c_fmu(fmu_dir, case):
     py = _session(fmu_dir, PY, BAD[case])
