@@ -174,7 +174,8 @@ It carries:
 - `sources/` (listed in the model description's `<SourceFiles>`): `smc_fmu.c` (the FMI
   functions), `smc_law.c` (the law), `smc_law.h`, `pmexo_fmi2.h` (the FMI 2.0 types) and
   `smc_model.h` (generated: the variables and the parameter table). A tool that imports
-  source FMUs compiles the two `.c` files for its own platform; by hand,
+  source FMUs compiles the two `.c` files for its own platform (fmpy's `build_platform_binary`,
+  CMake with the FMI standard's headers, builds it from the sources alone: tested); by hand,
   `cc -shared -fPIC -O2 -std=c99 -ffp-contract=off -o SlidingModeControllerC.so smc_fmu.c smc_law.c -lm`.
   They compile warning-free with `-std=c99 -pedantic -Wall -Wextra -Werror` under gcc and clang.
 - `binaries/linux64/SlidingModeControllerC.so`, compiled by `pmexo build` with the machine's

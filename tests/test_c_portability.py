@@ -137,3 +137,35 @@ def test_pmexo_build_says_which_compiler_built_the_binary(tmp_path, capsys):
     out = capsys.readouterr().out
     assert f"{C}: linux64 binary compiled with {fmu_build.c_compiler()}" in out
     assert f"built {tmp_path / (C + '.fmu')}" in out
+
+
+def _cmake() -> str | None:
+    cmake = shutil.which("cmake")
+    if cmake is None:
+        return None
+    try:
+        ok = subprocess.run([cmake, "--version"], capture_output=True, timeout=60).returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        ok = False
+    return cmake if ok else None
+
+
+def test_a_tool_that_compiles_source_fmus_builds_it_from_its_sources(fmu_dir, tmp_path, c_binary):
+    """fmpy's source-FMU build (CMake, with the FMI standard's own headers) compiles the FMU
+    from its sources/ and model description alone; the binary it makes is the Python FMU's equal."""
+    if _cmake() is None:
+        pytest.skip("needs cmake (fmpy builds source FMUs with it)")
+    from fmpy.build import build_platform_binary
+
+    unzipped = tmp_path / "fmu"
+    with zipfile.ZipFile(fmu_dir / f"{C}.fmu") as z:
+        z.extractall(unzipped)
+    shutil.rmtree(unzipped / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(str(unzipped.resolve()), build_dir=str((tmp_path / "build").resolve()))
+    lib = unzipped / "binaries" / "linux64" / f"{C}.so"
+    assert lib.is_file()
+    fmu = _with_binary(fmu_dir / f"{C}.fmu", lib, tmp_path / "fmpy-built")
+    u, _ = recorded_inputs("compliance", {**OBSTRUCT, "surface": "integral"}, 3.0)
+    start = {"surface_integral": True}
+    assert_equal_at_every_sample(drive(fmu.parent, C, u, 3.0, start), drive(fmu_dir, PY, u, 3.0, start))
