@@ -20,9 +20,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from .errors import ParameterError, ScenarioError
 from .controller_fmus import CONTROLLER_FMUS
 from .controller_fmus import DEFAULT as CONTROLLER_DEFAULT
+from .errors import ParameterError, ScenarioError
 from .model.assessment import AssessmentParams
 from .model.controller import ACCELERATION_SOURCES, SATURATIONS, SURFACES, ControllerParams
 from .model.force import K_SWITCHES, ForceParams
