@@ -65,6 +65,8 @@ COMMANDS = {
         ["step_sizes_s"]["mechanics"] == 0.002),
     "pmexo run gait --algorithm jacobi": (
         SHORT_RUN, lambda out, ws: _json(ws, "results/gait-jacobi/summary.json")["algorithm"] == "jacobi"),
+    "pmexo run gait --set controller=c --out results/gait-c": (
+        SHORT_RUN, lambda out, ws: _json(ws, "results/gait-c/summary.json")["parameters"]["controller"] == "c"),
     "pmexo export-ssp gait --out gait.ssp": ([], lambda out, ws: _files(ws, "gait.ssp")),
     "pmexo run --ssp gait.ssp": (["--stop-time", "0.3"], lambda out, ws: _json(
         ws, "results/gait-ssp/summary.json")["status"] == "ok"),
