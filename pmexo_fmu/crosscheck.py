@@ -23,6 +23,7 @@ from matplotlib.figure import Figure
 from orchestration.run import RunResult, run_system
 from orchestration.ssp import export_ssp, read_ssp
 
+from .controller_fmus import reference_setup
 from .cosim import StepSizes, scenario_system
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
@@ -120,7 +121,7 @@ def _crosscheck_into(name, setup, out_dir, fmu_dir, steps, figure, say) -> dict:
     jac, _ = run_system(system, "jacobi", signals)
     gs, _ = run_system(system, "gauss-seidel", signals)
     say("monolithic engine (RK4 1 ms)")
-    mono = run_monolithic(setup)
+    mono = run_monolithic(reference_setup(setup))  # the Python law, also with controller=c
     base = system.experiment.base_step
     every = int(round(setup.controller.period / base))
     per_signal = {}

@@ -137,8 +137,8 @@ def complete_model_description(xml: bytes, cls) -> bytes:
                 typ.set("max", _g(p.max))
             if p.derivative is not None:
                 typ.set("derivative", str(index[p.derivative]))
-            if "start" in typ.attrib:
-                typ.set("start", _g(float(typ.get("start"))))
+            if "start" in typ.attrib:  # the port's own start: pythonfmu writes 16 digits, one short of some
+                typ.set("start", _g(p.start))
         elif p.type == "Integer" and (p.min is not None or p.max is not None):
             if p.min is not None:
                 typ.set("min", str(int(p.min)))
@@ -499,9 +499,12 @@ def ensure_fmus(fmu_dir: str | os.PathLike = "fmus", names=None, log=None) -> li
     """Build the FMUs that are missing from ``fmu_dir`` or were built from other sources."""
     if os.path.exists(fmu_dir) and not os.path.isdir(fmu_dir):
         raise BuildError(f"the FMU folder {os.fspath(fmu_dir)!r} is a file: give --fmu-dir a folder")
-    names = list(names or FMU_CLASSES)
+    names = list(names or (*FMU_CLASSES, *NATIVE_FMUS))
     digest = source_digest()
-    stale = [n for n in names if built_digest(Path(fmu_dir) / f"{n}.fmu") != digest]
+    stale = [n for n in names if n in FMU_CLASSES and built_digest(Path(fmu_dir) / f"{n}.fmu") != digest]
+    if any(n in NATIVE_FMUS for n in names):
+        if c_controller.built_digest(Path(fmu_dir) / f"{c_controller.MODEL_NAME}.fmu") != c_controller.c_digest():
+            stale.append(c_controller.MODEL_NAME)
     if stale:
         if log:
             log(f"building {', '.join(stale)} into {fmu_dir}")
@@ -589,14 +592,29 @@ def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
     return dest
 
 
-def build_fmus(out_dir: str | os.PathLike = "fmus", names=None) -> list[Path]:
-    """Build every FMU (or ``names``) into ``out_dir``."""
-    names = list(names or FMU_CLASSES)
+NATIVE_FMUS = ("SlidingModeControllerC",)
+"""The FMUs in C, with no Python (:mod:`pmexo_fmu.c_controller`), built beside the pythonfmu ones."""
+
+
+def build_fmus(out_dir: str | os.PathLike = "fmus", names=None, log=None) -> list[Path]:
+    """Build every FMU (or ``names``) into ``out_dir``; ``log`` hears what compiled the C FMU's binaries."""
+    names = list(names or (*FMU_CLASSES, *NATIVE_FMUS))
     for n in names:
-        if n not in FMU_CLASSES:
-            raise BuildError(f"unknown FMU {n!r}; the pmexo FMUs are {sorted(FMU_CLASSES)}")
-    with tempfile.TemporaryDirectory(prefix="pmexo_stage_") as tmp:
-        staged = _stage_package(Path(tmp) / "pkg")
-        loader = _loader_or_warn(Path(tmp) / "loader.so")
-        digest = source_digest()
-        return [build_fmu(n, out_dir, staged, loader, digest) for n in names]
+        if n not in FMU_CLASSES and n not in NATIVE_FMUS:
+            raise BuildError(f"unknown FMU {n!r}; the pmexo FMUs are {sorted((*FMU_CLASSES, *NATIVE_FMUS))}")
+    python = [n for n in names if n in FMU_CLASSES]
+    built = {}
+    if python:
+        with tempfile.TemporaryDirectory(prefix="pmexo_stage_") as tmp:
+            staged = _stage_package(Path(tmp) / "pkg")
+            loader = _loader_or_warn(Path(tmp) / "loader.so")
+            digest = source_digest()
+            built = {n: build_fmu(n, out_dir, staged, loader, digest) for n in python}
+    if any(n in NATIVE_FMUS for n in names):
+        built[c_controller.MODEL_NAME] = c_controller.build_c_fmu(out_dir, log)
+    return [built[n] for n in names]
+
+
+# The C FMU's build uses this module's helpers (the completed model description, the compiler,
+# the digest): imported last, as a module, so that either module may be imported first.
+from . import c_controller  # noqa: E402
