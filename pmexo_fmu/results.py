@@ -8,6 +8,7 @@ and display unit), ``summary.json`` and ``tracking.png``.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -35,7 +36,7 @@ class CsvRecorder:
     def __init__(self, path: str, columns: Sequence[str], flush_every: int = 200):
         self.path = path
         try:
-            self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o644)
         except OSError as exc:
             raise PmexoError(f"cannot write {path}: {exc.strerror or exc}") from None
         self._size = 0
@@ -47,7 +48,9 @@ class CsvRecorder:
         self.last_time: float | None = None
         """Time (first column) of the last row on disk."""
         self._pending_time: float | None = None
-        self._lines.append(",".join(columns) + "\n")
+        header = io.StringIO()  # names quoted where they hold a comma or a quote (an SSP's free-text names)
+        csv.writer(header, lineterminator="\n").writerow(columns)
+        self._lines.append(header.getvalue())
         try:
             self._write()
         except PmexoError:

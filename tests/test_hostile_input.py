@@ -100,3 +100,15 @@ def test_a_whole_number_given_as_a_float_is_still_an_integer():
 
     r = pm.run("gait", set={"harmonics": 6.0, "lam": 8}, stop_time=0.05, engine="monolithic")
     assert r.summary["parameters"]["harmonics"] == 6 and isinstance(r.summary["parameters"]["harmonics"], int)
+
+
+def test_column_names_with_commas_or_quotes_are_written_quoted_and_read_back(tmp_path):
+    from pmexo_fmu.results import CsvRecorder, read_results
+
+    names = ("time", "valve,left.mdot", 'knee "right".theta', "plain.x")
+    path = str(tmp_path / "results.csv")
+    with CsvRecorder(path, names) as rec:
+        rec([0.0, 1.0, 2.0, 3.0])
+        rec([0.1, 4.0, 5.0, 6.0])
+    columns, data = read_results(path)
+    assert columns == names and data.tolist() == [[0.0, 1.0, 2.0, 3.0], [0.1, 4.0, 5.0, 6.0]]
