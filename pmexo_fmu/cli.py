@@ -33,6 +33,8 @@ INTEGRATORS = ("rk4", "solve_ivp")
 """pmexo_fmu.monolithic.INTEGRATORS"""
 USER_ERRORS = (PmexoError, OrchestrationError)
 """pmexo_fmu.runner.USER_ERRORS"""
+MAX_RUNS = 10_000
+"""pmexo_fmu.sweep.MAX_RUNS"""
 
 
 def _parse_sets(items: list[str]) -> dict[str, str]:
@@ -55,6 +57,16 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
     if not (v > 0.0 and math.isfinite(v)):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return v
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
     return v
 
 
@@ -270,6 +282,9 @@ def parser() -> argparse.ArgumentParser:
     _add_scenario_args(sw)
     _add_batch_args(sw)
     sw.add_argument("--engine", choices=ENGINES, default="cosim", help="engine of every run (cosim)")
+    sw.add_argument("--max-runs", type=_positive_int, default=MAX_RUNS, metavar="N",
+                    help=f"the most runs the grid may make ({MAX_RUNS}); a larger grid is refused before anything "
+                         "runs")
     sw.add_argument("--keep-series", action="store_true",
                     help="also keep each run's time series, as runs/NAME/results.csv with columns.json")
     sw.add_argument("--overwrite", action="store_true",
@@ -490,7 +505,7 @@ def _run(args) -> int:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
             outcomes = sweep(args.scenario, parse_grid(args.grid), out, _parse_sets(args.set), args.stop_time,
                              args.engine, args.jobs, args.scheduler, args.fmu_dir, batch_progress,
-                             keep_series=args.keep_series, overwrite=args.overwrite)
+                             keep_series=args.keep_series, overwrite=args.overwrite, max_runs=args.max_runs)
             bad = [x for x in outcomes if x.status != "ok"]
             print(f"{len(outcomes) - len(bad)} of {len(outcomes)} runs ok; wrote {out}/sweep.csv, {out}/sweep.json"
                   + (f", {out}/runs/" if args.keep_series else ""))

@@ -89,6 +89,12 @@ def shortened(tasks: Sequence[Task], stop_time: float | None) -> list[Task]:
     return out
 
 
+MAX_RUNS = 10_000
+"""The most runs a sweep starts unless told more (``max_runs``, ``--max-runs``): a grid of
+more is refused before anything runs, with its count (a mistyped grid could otherwise start
+days of runs)."""
+
+
 def expand_grid(grid: dict[str, Sequence[Any]]) -> list[dict[str, Any]]:
     """The cartesian product of a grid: ``{"a": [1, 2], "b": ["x"]}`` -> [{a:1,b:x}, {a:2,b:x}]."""
     keys = list(grid)
@@ -100,8 +106,8 @@ def parse_grid(items: Sequence[str]) -> dict[str, list[str]]:
     grid: dict[str, list[str]] = {}
     for item in items:
         key, sep, values = item.partition("=")
-        vals = [v.strip() for v in values.split(",") if v.strip()]
-        if not sep or not key.strip() or not vals:
+        vals = [v.strip() for v in values.split(",")]
+        if not sep or not key.strip() or not all(vals):
             raise PmexoError(f"--grid expects KEY=V1,V2,..., got {item!r}")
         if key.strip() in grid:
             raise PmexoError(f"--grid {key.strip()!r} is given twice")
@@ -352,7 +358,7 @@ def _write_series(folder: str, columns, data) -> None:
 def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dict[str, Any] | None = None,
           stop_time: float | None = None, engine: str = "cosim", jobs: int | None = None,
           scheduler: str | None = None, fmu_dir: str = "fmus", progress=None,
-          keep_series: bool = False, overwrite: bool = False) -> list[Outcome]:
+          keep_series: bool = False, overwrite: bool = False, max_runs: int = MAX_RUNS) -> list[Outcome]:
     """Run a scenario over the cartesian product of ``grid``; write ``sweep.csv`` and ``sweep.json``.
 
     With ``keep_series`` each run's time series is also written, as it ends, to
@@ -364,6 +370,10 @@ def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dic
     ``out_dir`` is a :class:`~pmexo_fmu.rundir.StudyFolder`: a folder holding a sweep of
     another configuration is replaced only with ``overwrite``.
     """
+    count = math.prod(len(v) for v in grid.values())
+    if count > max_runs:
+        raise PmexoError(f"the grid makes {count} runs ({' x '.join(f'{len(v)} {k}' for k, v in grid.items())}), "
+                         f"more than the {max_runs} a sweep starts unless told: raise --max-runs to run them all")
     both = sorted(set(grid) & set(base or {}))
     if both:
         raise PmexoError(f"{both[0]} is given to both the grid (--grid) and the fixed values (--set): the grid "

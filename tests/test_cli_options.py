@@ -57,13 +57,13 @@ OUTCOMES = {
     "sweep": {
         "cosim": (["sweep", "gait", "--grid", "lam=10,20"], {
             "--grid": A, "--out": A, "--set": A, "--stop-time": A, "--jobs": A, "--scheduler": A, "--fmu-dir": A,
-            "--engine": A, "--keep-series": A, "--overwrite": A}),
+            "--engine": A, "--keep-series": A, "--overwrite": A, "--max-runs": A}),
         "monolithic": (["sweep", "gait", "--grid", "lam=10,20", "--engine", "monolithic"], {
             "--grid": A, "--out": A, "--set": A, "--stop-time": A, "--jobs": A, "--scheduler": A, "--fmu-dir": R,
-            "--engine": A, "--keep-series": A, "--overwrite": A}),
+            "--engine": A, "--keep-series": A, "--overwrite": A, "--max-runs": A}),
         "scheduler": (["sweep", "gait", "--grid", "lam=10,20", "--scheduler", "tcp://h:1"], {
             "--grid": A, "--out": A, "--set": A, "--stop-time": A, "--jobs": R, "--scheduler": A, "--fmu-dir": A,
-            "--engine": A, "--keep-series": A, "--overwrite": A}),
+            "--engine": A, "--keep-series": A, "--overwrite": A, "--max-runs": A}),
     },
     "reproduce": {
         "local": (["reproduce"], {"--out": A, "--only": A, "--stop-time": A, "--readings": A, "--jobs": A,
@@ -90,7 +90,7 @@ VALUES = {
     "--output-variables": ["knee.theta"], "--tolerance": ["0.5"], "--steps": ["0.001,0.002"],
     "--window": ["0:1"], "--grid": ["lam=30"], "--jobs": ["2"], "--scheduler": ["tcp://other:2"],
     "--keep-series": [], "--only": ["fig5"], "--readings": ["model"], "--signals": ["knee.theta"],
-    "--labels": ["x,y"], "-q": [], "--json": [], "--debug": [], "--overwrite": [],
+    "--labels": ["x,y"], "--max-runs": ["5"], "-q": [], "--json": [], "--debug": [], "--overwrite": [],
 }
 
 

@@ -47,6 +47,9 @@ def test_a_link_planted_in_a_study_folder_is_refused_by_name(tmp_path, capsys):
     (["reproduce", "--only", "fig3,", "--stop-time", "0.2"], "--only 'fig3,' names an empty prefix"),
     (["sweep", "gait", "--grid", "lam=8,9", "--set", "lam=10", "--engine", "monolithic"],
      "lam is given to both the grid (--grid) and the fixed values (--set)"),
+    (["sweep", "gait", "--grid", "lam=" + ",".join(map(str, range(1, 501))), "--grid",
+      "k1=" + ",".join(map(str, range(1, 301)))], "the grid makes 150000 runs (500 lam x 300 k1), more than the 10000"),
+    (["sweep", "gait", "--grid", "lam=8,,9"], "--grid expects KEY=V1,V2,..., got 'lam=8,,9'"),
     (["compare", "a", "a", "--out", "fig.xyz"], "cannot write a figure as 'fig.xyz': give it one of the extensions"),
 ])
 def test_an_ambiguous_or_empty_option_is_refused_before_anything_runs(tmp_path, monkeypatch, capsys, argv, message):
