@@ -23,6 +23,7 @@ import shutil
 import stat
 import xml.etree.ElementTree as ET
 import zipfile
+import zlib
 from pathlib import Path
 
 from defusedxml import ElementTree as DET
@@ -43,6 +44,14 @@ NS = {
 OSP_ANNOTATION = "com.opensimulationplatform"
 MAX_ARCHIVE_BYTES = 2 * 1024 ** 3
 """Largest total uncompressed size of an .ssp archive that is extracted."""
+MAX_MEMBERS = 10_000
+"""Most members of an .ssp archive that is extracted (a system of a few FMUs has tens)."""
+MAX_RATIO = 1000
+"""Largest compression ratio of a member larger than 1 MiB (a zip bomb has millions)."""
+MAX_SSD_BYTES = 64 * 1024 ** 2
+"""Largest SystemStructure.ssd or parameter file that is parsed (real ones are kilobytes)."""
+FMI_INTEGER = (-2 ** 31, 2 ** 31 - 1)
+"""The range of an FMI 2.0 Integer (fmi2Integer, 32 bits)."""
 
 
 class SspError(OrchestrationError, ValueError):
@@ -175,6 +184,8 @@ def _safe_extract(archive: Path) -> Path:
         raise SspError(f"{archive}: not a readable .ssp (zip) archive: {exc}") from None
     with z:
         total = 0
+        if len(z.infolist()) > MAX_MEMBERS:
+            raise SspError(f"{archive}: {len(z.infolist())} members, more than {MAX_MEMBERS}; refused")
         for info in z.infolist():
             name = info.filename
             parts = Path(name).parts
@@ -183,6 +194,9 @@ def _safe_extract(archive: Path) -> Path:
             mode = info.external_attr >> 16
             if stat.S_ISLNK(mode):
                 raise SspError(f"{archive}: member {name!r} is a symbolic link")
+            if info.file_size > 2 ** 20 and info.file_size > MAX_RATIO * max(info.compress_size, 1):
+                raise SspError(f"{archive}: member {name!r} expands {info.file_size // max(info.compress_size, 1)} "
+                               f"times (more than {MAX_RATIO}); refused")
             total += info.file_size
             if total > MAX_ARCHIVE_BYTES:
                 raise SspError(f"{archive}: more than {MAX_ARCHIVE_BYTES} bytes uncompressed; refused")
@@ -201,13 +215,42 @@ def _safe_extract(archive: Path) -> Path:
             target.parent.mkdir(parents=True, exist_ok=True)
             try:
                 with z.open(info) as src, open(target, "wb") as out:
-                    shutil.copyfileobj(src, out)
-            except (zipfile.BadZipFile, OSError, EOFError) as exc:
+                    _copy_at_most(src, out, info.file_size)
+            except (zipfile.BadZipFile, OSError, EOFError, zlib.error, SspError) as exc:
                 raise SspError(f"{archive}: member {info.filename!r} cannot be extracted: {exc}") from None
     return dest
 
 
+def _copy_at_most(src, out, size: int) -> None:
+    """Copy a member, never more bytes than its header states (a header that lies is refused)."""
+    left = size
+    while True:
+        chunk = src.read(min(1 << 20, left + 1))
+        if not chunk:
+            return
+        left -= len(chunk)
+        if left < 0:
+            raise SspError(f"more data than the {size} bytes its header states")
+        out.write(chunk)
+
+
+def _regular(path: Path, what: str) -> None:
+    """Refuse a link, a device, a FIFO or a socket where a file is read (only regular files)."""
+    if path.is_symlink():
+        raise SspError(f"{path}: {what} is a symbolic link (to {os.readlink(path)!r}); give the file itself")
+    try:
+        mode = path.stat().st_mode
+    except OSError as exc:
+        raise SspError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(mode):
+        raise SspError(f"{path}: {what} is not a regular file")
+    size = path.stat().st_size
+    if path.suffix.lower() in (".ssd", ".ssv") and size > MAX_SSD_BYTES:
+        raise SspError(f"{path}: {size} bytes, more than the {MAX_SSD_BYTES} a system description may have; refused")
+
+
 def _parse(path: Path):
+    _regular(path, "a system or parameter file")
 
     try:
         return DET.parse(str(path)).getroot()
@@ -264,11 +307,17 @@ def _parameter_value(p, where):
                 return _float(v, "value", f"{where}: parameter {p.get('name')!r}")
             if typ == "Integer":
                 try:
-                    return int(raw)
+                    value = int(raw)
                 except ValueError:
                     raise SspError(f"{where}: parameter {p.get('name')!r}: {raw!r} is not an integer") from None
+                if not FMI_INTEGER[0] <= value <= FMI_INTEGER[1]:
+                    raise SspError(f"{where}: parameter {p.get('name')!r}: {raw} is outside an FMI Integer's range "
+                                   f"({FMI_INTEGER[0]} to {FMI_INTEGER[1]})")
+                return value
             if typ == "Boolean":
-                return raw.strip().lower() in ("true", "1")
+                if raw.strip() not in ("true", "false", "1", "0"):
+                    raise SspError(f"{where}: parameter {p.get('name')!r}: {raw!r} is not a Boolean (true or false)")
+                return raw.strip() in ("true", "1")
             return raw
     raise SspError(f"{where}: parameter {p.get('name')!r} has no ssv:Real, Integer, Boolean or String value")
 
@@ -283,9 +332,11 @@ def read_ssp(path: str | os.PathLike, step: float | None = None) -> System:
     components' steps; an SSP that gives none of these is refused, naming ``step``.
     """
     path = Path(path)
-    if not path.exists():
+    if not path.exists() and not path.is_symlink():
         raise SspError(f"{path}: no such file or folder")
     archive = False
+    if not path.is_dir() or path.is_symlink():
+        _regular(path, "the SSP")
     if path.is_dir():
         folder, ssd = path, path / "SystemStructure.ssd"
     elif path.suffix.lower() == ".ssp" or zipfile.is_zipfile(path):  # an archive by any name (.zip)
@@ -342,6 +393,9 @@ def read_ssp(path: str | os.PathLike, step: float | None = None) -> System:
     de = root.find("ssd:DefaultExperiment", NS)
     start = _float(de, "startTime", f"{ssd}: DefaultExperiment", 0.0) if de is not None else 0.0
     stop = _float(de, "stopTime", f"{ssd}: DefaultExperiment", 10.0) if de is not None else 10.0
+    if start < 0.0 or not stop > start:
+        raise SspError(f"{ssd}: DefaultExperiment startTime={start!r}, stopTime={stop!r}: the start must be >= 0 and "
+                       "the stop after it")
     fixed = _osp_named(de, "FixedStepAlgorithm") if de is not None else None
     for c in components:  # no hint: the FMU's own default step, if it gives one
         if c.step <= 0 and os.path.isfile(c.fmu):

@@ -115,3 +115,83 @@ def test_column_names_with_commas_or_quotes_are_written_quoted_and_read_back(tmp
         rec([0.1, 4.0, 5.0, 6.0])
     columns, data = read_results(path)
     assert columns == names and data.tolist() == [[0.0, 1.0, 2.0, 3.0], [0.1, 4.0, 5.0, 6.0]]
+
+
+@pytest.fixture(scope="module")
+def gait_ssp(tmp_path_factory, fmu_dir):
+    path = tmp_path_factory.mktemp("ssp") / "gait.ssp"
+    assert main(["export-ssp", "gait", "--out", str(path), "--fmu-dir", str(fmu_dir), "-q"]) == 0
+    return path
+
+
+def _rewritten(src, dst, edit=None, extra=()):
+    """A copy of the SSP ``src`` with its SystemStructure.ssd passed through ``edit`` and
+    ``extra`` members (name, bytes) added."""
+    import zipfile
+
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == "SystemStructure.ssd" and edit:
+                data = edit(data.decode()).encode()
+            zout.writestr(info, data)
+        for name, data in extra:
+            zout.writestr(name, data)
+    return dst
+
+
+def _ssp_refused(path, capsys, message):
+    assert main(["run", "--ssp", str(path), "--stop-time", "0.02", "-q", "--no-figure", "--out",
+                 str(path) + "-run"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err, err
+    assert not os.path.exists(str(path) + "-run")
+
+
+def test_a_corrupt_ssp_member_is_a_clear_error(gait_ssp, tmp_path, capsys):
+    import zipfile
+
+    bad = tmp_path / "bad.ssp"
+    data = bytearray(gait_ssp.read_bytes())
+    with zipfile.ZipFile(gait_ssp) as z:
+        info = z.getinfo("SystemStructure.ssd")
+    data[info.header_offset + 30 + len(info.filename) + len(info.extra) + 40] ^= 0xFF
+    bad.write_bytes(bytes(data))
+    _ssp_refused(bad, capsys, "member 'SystemStructure.ssd' cannot be extracted")
+
+
+def test_an_ssp_that_is_not_a_regular_file_is_refused_by_name(gait_ssp, tmp_path, capsys):
+    link = tmp_path / "link.ssp"
+    os.symlink(gait_ssp, link)
+    _ssp_refused(link, capsys, f"{link}: the SSP is a symbolic link")
+    fifo = tmp_path / "fifo.ssp"
+    os.mkfifo(fifo)
+    _ssp_refused(fifo, capsys, f"{fifo}: the SSP is not a regular file")
+    _ssp_refused("/dev/zero", capsys, "/dev/zero: the SSP is not a regular file")
+
+
+@pytest.mark.parametrize("case, message", [
+    ("members", "10001 members, more than 10000; refused"),
+    ("bomb", "member 'resources/zeros.bin' expands"),
+    ("integer", "is outside an FMI Integer's range"),
+    ("boolean", "'maybe' is not a Boolean"),
+    ("start", "DefaultExperiment startTime=-1.0, stopTime=30.0: the start must be >= 0"),
+    ("stop", "DefaultExperiment startTime=5.0, stopTime=2.0"),
+])
+def test_an_ssp_beyond_the_limits_or_types_of_the_standards_is_refused(gait_ssp, tmp_path, capsys, case, message):
+    edit, extra = None, ()
+    if case == "members":
+        extra = [(f"resources/x{i}.txt", b"") for i in range(10001 - 9)]  # beside the SSD and 8 FMUs
+    elif case == "bomb":
+        extra = [("resources/zeros.bin", bytes(50 * 2 ** 20))]
+    elif case == "integer":
+        edit = lambda t: t.replace('<ssv:Integer value="6" />', '<ssv:Integer value="4294967302" />', 1)
+    elif case == "boolean":
+        edit = lambda t: t.replace('<ssv:Boolean value="false" />', '<ssv:Boolean value="maybe" />', 1)
+    elif case == "start":
+        edit = lambda t: t.replace('startTime="0.0"', 'startTime="-1.0"', 1)
+    else:
+        edit = lambda t: t.replace('startTime="0.0"', 'startTime="5.0"', 1).replace('stopTime="30.0"',
+                                                                                   'stopTime="2.0"', 1)
+    bad = _rewritten(gait_ssp, tmp_path / f"{case}.ssp", edit, extra)
+    _ssp_refused(bad, capsys, message)
