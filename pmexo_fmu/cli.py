@@ -215,7 +215,7 @@ def parser() -> argparse.ArgumentParser:
                                    "results/gait-jacobi; results/NAME-ssp for --ssp NAME.ssp)")
     _add_scenario_args(run)
     _add_cosim_args(run)
-    run.add_argument("--max-ticks", type=int, metavar="N",
+    run.add_argument("--max-ticks", type=_positive_int, metavar="N",
                      help=f"refuse a co-simulation of more base steps than this before it starts ({MAX_TICKS:.0e})")
     g = run.add_argument_group("monolithic engine")
     g.add_argument("--integrator", choices=INTEGRATORS, help="plant integrator (rk4)")

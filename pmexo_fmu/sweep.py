@@ -370,6 +370,9 @@ def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dic
     ``out_dir`` is a :class:`~pmexo_fmu.rundir.StudyFolder`: a folder holding a sweep of
     another configuration is replaced only with ``overwrite``.
     """
+    if not grid:
+        raise PmexoError("a sweep needs a grid: give at least one --grid KEY=V1,V2,... (pmexo run runs a "
+                         "scenario once)")
     count = math.prod(len(v) for v in grid.values())
     if count > max_runs:
         raise PmexoError(f"the grid makes {count} runs ({' x '.join(f'{len(v)} {k}' for k, v in grid.items())}), "

@@ -48,7 +48,7 @@ def _classify(case: Case, ws: str) -> tuple[str, str]:
     if case.setup:
         case.setup(ws)
     env = {**os.environ, **case.env}
-    cmd = [sys.executable, "-c", case.argv[1]] if case.argv[:1] == ["python"] else PMEXO + case.argv
+    cmd = [sys.executable, "-c"] + case.argv[1:] if case.argv[:1] == ["python"] else PMEXO + case.argv
     t0 = time.time()
     try:
         p = subprocess.run(cmd, cwd=ws, env=env, capture_output=True, text=True, timeout=TIMEOUT,
@@ -117,8 +117,9 @@ def parameter_cases() -> list[Case]:
     return cases
 
 
-EXTREMES = {"lam": "1e300", "k1": "1e300", "k2": "1e300", "phi1": "1e-300", "phi2": "1e-300",
-            "gait_frequency_hz": "1e6", "controller_rate_hz": "1e9", "supply_kpa": "1e-3",
+LEGAL_EXTREMES = {"k1": "1e300", "k2": "1e300", "phi1": "1e-300", "phi2": "1e-300"}
+"""A huge robust gain or a vanishing boundary layer: a bang-bang controller the valves saturate, legal."""
+EXTREMES = {"lam": "1e300", "gait_frequency_hz": "1e6", "controller_rate_hz": "1e9", "supply_kpa": "1e-3",
             "obstruct_torque_nm": "1e300", "harmonics": "100000", "pressure_noise_kpa": "1e300",
             "velocity_cutoff_hz": "1e300", "angle_quantum_deg": "1e300", "p0_ramp_s": "1e300"}
 
@@ -126,7 +127,9 @@ EXTREMES = {"lam": "1e300", "k1": "1e300", "k2": "1e300", "phi1": "1e-300", "phi
 def extreme_cases() -> list[Case]:
     """Finite values far outside any physical meaning: refused or failed, naming the parameter."""
     return [Case("extremes", f"--set {k}={v}", ["run", "gait", "--set", f"{k}={v}"] + QUICK, "error", (k,))
-            for k, v in EXTREMES.items()]
+            for k, v in EXTREMES.items()] + [
+        Case("extremes", f"--set {k}={v} (legal)", ["run", "gait", "--set", f"{k}={v}"] + QUICK, "ok")
+        for k, v in LEGAL_EXTREMES.items()]
 
 
 def cli_cases() -> list[Case]:
@@ -165,8 +168,9 @@ def cli_cases() -> list[Case]:
         Case("cli", "--start-values with a scenario", run + ["--start-values", "knee.J", "1"], "error",
              ("--start-values",)),
         Case("cli", "--set with --ssp", ["run", "--ssp", "x.ssp", "--set", "lam=8"], "error", ("--set",)),
-        Case("cli", "--fmu-dir missing", ["run", "gait", "--fmu-dir", "nowhere", "--stop-time", "0.05"], "error",
-             ("nowhere",)),
+        Case("cli", "--fmu-dir missing (built there)", ["run", "gait", "--fmu-dir", "nowhere", "--stop-time",
+                                                        "0.05", "--no-figure", "-q"], "ok",
+             check=lambda ws, p: None if os.path.isfile(os.path.join(ws, "nowhere", "KneeLoad.fmu")) else "lying"),
         Case("cli", "--fmu-dir a file", ["run", "gait", "--fmu-dir", "afile", "--stop-time", "0.05"], "error",
              ("afile",), setup=lambda ws: open(os.path.join(ws, "afile"), "w").write("x")),
         Case("cli", "sweep no grid", ["sweep", "gait", "--engine", "monolithic"], "error", ("--grid",)),
@@ -194,7 +198,7 @@ def cli_cases() -> list[Case]:
         Case("cli", "reproduce --stop-time 0", ["reproduce", "--stop-time", "0"], "error", ("--stop-time",)),
         Case("cli", "converge bad steps", ["converge", "gait", "--steps", "0.001,x"], "error", ("--steps",)),
         Case("cli", "converge step not dividing", ["converge", "gait", "--steps", "0.003", "--stop-time", "0.1"],
-             "error", ("0.003", "10 ms")),
+             "error", ("3 ms", "10 ms")),
         Case("cli", "converge window outside", ["converge", "gait", "--window", "5:9", "--stop-time", "1"],
              "error", ("--window",)),
         Case("cli", "converge window reversed", ["converge", "gait", "--window", "2:1"], "error", ("--window",)),
@@ -353,8 +357,22 @@ def ssp_cases() -> list[Case]:
     return c
 
 
+API_PROLOGUE = """import sys
+import pmexo_fmu as pm
+from pmexo_fmu.errors import PmexoError
+from orchestration.errors import OrchestrationError
+try:
+    exec(sys.argv[1])
+except (PmexoError, OrchestrationError, KeyError) as exc:  # the API's refusals (KeyError: a Mapping's)
+    print("pmexo:", exc, file=sys.stderr)
+    sys.exit(2)
+"""
+
+
 def _api(code, words=(), expect="error"):
-    return Case("api", code.split("\n")[-1][:60], ["python", "import pmexo_fmu as pm\n" + code], expect, words)
+    """A case of the Python API: its refusals are exceptions of the package's own error types
+    (and KeyError for a missing signal, as a Mapping does); any other exception is a traceback."""
+    return Case("api", code.split("\n")[-1][:60], ["python", API_PROLOGUE, code], expect, words)
 
 
 def api_cases() -> list[Case]:
