@@ -50,6 +50,7 @@ def test_a_link_planted_in_a_study_folder_is_refused_by_name(tmp_path, capsys):
     (["sweep", "gait", "--grid", "lam=" + ",".join(map(str, range(1, 501))), "--grid",
       "k1=" + ",".join(map(str, range(1, 301)))], "the grid makes 150000 runs (500 lam x 300 k1), more than the 10000"),
     (["sweep", "gait", "--grid", "lam=8,,9"], "--grid expects KEY=V1,V2,..., got 'lam=8,,9'"),
+    (["sweep", "gait", "--engine", "monolithic"], "a sweep needs a grid: give at least one --grid"),
     (["compare", "a", "a", "--out", "fig.xyz"], "cannot write a figure as 'fig.xyz': give it one of the extensions"),
 ])
 def test_an_ambiguous_or_empty_option_is_refused_before_anything_runs(tmp_path, monkeypatch, capsys, argv, message):
