@@ -6,6 +6,9 @@ and reference at 10 ms, records at 10 ms), best of ``--repeat`` (5) runs of each
 the cases taking turns so that a change in the load falls on all of them:
 
 - the orchestrator (``orchestration``, Gauss-Seidel, as ``pmexo run gait`` runs it);
+- the same with every fast path switched off (``PMEXO_FAST_PATHS=none``: pythonfmu's own
+  get/set in the slaves, pythonfmu's library for every call, fmpy's wrappers in the master;
+  docs/cosimulation.md);
 - the orchestrator on the same system with the Sensors stage cut out (the controller
   wired to the plant's own outputs, which is what the ideal sensor passes on): the
   cost of keeping the 1 kHz sensing stage in the loop;
@@ -26,6 +29,7 @@ from __future__ import annotations
 
 import ctypes
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -198,6 +202,20 @@ def peak_memory(fmu_dir: str, stop: float) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def plain(run):
+    """``run()`` with every fast path off (the FMUs and the master read the switch as each
+    instance is made, so it applies to this run alone)."""
+    before = os.environ.get("PMEXO_FAST_PATHS")
+    os.environ["PMEXO_FAST_PATHS"] = "none"
+    try:
+        return run()
+    finally:
+        if before is None:
+            del os.environ["PMEXO_FAST_PATHS"]
+        else:
+            os.environ["PMEXO_FAST_PATHS"] = before
+
+
 def main() -> None:
     args = arguments(__doc__, repeat=5)
     with tempfile.TemporaryDirectory() as fmu_dir:
@@ -206,8 +224,9 @@ def main() -> None:
         bare = without_sensors(scenario_system(setup, fmu_dir))
         # The cases take turns, each repeat running every one, so that a change in the
         # machine's load falls on all of them alike; the best of each counts.
-        orch, no_sensors, floor, bare, mono = best_in_turn(args.repeat, [
+        orch, slow, no_sensors, floor, bare, mono = best_in_turn(args.repeat, [
             lambda: run_cosim(setup, fmu_dir, build=False).wall_time,
+            lambda: plain(lambda: run_cosim(setup, fmu_dir, build=False).wall_time),
             lambda: run_system(bare, signals=[s for s in SIGNALS if not s.startswith("sensors.")],
                                record_step=0.01)[0].wall_time,
             lambda: hand_loop(setup, fmu_dir),
@@ -219,6 +238,7 @@ def main() -> None:
     T = args.stop_time
     print(f"gait, {T:g} s simulated, best of {args.repeat} (the cases in turn)")
     print(f"  orchestrator (Gauss-Seidel)   {orch:7.3f} s   real-time factor {T / orch:6.1f}")
+    print(f"  the same, fast paths off      {slow:7.3f} s   real-time factor {T / slow:6.1f}")
     print(f"  orchestrator without Sensors  {no_sensors:7.3f} s   real-time factor {T / no_sensors:6.1f}")
     print(f"  hand-written fmpy loop        {floor:7.3f} s   real-time factor {T / floor:6.1f}")
     print(f"  the same, bare C calls        {bare:7.3f} s   real-time factor {T / bare:6.1f}")
@@ -226,6 +246,8 @@ def main() -> None:
     print(f"  orchestrator / hand loop      {orch / floor:7.2f}   (goal <= 1.25)")
     print(f"  orchestrator / bare hand loop {orch / bare:7.2f}   (what the master adds to the calls themselves)")
     print(f"  orchestrator / monolithic     {orch / mono:7.2f}   (goal <= 2.0)")
+    print(f"  fast paths off / monolithic   {slow / mono:7.2f}   (PMEXO_FAST_PATHS=none)")
+    print(f"  fast paths off / on           {slow / orch:7.2f}   (what the three fast paths save)")
     print(f"  with / without Sensors stage  {orch / no_sensors:7.2f}   (the cost of the 1 kHz sensing FMU)")
     print(f"  peak RSS, 60 s with every output at every tick: {mem60['maxrss_mb']:.0f} MB "
           f"({mem60['rows']} rows x {mem60['columns']} columns); 1 s: {mem1['maxrss_mb']:.0f} MB")

@@ -28,6 +28,7 @@ import time as _time
 from dataclasses import dataclass
 from typing import Callable, Iterable, Sequence
 
+from .bare_calls import fast_calls_enabled, fmi_function
 from .errors import OrchestrationError, SimulationError, SystemDefinitionError
 from .fmi import FMICallException, FmuInstance, status_error
 from .system import (
@@ -128,30 +129,6 @@ class Observer:
 _CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": ctypes.c_int, "Boolean": ctypes.c_int}
 
 
-def fmi_function(inst, name: str):
-    """The FMI function ``name`` of an instance as the tick loop calls it, with the
-    instance handle to pass it and whether it is the bare C function: ``(function, handle, bare)``.
-
-    Where fmpy has loaded the library and logs no calls, the C function itself, declared
-    with no argument types: the loop passes arguments that already are C values (the
-    handle as a ``c_void_p``, the counts as ``c_size_t``, the reference and value arrays,
-    the times as ``c_double``), so ctypes converts nothing (declared argument types cost
-    about 0.5 us a call, a third of a call into a pythonfmu FMU), and checks the status
-    it returns.
-    Otherwise fmpy's own wrapper of the instance (which logs the call and raises on a
-    failed status)."""
-    slave = inst.slave
-    dll = getattr(slave, "dll", None)
-    if dll is not None and name in getattr(slave, "_functions", {}) and getattr(slave, "fmiCallLogger", None) is None:
-        lean = getattr(inst, "_lean_library", None)
-        if lean is None:  # the library fmpy loaded (no second dlopen), its functions undeclared
-            lean = inst._lean_library = ctypes.CDLL(dll._name, handle=dll._handle)
-        fn = getattr(lean, name)
-        fn.restype = ctypes.c_int  # fmi2Status
-        return fn, ctypes.c_void_p(slave.component), True
-    return getattr(slave, name), slave.component, False
-
-
 class _Op:
     """One batched FMI call of a plan."""
 
@@ -207,7 +184,8 @@ class Algorithm:
         op = _Op()
         op.kind, op.comp, op.names, op.n = kind, comp, names, len(names)
         op.fname, op.real = f"fmi2{verb}{typ}", typ == "Real"
-        op.fn, op.handle, bare = fmi_function(inst, f"fmi2{verb}{'Integer' if typ == 'Enumeration' else typ}")
+        op.fn, op.handle, bare = fmi_function(inst, f"fmi2{verb}{'Integer' if typ == 'Enumeration' else typ}",
+                                             ex.fast_calls)
         op.count = ctypes.c_size_t(len(names)) if bare else len(names)
         op.vr = (ctypes.c_uint * len(names))(*inst.vrs(names))
         op.buf = (_CTYPE[typ] * len(names))()
@@ -502,15 +480,19 @@ class Execution:
 
     ``instantiate(component)`` and ``describe(fmu)`` make the instances and read their
     variables: an :class:`~orchestration.fmi.FmuInstance` and the FMU's model
-    description by default, a mock in tests of an algorithm.
+    description by default, a mock in tests of an algorithm. ``fast_calls``: bare C
+    calls in the tick loop (True) or fmpy's wrappers (False); ``None`` follows
+    ``$PMEXO_FAST_PATHS`` (orchestration/bare_calls.py, docs/cosimulation.md).
     """
 
     def __init__(self, system: System, algorithm: str | Algorithm = "gauss-seidel",
                  observers: Sequence[Observer] = (), events: Sequence[TimeEvent] = (),
                  manipulators: Sequence[Manipulator] = (),
                  instantiate: Callable | None = None, describe: Callable[[str], dict] = describe_fmu,
-                 max_ticks: int = MAX_TICKS):
+                 max_ticks: int = MAX_TICKS, fast_calls: bool | None = None):
         self.system = system
+        self.fast_calls = fast_calls_enabled() if fast_calls is None else bool(fast_calls)
+        """Whether the tick loop makes bare C calls (orchestration/bare_calls.py) or calls fmpy's wrappers."""
         self.warnings = self.check(system, algorithm, describe, max_ticks)
         ex = system.experiment
         self.base_step = ex.base_step
@@ -701,7 +683,7 @@ class Execution:
         for c in self.system.components:
             if c.name in due:
                 inst = self.instances[c.name]
-                fn, handle, bare = fmi_function(inst, "fmi2DoStep")
+                fn, handle, bare = fmi_function(inst, "fmi2DoStep", self.fast_calls)
                 h = float(self.decimation[c.name] * self.base_step)
                 if not bare:  # the loop passes the time as a c_double, which fmpy's wrappers need as a float
                     fn = (lambda f: lambda c, t, h, d: f(c, t.value, h, d))(fn)

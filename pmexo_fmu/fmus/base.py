@@ -23,14 +23,12 @@ Contract for subclasses:
 
 The FMI calls take a lean path: the value references are mapped to attributes
 once per instance; ``fmi2GetReal``/``fmi2SetReal`` of a list of references run a
-function written out for that list the first time it is asked for, which reads or
-checks and writes those attributes with no per-variable dispatch (a value out of
-range, a parameter, an unknown reference or a variable of another type goes through
-the checked per-variable path, which logs what is wrong); and ``fmi2DoStep`` computes
-nothing the step does not need. On Linux the FMU's binary is pmexo's loader: a slave
-hands itself to it while it is constructed, and the loader calls ``set_real``,
-``get_real`` and ``do_step`` directly instead of through pythonfmu's generic call
-machinery (docs/using-fmus.md).
+function written out for that list (:mod:`.exchange`, which says how
+``PMEXO_FAST_PATHS`` switches it back to pythonfmu's own per-variable path); and
+``fmi2DoStep`` computes nothing the step does not need. On Linux the FMU's binary is
+pmexo's loader: a slave hands itself to it while it is constructed, and the loader
+calls ``set_real``, ``get_real`` and ``do_step`` directly instead of through
+pythonfmu's generic call machinery (docs/using-fmus.md).
 
 No Python exception ever leaves an FMI callback: pythonfmu turns one into
 ``fmi2Fatal``, after which a host cannot even terminate the instance. Instead a
@@ -57,6 +55,7 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 
 from .. import __version__
 from ..errors import ModelDomainError
+from .exchange import ExchangePlans, fast_paths
 
 
 class Port(NamedTuple):
@@ -84,18 +83,6 @@ _CAUSALITY = {
     "local": Fmi2Causality.local,
 }
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
-
-
-_MAX_PLANS = 256
-# the most reference lists an instance remembers how to get or set
-
-
-def _compiled(source: str, name: str):
-    """The function ``name`` defined by ``source``: the value exchange of one list of
-    value references, written out so that a call does no per-variable dispatch."""
-    namespace = {"_inf": math.inf}
-    exec(compile(source, f"<pmexo exchange {name}>", "exec"), namespace)
-    return namespace[name]
 
 
 def _hand_to_loader(slave: "PmexoSlave") -> None:
@@ -129,7 +116,7 @@ def fmt_time(t: float) -> str:
     return f"{t:.6g}"
 
 
-class PmexoSlave(Fmi2Slave):
+class PmexoSlave(ExchangePlans, Fmi2Slave):
     """Base of the pmexo FMUs; see the module docstring for the subclass contract."""
 
     author = "pmexo-fmu maintainers"
@@ -172,6 +159,7 @@ class PmexoSlave(Fmi2Slave):
         for p in self.PORTS:
             self._register(p)
         self._index_variables()
+        self._init_exchange("exchange" in fast_paths())  # a bad PMEXO_FAST_PATHS refuses the instance, by name
         _hand_to_loader(self)
 
     def _index_variables(self) -> None:
@@ -200,9 +188,6 @@ class PmexoSlave(Fmi2Slave):
         self._refresh_vrs_stepped = frozenset(computed_once)
         """The same once the FMU has stepped: the outputs that advance does not set."""
         self._state_names = tuple(self.STATES)
-        self._get_plans: dict = {}
-        self._set_plans: dict = {}
-        # the answers to the reference lists a host has asked for (at most _MAX_PLANS of each)
 
     # -- registration -------------------------------------------------------------
 
@@ -392,38 +377,6 @@ class PmexoSlave(Fmi2Slave):
                 return False
         return True
 
-    def _get_plan(self, vrs):
-        """How to answer fmi2GetReal for these references: a function of the instance that
-        computes the outputs if they are stale and returns the values, or None for the
-        checked path (an unknown reference, or one of another type)."""
-        names = self._real_names
-        try:
-            attrs = [names[vr] for vr in vrs]
-        except (KeyError, TypeError):
-            return None
-        if not attrs:
-            return None
-        before = not self._refresh_vrs.isdisjoint(vrs)  # reading these computes the outputs...
-        after = not self._refresh_vrs_stepped.isdisjoint(vrs)  # ... and still does once the FMU has stepped
-        refresh = ("    if self._dirty:\n        self._refresh()\n" if after else
-                   "    if self._dirty and not self.stepped:\n        self._refresh()\n" if before else "")
-        return _compiled(f"def get(self):\n{refresh}    d = self.__dict__\n"
-                         f"    return [{', '.join(f'd[{a!r}]' for a in attrs)}]\n", "get")
-
-    def get_real(self, vrs):
-        try:
-            key = tuple(vrs)
-            plan = self._get_plans[key]
-        except KeyError:
-            plan = self._get_plan(vrs)
-            if len(self._get_plans) < _MAX_PLANS:
-                self._get_plans[key] = plan
-        except TypeError:
-            plan = None
-        if plan is None:  # say which reference is wrong
-            return super().get_real(vrs) if self._checked(vrs, "Real", Real) else [math.nan] * len(vrs)
-        return plan(self)
-
     def get_integer(self, vrs):
         return super().get_integer(vrs) if self._checked(vrs, "Integer", Integer) else [0] * len(vrs)
 
@@ -432,70 +385,6 @@ class PmexoSlave(Fmi2Slave):
 
     def get_string(self, vrs):
         return super().get_string(vrs) if self._checked(vrs, "String", String) else [""] * len(vrs)
-
-    def _set_plan(self, vrs):
-        """How to take fmi2SetReal for these references: (a function of the instance and the
-        values that stores them all if each is a float in its input's range and returns whether
-        it did, each input's (attribute, lowest, highest, checked setter)), or None for the
-        checked path (a parameter, or a reference that cannot be set)."""
-        inputs = self._real_inputs
-        try:
-            specs = [inputs[vr] for vr in vrs]
-        except (KeyError, TypeError):
-            return None
-        if not specs:
-            return None
-        tests, stores = [], []
-        for i, (name, lo, hi, _) in enumerate(specs):
-            v = f"v{i}"
-            low = f"{lo!r} <= {v}" if lo > -math.inf else f"-_inf < {v}"
-            high = f"{v} <= {hi!r}" if hi < math.inf else f"{v} < _inf"
-            # a nan fails every comparison; an infinity fails the one it meets (or the difference)
-            tests.append(f"{v}.__class__ is float and " +
-                         (f"{v} - {v} == 0.0" if lo == -math.inf and hi == math.inf else f"{low} and {high}"))
-            stores.append(f"        d[{name!r}] = {v}\n")
-        unpack = ", ".join(f"v{i}" for i in range(len(specs))) + ("," if len(specs) == 1 else "")
-        take = _compiled(f"def take(self, values):\n    {unpack} = values\n"
-                         f"    if {' and '.join(tests)}:\n        d = self.__dict__\n{''.join(stores)}"
-                         f"        self._dirty = True\n        return True\n    return False\n", "take")
-        return take, specs
-
-    def set_real(self, vrs, values):
-        try:
-            key = tuple(vrs)
-            plan = self._set_plans[key]
-        except KeyError:
-            plan = self._set_plan(vrs)
-            if len(self._set_plans) < _MAX_PLANS:
-                self._set_plans[key] = plan
-        except TypeError:
-            plan = None
-        if plan is None:
-            if self._checked(vrs, "Real", Real, setting=True):
-                super().set_real(vrs, values)
-            return
-        take, specs = plan
-        faults = self._faults
-        try:
-            taken = take(self, values)  # every value a finite float in range: all taken at once
-        except (TypeError, ValueError):  # not a sequence of as many values
-            taken = False
-        if taken:
-            if faults:
-                for name, *_ in specs:
-                    faults.pop(name, None)
-            return
-        d, accepted = self.__dict__, False
-        for (name, lo, hi, checked_setter), value in zip(specs, values):
-            if value.__class__ is float and lo <= value <= hi and value - value == 0.0:
-                d[name] = value
-                accepted = True
-                if faults:
-                    faults.pop(name, None)
-            else:  # not finite, out of range or not a float: the setter refuses it with the message, or converts
-                checked_setter(value)
-        if accepted:
-            self._dirty = True
 
     def set_integer(self, vrs, values):
         if self._checked(vrs, "Integer", Integer, setting=True):

@@ -153,6 +153,7 @@ typedef struct {
     int logging;
     double last_successful_time;
     int terminated;
+    int direct_allowed;                  /* PMEXO_FAST_PATHS keeps the direct step calls */
 } Instance;
 
 #define REAL(c) (((Instance *)(c))->real)
@@ -425,6 +426,44 @@ static int load_real(char *why, size_t size, char *taken, size_t taken_size, int
 
 /* -- the slave's own methods for the step calls ------------------------------------- */
 
+/* The switch (docs/using-fmus.md): PMEXO_FAST_PATHS unset, empty, "all" or "1" keeps every
+ * fast path, "none" or "0" none, else it is a comma-separated list of those to keep among
+ * exchange, loader and master (pmexo_fmu/fmus/exchange.py reads it the same way). 1 when
+ * it keeps this loader's direct step calls, 0 when it does not, -1 (with `why`) when it
+ * names something that is not a fast path. */
+static int direct_calls_allowed(char *why, size_t size) {
+    const char *value = getenv("PMEXO_FAST_PATHS");
+    char words[8][16];
+    int n = 0, loader = 0;
+    for (const char *p = value ? value : ""; *p;) {
+        size_t len = strcspn(p, ",");
+        const char *a = p, *b = p + len;
+        while (a < b && (*a == ' ' || *a == '\t')) a++;
+        while (b > a && (b[-1] == ' ' || b[-1] == '\t')) b--;
+        if (b > a) {
+            if (n == 8 || b - a >= 16) {
+                snprintf(why, size, "PMEXO_FAST_PATHS='%s': '%.*s' is not a fast path; give 'all', 'none' or a "
+                         "comma-separated list of exchange, loader, master", value, (int)(b - a), a);
+                return -1;
+            }
+            memcpy(words[n], a, (size_t)(b - a));
+            words[n++][b - a] = '\0';
+        }
+        p += len + (p[len] == ',');
+    }
+    if (n == 0 || (n == 1 && (!strcmp(words[0], "all") || !strcmp(words[0], "1")))) return 1;
+    if (n == 1 && (!strcmp(words[0], "none") || !strcmp(words[0], "0"))) return 0;
+    for (int i = 0; i < n; i++) {
+        if (strcmp(words[i], "exchange") && strcmp(words[i], "loader") && strcmp(words[i], "master")) {
+            snprintf(why, size, "PMEXO_FAST_PATHS='%s': '%s' is not a fast path; give 'all', 'none' or a "
+                     "comma-separated list of exchange, loader, master", value, words[i]);
+            return -1;
+        }
+        loader |= !strcmp(words[i], "loader");
+    }
+    return loader;
+}
+
 /* Called from Python by a pmexo slave under construction (with the GIL held): while
  * this thread instantiates or resets an instance, that instance's slave. */
 EXPORT void pmexo_fmi_register(PyObject *slave) {
@@ -615,7 +654,7 @@ EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
 
 EXPORT fmi2Status fmi2Reset(fmi2Component c) {
     /* pythonfmu's reset constructs a new slave: the new one registers in its place */
-    registering = 1;
+    registering = c ? ((Instance *)c)->direct_allowed : 0;
     registrations = 0;
     fmi2Status status = forward_fmi2Reset(c);
     registering = 0;
@@ -637,6 +676,8 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi
     pthread_mutex_lock(&load_lock);
     int failed = load_real(why, sizeof why, taken, sizeof taken, &other);
     pthread_mutex_unlock(&load_lock);
+    int direct = failed ? 0 : direct_calls_allowed(why, sizeof why);
+    failed = failed || direct < 0;
     if (!failed && taken[0] && functions && functions->logger && (other || loggingOn))
         functions->logger(functions->componentEnvironment, instanceName ? instanceName : "",
                           other ? fmi2Warning : fmi2OK, other ? "logStatusWarning" : "logAll", "%s", taken);
@@ -655,7 +696,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi
         free(name);
         return NULL;
     }
-    registering = 1;
+    registering = direct;
     registrations = 0;
     in->real = real_fmi2Instantiate(instanceName, type, guid, resources, functions, visible, loggingOn);
     registering = 0;
@@ -673,6 +714,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi
     }
     in->functions = functions;
     in->name = name;
+    in->direct_allowed = direct;
     in->logging = loggingOn != 0;
     in->last_successful_time = 0.0 / 0.0; /* NaN until a step succeeds, as pythonfmu has it */
     if (py_state > 0) adopt_slave(in);
