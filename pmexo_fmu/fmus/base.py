@@ -47,42 +47,14 @@ import ctypes
 import math
 import os
 import sys
-from typing import NamedTuple
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
-from pythonfmu.enums import Fmi2Initial, Fmi2Status
-from pythonfmu.variables import Boolean, Integer, Real, String
+from pythonfmu import Fmi2Slave
 
 from .. import __version__
-from ..errors import ModelDomainError
+from ..model.integrate import MAX_SUBSTEPS, rk4, substeps  # noqa: F401  (the stages' integrator, named here too)
 from .exchange import ExchangePlans, fast_paths
-
-
-class Port(NamedTuple):
-    """One FMI variable of a pmexo FMU."""
-
-    name: str
-    causality: str
-    """``"input"``, ``"output"``, ``"parameter"`` or ``"local"``."""
-    unit: str
-    """Unit name as in the model description (``"1"`` for dimensionless); ``""`` for non-Real."""
-    description: str
-    start: object = None
-    min: float | None = None
-    max: float | None = None
-    type: str = "Real"
-    """``"Real"``, ``"Integer"``, ``"Boolean"`` or ``"String"``."""
-    derivative: str | None = None
-    """Name of the state this variable is the time derivative of."""
-
-
-_CAUSALITY = {
-    "input": Fmi2Causality.input,
-    "output": Fmi2Causality.output,
-    "parameter": Fmi2Causality.parameter,
-    "local": Fmi2Causality.local,
-}
-_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+from .fmi_state import FmiState
+from .ports import Port, PortRegistry, fmt_time  # noqa: F401  (the FMU classes declare their ports with Port)
 
 
 def _hand_to_loader(slave: "PmexoSlave") -> None:
@@ -112,291 +84,30 @@ def _hand_to_loader(slave: "PmexoSlave") -> None:
         _ctypes.dlclose(loaded._handle)  # the reference the lookup took
 
 
-def fmt_time(t: float) -> str:
-    return f"{t:.6g}"
 
+class PmexoSlave(ExchangePlans, FmiState, PortRegistry, Fmi2Slave):
+    """Base of the pmexo FMUs; see the module docstring for the subclass contract.
 
-class PmexoSlave(ExchangePlans, Fmi2Slave):
-    """Base of the pmexo FMUs; see the module docstring for the subclass contract."""
+    The roles, one module each: :class:`~.fmi_state.FmiState` (FMI state, time, faults,
+    ``do_step``), :class:`~.ports.PortRegistry` (ports made variables, checked setters) and
+    :class:`~.exchange.ExchangePlans` (the value exchange); the numerics are the model's
+    (``pmexo_fmu/model/``, the integrator in :mod:`pmexo_fmu.model.integrate`)."""
 
     author = "pmexo-fmu maintainers"
     license = "MIT"
     version = __version__
     copyright = "pmexo-fmu maintainers"
 
-    PORTS: tuple[Port, ...] = ()
-    DEPENDENCIES: dict[str, tuple[str, ...]] = {}
-    """Output -> the inputs it depends on directly (feedthrough). Outputs not listed
-    depend on no input (they are functions of state and time)."""
-    STATES: dict[str, str] = {}
-    """State variable -> the parameter that gives its start value. Until the first
-    step the states follow their start parameters; :meth:`integrate_states` advances them."""
-    STEP_OUTPUTS: tuple[str, ...] | None = None
-    """Outputs (and locals) that :meth:`advance` sets, so that once the FMU has stepped
-    reading them needs no :meth:`compute_outputs`; ``None``: the :attr:`STATES`."""
-    OUTPUTS_BEFORE_STEP: bool = True
-    """Whether :meth:`advance` needs the outputs of the instant computed first. False
-    where it uses only the inputs and the state: a step then skips outputs nobody read
-    (a fault in computing them still appears, from the step itself)."""
     DEFAULT_STEP: float = 1.0e-3
     """Communication step size for the default experiment, s."""
     DEFAULT_STOP: float = 10.0
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.time = 0.0
-        self._faults: dict[str, str] = {}
-        self._warned: set[str] = set()
-        self._dirty = True
-        self._configured = False
-        self._mode = "instantiated"
-        """FMI state: instantiated, initialization, stepping, terminated."""
-        self.stepped = False
-        """True once a step has succeeded: the states no longer follow their start parameters."""
-        for p in self.PORTS:  # a Real is a float from the start: fmi2GetReal returns the attributes as they are
-            setattr(self, p.name, (0.0 if p.start is None else float(p.start)) if p.type == "Real"
-                    else p.start)
-        for p in self.PORTS:
-            self._register(p)
-        self._index_variables()
+        self._init_state()
+        self._register_ports()
         self._init_exchange("exchange" in fast_paths())  # a bad PMEXO_FAST_PATHS refuses the instance, by name
         _hand_to_loader(self)
-
-    def _index_variables(self) -> None:
-        """The value reference -> attribute tables of the lean FMI path, made once."""
-        held = set(self.STATES if self.STEP_OUTPUTS is None else self.STEP_OUTPUTS)
-        self._real_names: dict[int, str] = {}
-        """vr -> attribute of every Real variable."""
-        self._real_inputs: dict[int, tuple] = {}
-        """vr -> (attribute, lowest, highest, checked setter) of every Real input."""
-        computed, computed_once = set(), set()
-        for vr, var in self.vars.items():
-            if not isinstance(var, Real):
-                continue
-            self._real_names[vr] = var.name
-            p = self.port(var.name)
-            if p.causality == "input":
-                lo = -math.inf if p.min is None else float(p.min)
-                hi = math.inf if p.max is None else float(p.max)
-                self._real_inputs[vr] = (var.name, lo, hi, var.setter)
-            elif p.causality in ("output", "local"):
-                computed.add(vr)
-                if var.name not in held:
-                    computed_once.add(vr)
-        self._refresh_vrs = frozenset(computed)
-        """Reading one of these after an input changed computes the outputs (before the first step)."""
-        self._refresh_vrs_stepped = frozenset(computed_once)
-        """The same once the FMU has stepped: the outputs that advance does not set."""
-        self._state_names = tuple(self.STATES)
-
-    # -- registration -------------------------------------------------------------
-
-    def _register(self, p: Port) -> None:
-        kw = {"causality": _CAUSALITY[p.causality], "description": p.description}
-        if p.causality == "parameter":
-            kw["variability"] = Fmi2Variability.fixed
-        elif p.type != "Real":
-            kw["variability"] = Fmi2Variability.discrete
-        else:
-            kw["variability"] = Fmi2Variability.continuous
-        if p.causality == "input":
-            kw["setter"] = self._input_setter(p)
-            kw["getter"] = (lambda name=p.name: getattr(self, name))
-        elif p.causality in ("output", "local"):
-            kw["getter"] = self._output_getter(p.name)
-            kw["setter"] = None
-            kw["initial"] = Fmi2Initial.calculated
-        else:
-            kw["setter"] = self._parameter_setter(p)
-            kw["getter"] = (lambda name=p.name: getattr(self, name))
-        var = _TYPES[p.type](p.name, **kw)
-        self.register_variable(var, nested=False)
-
-    def _input_setter(self, p: Port):
-        def setter(value):
-            try:
-                value = float(value)
-                if not math.isfinite(value):
-                    self._fault(p.name, f"input {p.name} = {value!r} at t = {fmt_time(self.time)} s is not finite")
-                    return
-                lo, hi = p.min, p.max
-                if (lo is not None and value < lo) or (hi is not None and value > hi):
-                    bounds = f"[{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}] {p.unit}"
-                    self._fault(p.name, f"input {p.name} = {value!r} at t = {fmt_time(self.time)} s is outside "
-                                        f"the model's range {bounds}")
-                    return
-                self._faults.pop(p.name, None)
-                setattr(self, p.name, value)
-                self._dirty = True
-            except Exception as exc:  # never let an exception reach pythonfmu
-                self._fault(p.name, f"setting input {p.name} = {value!r} failed: {exc!r}")
-
-        return setter
-
-    def _parameter_setter(self, p: Port):
-        def setter(value):
-            try:
-                if self._mode in ("stepping", "terminated"):
-                    self._fault(p.name, f"parameter {p.name} is fixed: it can be set before initialization ends, "
-                                        f"not at t = {fmt_time(self.time)} s (value {value!r} ignored)")
-                    return
-                if p.type == "Real":
-                    value = float(value)
-                    lo, hi = p.min, p.max
-                    if not math.isfinite(value) or (lo is not None and value < lo) or (hi is not None and value > hi):
-                        bounds = f"[{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}] {p.unit}"
-                        self._fault(p.name, f"parameter {p.name} = {value!r} is outside its range {bounds}")
-                        return
-                elif p.type == "Integer":
-                    value = int(value)
-                elif p.type == "Boolean":
-                    value = bool(value)
-                else:
-                    value = str(value)
-                setattr(self, p.name, value)
-                self._configured = False
-                self._dirty = True
-            except Exception as exc:
-                self._fault(p.name, f"setting parameter {p.name} = {value!r} failed: {exc!r}")
-
-        return setter
-
-    def _output_getter(self, name: str):
-        def getter():
-            if self._dirty:
-                self._refresh()
-            return getattr(self, name)
-
-        return getter
-
-    # -- faults and logging -------------------------------------------------------
-
-    def _log(self, status: Fmi2Status, message: str) -> None:
-        self.log(f"{type(self).__name__} '{self.instance_name}': {message}", status)
-
-    def _warn_once(self, key: str, message: str) -> None:
-        if key not in self._warned:
-            self._warned.add(key)
-            self._log(Fmi2Status.warning, message + " (reported once)")
-
-    def _fault(self, key: str, message: str) -> None:
-        self._faults[key] = message
-        self._log(Fmi2Status.error, message)
-
-    @property
-    def faults(self) -> dict[str, str]:
-        """Pending faults (variable -> message); while any is pending, doStep discards."""
-        return dict(self._faults)
-
-    # -- FMI callbacks --------------------------------------------------------------
-
-    def _refresh(self) -> None:
-        try:
-            if not self._configured:
-                self._configure_safely()
-            if self._configured:
-                self.compute_outputs()
-            self._faults.pop("outputs", None)
-        except Exception as exc:
-            self._fault("outputs", f"computing outputs at t = {fmt_time(self.time)} s failed: {exc}")
-        self._dirty = False
-
-    def _configure_safely(self) -> None:
-        try:
-            self.configure()
-            if not self.stepped:
-                for state, start in self.STATES.items():
-                    setattr(self, state, getattr(self, start))
-            self._configured = True
-            self._faults.pop("parameters", None)
-        except Exception as exc:
-            self._fault("parameters", f"invalid parameters: {exc}")
-
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.time = float(start_time)
-
-    def enter_initialization_mode(self):
-        self._mode = "initialization"
-
-    def exit_initialization_mode(self):
-        self._mode = "stepping"
-        self._configure_safely()
-        self._dirty = True
-
-    def terminate(self):
-        self._mode = "terminated"
-
-    def _misuse(self, current_time, step_size) -> str | None:
-        """Why a doStep cannot be taken, or None."""
-        if self._mode != "stepping":
-            return (f"fmi2DoStep called {'after fmi2Terminate' if self._mode == 'terminated' else 'before'} "
-                    f"{'' if self._mode == 'terminated' else 'fmi2ExitInitializationMode'}").strip()
-        if not (isinstance(step_size, (int, float)) and math.isfinite(step_size) and step_size > 0.0):
-            return f"communication step {step_size!r} s at t = {fmt_time(current_time)} s must be a finite number > 0"
-        if not (math.isfinite(current_time) and abs(current_time - self.time) <= 1e-9 * max(1.0, abs(self.time))):
-            return (f"doStep from t = {current_time!r} s, but this instance is at t = {self.time!r} s "
-                    "(a co-simulation FMU cannot jump in time)")
-        return None
-
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        try:
-            now = self.time
-            if not (self._mode == "stepping" and step_size.__class__ is float and 0.0 < step_size < math.inf
-                    and current_time.__class__ is float
-                    and abs(current_time - now) <= 1e-9 * (now if now > 1.0 else -now if now < -1.0 else 1.0)):
-                misuse = self._misuse(current_time, step_size)  # the full check, which says what is wrong
-                if misuse:
-                    self._log(Fmi2Status.error, misuse + ": step refused")
-                    return False
-            if self._dirty and (self.OUTPUTS_BEFORE_STEP or not self._configured or "outputs" in self._faults):
-                self._refresh()
-            if self._faults:
-                self._log(Fmi2Status.discard,
-                          f"step at t = {fmt_time(current_time)} s discarded: " + "; ".join(self._faults.values()))
-                return False
-            self.advance(current_time, step_size)
-            self.stepped = True
-            self.time = current_time + step_size
-            self._dirty = True
-            return True
-        except Exception as exc:
-            self._fault("step", f"step at t = {fmt_time(current_time)} s failed: {exc}")
-            return False
-
-    # -- value references: an unknown one is a logged fault, never an exception ------------------
-
-    def _checked(self, vrs, kind: str, typ, setting: bool = False) -> bool:
-        for vr in vrs:
-            var = self.vars.get(vr)
-            settable = var is not None and var.causality in (Fmi2Causality.input, Fmi2Causality.parameter)
-            if var is None or not isinstance(var, typ) or (setting and not settable):
-                what = ("no variable" if var is None else f"variable {var.name!r} is not {kind}"
-                        if not isinstance(var, typ) else f"{var.name!r} is an {var.causality.name}: it cannot be set")
-                self._fault("value_reference", f"fmi2Get/Set{kind} with value reference {vr}: {what} "
-                                               f"(at t = {fmt_time(self.time)} s)")
-                return False
-        return True
-
-    def get_integer(self, vrs):
-        return super().get_integer(vrs) if self._checked(vrs, "Integer", Integer) else [0] * len(vrs)
-
-    def get_boolean(self, vrs):
-        return super().get_boolean(vrs) if self._checked(vrs, "Boolean", Boolean) else [False] * len(vrs)
-
-    def get_string(self, vrs):
-        return super().get_string(vrs) if self._checked(vrs, "String", String) else [""] * len(vrs)
-
-    def set_integer(self, vrs, values):
-        if self._checked(vrs, "Integer", Integer, setting=True):
-            super().set_integer(vrs, values)
-
-    def set_boolean(self, vrs, values):
-        if self._checked(vrs, "Boolean", Boolean, setting=True):
-            super().set_boolean(vrs, values)
-
-    def set_string(self, vrs, values):
-        if self._checked(vrs, "String", String, setting=True):
-            super().set_string(vrs, values)
 
     # -- subclass hooks -----------------------------------------------------------
 
@@ -421,12 +132,6 @@ class PmexoSlave(ExchangePlans, Fmi2Slave):
         y = rk4(f, list(map(d.__getitem__, names)), t, h, 1 if n <= 1.0 + 1e-9 else substeps(h, self.max_step), names)
         d.update(zip(names, y))
 
-    @classmethod
-    def port(cls, name: str) -> Port:
-        for p in cls.PORTS:
-            if p.name == name:
-                return p
-        raise KeyError(name)
 
 
 class SampledSlave(PmexoSlave):
@@ -517,64 +222,3 @@ class SampledSlave(PmexoSlave):
         self._dirty = self._at_sample()
         return ok
 
-
-def _finite(v, names: tuple[str, ...]):
-    """``v``, or :class:`~pmexo_fmu.errors.ModelDomainError` naming its first value that is not finite."""
-    for i, x in enumerate(v):
-        if not math.isfinite(x):
-            raise ModelDomainError(names[i] if i < len(names) else f"y[{i}]", x,
-                                   "became non-finite during the step", "state")
-    return v
-
-
-def rk4(f, y: list[float], t: float, h: float, n: int, names: tuple[str, ...] = ()) -> list[float]:
-    """``n`` classical RK4 steps of ``y' = f(t, y)`` over [t, t + h].
-
-    Every stage is checked: a state that turns non-finite raises
-    :class:`~pmexo_fmu.errors.ModelDomainError` naming it (from ``names``).
-    """
-    dt = h / n
-    half, sixth = 0.5 * dt, dt / 6.0  # the same products as 0.5 * dt * b and dt / 6.0 * (...)
-    if len(y) == 2:  # the stages' two states, unrolled: the same operations in the same order
-        y0, y1 = y
-        for j in range(n):
-            tj = t + j * dt
-            b0, b1 = f(tj, (y0, y1))
-            u0, u1 = y0 + half * b0, y1 + half * b1
-            if u0 - u0 != 0.0 or u1 - u1 != 0.0:  # nan or inf
-                _finite((u0, u1), names)
-            c0, c1 = f(tj + half, (u0, u1))
-            u0, u1 = y0 + half * c0, y1 + half * c1
-            if u0 - u0 != 0.0 or u1 - u1 != 0.0:
-                _finite((u0, u1), names)
-            d0, d1 = f(tj + half, (u0, u1))
-            u0, u1 = y0 + dt * d0, y1 + dt * d1
-            if u0 - u0 != 0.0 or u1 - u1 != 0.0:
-                _finite((u0, u1), names)
-            e0, e1 = f(tj + dt, (u0, u1))
-            y0 = y0 + sixth * (b0 + 2.0 * c0 + 2.0 * d0 + e0)
-            y1 = y1 + sixth * (b1 + 2.0 * c1 + 2.0 * d1 + e1)
-            if y0 - y0 != 0.0 or y1 - y1 != 0.0:
-                _finite((y0, y1), names)
-        return [y0, y1]
-    for j in range(n):
-        tj = t + j * dt
-        k1 = f(tj, y)
-        k2 = f(tj + half, _finite([a + half * b for a, b in zip(y, k1)], names))
-        k3 = f(tj + half, _finite([a + half * b for a, b in zip(y, k2)], names))
-        k4 = f(tj + dt, _finite([a + dt * b for a, b in zip(y, k3)], names))
-        y = _finite([a + sixth * (b + 2.0 * c + 2.0 * d + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)], names)
-    return y
-
-
-MAX_SUBSTEPS = 1_000_000
-"""The most RK4 substeps one doStep may take: a step that needs more is refused."""
-
-
-def substeps(h: float, max_step: float) -> int:
-    """Number of equal substeps of at most ``max_step`` in ``h`` (at most :data:`MAX_SUBSTEPS`)."""
-    n = h / max_step
-    if not n <= MAX_SUBSTEPS:
-        raise ModelDomainError("max_step", max_step, f"a step of {h!r} s would take {n:.3g} RK4 substeps, more than "
-                               f"{MAX_SUBSTEPS}: take shorter communication steps or a larger max_step", "step")
-    return max(1, int(math.ceil(n - 1e-9)))

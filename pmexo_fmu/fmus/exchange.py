@@ -25,7 +25,10 @@ from __future__ import annotations
 import math
 import os
 
-from pythonfmu.variables import Real
+from pythonfmu import Fmi2Causality
+from pythonfmu.variables import Boolean, Integer, Real, String
+
+from .ports import fmt_time
 
 FAST_PATHS_VARIABLE = "PMEXO_FAST_PATHS"
 """The environment variable that switches the fast paths off (docs/using-fmus.md)."""
@@ -110,8 +113,9 @@ def set_plan(slave, vrs):
 
 
 class ExchangePlans:
-    """fmi2GetReal and fmi2SetReal of a pmexo slave (mixed into :class:`~.base.PmexoSlave`,
-    which provides the reference tables, ``_checked``, ``_refresh`` and the faults)."""
+    """The value exchange of a pmexo slave, every type (mixed into :class:`~.base.PmexoSlave`,
+    which provides the reference tables, ``_refresh`` and the faults). An unknown value
+    reference, or one of another type, is a logged fault, never an exception."""
 
     fast_exchange: bool = True
     """Whether this instance takes the fast path (set when it is constructed)."""
@@ -176,3 +180,36 @@ class ExchangePlans:
                 checked_setter(value)
         if accepted:
             self._dirty = True
+
+    def _checked(self, vrs, kind: str, typ, setting: bool = False) -> bool:
+        for vr in vrs:
+            var = self.vars.get(vr)
+            settable = var is not None and var.causality in (Fmi2Causality.input, Fmi2Causality.parameter)
+            if var is None or not isinstance(var, typ) or (setting and not settable):
+                what = ("no variable" if var is None else f"variable {var.name!r} is not {kind}"
+                        if not isinstance(var, typ) else f"{var.name!r} is an {var.causality.name}: it cannot be set")
+                self._fault("value_reference", f"fmi2Get/Set{kind} with value reference {vr}: {what} "
+                                               f"(at t = {fmt_time(self.time)} s)")
+                return False
+        return True
+
+    def get_integer(self, vrs):
+        return super().get_integer(vrs) if self._checked(vrs, "Integer", Integer) else [0] * len(vrs)
+
+    def get_boolean(self, vrs):
+        return super().get_boolean(vrs) if self._checked(vrs, "Boolean", Boolean) else [False] * len(vrs)
+
+    def get_string(self, vrs):
+        return super().get_string(vrs) if self._checked(vrs, "String", String) else [""] * len(vrs)
+
+    def set_integer(self, vrs, values):
+        if self._checked(vrs, "Integer", Integer, setting=True):
+            super().set_integer(vrs, values)
+
+    def set_boolean(self, vrs, values):
+        if self._checked(vrs, "Boolean", Boolean, setting=True):
+            super().set_boolean(vrs, values)
+
+    def set_string(self, vrs, values):
+        if self._checked(vrs, "String", String, setting=True):
+            super().set_string(vrs, values)
