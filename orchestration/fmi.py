@@ -221,6 +221,14 @@ class FmuInstance:
                 self._error = True
             raise status_error(self.name, function, time, exc, self.log[mark:] or _ORPHANS[-5:]) from None
 
+    def mark_failed(self, status: int) -> None:
+        """A call made outside this handle (the tick loop's bare calls) answered ``status``:
+        after fmi2Error :meth:`free` makes no fmi2Terminate, after fmi2Fatal no call at all."""
+        if status == 4:
+            self._fatal = True
+        elif status == 3:
+            self._error = True
+
     def vrs(self, names: Iterable[str]) -> list[int]:
         out = []
         for n in names:

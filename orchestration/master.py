@@ -31,8 +31,9 @@ from typing import Callable, Iterable, Sequence
 from .bare_calls import fast_calls_enabled, fmi_function
 from .errors import OrchestrationError, SimulationError, SystemDefinitionError
 from .fmi import FMICallException, FmuInstance, status_error
+from .graph import ExchangeGraph, ObserverView, ValuesView
 from .system import (
-    System, check_system, describe_fmu, inputs_of, output_dependencies, outputs_of, variable_graph,
+    System, check_system, describe_fmu, inputs_of, output_dependencies, outputs_of,
 )
 
 
@@ -43,8 +44,10 @@ class Manipulator:
 
     Contract for implementers:
 
-    1. ``start(execution)`` is called once before initialization; check the targets
-       there (:meth:`Execution.check_input`) so that a bad one is refused before a run.
+    1. ``start(graph)`` is called once before initialization with the execution's
+       :class:`~orchestration.graph.ExchangeGraph`; check the targets there
+       (:meth:`~orchestration.graph.ExchangeGraph.check_input`) so that a bad one is
+       refused before a run.
     2. ``next_time()`` is the earliest time at which it acts next, s (``inf``: never
        again). The execution asks it after every action.
     3. ``act(t, writer)`` is called at the first instant ``t >= next_time()``, before
@@ -53,12 +56,12 @@ class Manipulator:
        ``component.variable``, inputs of the system), which act from ``t`` on.
     """
 
-    def start(self, execution: "Execution") -> None: ...
+    def start(self, graph: ExchangeGraph) -> None: ...
 
     def next_time(self) -> float:
         return math.inf
 
-    def act(self, t: float, writer: "Execution") -> None: ...
+    def act(self, t: float, writer: ExchangeGraph) -> None: ...
 
 
 ACTIONS = ("override", "bias", "reset")
@@ -90,14 +93,14 @@ class TimeEvents(Manipulator):
     def __init__(self, events: Sequence[TimeEvent]):
         self.events = sorted(events, key=lambda e: e.time)
 
-    def start(self, execution: "Execution") -> None:
+    def start(self, graph: ExchangeGraph) -> None:
         for e in self.events:
-            execution.check_input(e.target, f"time event at t = {e.time:g} s")
+            graph.check_input(e.target, f"time event at t = {e.time:g} s")
 
     def next_time(self) -> float:
         return self.events[0].time if self.events else math.inf
 
-    def act(self, t: float, writer: "Execution") -> None:
+    def act(self, t: float, writer: ExchangeGraph) -> None:
         while self.events and self.events[0].time <= t + 1e-12:
             e = self.events.pop(0)
             getattr(writer, e.action)(e.target, *(() if e.action == "reset" else (e.value,)))
@@ -112,14 +115,18 @@ class Observer:
     ``signals`` names the outputs (``component.variable``) that ``observe`` reads, known
     before the run starts; ``None`` (the default) means every output. The master reads an
     output only where a connection or an observer uses its value, so in ``values`` the
-    outputs an observer did not name may be stale."""
+    outputs an observer did not name may be stale.
+
+    ``start(view)`` gets an :class:`~orchestration.graph.ObserverView` (the system, the
+    buffer index of each output, the time), and ``observe`` the values as a
+    :class:`~orchestration.graph.ValuesView`: both read only."""
 
     every: int = 1
     signals: Sequence[str] | None = None
 
-    def start(self, execution: "Execution") -> None: ...
+    def start(self, view: ObserverView) -> None: ...
 
-    def observe(self, tick: int, t: float, values: list[float]) -> None: ...
+    def observe(self, tick: int, t: float, values: ValuesView) -> None: ...
 
     def stop(self) -> None: ...
 
@@ -142,9 +149,10 @@ class Algorithm:
     Contract for implementers (the execution calls these, in this order):
 
     1. ``setup(execution)`` once the instances exist (before initialization mode).
-    2. ``compile()`` builds the per-tick plans from the execution's wiring queries
-       (:meth:`Execution.dependency_order`, :meth:`Execution.input_source`,
-       :meth:`Execution.step_calls`, ...). It is called again whenever a manipulator
+    2. ``compile()`` builds the per-tick plans from the wiring queries of the
+       execution's graph (``ex.graph``: :meth:`~orchestration.graph.ExchangeGraph.dependency_order`,
+       :meth:`~orchestration.graph.ExchangeGraph.input_source`, ...) and its step calls
+       (:meth:`Execution.step_calls`). It is called again whenever a manipulator
        has changed what drives an input.
     3. ``initialize(t0)`` exchanges values inside initialization mode, so that every
        input has its first value before the first step.
@@ -197,7 +205,7 @@ class Algorithm:
             return op
         op.src, op.scale, op.shift = [], [], []
         for name in names:
-            src, factor, offset = ex.input_source(comp, name)
+            src, factor, offset = ex.graph.input_source(comp, name)
             op.src.append(src)
             op.scale.append(factor)
             op.shift.append(offset)
@@ -229,7 +237,7 @@ class Algorithm:
 
     def compile_init(self) -> None:
         """Initialization: every input set and every output read once, in dependency order."""
-        self.init_plan = self._batched([(kind, comp, var) for comp, kind, var in self.ex.dependency_order()])
+        self.init_plan = self._batched([(kind, comp, var) for comp, kind, var in self.ex.graph.dependency_order()])
 
     def initialize(self, t: float) -> None:
         # Twice, so that an output an FMU derives from its inputs without declaring it
@@ -310,7 +318,7 @@ class GaussSeidel(Algorithm):
         if period > MAX_PLANS:
             period = ex.period
         observed = [(every if period % every == 0 else 1, idx) for every, idx in observed]
-        consumers = ex.consumers()
+        consumers = ex.graph.consumers()
         self._ops: dict = {}
         self.period = period
         self.plans = []
@@ -348,7 +356,7 @@ class GaussSeidel(Algorithm):
         sets = [(c, v) for c in due for v in inputs_of(ex.infos[c]) if ex.infos[c][v].type in _CTYPE]
         gets = [(c, v) for c in due for v in outputs_of(ex.infos[c]) if (c, v) in needed]
         read_at = {ex.index[f"{c}.{v}"]: (c, v) for c, v in gets}
-        source = {s: read_at.get(ex.input_source(*s)[0]) for s in sets}
+        source = {s: read_at.get(ex.graph.input_source(*s)[0]) for s in sets}
         is_set = set(sets)
         needs = {g: [(g[0], i) for i in output_dependencies(ex.infos[g[0]], g[1]) if (g[0], i) in is_set]
                  for g in gets}
@@ -407,20 +415,20 @@ class Jacobi(Algorithm):
         n = ex.decimation
         observed = ex.observed()
         used = set(range(len(ex.index))) if any(idx is None for _, idx in observed) else \
-            set(ex.consumers()).union(*(idx for _, idx in observed))
+            set(ex.graph.consumers()).union(*(idx for _, idx in observed))
         self.plans = []
         for r in range(ex.period):
             due = {c for c in comps if r % n[c] == 0}
             ending = [c for c in comps if (r + 1) % n[c] == 0]
-            gets = [("get", c, v) for c in ending for v in ex.connected_outputs(c) if ex.index[f"{c}.{v}"] in used]
+            gets = [("get", c, v) for c in ending for v in ex.graph.connected_outputs(c) if ex.index[f"{c}.{v}"] in used]
             sets = []
             for d in comps:
                 for v in inputs_of(ex.infos[d]):
                     if ex.infos[d][v].type not in _CTYPE:
                         continue
-                    src = ex.source_component(d, v)
+                    src = ex.graph.source_component(d, v)
                     if src is None:
-                        if (d, v) in ex.ever_manipulated and (r + 1) % n[d] == 0:
+                        if (d, v) in ex.graph.ever_manipulated and (r + 1) % n[d] == 0:
                             sets.append(("set", d, v))
                     elif (r + 1) % math.lcm(n[src], n[d]) == 0:
                         sets.append(("set", d, v))
@@ -473,9 +481,10 @@ class Execution:
 
     The execution owns time (an integer tick count) and the instances; its
     ``algorithm`` (:class:`Algorithm`) steps them and exchanges values; its observers
-    (:class:`Observer`) only read, its manipulators (:class:`Manipulator`, e.g.
-    :class:`TimeEvents` from ``events``) only write, through :meth:`override`,
-    :meth:`bias` and :meth:`reset`. :meth:`run` frees every instance on every path
+    (:class:`Observer`) only read, through an :class:`~orchestration.graph.ObserverView`;
+    its manipulators (:class:`Manipulator`, e.g. :class:`TimeEvents` from ``events``)
+    only write, through its :class:`~orchestration.graph.ExchangeGraph` (``graph``:
+    ``override``, ``bias``, ``reset``), which also answers the algorithms' wiring queries. :meth:`run` frees every instance on every path
     (success, FMU failure, non-finite value, Ctrl-C).
 
     ``instantiate(component)`` and ``describe(fmu)`` make the instances and read their
@@ -503,13 +512,12 @@ class Execution:
         self.infos = {c.name: describe(c.fmu) for c in system.components}
         self.index = {name: i for i, name in enumerate(exchanged_outputs(system, describe))}
         self.values: list[float] = [0.0] * len(self.index)
-        self._driver = {(conn.dst): conn for conn in system.connections}
-        self._manip: dict[tuple[str, str], tuple[str, float]] = {}
-        self.ever_manipulated: set[tuple[str, str]] = set()
+        self.graph = ExchangeGraph(system, self.infos, self.index, self._start_value)
+        """What drives each input: the algorithms' wiring queries, the manipulators' writes."""
         self._ran = False
         self.manipulators = list(manipulators) + ([TimeEvents(events)] if events else [])
         for m in self.manipulators:
-            m.start(self)
+            m.start(self.graph)
         self._next_manip = min((m.next_time() for m in self.manipulators), default=math.inf)
         self.observers = list(observers)
         self.algorithm = ALGORITHMS[algorithm]() if isinstance(algorithm, str) else algorithm
@@ -544,63 +552,20 @@ class Execution:
                     f"multiples of each other"])
         return warnings
 
-    # -- the manipulators' interface ------------------------------------------------------------
-    def check_input(self, target: str, who: str = "a manipulator") -> tuple[str, str]:
-        """``(component, variable)`` of an input of the system, or an error naming ``who``."""
-        comp, _, var = target.partition(".")
-        v = self.infos.get(comp, {}).get(var)
-        if v is None or v.causality != "input":
-            raise OrchestrationError(f"{who}: {target} is not an input of the system")
-        return comp, var
-
-    def override(self, target: str, value: float) -> None:
-        """From now on the input takes ``value`` instead of what drives it."""
-        self._write(target, ("override", float(value)))
-
-    def bias(self, target: str, value: float) -> None:
-        """From now on ``value`` is added to what drives the input."""
-        self._write(target, ("bias", float(value)))
-
-    def reset(self, target: str) -> None:
-        """The input is driven by its connection (or start value) again."""
-        self._write(target, None)
-
-    def _write(self, target: str, action) -> None:
-        key = self.check_input(target)
-        self.ever_manipulated.add(key)
-        if action is None:
-            self._manip.pop(key, None)
-        else:
-            self._manip[key] = action
-        self._changed = True
-
+    # -- manipulators ------------------------------------------------------------------------------
     def manipulate(self, t: float) -> bool:
         """Let every manipulator due at ``t`` act; True if any input changed."""
         if t < self._next_manip - 1e-12:
             return False
-        self._changed = False
+        self.graph.changed = False
         for m in self.manipulators:
             while m.next_time() <= t + 1e-12:
                 before = m.next_time()
-                m.act(t, self)
+                m.act(t, self.graph)
                 if m.next_time() <= before:
                     raise OrchestrationError(f"manipulator {type(m).__name__} did not advance past t = {t:g} s")
         self._next_manip = min((m.next_time() for m in self.manipulators), default=math.inf)
-        return self._changed
-
-    # -- wiring queries used by the algorithms ------------------------------------------------
-    def input_source(self, comp: str, var: str) -> tuple[int | None, float, float]:
-        """(buffer index of the source or None, factor, offset) of an input, manipulators applied."""
-        conn = self._driver.get((comp, var))
-        manip = self._manip.get((comp, var))
-        if manip and manip[0] == "override":
-            return None, 1.0, manip[1]
-        bias = manip[1] if manip and manip[0] == "bias" else 0.0
-        if conn is None:
-            start = self.system.component(comp).parameters.get(var)
-            start = self._start_value(comp, var) if start is None else float(start)
-            return None, 1.0, start + bias
-        return self.index[conn.source], conn.factor, conn.offset + bias
+        return self.graph.changed
 
     def _start_value(self, comp: str, var: str) -> float:
         v = self.instances[comp].variables[var]
@@ -610,23 +575,6 @@ class Execution:
             return 1.0 if str(v.start).strip().lower() in ("true", "1") else 0.0
         return float(v.start)
 
-    def source_component(self, comp: str, var: str) -> str | None:
-        """The component driving an input through a connection, or None."""
-        conn = self._driver.get((comp, var))
-        return conn.src[0] if conn else None
-
-    def consumers(self) -> dict[int, list[str]]:
-        """Buffer index of an output -> the components whose inputs it drives (manipulators applied)."""
-        out: dict[int, list[str]] = {}
-        for c in self.system.components:
-            info = self.infos[c.name]
-            for v in inputs_of(info):
-                if info[v].type in _CTYPE:
-                    src = self.input_source(c.name, v)[0]
-                    if src is not None:
-                        out.setdefault(src, []).append(c.name)
-        return out
-
     def observed(self) -> list[tuple[int, set[int] | None]]:
         """(every, buffer indices of the signals it reads, or None for every output) of each observer."""
         out = []
@@ -634,48 +582,6 @@ class Execution:
             signals = getattr(ob, "signals", None)
             out.append((max(1, int(ob.every)),
                         None if signals is None else {self.index[s] for s in signals if s in self.index}))
-        return out
-
-    def connected_outputs(self, comp: str) -> list[str]:
-        """Outputs of a component that the master reads (every Real/Integer/Boolean output)."""
-        return [v for v in outputs_of(self.infos[comp]) if f"{comp}.{v}" in self.index]
-
-    def dependency_order(self) -> list[tuple[str, str, str]]:
-        """Every input (to set) and output (to read) as (component, kind, variable),
-        topologically sorted by the variable graph; ties keep one component together."""
-        graph = variable_graph(self.system, self.infos)
-        nodes = []
-        for c in self.system.components:
-            info = self.infos[c.name]
-            nodes += [f"{c.name}.{v}" for v in inputs_of(info) if info[v].type in _CTYPE]
-            nodes += [f"{c.name}.{v}" for v in outputs_of(info) if f"{c.name}.{v}" in self.index]
-        indeg = {n: 0 for n in nodes}
-        for src, dsts in graph.items():
-            for d in dsts:
-                if d in indeg and src in indeg:
-                    indeg[d] += 1
-        pos = {n: i for i, n in enumerate(nodes)}
-        ready = sorted((n for n in nodes if indeg[n] == 0), key=pos.get)
-        out = []
-        last_comp, last_kind = None, None
-        kind_of = {}
-        for c in self.system.components:
-            for name, v in self.infos[c.name].items():
-                kind_of[f"{c.name}.{name}"] = "set" if v.causality == "input" else "get"
-        while ready:
-            # prefer a node of the same component and kind as the previous one (batching)
-            pick = next((n for n in ready if n.split(".", 1)[0] == last_comp and kind_of[n] == last_kind),
-                        next((n for n in ready if n.split(".", 1)[0] == last_comp), ready[0]))
-            ready.remove(pick)
-            comp, var = pick.split(".", 1)
-            out.append((comp, kind_of[pick], var))
-            last_comp, last_kind = comp, kind_of[pick]
-            for d in graph.get(pick, ()):
-                if d in indeg:
-                    indeg[d] -= 1
-                    if indeg[d] == 0:
-                        ready.append(d)
-            ready.sort(key=pos.get)
         return out
 
     def step_calls(self, due: set[str]) -> list[tuple[str, object, object, float]]:
@@ -692,8 +598,8 @@ class Execution:
 
     def raise_fmu_error(self, comp: str, function: str, t: float, exc: BaseException):
         inst = self.instances.get(comp)
-        if inst is not None and getattr(exc, "status", None) == 4:
-            inst._fatal = True
+        if inst is not None and getattr(exc, "status", None) in (3, 4):
+            inst.mark_failed(exc.status)  # no fmi2Terminate after it, and after fmi2Fatal no call at all
         raise status_error(comp, function, t, exc, inst.log if inst else []) from None
 
     # -- life cycle ------------------------------------------------------------------------------
@@ -729,10 +635,11 @@ class Execution:
             alg.initialize(self.start_time)
             for c in self.system.components:
                 self.instances[c.name].exit_initialization(self.start_time)
+            view = ObserverView(self)
             for ob in self.observers:
-                ob.start(self)
+                ob.start(view)
             obs = [(ob, max(1, ob.every)) for ob in self.observers]
-            values = self.values
+            values = view.values  # read only
             h, start, n = self.base_step, self.start_time, self.n_ticks
             progress_every = max(1, min(n // 200, 1000))  # also how often a stop request is seen
             for k in range(n + 1):

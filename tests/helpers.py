@@ -89,8 +89,9 @@ class MockInstance:
         self.variables = {n: SimpleNamespace(name=n, type=spec[1], start=spec[2], valueReference=i)
                           for i, (n, spec) in enumerate(model.variables.items())}
         self.log = []
-        self._fatal = False
         self._freed = False
+        self.failed_with = None
+        """The status the execution reported this instance failed with (mark_failed)."""
         self.slave = SimpleNamespace(component=self.name, fmi2DoStep=self._do_step)
         for typ in ("Real", "Integer", "Boolean"):
             setattr(self.slave, f"fmi2Set{typ}", self._setter)
@@ -123,6 +124,9 @@ class MockInstance:
     def enter_initialization(self, time=None): ...
 
     def exit_initialization(self, time=None): ...
+
+    def mark_failed(self, status):
+        self.failed_with = status
 
     def free(self):
         self._freed = True

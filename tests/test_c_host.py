@@ -61,7 +61,7 @@ def _value(v) -> str:
 
 def _plan(system, dest: Path, record: list[str], every: int) -> str:
     """The plan of the C master: the orchestrator's components, start values, and its
-    Gauss-Seidel order of gets and sets (``Execution.dependency_order``)."""
+    Gauss-Seidel order of gets and sets (``ExchangeGraph.dependency_order``)."""
     ex = Execution(system)
     idx = {c.name: i for i, c in enumerate(system.components)}
     md = {c.name: {v.name: v for v in read_model_description(c.fmu).modelVariables} for c in system.components}
@@ -72,7 +72,7 @@ def _plan(system, dest: Path, record: list[str], every: int) -> str:
             lines.append(f"start {idx[c.name]} {v.type[0]} {v.valueReference} {_value(value)}")
     lines.append(f"slots {len(ex.index)}")
     drivers = {conn.dst: conn for conn in system.connections}
-    for comp, kind, var in ex.dependency_order():
+    for comp, kind, var in ex.graph.dependency_order():
         v = md[comp][var]
         head = f"op {kind} {idx[comp]} {v.type[0]} {v.valueReference}"
         if kind == "get":
