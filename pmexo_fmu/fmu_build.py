@@ -579,6 +579,8 @@ def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
                         zout.writestr(*_bytecode(item.filename, data, tmp))
                 zout.writestr("resources/pmexo_build.json", json.dumps({
                     "model": name, "version": __version__, "digest": digest,
+                    # the loader checks fmuGUID against it (a host may extract only resources/ and binaries/)
+                    "guid": re.search(rb'\bguid="([^"]*)"', md).group(1).decode(),
                     "linux64_loader": bool(loader),
                     "python": f"{sys.version_info.major}.{sys.version_info.minor}",
                     "python_range": [".".join(map(str, v)) for v in PYTHON_RANGE],

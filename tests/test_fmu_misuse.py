@@ -72,8 +72,9 @@ def test_a_nan_step_on_the_reference_is_refused():
 
 
 def test_an_unknown_value_reference_is_a_logged_fault_not_a_fatal(fmu_dir):
-    """Through fmpy: a get/set with a value reference the FMU does not have logs an error
-    and the next step discards, where pythonfmu alone would go fatal."""
+    """Through fmpy: a get/set with a value reference the FMU does not have is fmi2Error from
+    the call itself, with a logged message, and the next step discards; where pythonfmu alone
+    would go fatal, the instance can still be terminated and freed."""
     path = str(fmu_dir / "KneeLoad.fmu")
     md = read_model_description(path)
     s = FMU2Slave(guid=md.guid, unzipDirectory=unzipped(path), modelIdentifier="KneeLoad", instanceName="k")
@@ -84,10 +85,12 @@ def test_an_unknown_value_reference_is_a_logged_fault_not_a_fatal(fmu_dir):
         s.enterInitializationMode()
         s.exitInitializationMode()
         bad = max(v.valueReference for v in md.modelVariables) + 100
-        assert math.isnan(s.getReal([bad])[0])
-        s.setReal([bad], [1.0])
         from fmpy.fmi1 import FMICallException
 
+        for call in (lambda: s.getReal([bad]), lambda: s.setReal([bad], [1.0])):
+            with pytest.raises(FMICallException) as info:
+                call()
+            assert info.value.status == 3  # error, at the call
         with pytest.raises(FMICallException) as info:
             s.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
         assert info.value.status == 2  # discard, not fatal: the instance can still be terminated

@@ -213,10 +213,12 @@ def test_all_fmus_coexist_in_one_process(fmu_dir):
 ])
 def test_bad_input_through_fmi_is_a_discard_with_a_message(fmu_dir, fmu, values, expected):
     with FmuInstance(str(fmu_dir / f"{fmu}.fmu"), "probe") as inst:
+        fixed = {k: v for k, v in values.items() if inst.variables[k].causality == "parameter"}
+        inst.set(fixed)  # parameters before initialization ends (after it, a misuse: fmi2Error)
         inst.setup(0.0)
         inst.enter_initialization()
         inst.exit_initialization()
-        inst.set(values)  # setReal itself succeeds: the host is not crashed
+        inst.set({k: v for k, v in values.items() if k not in fixed})  # setReal itself succeeds: the host is not crashed
         with pytest.raises(CosimError) as info:
             inst.step(0.0, 1e-3)
         assert info.value.status == "discard"

@@ -60,21 +60,27 @@ from .ports import Port, PortRegistry, fmt_time  # noqa: F401  (the FMU classes 
 def _hand_to_loader(slave: "PmexoSlave") -> None:
     """Hand a slave under construction to the FMU's loader, if its binary is one (the
     Linux library ``pmexo build`` compiles, already loaded by the host that is
-    instantiating this FMU): the loader then takes fmi2SetReal, fmi2GetReal and
-    fmi2DoStep straight to this slave's methods instead of through pythonfmu's generic
-    call machinery. The loader takes the slave only while it is instantiating (or
-    resetting) an instance on this thread; anything else (pythonfmu's library alone,
-    another platform, a slave made outside an FMU) leaves every call on pythonfmu's path."""
+    instantiating this FMU). The slave then reports a misused call through the loader's
+    ``pmexo_fmi_status``, which makes the call itself return fmi2Error; and the loader
+    takes fmi2SetReal, fmi2GetReal and fmi2DoStep straight to this slave's methods instead
+    of through pythonfmu's generic call machinery (if ``PMEXO_FAST_PATHS`` keeps
+    ``loader``). The loader takes the slave only while it is instantiating (or resetting)
+    an instance on this thread; anything else (pythonfmu's library alone, another
+    platform, a slave made outside an FMU) leaves every call on pythonfmu's path."""
     resources = slave.resources
     if not (resources and sys.platform.startswith("linux")):
         return
-    library = os.path.join(os.path.dirname(os.path.abspath(resources)), "binaries", "linux64",
+    # realpath: the loader may hand pythonfmu the folder as /proc/self/fd/N (a name it would mangle)
+    library = os.path.join(os.path.dirname(os.path.realpath(resources)), "binaries", "linux64",
                            type(slave).__name__ + ".so")
     try:
         loaded = ctypes.PyDLL(library, mode=os.RTLD_NOW | os.RTLD_NOLOAD)  # only the copy the host runs
     except OSError:
         return
     try:
+        status = loaded.pmexo_fmi_status
+        status.argtypes, status.restype = [ctypes.c_int], None
+        slave._status_hook = status  # the host holds the library as long as the instance lives
         register = loaded.pmexo_fmi_register
         register.argtypes, register.restype = [ctypes.py_object], None
         register(slave)
@@ -82,7 +88,6 @@ def _hand_to_loader(slave: "PmexoSlave") -> None:
         pass
     finally:
         _ctypes.dlclose(loaded._handle)  # the reference the lookup took
-
 
 
 class PmexoSlave(ExchangePlans, FmiState, PortRegistry, Fmi2Slave):

@@ -188,8 +188,9 @@ class ExchangePlans:
             if var is None or not isinstance(var, typ) or (setting and not settable):
                 what = ("no variable" if var is None else f"variable {var.name!r} is not {kind}"
                         if not isinstance(var, typ) else f"{var.name!r} is an {var.causality.name}: it cannot be set")
-                self._fault("value_reference", f"fmi2Get/Set{kind} with value reference {vr}: {what} "
-                                               f"(at t = {fmt_time(self.time)} s)")
+                message = f"fmi2Get/Set{kind} with value reference {vr}: {what}"
+                self._fault("value_reference", f"{message} (at t = {fmt_time(self.time)} s)")
+                self._refuse_call()
                 return False
         return True
 

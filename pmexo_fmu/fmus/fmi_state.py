@@ -40,6 +40,18 @@ class FmiState:
         self.stepped = False
         """True once a step has succeeded: the states no longer follow their start parameters."""
 
+    _status_hook = None
+    """The loader's ``pmexo_fmi_status`` (set by ``_hand_to_loader``), or None without the loader."""
+
+    def _refuse_call(self, message: str | None = None) -> None:
+        """A misused FMI call (FMI 2.0 says fmi2Error): logged (unless ``message`` is None: a
+        fault said it already), and through the loader the call itself returns fmi2Error
+        (pythonfmu's library alone can only answer fmi2OK)."""
+        if message is not None:
+            self._log(Fmi2Status.error, message)
+        if self._status_hook is not None:
+            self._status_hook(3)
+
     def _log(self, status: Fmi2Status, message: str) -> None:
         self.log(f"{type(self).__name__} '{self.instance_name}': {message}", status)
 
@@ -80,17 +92,38 @@ class FmiState:
             self._fault("parameters", f"invalid parameters: {exc}")
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.time = float(start_time)
+        if self._mode != "instantiated":
+            return self._refuse_call(f"fmi2SetupExperiment in {self._mode} mode: it comes before "
+                                     "fmi2EnterInitializationMode (call ignored)")
+        start = float(start_time)
+        if not math.isfinite(start):
+            return self._refuse_call(f"fmi2SetupExperiment: start time {start_time!r} s is not finite (call ignored)")
+        if stop_time is not None and not (float(stop_time) >= start and math.isfinite(stop_time)):
+            return self._refuse_call(f"fmi2SetupExperiment: stop time {stop_time!r} s is not a finite time at or "
+                                     f"after the start time {start_time!r} s (call ignored)")
+        if tolerance is not None and not (float(tolerance) >= 0.0 and math.isfinite(tolerance)):
+            return self._refuse_call(f"fmi2SetupExperiment: tolerance {tolerance!r} is not a finite number >= 0 "
+                                     "(call ignored)")
+        self.time = start
 
     def enter_initialization_mode(self):
+        if self._mode != "instantiated":
+            what = "twice" if self._mode == "initialization" else f"in {self._mode} mode"
+            return self._refuse_call(f"fmi2EnterInitializationMode called {what}: it is allowed once, after "
+                                     "fmi2Instantiate (call ignored)")
         self._mode = "initialization"
 
     def exit_initialization_mode(self):
+        if self._mode != "initialization":
+            what = "without fmi2EnterInitializationMode" if self._mode == "instantiated" else f"in {self._mode} mode"
+            return self._refuse_call(f"fmi2ExitInitializationMode called {what} (call ignored)")
         self._mode = "stepping"
         self._configure_safely()
         self._dirty = True
 
     def terminate(self):
+        if self._mode == "terminated":
+            return self._refuse_call("fmi2Terminate called twice (call ignored)")
         self._mode = "terminated"
 
     def _misuse(self, current_time, step_size) -> str | None:
@@ -113,7 +146,7 @@ class FmiState:
                     and abs(current_time - now) <= 1e-9 * (now if now > 1.0 else -now if now < -1.0 else 1.0)):
                 misuse = self._misuse(current_time, step_size)  # the full check, which says what is wrong
                 if misuse:
-                    self._log(Fmi2Status.error, misuse + ": step refused")
+                    self._refuse_call(misuse + ": step refused")
                     return False
             if self._dirty and (self.OUTPUTS_BEFORE_STEP or not self._configured or "outputs" in self._faults):
                 self._refresh()

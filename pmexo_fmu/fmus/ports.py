@@ -155,6 +155,7 @@ class PortRegistry:
                 if self._mode in ("stepping", "terminated"):
                     self._fault(p.name, f"parameter {p.name} is fixed: it can be set before initialization ends, "
                                         f"not at t = {fmt_time(self.time)} s (value {value!r} ignored)")
+                    self._refuse_call()
                     return
                 if p.type == "Real":
                     value = float(value)

@@ -5,7 +5,11 @@
  * libpython with global symbols, as Python hosts (fmpy, libcosimpy) do. A C host
  * (a simulation tool, a test bench) that dlopens the FMU gets "undefined symbol".
  *
- * This loader exports the FMI 2.0 functions. At the first fmi2Instantiate it
+ * This loader exports the FMI 2.0 functions. Each fmi2Instantiate first checks what it is
+ * given: a co-simulation fmuType, fmuResourceLocation as a file URI (percent-decoded; a
+ * folder pythonfmu's library would mangle is handed to it as /proc/self/fd/N), and the GUID
+ * the build wrote into resources/pmexo_build.json; anything else is refused with NULL and a logged
+ * message (docs/using-fmus.md). At the first fmi2Instantiate it
  *   1. uses the Python already in the process if there is one (refusing, with a
  *      message, a version outside PMEXO_PY_MIN..PMEXO_PY_MAX), or else loads a shared
  *      libpython with global symbols: the version the FMU was built with, else each other
@@ -38,12 +42,24 @@
  * every call. The loader hands the host its own instance record, which holds
  * pythonfmu's instance.
  *
+ * Misuse. A pmexo slave that detects a misused call (an output set, an unknown value
+ * reference, a call out of the FMI state machine) calls pmexo_fmi_status during that call,
+ * and the call returns fmi2Error (pythonfmu's library answers fmi2OK or fmi2Fatal only). The
+ * functions of capabilities the model description does not claim return fmi2Error.
+ *
+ * Threads. The libraries and Python's functions are looked up once, under a lock; what a
+ * call passes between the loader and a slave is thread-local. One instance is called from
+ * one thread at a time, as FMI requires; different instances from any threads.
+ *
  * Built by `pmexo build` with the machine's C compiler:
  *   cc -shared -fPIC -O2 -fvisibility=hidden -DPMEXO_PY_VERSION='"3.11"' -DPMEXO_PY_MIN=8
  *      -DPMEXO_PY_MAX=13 -DPMEXO_LIBPYTHON='"/prefix/lib/libpython3.11.so.1.0"' loader.c -ldl -lpthread
  */
 #define _GNU_SOURCE
+#include <ctype.h>
 #include <dlfcn.h>
+#include <errno.h>
+#include <fcntl.h>
 #include <limits.h>
 #include <pthread.h>
 #include <stdarg.h>
@@ -51,6 +67,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <sys/stat.h>
 #include <unistd.h>
 #include <wchar.h>
@@ -154,6 +171,7 @@ typedef struct {
     double last_successful_time;
     int terminated;
     int direct_allowed;                  /* PMEXO_FAST_PATHS keeps the direct step calls */
+    int resources_fd;                    /* the resources folder held open for pythonfmu, or -1 */
 } Instance;
 
 #define REAL(c) (((Instance *)(c))->real)
@@ -161,6 +179,24 @@ typedef struct {
 /* Set by pmexo_fmi_register while this thread instantiates or resets an instance. */
 static __thread int registering, registrations;
 static __thread PyObject *registered;
+
+/* The status a slave asked for during the current call on this thread (pmexo_fmi_status):
+ * a misuse the slave detects (an output set, an unknown value reference, a call out of
+ * the FMI state machine) is fmi2Error from the call itself. pythonfmu's library can only
+ * answer fmi2OK or, on an exception, fmi2Fatal. */
+static __thread int call_status;
+
+/* Called from Python by a pmexo slave (through ctypes, with the GIL held) during an FMI
+ * call: that call returns at least `status`. */
+EXPORT void pmexo_fmi_status(int status) {
+    if (status > call_status) call_status = status;
+}
+
+static fmi2Status at_least(fmi2Status status) {
+    int asked = call_status;
+    call_status = 0;
+    return status < asked ? asked : status;
+}
 
 /* -- the forwarded functions: a pointer each, resolved once the real library is loaded -- */
 #define FMI2_PLAIN_FUNCTIONS(X)                                                                                    \
@@ -182,27 +218,32 @@ static __thread PyObject *registered;
       (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]), (c, vr, n, v))            \
     X(fmi2Status, fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]), \
       (c, vr, n, v))                                                                                               \
-    X(fmi2Status, fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))                                     \
-    X(fmi2Status, fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))                                      \
-    X(fmi2Status, fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))                                    \
-    X(fmi2Status, fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n), (c, s, n))             \
-    X(fmi2Status, fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n), (c, s, b, n))  \
-    X(fmi2Status, fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s),       \
-      (c, b, n, s))                                                                                                \
-    X(fmi2Status, fmi2GetDirectionalDerivative,                                                                    \
-      (fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[], size_t nz,          \
-       const fmi2Real dz[], fmi2Real du[]),                                                                        \
-      (c, u, nu, z, nz, dz, du))                                                                                   \
-    X(fmi2Status, fmi2SetRealInputDerivatives,                                                                     \
-      (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], const fmi2Real v[]),       \
-      (c, vr, n, o, v))                                                                                            \
-    X(fmi2Status, fmi2GetRealOutputDerivatives,                                                                    \
-      (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], fmi2Real v[]),             \
-      (c, vr, n, o, v))                                                                                            \
-    X(fmi2Status, fmi2CancelStep, (fmi2Component c), (c))                                                          \
     X(fmi2Status, fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (c, k, v))              \
     X(fmi2Status, fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (c, k, v))      \
     X(fmi2Status, fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (c, k, v))
+
+/* The functions of capabilities the model description does not claim (canGetAndSetFMUstate,
+ * canSerializeFMUstate, providesDirectionalDerivative, canInterpolateInputs,
+ * maxOutputDerivativeOrder, canRunAsynchronuously are all false or 0): refused with fmi2Error
+ * and a message, never passed to pythonfmu. */
+#define FMI2_UNCLAIMED_FUNCTIONS(X)                                                                                \
+    X(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), "canGetAndSetFMUstate")                                 \
+    X(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), "canGetAndSetFMUstate")                                  \
+    X(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), "canGetAndSetFMUstate")                                \
+    X(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n), "canSerializeFMUstate")            \
+    X(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n), "canSerializeFMUstate")    \
+    X(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s),                   \
+      "canSerializeFMUstate")                                                                                      \
+    X(fmi2GetDirectionalDerivative,                                                                                \
+      (fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[], size_t nz,          \
+       const fmi2Real dz[], fmi2Real du[]), "providesDirectionalDerivative")                                       \
+    X(fmi2SetRealInputDerivatives,                                                                                 \
+      (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], const fmi2Real v[]),       \
+      "canInterpolateInputs")                                                                                      \
+    X(fmi2GetRealOutputDerivatives,                                                                                \
+      (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], fmi2Real v[]),             \
+      "maxOutputDerivativeOrder")                                                                                  \
+    X(fmi2CancelStep, (fmi2Component c), "canRunAsynchronuously")
 
 /* The functions the loader takes part in (below). */
 #define FMI2_OWN_FUNCTIONS(X)                                                                                     \
@@ -234,12 +275,36 @@ static fmi2FreeInstance_fn real_fmi2FreeInstance;
     static ret forward_##name params { \
         if (!real_##name || !c) return fmi2Error; \
         c = REAL(c); \
-        return real_##name args; \
+        call_status = 0; \
+        return at_least(real_##name args); \
     }
 FMI2_FUNCTIONS(FORWARD)
 #define EXPORTED(ret, name, params, args) \
     EXPORT ret name params { return forward_##name args; }
 FMI2_PLAIN_FUNCTIONS(EXPORTED)
+
+/* An error of an instance, through the host's logger (whether or not logging is on: FMI
+ * reports errors to the logger always). */
+static void log_error(const fmi2CallbackFunctions *functions, const char *name, const char *fmt, ...) {
+    char text[2048];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    if (functions && functions->logger)
+        functions->logger(functions->componentEnvironment, name ? name : "", fmi2Error, "logStatusError", "%s", text);
+    else
+        fprintf(stderr, "%s: %s\n", name && *name ? name : "FMU", text);
+}
+
+#define UNCLAIMED(fn, params, capability) \
+    EXPORT fmi2Status fn params { \
+        if (c) \
+            log_error(((Instance *)c)->functions, ((Instance *)c)->name, \
+                      #fn " is not supported: the model description has " capability " false (or 0)"); \
+        return fmi2Error; \
+    }
+FMI2_UNCLAIMED_FUNCTIONS(UNCLAIMED)
 
 EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
 EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
@@ -407,8 +472,16 @@ static int load_real(char *why, size_t size, char *taken, size_t taken_size, int
     FMI2_FUNCTIONS(RESOLVE)
     real_fmi2Instantiate = (fmi2Instantiate_fn)dlsym(h, "fmi2Instantiate");
     real_fmi2FreeInstance = (fmi2FreeInstance_fn)dlsym(h, "fmi2FreeInstance");
-    if (!real_fmi2Instantiate || !real_fmi2FreeInstance || !real_fmi2DoStep) {
-        snprintf(why, size, "%s does not export the FMI 2.0 functions", path);
+    /* Every function this loader forwards, checked now: none is found missing mid-run. */
+    char missing[2048] = "";
+#define CHECK(ret, name, params, args) if (!real_##name) append(missing, sizeof missing, " " #name);
+    FMI2_FUNCTIONS(CHECK)
+#undef CHECK
+    if (!real_fmi2Instantiate) append(missing, sizeof missing, " fmi2Instantiate");
+    if (!real_fmi2FreeInstance) append(missing, sizeof missing, " fmi2FreeInstance");
+    if (missing[0]) {
+        snprintf(why, size, "%s does not export the FMI 2.0 functions this FMU forwards to it; missing:%s", path,
+                 missing);
         return -1;
     }
     /* pythonfmu 0.7.0 ends its interpreter state in a library destructor that runs at
@@ -420,6 +493,7 @@ static int load_real(char *why, size_t size, char *taken, size_t taken_size, int
      * lives in is never unloaded, and the interpreter still ends at exit, as before. */
     void (*finalize)(void) = (void (*)(void))dlsym(h, "finalizePythonInterpreter");
     if (finalize) __cxa_atexit((void (*)(void *))finalize, NULL, NULL);
+    find_python_api(); /* once, under the load lock: py and py_state are only read after this */
     real_library = h;
     return 0;
 }
@@ -572,10 +646,11 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], si
             values = NULL;
         }
     }
+    call_status = 0;
     if (values) r = py.CallFunctionObjArgs(in->set_real, refs, values, NULL);
     py.DecRef(refs);
     py.DecRef(values);
-    fmi2Status status = r ? fmi2OK : raised(in, "[setReal] PyObject_CallMethod");
+    fmi2Status status = at_least(r ? fmi2OK : raised(in, "[setReal] PyObject_CallMethod"));
     py.DecRef(r);
     report_queued(in);
     py.GILState_Release(g);
@@ -586,6 +661,7 @@ EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], si
     Instance *in = (Instance *)c;
     if (!in || !in->slave) return forward_fmi2GetReal(c, vr, n, v);
     int g = py.GILState_Ensure();
+    call_status = 0;
     PyObject *refs = reference_list(vr, n), *r = refs ? py.CallFunctionObjArgs(in->get_real, refs, NULL) : NULL;
     py.DecRef(refs);
     const char *failed = r ? NULL : "[getReal] PyObject_CallMethod";
@@ -597,7 +673,7 @@ EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], si
         v[i] = x;
     }
     py.DecRef(r);
-    fmi2Status status = failed ? raised(in, failed) : fmi2OK;
+    fmi2Status status = at_least(failed ? raised(in, failed) : fmi2OK);
     report_queued(in);
     py.GILState_Release(g);
     return status;
@@ -612,12 +688,13 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
     else {
         int g = py.GILState_Ensure();
         PyObject *pt = py.Float_FromDouble(t), *ph = py.Float_FromDouble(h);
+        call_status = 0;
         PyObject *r = pt && ph ? py.CallFunctionObjArgs(in->do_step, pt, ph, NULL) : NULL;
         py.DecRef(pt);
         py.DecRef(ph);
         int ok = r ? py.IsTrue(r) : -1;
         py.DecRef(r);
-        status = ok < 0 ? raised(in, "[doStep] PyObject_CallMethod") : ok ? fmi2OK : fmi2Discard;
+        status = at_least(ok < 0 ? raised(in, "[doStep] PyObject_CallMethod") : ok ? fmi2OK : fmi2Discard);
         report_queued(in);
         py.GILState_Release(g);
     }
@@ -666,13 +743,163 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c) {
     return status;
 }
 
+/* -- what fmi2Instantiate checks before it loads anything -------------------------- */
+
+static int hex_digit(int ch) {
+    return ch >= '0' && ch <= '9' ? ch - '0' : ch >= 'a' && ch <= 'f' ? ch - 'a' + 10
+         : ch >= 'A' && ch <= 'F' ? ch - 'A' + 10 : -1;
+}
+
+/* fmuResourceLocation (RFC 3986 file URI: file:///p, file://localhost/p or file:/p, %XX
+ * escapes decoded, every other character taken as it is) as the path of a folder: 0, or
+ * -1 with `why`. Any byte a Linux file name allows comes through, escaped or not, except
+ * NUL, which no path can hold. */
+static int resource_folder(const char *uri, char *path, size_t size, char *why, size_t why_size) {
+    if (!uri) {
+        snprintf(why, why_size, "fmuResourceLocation is NULL: give the FMU's resources folder as a file URI "
+                 "(file:///path/to/unzipped/resources)");
+        return -1;
+    }
+    if (strncasecmp(uri, "file:", 5) != 0) {
+        snprintf(why, why_size, "fmuResourceLocation '%.512s' is not a file URI (file:///path/to/resources)", uri);
+        return -1;
+    }
+    const char *p = uri + 5;
+    if (p[0] == '/' && p[1] == '/') { /* an authority: empty or localhost */
+        const char *host = p + 2, *end = strchr(host, '/');
+        size_t n = end ? (size_t)(end - host) : strlen(host);
+        if (!end || (n && !(n == 9 && strncasecmp(host, "localhost", 9) == 0))) {
+            snprintf(why, why_size, "fmuResourceLocation '%.512s' %s", uri,
+                     end ? "names another host: the resources must be a local folder" : "has no path");
+            return -1;
+        }
+        p = end;
+    }
+    if (*p != '/') {
+        snprintf(why, why_size, "fmuResourceLocation '%.512s' is not an absolute file URI (file:///...)", uri);
+        return -1;
+    }
+    size_t o = 0;
+    for (; *p; p++) {
+        int ch = (unsigned char)*p;
+        if (ch == '%') {
+            int hi = hex_digit(p[1]), lo = hi < 0 ? -1 : hex_digit(p[2]);
+            if (lo < 0 || hi * 16 + lo == 0) {
+                snprintf(why, why_size, "fmuResourceLocation '%.512s' is malformed: '%%' at offset %d %s", uri,
+                         (int)(p - uri), lo < 0 ? "is not followed by two hexadecimal digits (write %25 for '%')"
+                                                : "encodes a NUL byte, which no path can hold");
+                return -1;
+            }
+            ch = hi * 16 + lo;
+            p += 2;
+        }
+        if (o + 1 >= size) {
+            snprintf(why, why_size, "fmuResourceLocation '%.512s' is longer than a path can be", uri);
+            return -1;
+        }
+        path[o++] = (char)ch;
+    }
+    path[o] = '\0';
+    struct stat st;
+    if (stat(path, &st) != 0 || !S_ISDIR(st.st_mode)) {
+        snprintf(why, why_size, "fmuResourceLocation '%.512s' is not a folder (%.512s): %s", uri, path,
+                 stat(path, &st) != 0 ? strerror(errno) : "not a directory");
+        return -1;
+    }
+    return 0;
+}
+
+/* Whether pythonfmu's library takes `path` as it is: it replaces every "%20" of the
+ * location with a space, strips the first "file://" and makes a Python str of it (UTF-8). */
+static int pythonfmu_takes(const char *path) {
+    if (strstr(path, "%20") || strstr(path, "file://")) return 0;
+    for (const unsigned char *p = (const unsigned char *)path; *p;) { /* well-formed UTF-8 */
+        int n = *p < 0x80 ? 0 : (*p & 0xE0) == 0xC0 && *p >= 0xC2 ? 1 : (*p & 0xF0) == 0xE0 ? 2
+              : (*p & 0xF8) == 0xF0 && *p <= 0xF4 ? 3 : -1;
+        if (n < 0) return 0;
+        for (int i = 1; i <= n; i++)
+            if ((p[i] & 0xC0) != 0x80) return 0;
+        p += n + 1;
+    }
+    return 1;
+}
+
+/* The FMU's GUID, as the build wrote it into resources/pmexo_build.json (a host may extract
+ * only resources/ and binaries/, as fmpy's simulate_fmu does): 0, or -1 with `why`. */
+static int model_guid(const char *resources, char *guid, size_t size, char *why, size_t why_size) {
+    char file[PATH_MAX + 32], text[8192];
+    snprintf(file, sizeof file, "%s/pmexo_build.json", resources);
+    FILE *f = fopen(file, "rb");
+    int error = errno;
+    size_t len = f ? fread(text, 1, sizeof text - 1, f) : 0;
+    if (f) fclose(f);
+    text[len] = '\0';
+    const char *p = strstr(text, "\"guid\"");
+    if (p) {
+        p += 6;
+        while (isspace((unsigned char)*p)) p++;
+        if (*p++ == ':') {
+            while (isspace((unsigned char)*p)) p++;
+            const char *close = *p == '"' ? strchr(p + 1, '"') : NULL;
+            if (close && (size_t)(close - p - 1) < size) {
+                memcpy(guid, p + 1, (size_t)(close - p - 1));
+                guid[close - p - 1] = '\0';
+                return 0;
+            }
+        }
+    }
+    snprintf(why, why_size, "cannot read this FMU's GUID from %.1024s (in the resources folder fmuResourceLocation "
+             "names): %s", file, f ? "no \"guid\"" : strerror(error));
+    return -1;
+}
+
+/* Everything fmi2Instantiate can refuse before it loads Python: the kind, the resources
+ * folder and the GUID. 0 with the location to hand pythonfmu in `location` (and `*fd` the
+ * folder held open when pythonfmu must reach it by /proc/self/fd), or -1 with `why`. */
+static int check_instantiation(fmi2Type type, fmi2String guid, fmi2String resources, char *location, size_t size,
+                               int *fd, char *why, size_t why_size) {
+    char path[PATH_MAX], own[256];
+    *fd = -1;
+    if (type != 1) { /* fmi2CoSimulation */
+        snprintf(why, why_size, "fmi2Instantiate as fmuType %d (%s): this FMU is for co-simulation only "
+                 "(fmi2CoSimulation, 1)", type, type == 0 ? "model exchange" : "unknown");
+        return -1;
+    }
+    if (resource_folder(resources, path, sizeof path, why, why_size)) return -1;
+    if (model_guid(path, own, sizeof own, why, why_size)) return -1;
+    if (!guid || strcmp(guid, own) != 0) {
+        snprintf(why, why_size, "fmuGUID '%.256s' is not this FMU's GUID '%s' (its modelDescription.xml): "
+                 "the host loaded another FMU's binary, or another version's", guid ? guid : "(NULL)", own);
+        return -1;
+    }
+    if (pythonfmu_takes(path)) {
+        snprintf(location, size, "file://%s", path);
+        return 0;
+    }
+    *fd = open(path, O_PATH | O_DIRECTORY | O_CLOEXEC);
+    if (*fd < 0) {
+        snprintf(why, why_size, "cannot open the resources folder %.1024s: %s", path, strerror(errno));
+        return -1;
+    }
+    snprintf(location, size, "file:///proc/self/fd/%d", *fd);
+    return 0;
+}
+
 /* -- instances ------------------------------------------------------------------------ */
+
+static void refuse(const fmi2CallbackFunctions *functions, fmi2String instanceName, const char *why) {
+    log_error(functions, instanceName, "%s", why);
+}
 
 EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi2String guid,
                                      fmi2String resources, const fmi2CallbackFunctions *functions,
                                      fmi2Boolean visible, fmi2Boolean loggingOn) {
-    char why[16384] = "", taken[PATH_MAX + 160] = "";
-    int other = 0;
+    char why[16384] = "", taken[PATH_MAX + 160] = "", location[PATH_MAX + 32];
+    int other = 0, fd = -1;
+    if (check_instantiation(type, guid, resources, location, sizeof location, &fd, why, sizeof why)) {
+        refuse(functions, instanceName, why);
+        return NULL;
+    }
     pthread_mutex_lock(&load_lock);
     int failed = load_real(why, sizeof why, taken, sizeof taken, &other);
     pthread_mutex_unlock(&load_lock);
@@ -681,25 +908,20 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi
     if (!failed && taken[0] && functions && functions->logger && (other || loggingOn))
         functions->logger(functions->componentEnvironment, instanceName ? instanceName : "",
                           other ? fmi2Warning : fmi2OK, other ? "logStatusWarning" : "logAll", "%s", taken);
-    if (failed) {
-        if (functions && functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName ? instanceName : "", fmi2Error,
-                              "logStatusError", "%s", why);
-        else
-            fprintf(stderr, "%s: %s\n", instanceName ? instanceName : "FMU", why);
-        return NULL;
-    }
-    Instance *in = calloc(1, sizeof *in);
-    char *name = strdup(instanceName ? instanceName : "");
-    if (!in || !name) {
+    Instance *in = failed ? NULL : calloc(1, sizeof *in);
+    char *name = in ? strdup(instanceName ? instanceName : "") : NULL;
+    if (!name) {
+        refuse(functions, instanceName, failed ? why : "out of memory");
+        if (fd >= 0) close(fd);
         free(in);
-        free(name);
         return NULL;
     }
     registering = direct;
     registrations = 0;
-    in->real = real_fmi2Instantiate(instanceName, type, guid, resources, functions, visible, loggingOn);
+    call_status = 0;
+    in->real = real_fmi2Instantiate(instanceName, type, guid, location, functions, visible, loggingOn);
     registering = 0;
+    call_status = 0;
     if (!in->real) {
         if (registered) { /* constructed, then failed: let the slave go */
             int g = py.GILState_Ensure();
@@ -708,6 +930,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi
             py.GILState_Release(g);
         }
         registrations = 0;
+        if (fd >= 0) close(fd);
         free(name);
         free(in);
         return NULL;
@@ -715,6 +938,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi
     in->functions = functions;
     in->name = name;
     in->direct_allowed = direct;
+    in->resources_fd = fd;
     in->logging = loggingOn != 0;
     in->last_successful_time = 0.0 / 0.0; /* NaN until a step succeeds, as pythonfmu has it */
     if (py_state > 0) adopt_slave(in);
@@ -730,6 +954,7 @@ EXPORT void fmi2FreeInstance(fmi2Component c) {
         py.GILState_Release(g);
     }
     if (real_fmi2FreeInstance) real_fmi2FreeInstance(in->real);
+    if (in->resources_fd >= 0) close(in->resources_fd);
     free(in->name);
     free(in);
 }
