@@ -170,7 +170,7 @@ class SampledSlave(PmexoSlave):
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         super().setup_experiment(start_time, stop_time, tolerance)
-        self._start = self._next_sample = float(start_time)
+        self._start = self._next_sample = self.time  # the start time, unless the call was refused
 
     def sample_period(self) -> float:
         raise NotImplementedError
