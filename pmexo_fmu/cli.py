@@ -33,6 +33,8 @@ INTEGRATORS = ("rk4", "solve_ivp")
 """pmexo_fmu.monolithic.INTEGRATORS"""
 USER_ERRORS = (PmexoError, OrchestrationError)
 """pmexo_fmu.runner.USER_ERRORS"""
+MAX_RUNS = 10_000
+"""pmexo_fmu.sweep.MAX_RUNS"""
 
 
 def _parse_sets(items: list[str]) -> dict[str, str]:
@@ -41,7 +43,10 @@ def _parse_sets(items: list[str]) -> dict[str, str]:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise PmexoError(f"--set expects KEY=VALUE, got {item!r}")
-        out[key.strip()] = value.strip()
+        key = key.strip()
+        if key in out:
+            raise PmexoError(f"--set {key} is given twice ({out[key]!r}, then {value.strip()!r}): give it once")
+        out[key] = value.strip()
     return out
 
 
@@ -52,6 +57,16 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
     if not (v > 0.0 and math.isfinite(v)):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return v
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
     return v
 
 
@@ -247,6 +262,8 @@ def parser() -> argparse.ArgumentParser:
     cv.add_argument("--algorithm", choices=tuple(ALGORITHMS), default="gauss-seidel",
                     help="exchange of the co-simulation under study (gauss-seidel)")
     _add_fmu_dir(cv)
+    cv.add_argument("--overwrite", action="store_true",
+                    help="replace the results of another configuration that the output folder holds")
 
     xc = add("crosscheck", help="run a scenario's exported SSP in libcosim and in this master; compare "
                                 "(needs the [crosscheck] extra)")
@@ -254,6 +271,8 @@ def parser() -> argparse.ArgumentParser:
     xc.add_argument("--out", help="output directory (default: results/crosscheck-SCENARIO)")
     _add_scenario_args(xc)
     _add_fmu_dir(xc)
+    xc.add_argument("--overwrite", action="store_true",
+                    help="replace the results of another configuration that the output folder holds")
 
     sw = add("sweep", help="run a scenario over the cartesian product of parameter values")
     sw.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
@@ -263,11 +282,17 @@ def parser() -> argparse.ArgumentParser:
     _add_scenario_args(sw)
     _add_batch_args(sw)
     sw.add_argument("--engine", choices=ENGINES, default="cosim", help="engine of every run (cosim)")
+    sw.add_argument("--max-runs", type=_positive_int, default=MAX_RUNS, metavar="N",
+                    help=f"the most runs the grid may make ({MAX_RUNS}); a larger grid is refused before anything "
+                         "runs")
     sw.add_argument("--keep-series", action="store_true",
                     help="also keep each run's time series, as runs/NAME/results.csv with columns.json")
+    sw.add_argument("--overwrite", action="store_true",
+                    help="replace the results of another configuration that the output folder holds")
 
     rp = add("reproduce", help="run the paper's experiments (Fig 3-5): figures, report, trends")
-    rp.add_argument("--out", default=os.path.join("results", "reproduce"), help="output directory (results/reproduce)")
+    rp.add_argument("--out", help="output directory (default: results/reproduce, followed by the --only prefixes, "
+                                  "--stop-time and --readings given, e.g. results/reproduce-fig3_fig5)")
     rp.add_argument("--only", metavar="PREFIXES", help="run only these experiments, e.g. fig3,fig5")
     rp.add_argument("--stop-time", type=_positive_float,
                     help="shorten every run (s), e.g. for a quick look; the settling left out of the metrics "
@@ -276,6 +301,8 @@ def parser() -> argparse.ArgumentParser:
                     help="model readings to judge every trend under, comma-separated (default: all; "
                          "docs/reproduce.md lists them)")
     _add_batch_args(rp)
+    rp.add_argument("--overwrite", action="store_true",
+                    help="replace the results of another configuration that the output folder holds")
 
     cp = add("compare", help="compare recorded runs: differences per signal and an overlay figure")
     cp.add_argument("runs", nargs="+", metavar="RUN", help="run folders (with results.csv) or results.csv files; "
@@ -294,6 +321,8 @@ def parser() -> argparse.ArgumentParser:
                     help="engine of every run (cosim; monolithic is about 10x faster)")
     _add_fmu_dir(st)
     st.add_argument("--jobs", type=int, help="local worker processes (default: all cores)")
+    st.add_argument("--overwrite", action="store_true",
+                    help="replace the results of another configuration that the output folder holds")
 
     return ap
 
@@ -418,13 +447,15 @@ def _refuse_unused(args) -> None:
 def _run(args) -> int:
     _refuse_unused(args)
     out = getattr(args, "out", None)
+    if out is not None and not out.strip():
+        raise PmexoError(f"--out {out!r} names no folder or file: give a path, or leave --out out for the default")
     progress = not args.quiet and not args.json
     batch_progress = _batch_progress if progress else None
     try:
         if args.command == "build":
             from .fmu_build import build_fmus
 
-            paths = build_fmus(args.out, args.names or None)
+            paths = build_fmus(args.out, args.names or None, log=None if args.json or args.quiet else print)
             for path in paths:
                 print(f"built {path}")
             args.result = {"fmus": [str(p) for p in paths]}
@@ -474,7 +505,7 @@ def _run(args) -> int:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
             outcomes = sweep(args.scenario, parse_grid(args.grid), out, _parse_sets(args.set), args.stop_time,
                              args.engine, args.jobs, args.scheduler, args.fmu_dir, batch_progress,
-                             keep_series=args.keep_series)
+                             keep_series=args.keep_series, overwrite=args.overwrite, max_runs=args.max_runs)
             bad = [x for x in outcomes if x.status != "ok"]
             print(f"{len(outcomes) - len(bad)} of {len(outcomes)} runs ok; wrote {out}/sweep.csv, {out}/sweep.json"
                   + (f", {out}/runs/" if args.keep_series else ""))
@@ -495,7 +526,7 @@ def _run(args) -> int:
             fn = integral_study if args.name == "integral" else assist_study
             if args.jobs is not None and args.jobs < 1:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
-            rep = fn(out, args.engine, args.fmu_dir, args.jobs)
+            rep = fn(out, args.engine, args.fmu_dir, args.jobs, overwrite=args.overwrite)
             if args.name == "integral":
                 print(f"paper's claim: {rep['verdict']['paper_claim']}")
             print(f"wrote {out}/{args.name}.md, {args.name}.json, {args.name}.png")
@@ -506,10 +537,11 @@ def _run(args) -> int:
 
             if args.jobs is not None and args.jobs < 1:
                 raise PmexoError(f"--jobs {args.jobs} must be >= 1")
-            only = [s.strip() for s in args.only.split(",")] if args.only else None
+            only = [s.strip() for s in args.only.split(",")] if args.only is not None else None
             readings = [s.strip() for s in args.readings.split(",") if s.strip()] if args.readings else list(READINGS)
+            out = out or os.path.join("results", default_reproduce_name(only, args.stop_time, args.readings and readings))
             rep = reproduce(out, args.jobs, args.scheduler, args.fmu_dir, only, args.stop_time, batch_progress,
-                            readings)
+                            readings, overwrite=args.overwrite)
             n = rep["runs"]
             print(f"{n} run{'s' if n != 1 else ''} in {rep['wall_time_s']:.1f} s with {rep['jobs']} worker(s)")
             for t in rep["trends"]:
@@ -524,7 +556,7 @@ def _run(args) -> int:
 
             out = out or os.path.join("results", f"crosscheck-{args.scenario}")
             args.result = crosscheck(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, args.fmu_dir,
-                                     verbose=progress)
+                                     verbose=progress, overwrite=args.overwrite)
             print(f"wrote {out}/crosscheck.json, crosscheck.md, crosscheck.png")
             return 0
         if args.command == "converge":
@@ -540,7 +572,8 @@ def _run(args) -> int:
             if window is not None and (len(window) != 2 or not window[0] < window[1]):
                 raise PmexoError(f"--window {args.window!r}: expected START:END with START < END")
             args.result = run_study(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, steps,
-                                    args.tolerance, args.algorithm, args.fmu_dir, verbose=progress, window=window)
+                                    args.tolerance, args.algorithm, args.fmu_dir, verbose=progress, window=window,
+                                    overwrite=args.overwrite)
             return 0
         # run
         from .runner import run_scenario, run_ssp
@@ -593,6 +626,20 @@ def default_run_name(args) -> str:
             step = getattr(args, f"{group}_step")
             if step and step != 1.0e-3:
                 parts.append(f"{group}{step * 1e3:g}ms")
+    return "-".join(parts)
+
+
+def default_reproduce_name(only, stop_time, readings) -> str:
+    """``pmexo reproduce``'s default folder name: reproduce, then what of the selection is not
+    the default (reproduce-fig3_fig5, reproduce-5s, reproduce-default_clip), so that a part or a
+    quick look never meets the whole set's results."""
+    parts = ["reproduce"]
+    if only:
+        parts.append("_".join("".join(c if c.isalnum() or c in ".-_" else "_" for c in o) for o in only))
+    if stop_time:
+        parts.append(f"{stop_time:g}s")
+    if readings:
+        parts.append("_".join(readings))
     return "-".join(parts)
 
 

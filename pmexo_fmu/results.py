@@ -8,9 +8,11 @@ and display unit), ``summary.json`` and ``tracking.png``.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
+import warnings
 from typing import Any, Sequence
 
 import numpy as np
@@ -34,7 +36,7 @@ class CsvRecorder:
     def __init__(self, path: str, columns: Sequence[str], flush_every: int = 200):
         self.path = path
         try:
-            self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o644)
         except OSError as exc:
             raise PmexoError(f"cannot write {path}: {exc.strerror or exc}") from None
         self._size = 0
@@ -46,7 +48,9 @@ class CsvRecorder:
         self.last_time: float | None = None
         """Time (first column) of the last row on disk."""
         self._pending_time: float | None = None
-        self._lines.append(",".join(columns) + "\n")
+        header = io.StringIO()  # names quoted where they hold a comma or a quote (an SSP's free-text names)
+        csv.writer(header, lineterminator="\n").writerow(columns)
+        self._lines.append(header.getvalue())
         try:
             self._write()
         except PmexoError:
@@ -131,10 +135,25 @@ def write_columns(path: str, columns: Sequence[str], units: dict[str, str | None
 
 
 def read_results(path: str) -> tuple[tuple[str, ...], np.ndarray]:
-    """(columns, data) of a ``results.csv``."""
-    with open(path, newline="") as fh:
-        header = tuple(next(csv.reader(fh)))
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    """(columns, data) of a ``results.csv``; one that is empty, has no ``time`` column or
+    rows that are not numbers of the header's count is refused, naming the file."""
+    try:
+        with open(path, newline="") as fh:
+            header = tuple(next(csv.reader(fh), ()))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise PmexoError(f"{path}: cannot be read ({exc})") from None
+    if not header or header[0] != "time":
+        raise PmexoError(f"{path}: not a results.csv (its first line is not a header starting with 'time')")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # no rows: an empty table, said by its shape
+        try:
+            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        except ValueError as exc:
+            raise PmexoError(f"{path}: a row is not {len(header)} numbers ({exc})") from None
+    if data.size == 0:
+        data = np.zeros((0, len(header)))
+    if data.shape[1] != len(header):
+        raise PmexoError(f"{path}: rows of {data.shape[1]} values under a header of {len(header)} columns")
     return header, data
 
 

@@ -20,6 +20,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from .controller_fmus import CONTROLLER_FMUS
+from .controller_fmus import DEFAULT as CONTROLLER_DEFAULT
 from .errors import ParameterError, ScenarioError
 from .model.assessment import AssessmentParams
 from .model.controller import ACCELERATION_SOURCES, SATURATIONS, SURFACES, ControllerParams
@@ -63,17 +65,21 @@ class ParamSpec:
         return self.check(value, scenario)
 
     def check(self, value: Any, scenario: str) -> Any:
+        if self.kind is str and not isinstance(value, str):
+            raise ScenarioError(f"scenario {scenario!r}: parameter {self.name!r} expects text, got {value!r}")
         if self.choices and value not in self.choices:
             raise ScenarioError(
                 f"scenario {scenario!r}: parameter {self.name!r} = {value!r} is not one of {list(self.choices)}"
             )
         if self.kind in (float, int):
-            try:
-                value = self.kind(value)
-            except (TypeError, ValueError):
+            # a bool, a text or a list is not a number here, and a fraction is not an integer:
+            # never coerced (True would run as 1.0, 6.5 harmonics as 6)
+            integral = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or (self.kind is int and not integral):
                 raise ScenarioError(
                     f"scenario {scenario!r}: parameter {self.name!r} expects {self.kind.__name__}, got {value!r}"
-                ) from None
+                )
+            value = self.kind(value)
             if not math.isfinite(value):
                 raise ScenarioError(f"scenario {scenario!r}: parameter {self.name!r} = {value!r} must be finite")
         return value
@@ -123,6 +129,8 @@ COMMON = _specs(
               "integral of e (D23; the surface the paper rejects for safety)", str, SURFACES),
     ParamSpec("integral_limit_deg_s", math.degrees(_CTRL.integral_limit),
               "integral surface: anti-windup clamp of the integral of e, deg s (0: none)"),
+    ParamSpec("controller", CONTROLLER_DEFAULT, "the controller FMU of a co-simulation: python (SlidingModeController) "
+              "or c (SlidingModeControllerC, the same law in C with no Python)", str, tuple(CONTROLLER_FMUS)),
     ParamSpec("saturation", _CTRL.saturation, "SMC command beyond the valves: pressure (sigma2 kept first, "
               "then sigma1; D25), scale (the flow vector scaled) or clip (each area clipped on its own)",
               str, SATURATIONS),
