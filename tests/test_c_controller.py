@@ -14,7 +14,7 @@ import pytest
 from fmpy import simulate_fmu
 
 from orchestration.errors import CosimError
-from orchestration.fmi import FmuInstance
+from orchestration.fmi import FMICallException, FmuInstance, status_label
 from pmexo_fmu.monolithic import run_monolithic
 from pmexo_fmu.scenarios import build
 
@@ -131,6 +131,8 @@ def _session(fmu_dir, model, actions, start=0.0):
                     inst.slave.terminate()
             except CosimError as exc:
                 status = exc.status
+            except FMICallException as exc:  # fmpy's own call (set_vr): a misuse is fmi2Error at the call
+                status = status_label(exc.status)
             logged = [(r.status, r.message.replace(f"{model} 'probe': ", "", 1)) for r in inst.log[mark:]]
             out.append((kind, status, logged))
     return out
@@ -187,7 +189,7 @@ def test_bad_input_gets_the_python_fmus_answer_from_the_c_fmu(fmu_dir, case):
     assert logged, "the case is refused or warned of"
     steps = [s for s in py if s[0] == "step"]
     if "period" not in case:
-        assert steps[0][1] == "discard"  # refused, never a crash
+        assert steps[0][1] in ("discard", "error")  # refused (a misused step: fmi2Error at the call), never a crash
 
 
 def test_the_messages_name_variable_time_and_value(fmu_dir):

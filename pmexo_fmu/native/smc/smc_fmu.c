@@ -62,6 +62,7 @@ typedef struct {
     /* what fmi2GetRealStatus and fmi2GetBooleanStatus answer */
     double last_successful_time;
     int terminated_flag;
+    int misused; /* this call was a misuse: it answers fmi2Error (PmexoSlave._refuse_call) */
 } Instance;
 
 /* snprintf, truncating quietly: a message longer than its buffer is cut, never overrun */
@@ -117,6 +118,23 @@ static void log_status(Instance *in, fmi2Status status, const char *message) {
                                              "logStatusFatal", "logAll"};
     if (!in->logging || !in->logger) return;
     in->logger(in->env, in->name, status, categories[status], "%s '%s': %s", SMC_MODEL_NAME, in->name, message);
+}
+
+/* PmexoSlave._refuse_call: a misused call answers fmi2Error (logged, unless a fault said it) */
+static void refuse_call(Instance *in, const char *message) {
+    if (message) log_status(in, fmi2Error, message);
+    in->misused = 1;
+}
+
+static fmi2Status answer(Instance *in) {
+    int misused = in->misused;
+    in->misused = 0;
+    return misused ? fmi2Error : fmi2OK;
+}
+
+static const char *mode_name(int mode) {
+    static const char *const names[] = {"instantiated", "initialization", "stepping", "terminated"};
+    return names[mode];
 }
 
 static int fault_index(const Instance *in, const char *key) {
@@ -306,26 +324,61 @@ FMI2_EXPORT void fmi2FreeInstance(fmi2Component c) {
 FMI2_EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                            fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     Instance *in = (Instance *)c;
-    (void)toleranceDefined;
-    (void)tolerance;
-    (void)stopTimeDefined;
-    (void)stopTime;
+    char text[FAULT_TEXT], a[40], b[40];
     if (!in) return fmi2Error;
-    in->time = startTime;
-    in->start = in->next_sample = startTime;
-    return fmi2OK;
+    if (in->mode != M_INSTANTIATED) {
+        put(text, sizeof text, "fmi2SetupExperiment in %s mode: it comes before fmi2EnterInitializationMode "
+            "(call ignored)", mode_name(in->mode));
+        refuse_call(in, text);
+    }
+    else if (!isfinite(startTime)) {
+        put(text, sizeof text, "fmi2SetupExperiment: start time %s s is not finite (call ignored)", smc_repr(startTime, a));
+        refuse_call(in, text);
+    }
+    else if (stopTimeDefined && !(stopTime >= startTime && isfinite(stopTime))) {
+        put(text, sizeof text, "fmi2SetupExperiment: stop time %s s is not a finite time at or after the start time "
+            "%s s (call ignored)", smc_repr(stopTime, a), smc_repr(startTime, b));
+        refuse_call(in, text);
+    }
+    else if (toleranceDefined && !(tolerance >= 0.0 && isfinite(tolerance))) {
+        put(text, sizeof text, "fmi2SetupExperiment: tolerance %s is not a finite number >= 0 (call ignored)",
+            smc_repr(tolerance, a));
+        refuse_call(in, text);
+    }
+    else {
+        in->time = startTime;
+        in->start = in->next_sample = startTime;
+    }
+    return answer(in);
 }
 
 FMI2_EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     Instance *in = (Instance *)c;
+    char text[FAULT_TEXT], what[40];
     if (!in) return fmi2Error;
+    if (in->mode != M_INSTANTIATED) {
+        if (in->mode == M_INITIALIZATION) put(what, sizeof what, "twice");
+        else put(what, sizeof what, "in %s mode", mode_name(in->mode));
+        put(text, sizeof text, "fmi2EnterInitializationMode called %s: it is allowed once, after fmi2Instantiate "
+            "(call ignored)", what);
+        refuse_call(in, text);
+        return answer(in);
+    }
     in->mode = M_INITIALIZATION;
     return fmi2OK;
 }
 
 FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Instance *in = (Instance *)c;
+    char text[FAULT_TEXT], what[60];
     if (!in) return fmi2Error;
+    if (in->mode != M_INITIALIZATION) {
+        if (in->mode == M_INSTANTIATED) put(what, sizeof what, "without fmi2EnterInitializationMode");
+        else put(what, sizeof what, "in %s mode", mode_name(in->mode));
+        put(text, sizeof text, "fmi2ExitInitializationMode called %s (call ignored)", what);
+        refuse_call(in, text);
+        return answer(in);
+    }
     in->mode = M_STEPPING;
     configure(in);
     in->dirty = 1;
@@ -335,6 +388,10 @@ FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 FMI2_EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
     Instance *in = (Instance *)c;
     if (!in) return fmi2Error;
+    if (in->mode == M_TERMINATED) {
+        refuse_call(in, "fmi2Terminate called twice (call ignored)");
+        return answer(in);
+    }
     in->mode = M_TERMINATED;
     return fmi2OK;
 }
@@ -363,6 +420,7 @@ static int checked(Instance *in, const fmi2ValueReference vr[], size_t n, int ty
         put(text, sizeof text, "fmi2Get/Set%s with value reference %u: %s (at t = %s s)", kind, vr[i], what,
                  fmt_time(in->time, t));
         fault(in, "value_reference", text);
+        refuse_call(in, NULL);
         return 0;
     }
     return 1;
@@ -375,6 +433,7 @@ static int parameter_fixed(Instance *in, const SmcVariable *v, const char *value
     put(text, sizeof text, "parameter %s is fixed: it can be set before initialization ends, not at t = %s s "
              "(value %s ignored)", v->name, fmt_time(in->time, t), value_repr);
     fault(in, v->name, text);
+    refuse_call(in, NULL);
     return 1;
 }
 
@@ -389,7 +448,7 @@ FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[
     size_t i;
     int accepted = 0;
     if (!in) return fmi2Error;
-    if (!checked(in, vr, n, SMC_REAL, "Real", 1)) return fmi2OK;
+    if (!checked(in, vr, n, SMC_REAL, "Real", 1)) return answer(in);
     for (i = 0; i < n; i++) {
         const SmcVariable *v = &SMC_VARIABLES[vr[i]];
         double x = value[i];
@@ -423,7 +482,7 @@ FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[
         }
     }
     if (accepted) in->dirty = 1;
-    return fmi2OK;
+    return answer(in);
 }
 
 FMI2_EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n,
@@ -432,7 +491,7 @@ FMI2_EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference 
     char rv[32];
     size_t i;
     if (!in) return fmi2Error;
-    if (!checked(in, vr, n, SMC_INTEGER, "Integer", 1)) return fmi2OK;
+    if (!checked(in, vr, n, SMC_INTEGER, "Integer", 1)) return answer(in);
     for (i = 0; i < n; i++) {
         const SmcVariable *v = &SMC_VARIABLES[vr[i]];
         sprintf(rv, "%d", value[i]);
@@ -440,7 +499,7 @@ FMI2_EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference 
         in->iv[v->index] = value[i];
         parameter_set(in);
     }
-    return fmi2OK;
+    return answer(in);
 }
 
 FMI2_EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
@@ -448,14 +507,14 @@ FMI2_EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference 
     Instance *in = (Instance *)c;
     size_t i;
     if (!in) return fmi2Error;
-    if (!checked(in, vr, n, SMC_BOOLEAN, "Boolean", 1)) return fmi2OK;
+    if (!checked(in, vr, n, SMC_BOOLEAN, "Boolean", 1)) return answer(in);
     for (i = 0; i < n; i++) {
         const SmcVariable *v = &SMC_VARIABLES[vr[i]];
         if (parameter_fixed(in, v, value[i] ? "True" : "False")) continue;
         in->bv[v->index] = value[i] != 0;
         parameter_set(in);
     }
-    return fmi2OK;
+    return answer(in);
 }
 
 FMI2_EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
@@ -464,7 +523,7 @@ FMI2_EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference v
     char rv[FAULT_TEXT / 2];
     size_t i;
     if (!in) return fmi2Error;
-    if (!checked(in, vr, n, SMC_STRING, "String", 1)) return fmi2OK;
+    if (!checked(in, vr, n, SMC_STRING, "String", 1)) return answer(in);
     for (i = 0; i < n; i++) {
         const SmcVariable *v = &SMC_VARIABLES[vr[i]];
         char *copy;
@@ -475,7 +534,7 @@ FMI2_EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference v
         in->sv[v->index] = copy;
         parameter_set(in);
     }
-    return fmi2OK;
+    return answer(in);
 }
 
 FMI2_EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real value[]) {
@@ -484,7 +543,7 @@ FMI2_EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[
     if (!in) return fmi2Error;
     if (!checked(in, vr, n, SMC_REAL, "Real", 0)) {
         for (i = 0; i < n; i++) value[i] = NAN;
-        return fmi2OK;
+        return answer(in);
     }
     if (in->dirty)
         for (i = 0; i < n; i++)
@@ -502,7 +561,7 @@ FMI2_EXPORT fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference 
     if (!in) return fmi2Error;
     if (!checked(in, vr, n, SMC_INTEGER, "Integer", 0)) {
         for (i = 0; i < n; i++) value[i] = 0;
-        return fmi2OK;
+        return answer(in);
     }
     for (i = 0; i < n; i++) value[i] = in->iv[SMC_VARIABLES[vr[i]].index];
     return fmi2OK;
@@ -514,7 +573,7 @@ FMI2_EXPORT fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference 
     if (!in) return fmi2Error;
     if (!checked(in, vr, n, SMC_BOOLEAN, "Boolean", 0)) {
         for (i = 0; i < n; i++) value[i] = fmi2False;
-        return fmi2OK;
+        return answer(in);
     }
     for (i = 0; i < n; i++) value[i] = in->bv[SMC_VARIABLES[vr[i]].index];
     return fmi2OK;
@@ -526,7 +585,7 @@ FMI2_EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference v
     if (!in) return fmi2Error;
     if (!checked(in, vr, n, SMC_STRING, "String", 0)) {
         for (i = 0; i < n; i++) value[i] = "";
-        return fmi2OK;
+        return answer(in);
     }
     for (i = 0; i < n; i++) value[i] = in->sv[SMC_VARIABLES[vr[i]].index];
     return fmi2OK;
@@ -591,7 +650,7 @@ static int do_step(Instance *in, double t, double h) {
     why = misuse(in, t, h, buf, sizeof buf);
     if (why) {
         put(text, sizeof text, "%s: step refused", why);
-        log_status(in, fmi2Error, text);
+        refuse_call(in, text);
         in->dirty = at_sample(in);
         return 0;
     }
@@ -633,6 +692,7 @@ FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2B
         in->last_successful_time = t + h;
         return fmi2OK;
     }
+    if (in->misused) return answer(in); /* a misused call: fmi2Error, the step status untouched */
     in->last_successful_time = t;
     in->terminated_flag = 1;
     return fmi2Discard;
