@@ -39,7 +39,7 @@ def best_in_turn(n: int, cases) -> list[float]:
 
 def bare_calls(slave):
     """``(fmi2SetReal, fmi2GetReal, fmi2DoStep, handle)`` of an fmpy instance, called as the
-    orchestrator calls them (``orchestration.master.fmi_function``): undeclared functions of
+    orchestrator calls them (``orchestration.bare_calls.fmi_function``): undeclared functions of
     the library fmpy loaded, taking C values (arrays, ``c_size_t`` counts, ``c_double`` times)."""
     lib = ctypes.CDLL(slave.dll._name, handle=slave.dll._handle)
     return lib.fmi2SetReal, lib.fmi2GetReal, lib.fmi2DoStep, ctypes.c_void_p(slave.component)
