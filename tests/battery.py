@@ -412,9 +412,57 @@ def boundary_cases() -> list[Case]:
     return c
 
 
+FMI_PROLOGUE = """import math, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+fmu = 'fmus/KneeLoad.fmu'
+md = read_model_description(fmu)
+s = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu), modelIdentifier=md.coSimulation.modelIdentifier,
+              instanceName='battery')
+def ready():
+    s.instantiate(); s.setupExperiment(startTime=0.0); s.enterInitializationMode(); s.exitInitializationMode()
+try:
+    exec(sys.argv[1])
+except Exception as exc:  # fmpy raises on an fmi2Error or fmi2Fatal status, and on a NULL instance
+    print('pmexo: refused:', exc, file=sys.stderr)
+    sys.exit(2)
+"""
+FMI_MISUSE = {
+    "set an output": "ready(); s.setReal([2], [0.1])",
+    "set an unknown value reference": "ready(); s.setReal([99999], [0.1])",
+    "get an unknown value reference": "ready(); s.getReal([99999])",
+    "set a fixed parameter after initialization": "ready(); s.setReal([10], [0.5])",
+    "getInteger on a Real": "ready(); s.getInteger([2])",
+    "getBoolean on a Real": "ready(); s.getBoolean([2])",
+    "setString on a Real": "ready(); s.setString([0], ['x'])",
+    "terminate twice": "ready(); s.terminate(); s.terminate()",
+    "enterInitializationMode twice": "s.instantiate(); s.setupExperiment(startTime=0.0); "
+                                     "s.enterInitializationMode(); s.enterInitializationMode()",
+    "exitInitializationMode without enter": "s.instantiate(); s.setupExperiment(startTime=0.0); "
+                                            "s.exitInitializationMode()",
+    "setupExperiment stop before start": "s.instantiate(); s.setupExperiment(startTime=1.0, stopTime=0.5)",
+    "setupExperiment NaN tolerance": "s.instantiate(); s.setupExperiment(tolerance=math.nan, startTime=0.0)",
+    "getFMUstate (not claimed)": "ready(); s.getFMUState()",
+    "doStep before initialization": "s.instantiate(); s.doStep(0.0, 0.001)",
+    "doStep of a negative step": "ready(); s.doStep(0.0, -0.001)",
+    "an input NaN, then a step": "ready(); s.setReal([0], [math.nan]); s.doStep(0.0, 0.001)",
+    "an input inf, then a step": "ready(); s.setReal([0], [math.inf]); s.doStep(0.0, 0.001)",
+    "a wrong GUID": "s.guid = '{00000000-0000-0000-0000-000000000000}'; s.instantiate()",
+    "a torque of 1e300 stepped": "ready(); s.setReal([0], [1e300]); [s.doStep(i * 1e-3, 1e-3) for i in range(100)]",
+}
+
+
+def fmi_cases() -> list[Case]:
+    """The FMU boundary from a plain fmpy host: each misuse answered with an error status at the call."""
+    return [Case("fmi calls", name, ["python", FMI_PROLOGUE, code], "error") for name, code in FMI_MISUSE.items()] + [
+        Case("fmi calls", "a correct sequence", ["python", FMI_PROLOGUE,
+                                                 "ready(); s.setReal([0], [1.0]); s.doStep(0.0, 0.001); "
+                                                 "print(s.getReal([2])); s.terminate(); s.freeInstance()"], "ok")]
+
+
 def all_cases() -> list[Case]:
     return (parameter_cases() + extreme_cases() + cli_cases() + folder_cases() + ssp_cases() + api_cases()
-            + physics_cases() + boundary_cases())
+            + physics_cases() + boundary_cases() + fmi_cases())
 
 
 def main(argv=None) -> int:
