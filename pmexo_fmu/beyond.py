@@ -27,6 +27,7 @@ from .errors import PmexoError
 from .results import save_figure
 from .rundir import StudyFolder, json_safe
 from .scenarios import build
+from .signals import optional_columns, p0_column
 from .sweep import Task, run_batch
 
 ENGINES = ("cosim", "monolithic")
@@ -76,7 +77,7 @@ def _run_all(jobs_list: Sequence[tuple[str, dict]], engine: str, fmu_dir: str, j
     traces = []
     for o in outcomes:
         columns, data = o.series
-        traces.append({c: data[:, i] for i, c in enumerate(columns) if c in TRACE or c.startswith("assessment.")})
+        traces.append({c: data[:, i] for i, c in enumerate(columns) if c in TRACE or c in optional_columns()})
     return traces
 
 
@@ -311,7 +312,7 @@ def per_cycle(tr: dict[str, Sequence[float]], frequency: float) -> list[dict[str
     t = np.asarray(tr["time"])
     e = np.degrees(np.asarray(tr["knee.theta"]) - np.asarray(tr["reference.theta_ref"]))
     p = 0.5 * (np.asarray(tr["muscle_pressure.P_F"]) + np.asarray(tr["muscle_pressure.P_E"])) / 1e3
-    sp = np.asarray(tr["assessment.P0_ref"] if "assessment.P0_ref" in tr else tr["reference.P0_ref"]) / 1e3
+    sp = np.asarray(tr[p0_column(tr)]) / 1e3
     tau = np.asarray(tr["human.tau_h"])
     period = 1.0 / frequency
     out = []
@@ -356,7 +357,7 @@ def _assist_into(out_dir, engine, fmu_dir, jobs, tolerances, overrides, figure) 
             row[f"{ph}_mean_pressure_kpa"] = float(np.mean([c["mean_pressure_kpa"] for c in sel]))
         row["whole_rms_error_deg"] = float(np.sqrt(np.mean([c["rms_error_deg"] ** 2 for c in pc])))
         row["whole_mean_pressure_kpa"] = float(np.mean([c["mean_pressure_kpa"] for c in pc]))
-        sp = np.asarray(tr["assessment.P0_ref"] if "assessment.P0_ref" in tr else tr["reference.P0_ref"])
+        sp = np.asarray(tr[p0_column(tr)])
         row["set_point_range_kpa"] = [float(sp.min() / 1e3), float(sp.max() / 1e3)]
         row["max_set_point_slope_kpa_s"] = float(np.max(np.abs(np.diff(sp))) / (tr["time"][1] - tr["time"][0]) / 1e3)
         rows.append(row)
@@ -376,7 +377,7 @@ def assist_figure(variants, traces, cycles, setup, out_dir: str) -> list[str]:
     for i, ((label, _), tr) in enumerate(zip(variants, traces)):
         c = "k" if label == "fixed" else f"C{i - 1}"
         t = np.asarray(tr["time"])
-        sp = np.asarray(tr["assessment.P0_ref"] if "assessment.P0_ref" in tr else tr["reference.P0_ref"]) / 1e3
+        sp = np.asarray(tr[p0_column(tr)]) / 1e3
         p = 0.5 * (np.asarray(tr["muscle_pressure.P_F"]) + np.asarray(tr["muscle_pressure.P_E"])) / 1e3
         ax[1].plot(t, p, c, lw=0.5, alpha=0.5)
         ax[1].plot(t, sp, c, lw=1.5, label=label)

@@ -17,14 +17,10 @@ from orchestration.master import MAX_TICKS, TimeEvent
 from orchestration.run import RunResult, run_system
 from orchestration.system import Component, Connection, Experiment, System, step_gcd
 
-from .controller_fmus import controller_fmu
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
-from .fmus import fmu_class
-from .fmus import params as P
-from .fmus.base import Port
 from .scenarios import ScenarioSetup
-from .signals import COMPONENTS, STEP_GROUPS, columns_for
+from .signals import LOOP, columns_for, connections, stages_for, wiring_exceptions
 
 
 @dataclass(frozen=True)
@@ -49,99 +45,46 @@ class StepSizes:
         return StepSizes(self.pneumatics, self.mechanics, ctrl, base, sens)
 
 
-WIRING_EXCEPTIONS = {
-    # the knee's acceleration at the end of its last step, not its feedthrough ddtheta: no algebraic loop
-    "sensors.ddtheta": "knee.ddtheta_meas",
-    # the controller sees the plant only through the 1 kHz sensing stage (D21)
-    **{f"controller.{v}": f"sensors.{v}_meas" for v in ("theta", "dtheta", "ddtheta", "P_F", "P_E")},
-}
-"""The inputs not driven by the output of the same name."""
+WIRING_EXCEPTIONS = wiring_exceptions([s for s in LOOP if not s.optional])
+"""The inputs not driven by the output of the same name (the stages every scenario has)."""
 
-
-def wire_by_name(ports: dict[str, Sequence[Port]], exceptions: dict[str, str]) -> list[tuple[str, str]]:
-    """Connections of components given by name -> ports: every input is driven by the
-    one output of another component with the same name, or as ``exceptions`` says.
-
-    An input whose name two other components give as an output must be listed in
-    ``exceptions`` (it would be ambiguous); one no component gives stays unconnected.
-    """
-    outputs: dict[str, list[str]] = {}
-    for comp, ps in ports.items():
-        for p in ps:
-            if p.causality == "output":
-                outputs.setdefault(p.name, []).append(comp)
-    wires = []
-    for comp, ps in ports.items():
-        for p in ps:
-            if p.causality != "input":
-                continue
-            target = f"{comp}.{p.name}"
-            if target in exceptions:
-                wires.append((exceptions[target], target))
-                continue
-            sources = [c for c in outputs.get(p.name, ()) if c != comp]
-            if len(sources) > 1:
-                raise PmexoError(f"input {target} could be driven by {', '.join(f'{c}.{p.name}' for c in sources)}: "
-                                 "list it in the wiring exceptions")
-            if sources:
-                wires.append((f"{sources[0]}.{p.name}", target))
-    return wires
-
-
-CONNECTIONS = wire_by_name({name: fmu_class(model).PORTS for name, model in COMPONENTS.items()}, WIRING_EXCEPTIONS)
-"""The closed loop's connections, by port name (see :func:`wire_by_name`)."""
-
-ASSESSMENT_WIRING = {
-    # the set point comes from the assessment, not from GaitReference's fixed schedule (D24)
-    "controller.P0_ref": "assessment.P0_ref", "controller.dP0_ref": "assessment.dP0_ref",
-    # the assessment sees what the controller sees: the measured angle
-    "assessment.theta": "sensors.theta_meas",
-}
-ASSESSMENT_CONNECTIONS = wire_by_name(
-    {**{name: fmu_class(model).PORTS for name, model in COMPONENTS.items()},
-     "assessment": fmu_class("GaitAssessment").PORTS}, {**WIRING_EXCEPTIONS, **ASSESSMENT_WIRING})
-"""The connections of the closed loop with the GaitAssessment module (the ``assist`` scenario)."""
+CONNECTIONS = connections([s for s in LOOP if not s.optional])
+"""The closed loop's connections, by port name (see :func:`pmexo_fmu.signals.wire_by_name`)."""
 
 
 def fmu_path(fmu_dir: str, model: str) -> str:
     return os.path.join(fmu_dir, f"{model}.fmu")
 
 
-def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSizes = StepSizes()) -> System:
-    """The co-simulation system of a scenario (see :func:`pmexo_fmu.scenarios.build`)."""
-    plant, cp = setup.plant, setup.controller
-    st = steps.resolved(cp.period, setup.sensors.period)
-    x0 = setup.initial_state
+def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSizes = StepSizes(),
+                    models: dict[str, str] | None = None) -> System:
+    """The co-simulation system of a scenario (see :func:`pmexo_fmu.scenarios.build`): a component
+    per stage of :data:`pmexo_fmu.signals.LOOP` in the loop, wired by port name.
 
-    def comp(name, *values):
-        params = {}
-        for v in values:
-            params.update(v)
-        model = controller_fmu(setup) if name == "controller" else COMPONENTS[name]  # python or c
-        return Component(name, fmu_path(fmu_dir, model), getattr(st, STEP_GROUPS[name]), params)
-
-    components = [
-        comp("reference", P.REFERENCE.values(setup.reference), P.SCHEDULE.values(setup.schedule)),
-        comp("human", P.HUMAN.values(setup.human)),
-        comp("sensors", P.SENSORS.values(setup.sensors)),
-        comp("controller", P.CONTROLLER.values(cp), P.model_values(cp.model)),
-        comp("valve", P.GAS.values(plant.gas), P.VALVE_FLOW.values(plant.valve)),
-        comp("muscle_pressure", P.GAS.values(plant.gas), P.GEOMETRY.values(plant.geometry),
-             {"P_F_start": x0.P_F, "P_E_start": x0.P_E, "max_step": min(st.pneumatics, 1e-3)}),
-        comp("muscle_force", P.GEOMETRY.values(plant.geometry), P.FORCE.values(plant.force)),
-        comp("knee", P.LOAD.values(plant.load),
-             {"theta_start": x0.theta, "dtheta_start": x0.dtheta, "max_step": min(st.mechanics, 1e-3)}),
-    ]
-    connections = CONNECTIONS
-    if setup.assessment is not None:
-        components.append(Component("assessment", fmu_path(fmu_dir, "GaitAssessment"), st.controller,
-                                    P.ASSESSMENT.values(setup.assessment)))
-        connections = ASSESSMENT_CONNECTIONS
+    Each stage's FMU is the one its row's ``choose`` takes from the setup (the controller:
+    ``controller=python|c``); ``models`` (instance -> FMU model) chooses another of a row's models.
+    """
     if setup.initial_modes != (True, True):
         raise PmexoError("the FMUs start in inflation mode on both sides; other initial modes are not exposed")
-    connections = [Connection(s, t) for s, t in connections]
-    stop = setup.stop_time
-    return System(setup.name, components, connections, Experiment(0.0, stop, st.base))
+    st = steps.resolved(setup.controller.period, setup.sensors.period)
+    stages = stages_for(setup)
+    chosen = _chosen_models(setup, stages, models or {})
+    components = [Component(s.instance, fmu_path(fmu_dir, chosen[s.instance]), getattr(st, s.step_group),
+                            s.parameters(setup, st)) for s in stages]
+    wires = [Connection(src, dst) for src, dst in connections(stages)]
+    return System(setup.name, components, wires, Experiment(0.0, setup.stop_time, st.base))
+
+
+def _chosen_models(setup, stages, models: dict[str, str]) -> dict[str, str]:
+    """Each stage's FMU model: the one its row chooses for the setup, or the one of its row's
+    ``models`` asked for."""
+    known = {s.instance: s for s in stages}
+    for name, model in models.items():
+        if name not in known:
+            raise PmexoError(f"models: no stage {name!r} in this loop; its stages are {sorted(known)}")
+        if model not in known[name].models:
+            raise PmexoError(f"models: {name} is one of {list(known[name].models)}, not {model!r}")
+    return {s.instance: models.get(s.instance) or s.model_for(setup) for s in stages}
 
 
 def run_cosim(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSizes = StepSizes(),

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import math
 import time as _time
-from typing import Callable
+from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -26,12 +27,11 @@ from orchestration.run import RunResult
 
 from .controller_fmus import refuse_in_monolithic
 from .errors import ModelDomainError, ScenarioError
-from .model.assessment import assess
 from .model.controller import Reference, smc_control
 from .model.plant import PlantState, plant_signals
 from .model.sensors import sense
 from .scenarios import ScenarioSetup
-from .signals import columns_for
+from .signals import PHASES, columns_for, connections, stages_for
 
 INTEGRATORS = ("rk4", "solve_ivp")
 _STATE_COMPONENT = (("knee", "theta"), ("knee", "dtheta"), ("muscle_pressure", "P_F"), ("muscle_pressure", "P_E"))
@@ -72,6 +72,71 @@ def check_monolithic(setup: ScenarioSetup, integrator: str = "rk4", step: float 
     return n_samples, n_sense, n_sub
 
 
+@dataclass
+class Sample:
+    """What the monolithic engine knows at a controller sample, for the stages' ``record``
+    (:class:`pmexo_fmu.signals.Stage`): ``sense`` stages read ``t``, ``x``, ``r``, ``P0``, ``dP0``,
+    ``tau_h`` and ``m``; ``supervise`` stages ``supervised`` (their law's outputs by instance); ``act``
+    stages also ``u`` (the command), ``s`` (the plant's signals under it), ``integral`` (the integral of
+    e the command used) and ``values`` (the columns recorded so far)."""
+
+    t: float
+    x: tuple
+    r: Any
+    P0: float
+    dP0: float
+    tau_h: float
+    m: Any
+    values: dict[str, float] = field(default_factory=dict)
+    supervised: dict[str, dict[str, float]] = field(default_factory=dict)
+    u: Any = None
+    s: Any = None
+    integral: float = 0.0
+
+
+class _Loop:
+    """The stages of one run and how the engine feeds them: the recorded columns, the supervising
+    laws (their inputs from the loop's wiring) and the outputs that drive the controller's set point."""
+
+    def __init__(self, setup: ScenarioSetup):
+        stages = stages_for(setup)
+        self.columns = columns_for(setup)
+        self.by_phase = {ph: [s for s in stages if s.phase == ph] for ph in PHASES}
+        wires = connections(stages)
+        self.inputs = {s.instance: [(src, dst.partition(".")[2]) for src, dst in wires
+                                    if dst.startswith(s.instance + ".")] for s in self.by_phase["supervise"]}
+        drivers = dict((dst, src) for src, dst in wires)
+        self.set_point = (drivers["controller.P0_ref"], drivers["controller.dP0_ref"])
+        self.params = {s.instance: s.law_params(setup) for s in self.by_phase["supervise"]}
+        self.states: dict[str, Any] = {s.instance: None for s in self.by_phase["supervise"]}
+
+    def record(self, q: Sample, phase: str) -> None:
+        for s in self.by_phase[phase]:
+            for var, value in s.record(q).items():
+                if var in s.signals:
+                    q.values[f"{s.instance}.{var}"] = value
+
+    def supervise(self, q: Sample, guard) -> None:
+        """Run the supervising stages' laws on what the sensing stages recorded."""
+        for s in self.by_phase["supervise"]:
+            inputs = {port: q.values[src] for src, port in self.inputs[s.instance]}
+            q.supervised[s.instance], self.states[s.instance] = guard(
+                s.law, q.t, self.states[s.instance], inputs, self.params[s.instance])
+        self.record(q, "supervise")
+
+    def row(self, q: Sample, first: bool) -> list[float]:
+        values, columns = q.values, self.columns
+        if first and set(values) != set(columns):
+            raise SimulationError("monolithic", "columns", q.t, sorted(set(values) ^ set(columns)),
+                                  "the recorded values do not match the signal table")
+        row = [values[c] for c in columns]
+        for c, v in zip(columns, row):
+            if not math.isfinite(v):
+                comp, _, var = c.partition(".")
+                raise SimulationError(comp, var, q.t, v, "is not finite")
+        return row
+
+
 def run_monolithic(
     setup: ScenarioSetup,
     integrator: str = "rk4",
@@ -91,86 +156,16 @@ def run_monolithic(
     The sensing stage (D21) samples the plant every ``setup.sensors.period``; the
     controller reads its latest reading. The acceleration a sensor sees at an
     instant is the plant's under the command held over the interval that ends there.
+    The recorded columns and the supervising stages (the GaitAssessment module, D24) are
+    those of the scenario's loop (:func:`pmexo_fmu.signals.stages_for`).
     """
     n_samples, n_sense, n_sub = check_monolithic(setup, integrator, step)
-    period = setup.controller.period
-    sp = setup.sensors
-    interval = period / n_sense
-
-    plant, cp, ref_fn, sched, human = setup.plant, setup.controller, setup.reference, setup.schedule, setup.human
-    measured = cp.acceleration == "measured"
-    x = tuple(setup.initial_state)
-    plant_modes = setup.initial_modes
-    ctrl_modes = setup.initial_modes
-    integral = 0.0  # the integral of e (integral surface, D23)
-    assessment, assess_state = setup.assessment, None
-    COLUMNS = columns_for(setup)
-    held = (0.0, 0.0)
-    sensor_state = None
+    engine = _Engine(setup, n_sense, n_sub, integrator, rtol, atol)
     rows: list[list[float]] = []
     t0 = _time.perf_counter()
-
-    def deriv(t, y, A_F, A_E, modes):
-        tau_h = human(t)
-        if not math.isfinite(tau_h):
-            raise SimulationError("human", "tau_h", t, tau_h, "input is not finite")
-        s = plant_signals(PlantState(*y), A_F, A_E, tau_h, modes, plant)
-        return y[1], s.ddtheta, s.dP_F, s.dP_E, s
-
-    def sample(t, state):
-        # The sensors see the state and the acceleration under the command held until t.
-        acc = plant_signals(PlantState(*x), held[0], held[1], human(t), plant_modes, plant).ddtheta
-        return sense(state, x[0], x[1], acc, x[2], x[3], sp)
-
-    def guard(fn, t, *args):
-        try:
-            return fn(*args)
-        except ModelDomainError as exc:
-            raise SimulationError(exc.component, exc.variable, t, exc.value, exc.requirement) from exc
-
     for k in range(n_samples + 1):
-        t = k * period
-        for i, value in enumerate(x):
-            if not math.isfinite(value):
-                comp, var = _STATE_COMPONENT[i]
-                raise SimulationError(comp, var, t, value, "state is not finite")
-        r = ref_fn(t)
-        P0, dP0 = sched(t)
-        tau_h = human(t)
-        m, sensor_state = guard(sample, t, t, sensor_state)
-        extra = {}
-        if assessment is not None:  # the set point from the GaitAssessment module (D24)
-            a, assess_state = guard(assess, t, assess_state, m.theta, r.theta, assessment)
-            extra = {"assessment.P0_ref": a.P0, "assessment.dP0_ref": a.dP0, "assessment.P0_target": a.target,
-                     "assessment.error_rms": a.rms}
-        ref = Reference(r.theta, r.dtheta, r.ddtheta, r.dddtheta, *((a.P0, a.dP0) if extra else (P0, dP0)))
-        u = guard(smc_control, t, m.theta, m.dtheta, m.P_F, m.P_E, ref, cp, ctrl_modes,
-                  m.ddtheta if measured else None, integral)
-        ctrl_modes = (u.inflating_F, u.inflating_E)
-        used_integral, integral = integral, u.integral
-        s = guard(plant_signals, t, PlantState(*x), u.A_F, u.A_E, tau_h, plant_modes, plant)
-        values = {
-            "time": t, "knee.theta": x[0], "knee.dtheta": x[1], "knee.ddtheta": s.ddtheta,
-            "knee.tau_stop": s.tau_stop, "muscle_pressure.P_F": x[2], "muscle_pressure.P_E": x[3],
-            "valve.mdot_F": s.mdot_F, "valve.mdot_E": s.mdot_E,
-            "muscle_force.F_F": s.L_F, "muscle_force.F_E": s.L_E, "muscle_force.tau": s.tau,
-            "sensors.theta_meas": m.theta, "sensors.dtheta_meas": m.dtheta, "sensors.ddtheta_meas": m.ddtheta,
-            "sensors.P_F_meas": m.P_F, "sensors.P_E_meas": m.P_E,
-            "controller.A_F": u.A_F, "controller.A_E": u.A_E, "controller.U_F": u.U_F, "controller.U_E": u.U_E,
-            "controller.sigma1": u.sigma1, "controller.sigma2": u.sigma2,
-            "controller.e_integral": used_integral,
-            "reference.theta_ref": r.theta, "reference.dtheta_ref": r.dtheta, "reference.ddtheta_ref": r.ddtheta,
-            "reference.dddtheta_ref": r.dddtheta, "reference.P0_ref": P0, "reference.dP0_ref": dP0,
-            "human.tau_h": tau_h, **extra,
-        }
-        if k == 0 and set(values) != set(COLUMNS):
-            raise SimulationError("monolithic", "columns", t, sorted(set(values) ^ set(COLUMNS)),
-                                  "the recorded values do not match the signal table")
-        row = [values[c] for c in COLUMNS]
-        for c, v in zip(COLUMNS, row):
-            if not math.isfinite(v):
-                comp, _, var = c.partition(".")
-                raise SimulationError(comp, var, t, v, "is not finite")
+        t = k * setup.controller.period
+        row, held = engine.sample(t)
         rows.append(row)
         if on_row is not None:
             on_row(row)
@@ -178,19 +173,87 @@ def run_monolithic(
             progress(t)
         if k == n_samples:
             break
-        held = (u.A_F, u.A_E)
-        for j in range(n_sense):
-            tj = t + j * interval
-            if integrator == "rk4":
-                x, plant_modes = guard(_rk4_interval, tj, deriv, tj, x, held[0], held[1], plant_modes,
-                                       interval / n_sub, n_sub)
-            else:
-                x, plant_modes = guard(_ivp_interval, tj, deriv, tj, tj + interval, x, held[0], held[1],
-                                       plant_modes, rtol, atol)
-            if j < n_sense - 1:
-                _, sensor_state = guard(sample, tj + interval, tj + interval, sensor_state)
+        engine.advance(t, held)
     wall = _time.perf_counter() - t0
-    return RunResult(COLUMNS, np.asarray(rows, dtype=float), wall)
+    return RunResult(engine.loop.columns, np.asarray(rows, dtype=float), wall)
+
+
+def _guard(fn, t, *args):
+    try:
+        return fn(*args)
+    except ModelDomainError as exc:
+        raise SimulationError(exc.component, exc.variable, t, exc.value, exc.requirement) from exc
+
+
+class _Engine:
+    """The state of a monolithic run between samples: the plant state and modes, the controller's
+    modes and integral, the sensors' state and the command held."""
+
+    def __init__(self, setup: ScenarioSetup, n_sense: int, n_sub: int, integrator: str, rtol, atol):
+        self.setup, self.loop = setup, _Loop(setup)
+        self.n_sense, self.n_sub, self.integrator, self.rtol, self.atol = n_sense, n_sub, integrator, rtol, atol
+        self.interval = setup.controller.period / n_sense
+        self.h = self.interval / n_sub if n_sub else 0.0  # the RK4 step
+        self.measured = setup.controller.acceleration == "measured"
+        self.x = tuple(setup.initial_state)
+        self.plant_modes = self.ctrl_modes = setup.initial_modes
+        self.integral = 0.0  # the integral of e (integral surface, D23)
+        self.held = (0.0, 0.0)
+        self.sensor_state = None
+
+    def deriv(self, t, y, A_F, A_E, modes):
+        tau_h = self.setup.human(t)
+        if not math.isfinite(tau_h):
+            raise SimulationError("human", "tau_h", t, tau_h, "input is not finite")
+        s = plant_signals(PlantState(*y), A_F, A_E, tau_h, modes, self.setup.plant)
+        return y[1], s.ddtheta, s.dP_F, s.dP_E, s
+
+    def _sense(self, t, state):
+        # The sensors see the state and the acceleration under the command held until t.
+        x, setup = self.x, self.setup
+        acc = plant_signals(PlantState(*x), self.held[0], self.held[1], setup.human(t), self.plant_modes,
+                            setup.plant).ddtheta
+        return sense(state, x[0], x[1], acc, x[2], x[3], setup.sensors)
+
+    def sample(self, t: float) -> tuple[list[float], tuple[float, float]]:
+        """The row recorded at the sample ``t`` and the command held after it."""
+        setup, x = self.setup, self.x
+        for i, value in enumerate(x):
+            if not math.isfinite(value):
+                comp, var = _STATE_COMPONENT[i]
+                raise SimulationError(comp, var, t, value, "state is not finite")
+        r = setup.reference(t)
+        P0, dP0 = setup.schedule(t)
+        tau_h = setup.human(t)
+        m, self.sensor_state = _guard(self._sense, t, t, self.sensor_state)
+        q = Sample(t, x, r, P0, dP0, tau_h, m, {"time": t})
+        self.loop.record(q, "sense")
+        self.loop.supervise(q, _guard)
+        p0_src, dp0_src = self.loop.set_point
+        ref = Reference(r.theta, r.dtheta, r.ddtheta, r.dddtheta, q.values[p0_src], q.values[dp0_src])
+        u = _guard(smc_control, t, m.theta, m.dtheta, m.P_F, m.P_E, ref, setup.controller, self.ctrl_modes,
+                   m.ddtheta if self.measured else None, self.integral)
+        self.ctrl_modes = (u.inflating_F, u.inflating_E)
+        q.integral, self.integral = self.integral, u.integral
+        q.u = u
+        q.s = _guard(plant_signals, t, PlantState(*x), u.A_F, u.A_E, tau_h, self.plant_modes, setup.plant)
+        self.loop.record(q, "act")
+        return self.loop.row(q, t == 0.0), (u.A_F, u.A_E)
+
+    def advance(self, t: float, held: tuple[float, float]) -> None:
+        """Integrate the plant over one controller period under the command ``held``, sampling the
+        sensors at their own period."""
+        self.held = held
+        for j in range(self.n_sense):
+            tj = t + j * self.interval
+            if self.integrator == "rk4":
+                self.x, self.plant_modes = _guard(_rk4_interval, tj, self.deriv, tj, self.x, held[0], held[1],
+                                                  self.plant_modes, self.h, self.n_sub)
+            else:
+                self.x, self.plant_modes = _guard(_ivp_interval, tj, self.deriv, tj, tj + self.interval, self.x,
+                                                  held[0], held[1], self.plant_modes, self.rtol, self.atol)
+            if j < self.n_sense - 1:
+                _, self.sensor_state = _guard(self._sense, tj + self.interval, tj + self.interval, self.sensor_state)
 
 
 def _rk4_interval(deriv, t, x, A_F, A_E, modes, h, n):

@@ -116,7 +116,7 @@ def column_info(columns: Sequence[str], units: dict[str, str | None] | None = No
     ``units`` (e.g. the FMUs' model descriptions), else from the pmexo signals."""
     out = []
     for name in columns:
-        unit, meaning = ("s", "simulation time") if name == "time" else sig.SIGNALS.get(name, (None, None))
+        unit, meaning = ("s", "simulation time") if name == "time" else sig.ALL_SIGNALS.get(name, (None, None))
         if units and units.get(name):
             unit = units[name]
         entry: dict[str, Any] = {"name": name, "unit": unit, "description": meaning}

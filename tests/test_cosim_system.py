@@ -90,7 +90,8 @@ def test_both_engines_record_every_signal_alike(fmu_dir):
 
 
 def test_wiring_by_name_and_its_exceptions():
-    from pmexo_fmu.cosim import CONNECTIONS, WIRING_EXCEPTIONS, wire_by_name
+    from pmexo_fmu.cosim import CONNECTIONS, WIRING_EXCEPTIONS
+    from pmexo_fmu.signals import wire_by_name
     from pmexo_fmu.errors import PmexoError
     from pmexo_fmu.fmus.base import Port
 
