@@ -272,80 +272,35 @@ def _positive(name: str, values: dict, key: str, strict: bool = True) -> float:
 def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float | None = None) -> ScenarioSetup:
     """Expand a scenario into a :class:`ScenarioSetup`, checking every value.
 
-    ``stop_time`` (s) overrides the scenario's own duration.
+    ``stop_time`` (s) overrides the scenario's own duration. What a scenario's loop holds
+    follows from the parameters it declares, never from its name: ``p0_schedule_kpa`` gives a
+    set-point schedule (else ``p0_kpa`` a constant set point), ``stop_time_s`` the duration (else
+    ``cycles``), ``active_gain`` a subject who becomes active, ``assessment`` = on the GaitAssessment
+    module (D24).
     """
     v = resolve(name, overrides)
     f = _positive(name, v, "gait_frequency_hz")
     rate = _positive(name, v, "controller_rate_hz")
     P_s = _positive(name, v, "supply_kpa") * 1.0e3
     try:
-        base = PlantParams().with_changes(
-            valve={"P_s": P_s},
-            force={"k_switch": v["k_switch"]},
-        )
-        model = base  # the controller keeps TABLE I's plant (J, G), with the same reading
-        plant = base
-        if v["subject"] != "none":
-            leg = leg_segment(SUBJECTS[v["subject"]])
-            plant = plant.with_changes(load={"J": base.load.J + leg.inertia, "G": base.load.G + leg.gravity_torque})
-        plant = plant.with_changes(valve={"model": v["valve"]})
+        plant, model = _plant(v, P_s)
         controller = ControllerParams(
             lam=v["lam"], k1=v["k1"], phi1=v["phi1"], k2=v["k2"], phi2=v["phi2"],
             period=1.0 / rate, acceleration=v["acceleration"], model=model, surface=v["surface"],
             integral_limit=math.radians(v["integral_limit_deg_s"]), saturation=v["saturation"],
         )
-        quantum = _positive(name, v, "angle_quantum_deg", strict=False)
-        _positive(name, v, "pressure_noise_kpa", strict=False)
-        nyquist = 0.5 / _SENSORS.period
-        for key in ("velocity_cutoff_hz", "acceleration_cutoff_hz"):
-            if not 0.0 < v[key] < nyquist:
-                raise ScenarioError(f"scenario {name!r}: parameter {key!r} = {v[key]!r} must be > 0 and below the "
-                                    f"Nyquist rate {nyquist:g} Hz of the {1.0 / _SENSORS.period:g} Hz sensing")
-        sensors = SensorParams(
-            mode=v["sensors"],
-            # the default quantum is the encoder's exact 2*pi/counts, not its rounded degrees
-            angle_quantum=_SENSORS.angle_quantum if quantum == COMMON["angle_quantum_deg"].default
-            else math.radians(quantum),
-            pressure_noise=v["pressure_noise_kpa"] * 1.0e3, velocity_cutoff=v["velocity_cutoff_hz"],
-            acceleration_cutoff=v["acceleration_cutoff_hz"], seed=v["sensor_seed"],
-        )
+        sensors = _sensors(name, v)
         reference = GaitReference.fit(f, v["harmonics"])
-        active = {}
-        assessment = None
-        if name == "assist":
-            leg = leg_segment(SUBJECTS[v["subject"]]) if v["subject"] != "none" else None
-            active = dict(active_gain=v["active_gain"], active_start=v["active_start_cycles"] / f,
-                          active_end=v["active_end_cycles"] / f, leg_inertia=leg.inertia if leg else 0.0,
-                          leg_gravity=leg.gravity_torque if leg else 0.0, theta_h=plant.load.theta_h,
-                          harmonics=v["harmonics"])
-            if v["assessment"] == "on":
-                assessment = AssessmentParams(
-                    P_min=v["p_min_kpa"] * 1e3, P_max=v["p_max_kpa"] * 1e3, P_start=v["p0_kpa"] * 1e3,
-                    tolerance=math.radians(v["aan_tolerance_deg"]),
-                    gain=v["aan_gain_kpa_per_deg"] * 1e3 / math.radians(1.0), forgetting=v["aan_forgetting"],
-                    rate_limit=v["aan_rate_kpa_s"] * 1e3, frequency=f, period=controller.period)
+        active = _active(v, f, plant)
+        assessment = _assessment(v, f, controller.period)
         human = HumanTorque(
             mode=v["human"], magnitude=v["obstruct_torque_nm"], start=v["obstruct_start"],
             end=v["obstruct_end"], ramp=v["obstruct_ramp"], frequency=f, **active,
         )
-        if name == "gait":
-            schedule = PressureSchedule(parse_schedule(v["p0_schedule_kpa"], name), ramp=v["p0_ramp_s"])
-            duration = v["stop_time_s"]
-        else:
-            schedule = PressureSchedule.constant(v["p0_kpa"] * 1.0e3)
-            # whole cycles, rounded up to the controller's sampling period
-            n = math.ceil(_positive(name, v, "cycles") / f / controller.period - 1e-9)
-            duration = n * controller.period
+        schedule, duration = _schedule_and_duration(name, v, f, controller.period)
     except ParameterError as exc:
         raise ScenarioError(f"scenario {name!r}: {exc}") from None
-    for t, p in schedule.levels:
-        if p >= P_s:
-            raise ScenarioError(
-                f"scenario {name!r}: average-pressure set point {p / 1e3:g} kPa (at t = {t:g} s) "
-                f"is not below the supply pressure {P_s / 1e3:g} kPa"
-            )
-    if schedule.levels[0][0] > 0.0:
-        raise ScenarioError(f"scenario {name!r}: the first set point must start at t <= 0 s")
+    _check_schedule(name, schedule, P_s)
     if stop_time is not None:
         duration = stop_time
     if not (math.isfinite(duration) and duration > 0.0):
@@ -362,6 +317,85 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
         schedule=schedule, human=human, stop_time=duration, metrics_start=min(settle, duration),
         initial_state=x0, assessment=assessment,
     )
+
+
+def _plant(v: dict, P_s: float) -> tuple[PlantParams, PlantParams]:
+    """The plant (with the subject's leg and the valve model) and the controller's model of it."""
+    base = PlantParams().with_changes(
+        valve={"P_s": P_s},
+        force={"k_switch": v["k_switch"]},
+    )
+    model = base  # the controller keeps TABLE I's plant (J, G), with the same reading
+    plant = base
+    if v["subject"] != "none":
+        leg = leg_segment(SUBJECTS[v["subject"]])
+        plant = plant.with_changes(load={"J": base.load.J + leg.inertia, "G": base.load.G + leg.gravity_torque})
+    return plant.with_changes(valve={"model": v["valve"]}), model
+
+
+def _sensors(name: str, v: dict) -> SensorParams:
+    quantum = _positive(name, v, "angle_quantum_deg", strict=False)
+    _positive(name, v, "pressure_noise_kpa", strict=False)
+    nyquist = 0.5 / _SENSORS.period
+    for key in ("velocity_cutoff_hz", "acceleration_cutoff_hz"):
+        if not 0.0 < v[key] < nyquist:
+            raise ScenarioError(f"scenario {name!r}: parameter {key!r} = {v[key]!r} must be > 0 and below the "
+                                f"Nyquist rate {nyquist:g} Hz of the {1.0 / _SENSORS.period:g} Hz sensing")
+    return SensorParams(
+        mode=v["sensors"],
+        # the default quantum is the encoder's exact 2*pi/counts, not its rounded degrees
+        angle_quantum=_SENSORS.angle_quantum if quantum == COMMON["angle_quantum_deg"].default
+        else math.radians(quantum),
+        pressure_noise=v["pressure_noise_kpa"] * 1.0e3, velocity_cutoff=v["velocity_cutoff_hz"],
+        acceleration_cutoff=v["acceleration_cutoff_hz"], seed=v["sensor_seed"],
+    )
+
+
+def _active(v: dict, f: float, plant: PlantParams) -> dict[str, Any]:
+    """The subject's own torque along the reference, for a scenario with ``active_gain`` (D24)."""
+    if "active_gain" not in v:
+        return {}
+    leg = leg_segment(SUBJECTS[v["subject"]]) if v["subject"] != "none" else None
+    return dict(active_gain=v["active_gain"], active_start=v["active_start_cycles"] / f,
+                active_end=v["active_end_cycles"] / f, leg_inertia=leg.inertia if leg else 0.0,
+                leg_gravity=leg.gravity_torque if leg else 0.0, theta_h=plant.load.theta_h,
+                harmonics=v["harmonics"])
+
+
+def _assessment(v: dict, f: float, period: float) -> AssessmentParams | None:
+    """The GaitAssessment module, for a scenario whose ``assessment`` is on (D24); None: the schedule
+    sets the set point."""
+    if v.get("assessment") != "on":
+        return None
+    return AssessmentParams(
+        P_min=v["p_min_kpa"] * 1e3, P_max=v["p_max_kpa"] * 1e3, P_start=v["p0_kpa"] * 1e3,
+        tolerance=math.radians(v["aan_tolerance_deg"]),
+        gain=v["aan_gain_kpa_per_deg"] * 1e3 / math.radians(1.0), forgetting=v["aan_forgetting"],
+        rate_limit=v["aan_rate_kpa_s"] * 1e3, frequency=f, period=period)
+
+
+def _schedule_and_duration(name: str, v: dict, f: float, period: float) -> tuple[PressureSchedule, float]:
+    """The set point (a schedule, or the constant ``p0_kpa``) and the duration (``stop_time_s``, or
+    whole ``cycles`` rounded up to the controller's sampling period)."""
+    if "p0_schedule_kpa" in v:
+        schedule = PressureSchedule(parse_schedule(v["p0_schedule_kpa"], name), ramp=v["p0_ramp_s"])
+    else:
+        schedule = PressureSchedule.constant(v["p0_kpa"] * 1.0e3)
+    if "stop_time_s" in v:
+        return schedule, v["stop_time_s"]
+    n = math.ceil(_positive(name, v, "cycles") / f / period - 1e-9)
+    return schedule, n * period
+
+
+def _check_schedule(name: str, schedule: PressureSchedule, P_s: float) -> None:
+    for t, p in schedule.levels:
+        if p >= P_s:
+            raise ScenarioError(
+                f"scenario {name!r}: average-pressure set point {p / 1e3:g} kPa (at t = {t:g} s) "
+                f"is not below the supply pressure {P_s / 1e3:g} kPa"
+            )
+    if schedule.levels[0][0] > 0.0:
+        raise ScenarioError(f"scenario {name!r}: the first set point must start at t <= 0 s")
 
 
 def equilibrium_state(plant: PlantParams, reference: GaitReference, P0: float, name: str = "") -> PlantState:
