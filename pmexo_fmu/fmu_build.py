@@ -50,6 +50,7 @@ from pythonfmu.builder import FmuBuilder
 from . import __version__
 from .errors import PmexoError
 from .fmus import FMU_CLASSES, fmu_class
+from .units import UNITS
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 LOADER_SOURCE = PACKAGE_DIR / "native" / "loader.c"
@@ -57,42 +58,6 @@ LOADER_TARGET = "libpythonfmu-export.so"
 """The name pythonfmu's library takes beside the loader in ``binaries/linux64``."""
 _BUNDLED = ("__init__.py", "errors.py", "model", "fmus", "data")
 """What of this package travels inside each FMU: nothing that needs numpy."""
-
-# unit -> (base-unit exponents, factor, display units {name: factor})
-UNITS: dict[str, tuple[dict[str, int], float, dict[str, float]]] = {
-    "1": ({}, 1.0, {}),
-    "s": ({"s": 1}, 1.0, {}),
-    "1/s": ({"s": -1}, 1.0, {}),
-    "Hz": ({"s": -1}, 1.0, {}),
-    "m": ({"m": 1}, 1.0, {"mm": 1.0e3}),
-    "m2": ({"m": 2}, 1.0, {"mm2": 1.0e6}),
-    "m3": ({"m": 3}, 1.0, {}),
-    "K": ({"K": 1}, 1.0, {}),
-    "kg/s": ({"kg": 1, "s": -1}, 1.0, {"g/s": 1.0e3}),
-    "kg.m2": ({"kg": 1, "m": 2}, 1.0, {}),
-    "N": ({"kg": 1, "m": 1, "s": -2}, 1.0, {}),
-    "N.m": ({"kg": 1, "m": 2, "s": -2}, 1.0, {}),
-    "N/m": ({"kg": 1, "s": -2}, 1.0, {}),
-    "N.s/m": ({"kg": 1, "s": -1}, 1.0, {}),
-    "N.m/rad": ({"kg": 1, "m": 2, "s": -2, "rad": -1}, 1.0, {}),
-    "N.m.s/rad": ({"kg": 1, "m": 2, "s": -1, "rad": -1}, 1.0, {}),
-    "Pa": ({"kg": 1, "m": -1, "s": -2}, 1.0, {"kPa": 1.0e-3, "bar": 1.0e-5}),
-    "Pa/s": ({"kg": 1, "m": -1, "s": -3}, 1.0, {"kPa/s": 1.0e-3}),
-    "Pa/rad": ({"kg": 1, "m": -1, "s": -2, "rad": -1}, 1.0, {"kPa/deg": 1.0e-3 / 57.29577951308232}),
-    "bar": ({"kg": 1, "m": -1, "s": -2}, 1.0e5, {}),
-    "N/bar": ({"m": 2}, 1.0e-5, {}),
-    "N/(m.bar)": ({"m": 1}, 1.0e-5, {}),
-    "N.s/(m.bar)": ({"m": 1, "s": 1}, 1.0e-5, {}),
-    "J/(kg.K)": ({"m": 2, "s": -2, "K": -1}, 1.0, {}),
-    "rad": ({"rad": 1}, 1.0, {"deg": 57.29577951308232}),
-    "rad/s": ({"rad": 1, "s": -1}, 1.0, {"deg/s": 57.29577951308232}),
-    "rad/s2": ({"rad": 1, "s": -2}, 1.0, {"deg/s2": 57.29577951308232}),
-    "rad/s3": ({"rad": 1, "s": -3}, 1.0, {}),
-    "rad.s": ({"rad": 1, "s": 1}, 1.0, {"deg.s": 57.29577951308232}),
-    "V": ({"kg": 1, "m": 2, "s": -3, "A": -1}, 1.0, {}),
-}
-_DISPLAY = {"rad": "deg", "rad/s": "deg/s", "Pa": "kPa"}
-
 
 class BuildError(PmexoError):
     """An FMU could not be built or its description is inconsistent."""
@@ -129,8 +94,8 @@ def complete_model_description(xml: bytes, cls) -> bytes:
                 raise BuildError(f"{cls.__name__}.{p.name}: unit {p.unit!r} has no definition")
             used_units.add(p.unit)
             typ.set("unit", p.unit)
-            if p.unit in _DISPLAY:
-                typ.set("displayUnit", _DISPLAY[p.unit])
+            if UNITS[p.unit].on_variables:
+                typ.set("displayUnit", UNITS[p.unit].shown)
             if p.min is not None:
                 typ.set("min", _g(p.min))
             if p.max is not None:
@@ -148,7 +113,7 @@ def complete_model_description(xml: bytes, cls) -> bytes:
     # UnitDefinitions after CoSimulation, DefaultExperiment after LogCategories (schema order).
     units = ET.Element("UnitDefinitions")
     for name in sorted(used_units):
-        exps, factor, displays = UNITS[name]
+        exps, factor, displays = UNITS[name][:3]
         u = ET.SubElement(units, "Unit", name=name)
         base = {k: str(v) for k, v in exps.items()}
         if factor != 1.0:
@@ -453,7 +418,7 @@ def _files(root: Path) -> list[Path]:
 def source_digest(package_dir: str | os.PathLike = PACKAGE_DIR, pythonfmu_dir: str | os.PathLike = PYTHONFMU_DIR,
                   python: str | None = None) -> str:
     """A digest of everything that goes into an FMU: the build code (this module, with its
-    unit table and entry script), the loader's source, the files of this package the FMU
+    entry script, and the unit table of ``units.py``), the loader's source, the files of this package the FMU
     carries, pythonfmu's version and the files of it the FMU carries (its Python runtime and
     its libraries), and the Python version (``python``, "3.11"; by default the running
     one's). FMUs built with another digest are stale."""
@@ -470,6 +435,7 @@ def source_digest(package_dir: str | os.PathLike = PACKAGE_DIR, pythonfmu_dir: s
         if (f.suffix == ".py" and f.parent == pythonfmu_dir) or f.is_relative_to(pythonfmu_dir / "resources"):
             add(f"pythonfmu/{f.relative_to(pythonfmu_dir)}", f.read_bytes())
     add("fmu_build.py", (package_dir / "fmu_build.py").read_bytes())
+    add("units.py", (package_dir / "units.py").read_bytes())
     add("native/loader.c", (package_dir / "native" / "loader.c").read_bytes())
     for name in _BUNDLED:
         for f in _files(package_dir / name):

@@ -20,6 +20,7 @@ from matplotlib.figure import Figure
 
 from . import signals as sig
 from .errors import PmexoError
+from .units import DISPLAY_UNITS
 
 
 class CsvRecorder:
@@ -103,11 +104,6 @@ class CsvRecorder:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-DISPLAY_UNITS = {"rad": ("deg", 180.0 / math.pi), "rad/s": ("deg/s", 180.0 / math.pi),
-                 "rad/s2": ("deg/s2", 180.0 / math.pi), "Pa": ("kPa", 1.0e-3), "Pa/s": ("kPa/s", 1.0e-3)}
-"""SI unit -> (the unit figures and printed metrics use, its factor from SI)."""
 
 
 def column_info(columns: Sequence[str], units: dict[str, str | None] | None = None) -> list[dict[str, Any]]:

@@ -33,8 +33,8 @@ def package_copy(tmp_path):
 
 
 EDITS = {
-    "a unit factor of the build": ("fmu_build.py", '"bar": ({"kg": 1, "m": -1, "s": -2}, 1.0e5, {})',
-                                   '"bar": ({"kg": 1, "m": -1, "s": -2}, 1.0e4, {})'),
+    "a unit factor of the build": ("units.py", '"bar": Unit({"kg": 1, "m": -1, "s": -2}, 1.0e5, {})',
+                                   '"bar": Unit({"kg": 1, "m": -1, "s": -2}, 1.0e4, {})'),
     "the entry script": ("fmu_build.py", "globals()[\"@NAME@\"] = @NAME@", "globals()[\"@NAME@\"] = (@NAME@)"),
     "the loader": ("native/loader.c", "#define REAL_LIBRARY", "/* edited */\n#define REAL_LIBRARY"),
     "the model": ("model/load.py", "\n", "\n# edited\n"),
@@ -47,6 +47,7 @@ def test_the_digest_changes_with_each_part_of_the_build(what, package_copy):
     path, old, new = EDITS[what]
     target = package_copy / path
     text = target.read_text()
+    assert old in text, f"{old!r} is not in {path}"
     target.write_text(text.replace(old, new, 1))
     assert source_digest(package_copy) != source_digest()
 
