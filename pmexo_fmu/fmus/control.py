@@ -16,6 +16,7 @@ from ..model.controller import Reference, smc_control
 from ..model.sensors import sense
 from . import params as P
 from .base import PmexoSlave, Port, SampledSlave
+from .stages import DTHETA_LIMIT, THETA_LIMIT
 
 _REFERENCE = (
     ("theta_ref", "rad", "knee angle reference", ()),
@@ -28,8 +29,8 @@ _REFERENCE = (
 """The reference signals: outputs of GaitReference, inputs of the controller."""
 
 _CONTROLLER_INPUTS = (
-    Port("theta", "input", "rad", "knee flexion angle", 0.0, -3.0, 3.0),
-    Port("dtheta", "input", "rad/s", "knee angular velocity", 0.0, -100.0, 100.0),
+    Port("theta", "input", "rad", "knee flexion angle", 0.0, -THETA_LIMIT, THETA_LIMIT),
+    Port("dtheta", "input", "rad/s", "knee angular velocity", 0.0, -DTHETA_LIMIT, DTHETA_LIMIT),
     Port("P_F", "input", "Pa", "flexor pressure, gauge", 0.0, P_GAUGE_MIN, P_GAUGE_MAX),
     Port("P_E", "input", "Pa", "extensor pressure, gauge", 0.0, P_GAUGE_MIN, P_GAUGE_MAX),
     *(Port(n, "input", u, d, 0.0, *lim) for n, u, d, lim in _REFERENCE),
@@ -102,9 +103,9 @@ class Sensors(SampledSlave):
 
     DEFAULT_STEP = 1.0e-3
     PORTS = (
-        Port("theta", "input", "rad", "knee flexion angle of the plant", 0.0, -3.0, 3.0),
+        Port("theta", "input", "rad", "knee flexion angle of the plant", 0.0, -THETA_LIMIT, THETA_LIMIT),
         Port("dtheta", "input", "rad/s", "knee angular velocity of the plant (used by the ideal sensor)",
-             0.0, -100.0, 100.0),
+             0.0, -DTHETA_LIMIT, DTHETA_LIMIT),
         Port("ddtheta", "input", "rad/s2", "knee angular acceleration of the plant (used by the ideal sensor)",
              0.0),
         Port("P_F", "input", "Pa", "flexor pressure of the plant, gauge", 0.0, P_GAUGE_MIN, P_GAUGE_MAX),
@@ -196,7 +197,7 @@ class GaitAssessment(SampledSlave):
 
     DEFAULT_STEP = 0.01
     PORTS = (
-        Port("theta", "input", "rad", "knee flexion angle (as measured)", 0.0, -3.0, 3.0),
+        Port("theta", "input", "rad", "knee flexion angle (as measured)", 0.0, -THETA_LIMIT, THETA_LIMIT),
         Port("theta_ref", "input", "rad", "knee angle reference", 0.0),
         Port("P0_ref", "output", "Pa", "average-pressure set point, gauge", 0.0),
         Port("dP0_ref", "output", "Pa/s", "derivative of the set point", 0.0),

@@ -18,8 +18,11 @@ from . import params as P
 from .base import PmexoSlave, Port
 
 _PA_MIN, _PA_MAX = P_GAUGE_MIN, P_GAUGE_MAX
-_THETA_LIM = 3.0   # rad: beyond +-172 deg the geometry of eq 2/9 is meaningless
-_DTHETA_LIM = 100.0  # rad/s
+THETA_LIMIT = 3.0
+"""rad: the range of every knee-angle port, here and in the controller's FMUs (beyond +-172 deg the
+geometry of eq 2/9 is meaningless)."""
+DTHETA_LIMIT = 100.0
+"""rad/s: the range of every knee-velocity port."""
 
 
 def _in(name, unit, description, lo=None, hi=None, start=0.0):
@@ -90,8 +93,8 @@ class MusclePressure(PmexoSlave):
     PORTS = (
         _in("mdot_F", "kg/s", "mass flow into the flexors"),
         _in("mdot_E", "kg/s", "mass flow into the extensors"),
-        _in("theta", "rad", "knee flexion angle", -_THETA_LIM, _THETA_LIM),
-        _in("dtheta", "rad/s", "knee angular velocity", -_DTHETA_LIM, _DTHETA_LIM),
+        _in("theta", "rad", "knee flexion angle", -THETA_LIMIT, THETA_LIMIT),
+        _in("dtheta", "rad/s", "knee angular velocity", -DTHETA_LIMIT, DTHETA_LIMIT),
         _out("P_F", "Pa", "flexor pressure, gauge (state)"),
         _out("P_E", "Pa", "extensor pressure, gauge (state)"),
         _local("dP_F", "Pa/s", "derivative of P_F", derivative="P_F"),
@@ -130,8 +133,8 @@ class MuscleForce(PmexoSlave):
     PORTS = (
         _in("P_F", "Pa", "flexor pressure, gauge", _PA_MIN, _PA_MAX),
         _in("P_E", "Pa", "extensor pressure, gauge", _PA_MIN, _PA_MAX),
-        _in("theta", "rad", "knee flexion angle", -_THETA_LIM, _THETA_LIM),
-        _in("dtheta", "rad/s", "knee angular velocity", -_DTHETA_LIM, _DTHETA_LIM),
+        _in("theta", "rad", "knee flexion angle", -THETA_LIMIT, THETA_LIMIT),
+        _in("dtheta", "rad/s", "knee angular velocity", -DTHETA_LIMIT, DTHETA_LIMIT),
         _in("mdot_F", "kg/s", "mass flow into the flexors (selects the damping law)"),
         _in("mdot_E", "kg/s", "mass flow into the extensors (selects the damping law)"),
         _out("F_F", "N", "cable force of one flexor muscle"),
@@ -181,8 +184,8 @@ class KneeLoad(PmexoSlave):
         _out("ddtheta_meas", "rad/s2", "acceleration sensor: the acceleration at the end of the last step, "
                                       "under the torque held over it (no direct feedthrough)"),
         _out("tau_stop", "N.m", "torque of the end stops, positive flexing (D20)"),
-        Port("theta_start", "parameter", "rad", "knee angle at the start", 0.0, -_THETA_LIM, _THETA_LIM),
-        Port("dtheta_start", "parameter", "rad/s", "knee velocity at the start", 0.0, -_DTHETA_LIM, _DTHETA_LIM),
+        Port("theta_start", "parameter", "rad", "knee angle at the start", 0.0, -THETA_LIMIT, THETA_LIMIT),
+        Port("dtheta_start", "parameter", "rad/s", "knee velocity at the start", 0.0, -DTHETA_LIMIT, DTHETA_LIMIT),
         _max_step(1.0e-3),
     ) + P.LOAD.ports
     DEPENDENCIES = {"ddtheta": ("tau", "tau_h")}

@@ -1,0 +1,81 @@
+"""The loop table (signals.LOOP) is consistent with the FMUs it names, and what derives from
+it (the systems, the columns, the pages) follows the optional stage without naming it."""
+
+import ast
+import importlib
+import inspect
+
+import pytest
+
+from pmexo_fmu import signals
+from pmexo_fmu.cosim import scenario_system
+from pmexo_fmu.errors import PmexoError
+from pmexo_fmu.fmus import FMU_CLASSES, fmu_class
+from pmexo_fmu.fmus.stages import DTHETA_LIMIT, THETA_LIMIT
+from pmexo_fmu.scenarios import build
+from pmexo_fmu.signals import LOOP, PHASES
+
+
+@pytest.mark.parametrize("row", LOOP, ids=lambda r: r.instance)
+def test_each_row_names_real_ports(row):
+    assert row.phase in PHASES and (row.law is not None) == (row.phase == "supervise")
+    for model in row.models:
+        outputs = {p.name for p in fmu_class(model).PORTS if p.causality == "output"}
+        assert set(row.signals) <= outputs, (model, set(row.signals) - outputs)
+    for target, source in row.wiring.items():
+        t_comp, _, t_var = target.partition(".")
+        s_comp, _, s_var = source.partition(".")
+        t_ports = {p.name: p.causality for p in signals.stage(t_comp).ports()}
+        s_ports = {p.name: p.causality for p in signals.stage(s_comp).ports()}
+        assert t_ports.get(t_var) == "input" and s_ports.get(s_var) == "output", (target, source)
+
+
+def test_every_fmu_has_its_page_from_a_row():
+    from pmexo_fmu.fmu_docs import page
+
+    for name in FMU_CLASSES:
+        assert page(name).equations and page(name).reference["outputs"]
+
+
+def test_the_optional_stage_follows_from_the_setup():
+    on, off = build("assist", {}, 1.0), build("assist", {"assessment": "off"}, 1.0)
+    names_on = [c.name for c in scenario_system(on, "fmus").components]
+    names_off = [c.name for c in scenario_system(off, "fmus").components]
+    assert names_on == names_off + ["assessment"]
+    assert signals.columns_for(on) == signals.columns_for(off) + signals.optional_columns()
+    assert signals.p0_column(signals.columns_for(on)) == "assessment.P0_ref"
+    assert signals.p0_column(signals.columns_for(off)) == "reference.P0_ref"
+    wires_on = {(c.source, c.target) for c in scenario_system(on, "fmus").connections}
+    assert ("assessment.P0_ref", "controller.P0_ref") in wires_on and \
+        ("reference.P0_ref", "controller.P0_ref") not in wires_on
+
+
+def test_a_row_may_name_alternative_models_and_a_system_chooses_among_them():
+    setup = build("gait", {}, 1.0)
+    system = scenario_system(setup, "fmus", models={"controller": "SlidingModeController"})
+    assert system.component("controller").fmu.endswith("SlidingModeController.fmu")
+    with pytest.raises(PmexoError, match=r"controller is one of \['SlidingModeController'\], not 'Other'"):
+        scenario_system(setup, "fmus", models={"controller": "Other"})
+    with pytest.raises(PmexoError, match="no stage 'assessment' in this loop"):
+        scenario_system(setup, "fmus", models={"assessment": "GaitAssessment"})
+
+
+def test_scenarios_never_branch_on_a_scenarios_name():
+    scenarios = importlib.import_module("pmexo_fmu.scenarios")  # pmexo_fmu.scenarios is also the API's function
+    tree = ast.parse(inspect.getsource(scenarios))
+    names = set(scenarios.SCENARIOS)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Compare):
+            consts = [n.value for n in ast.walk(node) if isinstance(n, ast.Constant)]
+            assert not names & set(c for c in consts if isinstance(c, str)), ast.unparse(node)
+
+
+def test_every_knee_angle_and_velocity_port_has_the_stages_range():
+    seen = 0
+    for name in FMU_CLASSES:
+        for p in fmu_class(name).PORTS:
+            if p.causality == "input" and p.name in ("theta", "dtheta"):
+                limit = THETA_LIMIT if p.name == "theta" else DTHETA_LIMIT
+                assert (p.min, p.max) == (-limit, limit), (name, p.name)
+                seen += 1
+    assert seen == 9  # MusclePressure, MuscleForce, the controller and Sensors: both; GaitAssessment: theta
