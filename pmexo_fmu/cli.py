@@ -205,6 +205,12 @@ def parser() -> argparse.ArgumentParser:
     def add(name, **kw):
         return sub.add_parser(name, parents=[common], **kw)
 
+    for command in _PARSERS:
+        command(add)
+    return ap
+
+
+def _parser_run(add) -> None:
     run = add("run", help="run a scenario (or an SSP system): results.csv, columns.json, summary.json, a figure")
     run.add_argument("scenario", nargs="?", help=f"one of: {', '.join(SCENARIOS)}")
     run.add_argument("--ssp", metavar="FILE", help="run any SSP system (.ssp, .ssd or folder) instead of a scenario")
@@ -234,22 +240,32 @@ def parser() -> argparse.ArgumentParser:
                      help="replace the run of another configuration that the output folder holds "
                           "(without it such a folder is refused, with the difference)")
 
+
+def _parser_scenarios(add) -> None:
     sc = add("scenarios", help="list the scenarios and their parameters")
     sc.add_argument("name", nargs="?", help="show one scenario only")
 
+
+def _parser_build(add) -> None:
     bd = add("build", help="build the FMUs (FMI 2.0 co-simulation) into a directory")
     bd.add_argument("--out", default="fmus", help="output directory (default: fmus)")
     bd.add_argument("names", nargs="*", help="FMUs to build (default: all)")
 
+
+def _parser_validate(add) -> None:
     va = add("validate", help="validate FMUs: fmpy's checks plus units, dependencies, ranges")
     va.add_argument("fmus", nargs="*", help="FMU files (default: every .fmu in fmus/)")
 
+
+def _parser_export_ssp(add) -> None:
     ex = add("export-ssp", help="write a scenario's system as a self-contained .ssp archive")
     ex.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
     ex.add_argument("--out", required=True, metavar="FILE.ssp", help="the archive to write (FMUs included)")
     _add_scenario_args(ex)
     _add_cosim_args(ex, algorithm=False)
 
+
+def _parser_converge(add) -> None:
     cv = add("converge", help="step-size study of the co-simulation against the monolithic engine")
     cv.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
     cv.add_argument("--out", help="output directory (default: results/converge-SCENARIO)")
@@ -265,6 +281,8 @@ def parser() -> argparse.ArgumentParser:
     cv.add_argument("--overwrite", action="store_true",
                     help="replace the results of another configuration that the output folder holds")
 
+
+def _parser_crosscheck(add) -> None:
     xc = add("crosscheck", help="run a scenario's exported SSP in libcosim and in this master; compare "
                                 "(needs the [crosscheck] extra)")
     xc.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
@@ -274,6 +292,8 @@ def parser() -> argparse.ArgumentParser:
     xc.add_argument("--overwrite", action="store_true",
                     help="replace the results of another configuration that the output folder holds")
 
+
+def _parser_sweep(add) -> None:
     sw = add("sweep", help="run a scenario over the cartesian product of parameter values")
     sw.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
     sw.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
@@ -290,6 +310,8 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--overwrite", action="store_true",
                     help="replace the results of another configuration that the output folder holds")
 
+
+def _parser_reproduce(add) -> None:
     rp = add("reproduce", help="run the paper's experiments (Fig 3-5): figures, report, trends")
     rp.add_argument("--out", help="output directory (default: results/reproduce, followed by the --only prefixes, "
                                   "--stop-time and --readings given, e.g. results/reproduce-fig3_fig5)")
@@ -304,6 +326,8 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--overwrite", action="store_true",
                     help="replace the results of another configuration that the output folder holds")
 
+
+def _parser_compare(add) -> None:
     cp = add("compare", help="compare recorded runs: differences per signal and an overlay figure")
     cp.add_argument("runs", nargs="+", metavar="RUN", help="run folders (with results.csv) or results.csv files; "
                                                            "the first is the baseline")
@@ -313,6 +337,8 @@ def parser() -> argparse.ArgumentParser:
     cp.add_argument("--out", help="figure to write (default: compare-NAME.png beside the first run's folder "
                                   "NAME, e.g. results/compare-gait.png)")
 
+
+def _parser_study(add) -> None:
     st = add("study", help="beyond the paper: 'integral' (the integral surface after a release) or "
                            "'assist' (the gait-assessment module against the fixed set point)")
     st.add_argument("name", choices=("integral", "assist"), help="which study")
@@ -324,7 +350,9 @@ def parser() -> argparse.ArgumentParser:
     st.add_argument("--overwrite", action="store_true",
                     help="replace the results of another configuration that the output folder holds")
 
-    return ap
+
+_PARSERS = (_parser_run, _parser_scenarios, _parser_build, _parser_validate, _parser_export_ssp, _parser_converge, _parser_crosscheck, _parser_sweep, _parser_reproduce, _parser_compare, _parser_study)
+"""Each command's parser, in the order ``--help`` lists them."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -449,161 +477,195 @@ def _run(args) -> int:
     out = getattr(args, "out", None)
     if out is not None and not out.strip():
         raise PmexoError(f"--out {out!r} names no folder or file: give a path, or leave --out out for the default")
-    progress = not args.quiet and not args.json
-    batch_progress = _batch_progress if progress else None
     try:
-        if args.command == "build":
-            from .fmu_build import build_fmus
-
-            paths = build_fmus(args.out, args.names or None, log=None if args.json or args.quiet else print)
-            for path in paths:
-                print(f"built {path}")
-            args.result = {"fmus": [str(p) for p in paths]}
-            return 0
-        if args.command == "validate":
-            return _validate(args)
-        if args.command == "scenarios":
-            from .scenarios import describe, scenario_info
-
-            names = [args.name] if args.name else list(SCENARIOS)
-            args.result = {n: scenario_info(n) for n in names}  # refuses an unknown name with the closest one
-            for n in names:
-                print(describe(n))
-                print()
-            return 0
-        if args.command == "export-ssp":
-            from orchestration.ssp import export_ssp
-            from orchestration.system import check_system
-
-            from .cosim import scenario_system
-            from .fmu_build import ensure_fmus
-            from .scenarios import build
-
-            setup = build(args.scenario, _parse_sets(args.set), args.stop_time)
-            ensure_fmus(args.fmu_dir)
-            system = scenario_system(setup, args.fmu_dir, _steps(args))
-            for w in check_system(system):
-                print(f"pmexo: warning: {w}", file=sys.stderr)
-            path = export_ssp(system, args.out)
-            print(f"wrote {path}")
-            args.result = {"ssp": str(path)}
-            return 0
-        if args.command == "compare":
-            from .compare import compare, default_figure_path
-
-            signals = [x.strip() for x in args.signals.split(",") if x.strip()] if args.signals else None
-            labels = [x.strip() for x in args.labels.split(",")] if args.labels else None
-            rep = compare(args.runs, signals, labels, out or default_figure_path(args.runs[0]))
-            _print_compare(rep)
-            args.result = rep
-            return 0
-        if args.command == "sweep":
-            from .sweep import parse_grid, sweep
-
-            out = out or os.path.join("results", f"sweep-{args.scenario}")
-            if args.jobs is not None and args.jobs < 1:
-                raise PmexoError(f"--jobs {args.jobs} must be >= 1")
-            outcomes = sweep(args.scenario, parse_grid(args.grid), out, _parse_sets(args.set), args.stop_time,
-                             args.engine, args.jobs, args.scheduler, args.fmu_dir, batch_progress,
-                             keep_series=args.keep_series, overwrite=args.overwrite, max_runs=args.max_runs)
-            bad = [x for x in outcomes if x.status != "ok"]
-            print(f"{len(outcomes) - len(bad)} of {len(outcomes)} runs ok; wrote {out}/sweep.csv, {out}/sweep.json"
-                  + (f", {out}/runs/" if args.keep_series else ""))
-            for x in outcomes:
-                m = x.metrics
-                if x.status == "ok":
-                    print(f"  {x.name:40s} RMS {m['rms_error_deg']:.3f} deg, max {m['max_error_deg']:.3f} deg, "
-                          f"pressure RMS {m['rms_pressure_error_kpa']:.2f} kPa")
-                else:
-                    print(f"  {x.name:40s} FAILED: {x.error}")
-            args.result = [{"name": x.name, "status": x.status, "overrides": x.overrides, "metrics": x.metrics,
-                            "error": x.error} for x in outcomes]
-            return 1 if bad else 0
-        if args.command == "study":
-            from .beyond import assist_study, integral_study
-
-            out = args.out or os.path.join("results", f"study-{args.name}")
-            fn = integral_study if args.name == "integral" else assist_study
-            if args.jobs is not None and args.jobs < 1:
-                raise PmexoError(f"--jobs {args.jobs} must be >= 1")
-            rep = fn(out, args.engine, args.fmu_dir, args.jobs, overwrite=args.overwrite)
-            if args.name == "integral":
-                print(f"paper's claim: {rep['verdict']['paper_claim']}")
-            print(f"wrote {out}/{args.name}.md, {args.name}.json, {args.name}.png")
-            args.result = rep
-            return 0
-        if args.command == "reproduce":
-            from .reproduce import READINGS, reproduce
-
-            if args.jobs is not None and args.jobs < 1:
-                raise PmexoError(f"--jobs {args.jobs} must be >= 1")
-            only = [s.strip() for s in args.only.split(",")] if args.only is not None else None
-            readings = [s.strip() for s in args.readings.split(",") if s.strip()] if args.readings else list(READINGS)
-            out = out or os.path.join("results", default_reproduce_name(only, args.stop_time, args.readings and readings))
-            rep = reproduce(out, args.jobs, args.scheduler, args.fmu_dir, only, args.stop_time, batch_progress,
-                            readings, overwrite=args.overwrite)
-            n = rep["runs"]
-            print(f"{n} run{'s' if n != 1 else ''} in {rep['wall_time_s']:.1f} s with {rep['jobs']} worker(s)")
-            for t in rep["trends"]:
-                print(f"  {t['verdict']:16s} {t['claim']}: {t['summary']}")
-            for f in rep["failed"]:
-                print(f"  FAILED {f['name']}: {f['error']}")
-            print(f"wrote {out}/report.md, reproduce.json, runs.csv, figures")
-            args.result = rep
-            return 1 if rep["failed"] else 0
-        if args.command == "crosscheck":
-            from .crosscheck import crosscheck
-
-            out = out or os.path.join("results", f"crosscheck-{args.scenario}")
-            args.result = crosscheck(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, args.fmu_dir,
-                                     verbose=progress, overwrite=args.overwrite)
-            print(f"wrote {out}/crosscheck.json, crosscheck.md, crosscheck.png")
-            return 0
-        if args.command == "converge":
-            from .converge import run_study
-
-            out = out or os.path.join("results", f"converge-{args.scenario}")
-            try:
-                steps = [_step(s) for s in args.steps.split(",")]
-                window = tuple(float(x) for x in args.window.split(":")) if args.window else None
-            except (ValueError, argparse.ArgumentTypeError) as exc:
-                raise PmexoError(f"--steps takes comma-separated steps in seconds, --window START:END seconds "
-                                 f"({exc})") from None
-            if window is not None and (len(window) != 2 or not window[0] < window[1]):
-                raise PmexoError(f"--window {args.window!r}: expected START:END with START < END")
-            args.result = run_study(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, steps,
-                                    args.tolerance, args.algorithm, args.fmu_dir, verbose=progress, window=window,
-                                    overwrite=args.overwrite)
-            return 0
-        # run
-        from .runner import run_scenario, run_ssp
-
-        if args.ssp:  # _refuse_unused has refused the options it does not take
-            stem = os.path.splitext(os.path.basename(args.ssp.rstrip("/")))[0]
-            out = out or os.path.join("results", f"{stem}-ssp")
-            summary = run_ssp(args.ssp, out, args.stop_time, args.algorithm, args.output_interval,
-                              figure=not args.no_figure, progress=progress, max_ticks=args.max_ticks, step=args.step,
-                              start_values=_start_values(args.start_values), signals=args.output_variables,
-                              overwrite=args.overwrite)
-        else:
-            if not args.scenario:
-                raise PmexoError("give a scenario (one of: " + ", ".join(SCENARIOS) + ") or --ssp FILE")
-            out = out or os.path.join("results", default_run_name(args))
-            summary = run_scenario(
-                args.scenario, out, _parse_sets(args.set), args.stop_time, args.engine, args.integrator or "rk4",
-                args.step or 1.0e-3, figure=not args.no_figure, progress=progress, steps=_steps(args),
-                algorithm=args.algorithm, fmu_dir=args.fmu_dir, max_ticks=args.max_ticks, overwrite=args.overwrite,
-            )
+        return _COMMANDS[args.command](args)
     except (SimulationError, CosimError) as exc:
         if args.debug:
             raise
         print(f"pmexo: run failed: {exc}", file=sys.stderr)
-        if out and args.command == "run":
-            print(f"pmexo: what was recorded before the failure is in {out}/results.csv", file=sys.stderr)
+        folder = getattr(args, "run_folder", None)
+        if folder and args.command == "run":
+            print(f"pmexo: what was recorded before the failure is in {folder}/results.csv", file=sys.stderr)
         return 1
+
+
+def _cmd_build(args) -> int:
+    from .fmu_build import build_fmus
+
+    paths = build_fmus(args.out, args.names or None, log=None if args.json or args.quiet else print)
+    for path in paths:
+        print(f"built {path}")
+    args.result = {"fmus": [str(p) for p in paths]}
+    return 0
+
+
+def _cmd_scenarios(args) -> int:
+    from .scenarios import describe, scenario_info
+
+    names = [args.name] if args.name else list(SCENARIOS)
+    args.result = {n: scenario_info(n) for n in names}  # refuses an unknown name with the closest one
+    for n in names:
+        print(describe(n))
+        print()
+    return 0
+
+
+def _cmd_export_ssp(args) -> int:
+    from orchestration.ssp import export_ssp
+    from orchestration.system import check_system
+
+    from .cosim import scenario_system
+    from .fmu_build import ensure_fmus
+    from .scenarios import build
+
+    setup = build(args.scenario, _parse_sets(args.set), args.stop_time)
+    ensure_fmus(args.fmu_dir)
+    system = scenario_system(setup, args.fmu_dir, _steps(args))
+    for w in check_system(system):
+        print(f"pmexo: warning: {w}", file=sys.stderr)
+    path = export_ssp(system, args.out)
+    print(f"wrote {path}")
+    args.result = {"ssp": str(path)}
+    return 0
+
+
+def _cmd_compare(args) -> int:
+    from .compare import compare, default_figure_path
+
+    out = args.out
+    signals = [x.strip() for x in args.signals.split(",") if x.strip()] if args.signals else None
+    labels = [x.strip() for x in args.labels.split(",")] if args.labels else None
+    rep = compare(args.runs, signals, labels, out or default_figure_path(args.runs[0]))
+    _print_compare(rep)
+    args.result = rep
+    return 0
+
+
+def _cmd_sweep(args) -> int:
+    from .sweep import parse_grid, sweep
+
+    batch_progress = _batch_progress if not args.quiet and not args.json else None
+    out = args.out or os.path.join("results", f"sweep-{args.scenario}")
+    if args.jobs is not None and args.jobs < 1:
+        raise PmexoError(f"--jobs {args.jobs} must be >= 1")
+    outcomes = sweep(args.scenario, parse_grid(args.grid), out, _parse_sets(args.set), args.stop_time,
+                     args.engine, args.jobs, args.scheduler, args.fmu_dir, batch_progress,
+                     keep_series=args.keep_series, overwrite=args.overwrite, max_runs=args.max_runs)
+    bad = [x for x in outcomes if x.status != "ok"]
+    print(f"{len(outcomes) - len(bad)} of {len(outcomes)} runs ok; wrote {out}/sweep.csv, {out}/sweep.json"
+          + (f", {out}/runs/" if args.keep_series else ""))
+    for x in outcomes:
+        m = x.metrics
+        if x.status == "ok":
+            print(f"  {x.name:40s} RMS {m['rms_error_deg']:.3f} deg, max {m['max_error_deg']:.3f} deg, "
+                  f"pressure RMS {m['rms_pressure_error_kpa']:.2f} kPa")
+        else:
+            print(f"  {x.name:40s} FAILED: {x.error}")
+    args.result = [{"name": x.name, "status": x.status, "overrides": x.overrides, "metrics": x.metrics,
+                    "error": x.error} for x in outcomes]
+    return 1 if bad else 0
+
+
+def _cmd_study(args) -> int:
+    from .beyond import assist_study, integral_study
+
+    out = args.out or os.path.join("results", f"study-{args.name}")
+    fn = integral_study if args.name == "integral" else assist_study
+    if args.jobs is not None and args.jobs < 1:
+        raise PmexoError(f"--jobs {args.jobs} must be >= 1")
+    rep = fn(out, args.engine, args.fmu_dir, args.jobs, overwrite=args.overwrite)
+    if args.name == "integral":
+        print(f"paper's claim: {rep['verdict']['paper_claim']}")
+    print(f"wrote {out}/{args.name}.md, {args.name}.json, {args.name}.png")
+    args.result = rep
+    return 0
+
+
+def _cmd_reproduce(args) -> int:
+    from .reproduce import READINGS, reproduce
+
+    out = args.out
+    batch_progress = _batch_progress if not args.quiet and not args.json else None
+    if args.jobs is not None and args.jobs < 1:
+        raise PmexoError(f"--jobs {args.jobs} must be >= 1")
+    only = [s.strip() for s in args.only.split(",")] if args.only is not None else None
+    readings = [s.strip() for s in args.readings.split(",") if s.strip()] if args.readings else list(READINGS)
+    out = out or os.path.join("results", default_reproduce_name(only, args.stop_time, args.readings and readings))
+    rep = reproduce(out, args.jobs, args.scheduler, args.fmu_dir, only, args.stop_time, batch_progress,
+                    readings, overwrite=args.overwrite)
+    n = rep["runs"]
+    print(f"{n} run{'s' if n != 1 else ''} in {rep['wall_time_s']:.1f} s with {rep['jobs']} worker(s)")
+    for t in rep["trends"]:
+        print(f"  {t['verdict']:16s} {t['claim']}: {t['summary']}")
+    for f in rep["failed"]:
+        print(f"  FAILED {f['name']}: {f['error']}")
+    print(f"wrote {out}/report.md, reproduce.json, runs.csv, figures")
+    args.result = rep
+    return 1 if rep["failed"] else 0
+
+
+def _cmd_crosscheck(args) -> int:
+    from .crosscheck import crosscheck
+
+    progress = not args.quiet and not args.json
+    out = args.out or os.path.join("results", f"crosscheck-{args.scenario}")
+    args.result = crosscheck(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, args.fmu_dir,
+                             verbose=progress, overwrite=args.overwrite)
+    print(f"wrote {out}/crosscheck.json, crosscheck.md, crosscheck.png")
+    return 0
+
+
+def _cmd_converge(args) -> int:
+    from .converge import run_study
+
+    progress = not args.quiet and not args.json
+    out = args.out or os.path.join("results", f"converge-{args.scenario}")
+    try:
+        steps = [_step(s) for s in args.steps.split(",")]
+        window = tuple(float(x) for x in args.window.split(":")) if args.window else None
+    except (ValueError, argparse.ArgumentTypeError) as exc:
+        raise PmexoError(f"--steps takes comma-separated steps in seconds, --window START:END seconds "
+                         f"({exc})") from None
+    if window is not None and (len(window) != 2 or not window[0] < window[1]):
+        raise PmexoError(f"--window {args.window!r}: expected START:END with START < END")
+    args.result = run_study(args.scenario, out, _parse_sets(args.set), args.stop_time or 10.0, steps,
+                            args.tolerance, args.algorithm, args.fmu_dir, verbose=progress, window=window,
+                            overwrite=args.overwrite)
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from .runner import run_scenario, run_ssp
+
+    out = args.out
+    progress = not args.quiet and not args.json
+    if args.ssp:  # _refuse_unused has refused the options it does not take
+        stem = os.path.splitext(os.path.basename(args.ssp.rstrip("/")))[0]
+        out = out or os.path.join("results", f"{stem}-ssp")
+        args.run_folder = out
+        summary = run_ssp(args.ssp, out, args.stop_time, args.algorithm, args.output_interval,
+                          figure=not args.no_figure, progress=progress, max_ticks=args.max_ticks, step=args.step,
+                          start_values=_start_values(args.start_values), signals=args.output_variables,
+                          overwrite=args.overwrite)
+    else:
+        if not args.scenario:
+            raise PmexoError("give a scenario (one of: " + ", ".join(SCENARIOS) + ") or --ssp FILE")
+        out = out or os.path.join("results", default_run_name(args))
+        args.run_folder = out
+        summary = run_scenario(
+            args.scenario, out, _parse_sets(args.set), args.stop_time, args.engine, args.integrator or "rk4",
+            args.step or 1.0e-3, figure=not args.no_figure, progress=progress, steps=_steps(args),
+            algorithm=args.algorithm, fmu_dir=args.fmu_dir, max_ticks=args.max_ticks, overwrite=args.overwrite,
+        )
     _print_summary(summary, out)
     args.result = summary
     return 0
+
+
+_COMMANDS = {"build": _cmd_build, "validate": _validate, "scenarios": _cmd_scenarios, "export-ssp": _cmd_export_ssp,
+             "compare": _cmd_compare, "sweep": _cmd_sweep, "study": _cmd_study, "reproduce": _cmd_reproduce,
+             "crosscheck": _cmd_crosscheck, "converge": _cmd_converge, "run": _cmd_run}
+"""Each command's function: it prints, sets ``args.result`` (what ``--json`` prints) and returns the exit status."""
 
 
 def default_run_name(args) -> str:
