@@ -178,7 +178,24 @@ def check_system(system: System, describe=describe_fmu) -> list[str]:
     component's variables (its model description by default).
     """
     errors: list[str] = []
+    _check_experiment(system, errors)
+    infos, seen = _check_components(system, describe, errors)
+    driven = _check_connections(system, infos, seen, errors)
+    if errors:
+        raise SystemDefinitionError(errors)
     warnings: list[str] = []
+    for c in system.components:
+        for name in inputs_of(infos[c.name]):
+            if (c.name, name) not in driven and name not in c.parameters:
+                warnings.append(f"input {c.name}.{name} is not connected: it keeps its start value")
+    cycle = find_algebraic_loop(system, infos)
+    if cycle:
+        raise SystemDefinitionError([f"algebraic loop (a cycle of direct feedthrough): {' -> '.join(cycle)}"])
+    return warnings
+
+
+def _check_experiment(system: System, errors: list[str]) -> None:
+    """The experiment's times and every component's step against them (a bad base step raises at once)."""
     ex = system.experiment
     if not (math.isfinite(ex.base_step) and ex.base_step > 0):
         errors.append(f"experiment: base step {ex.base_step!r} s must be > 0")
@@ -193,6 +210,13 @@ def check_system(system: System, describe=describe_fmu) -> list[str]:
             if isinstance(c.step, (int, float)) and c.step > 0 and _multiple(ex.stop - ex.start, c.step) is None:
                 errors.append(f"component {c.name!r}: the duration {ex.stop - ex.start!r} s is not a whole "
                               f"multiple of its step {c.step!r} s (its last step would pass the stop time)")
+
+
+def _check_components(system: System, describe,
+                      errors: list[str]) -> tuple[dict[str, dict[str, VariableInfo]], set[str]]:
+    """Each component: its name, its FMU's variables (``describe``), its step and its parameters.
+    Returns the variables of the components whose FMU could be read, and every component's name."""
+    ex = system.experiment
     infos: dict[str, dict[str, VariableInfo]] = {}
     seen = set()
     for c in system.components:
@@ -224,6 +248,12 @@ def check_system(system: System, describe=describe_fmu) -> list[str]:
             elif v.causality not in ("parameter", "input") or v.variability == "constant":
                 errors.append(f"component {c.name!r}: {pname!r} has causality {v.causality!r} and cannot be "
                               f"set (value {value!r})")
+    return infos, seen
+
+
+def _check_connections(system: System, infos, seen, errors: list[str]) -> dict[tuple[str, str], str]:
+    """Each connection: its ends, their causality, type and unit, and no input driven twice.
+    Returns the driven inputs, (component, variable) -> the source."""
     driven: dict[tuple[str, str], str] = {}
     for conn in system.connections:
         try:
@@ -261,16 +291,7 @@ def check_system(system: System, describe=describe_fmu) -> list[str]:
         if (dc, dv) in driven:
             errors.append(f"input {conn.target} is driven twice: by {driven[(dc, dv)]} and by {conn.source}")
         driven[(dc, dv)] = conn.source
-    if errors:
-        raise SystemDefinitionError(errors)
-    for c in system.components:
-        for name in inputs_of(infos[c.name]):
-            if (c.name, name) not in driven and name not in c.parameters:
-                warnings.append(f"input {c.name}.{name} is not connected: it keeps its start value")
-    cycle = find_algebraic_loop(system, infos)
-    if cycle:
-        raise SystemDefinitionError([f"algebraic loop (a cycle of direct feedthrough): {' -> '.join(cycle)}"])
-    return warnings
+    return driven
 
 
 def variable_graph(system: System, infos) -> dict[str, list[str]]:

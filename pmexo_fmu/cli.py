@@ -351,7 +351,8 @@ def _parser_study(add) -> None:
                     help="replace the results of another configuration that the output folder holds")
 
 
-_PARSERS = (_parser_run, _parser_scenarios, _parser_build, _parser_validate, _parser_export_ssp, _parser_converge, _parser_crosscheck, _parser_sweep, _parser_reproduce, _parser_compare, _parser_study)
+_PARSERS = (_parser_run, _parser_scenarios, _parser_build, _parser_validate, _parser_export_ssp, _parser_converge,
+            _parser_crosscheck, _parser_sweep, _parser_reproduce, _parser_compare, _parser_study)
 """Each command's parser, in the order ``--help`` lists them."""
 
 

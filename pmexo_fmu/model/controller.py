@@ -345,7 +345,6 @@ def smc_control(
     e up to this sample (the controller's second state), used by the integral surface.
     """
     m = params.model
-    lam = params.lam
     e = theta - ref.theta
     de = dtheta - ref.dtheta
     sigma2 = 0.5 * (P_F + P_E) - ref.P0
@@ -359,6 +358,7 @@ def smc_control(
                              "is required with acceleration='measured' (or use ControllerParams(acceleration='model'))")
 
     allocated = params.saturation != "clip"
+    box_F = box_E = None
     if allocated:
         box_F, box_E = flow_box(P_F, m), flow_box(P_E, m)
     candidates = [previous_modes]
@@ -367,39 +367,12 @@ def smc_control(
             candidates.append(c)
     best, best_key, last_det = None, None, None
     for mF, mE in candidates:
-        t = model_terms(theta, dtheta, P_F, P_E, mF, mE, m)
-        acc = ddtheta_measured if measured else t.a
-        dde = acc - ref.ddtheta
-        if integral_surface:
-            sigma1 = lam ** 3 * integral + 3.0 * lam * lam * e + 3.0 * lam * de + dde
-            s1 = lam ** 3 * e + 3.0 * lam * lam * de + 3.0 * lam * dde - ref.dddtheta
-        else:
-            sigma1 = lam * lam * e + 2.0 * lam * de + dde
-            s1 = lam * lam * de + 2.0 * lam * dde - ref.dddtheta
-        h1 = t.da_dtheta * dtheta + t.da_ddtheta * acc + t.da_dP_F * t.f_F + t.da_dP_E * t.f_E
-        h2 = 0.5 * (t.f_F + t.f_E)
-        s2 = -ref.dP0
-        v1 = -h1 - s1 - params.k1 * sat(sigma1 / params.phi1)
-        v2 = -h2 - s2 + v2_rob
-        q1, q2 = t.da_dP_F * t.g_F, t.da_dP_E * t.g_E
-        q3, q4 = 0.5 * t.g_F, 0.5 * t.g_E
-        det = q1 * q4 - q2 * q3
-        if not det > 0.0:
-            last_det = det
+        c = _candidate(theta, dtheta, P_F, P_E, mF, mE, e, de, ref, params, ddtheta_measured if measured else None,
+                       integral, v2_rob, (box_F, box_E) if allocated else None)
+        if isinstance(c, float):
+            last_det = c
             continue  # this flow-direction assumption gives the model no authority
-        w_F = (q4 * v1 - q2 * v2) / det
-        w_E = (q1 * v2 - q3 * v1) / det
-        rank = ()
-        if allocated:  # the direction resolution sees the flows the valves can give (D25)
-            a_F, a_E = allocate(w_F, w_E, box_F, box_E, q3, q4, v2, params.saturation)
-            if (a_F, a_E) != (w_F, w_E):
-                # what the allocation gives up: sigma2's residual (rounding counted as met), then sigma1's
-                r2 = abs(q3 * a_F + q4 * a_E - v2)
-                r2 = 0.0 if r2 <= 1e-9 * (abs(v2) + q3 * abs(a_F) + q4 * abs(a_E)) else r2
-                rank = (1, r2, abs(q1 * a_F + q2 * a_E - v1))
-            else:
-                rank = (0,)
-            w_F, w_E = a_F, a_E
+        w_F, w_E, sigma1, rank = c
         # Flow that runs against the direction assumed for it, per side.
         miss = (0.0 if flow_mode(w_F, mF) == mF else abs(w_F)) + (0.0 if flow_mode(w_E, mE) == mE else abs(w_E))
         key = (miss, *rank)
@@ -432,3 +405,44 @@ def smc_control(
         A_F, A_E, valve_voltage(A_F, m.valve), valve_voltage(A_E, m.valve),
         sigma1, sigma2, w_F, w_E, mF, mE, z_next,
     )
+
+
+def _candidate(theta, dtheta, P_F, P_E, mF, mE, e, de, ref, params, ddtheta_measured, integral, v2_rob, boxes):
+    """The command of :func:`smc_control` under one flow-direction assumption (``mF``, ``mE``):
+    the mass flows, sigma1 and the allocation's rank (``()`` without allocation, ``(0,)`` a
+    command the valves give, else what it gives up; D25); or, if the assumption gives the model
+    no authority, the determinant of Q (a float). ``boxes``: the flow boxes, None with ``clip``."""
+    m, lam = params.model, params.lam
+    t = model_terms(theta, dtheta, P_F, P_E, mF, mE, m)
+    acc = ddtheta_measured if ddtheta_measured is not None else t.a
+    dde = acc - ref.ddtheta
+    if params.surface == "integral":
+        sigma1 = lam ** 3 * integral + 3.0 * lam * lam * e + 3.0 * lam * de + dde
+        s1 = lam ** 3 * e + 3.0 * lam * lam * de + 3.0 * lam * dde - ref.dddtheta
+    else:
+        sigma1 = lam * lam * e + 2.0 * lam * de + dde
+        s1 = lam * lam * de + 2.0 * lam * dde - ref.dddtheta
+    h1 = t.da_dtheta * dtheta + t.da_ddtheta * acc + t.da_dP_F * t.f_F + t.da_dP_E * t.f_E
+    h2 = 0.5 * (t.f_F + t.f_E)
+    s2 = -ref.dP0
+    v1 = -h1 - s1 - params.k1 * sat(sigma1 / params.phi1)
+    v2 = -h2 - s2 + v2_rob
+    q1, q2 = t.da_dP_F * t.g_F, t.da_dP_E * t.g_E
+    q3, q4 = 0.5 * t.g_F, 0.5 * t.g_E
+    det = q1 * q4 - q2 * q3
+    if not det > 0.0:
+        return float(det)
+    w_F = (q4 * v1 - q2 * v2) / det
+    w_E = (q1 * v2 - q3 * v1) / det
+    rank = ()
+    if boxes is not None:  # the direction resolution sees the flows the valves can give (D25)
+        a_F, a_E = allocate(w_F, w_E, boxes[0], boxes[1], q3, q4, v2, params.saturation)
+        if (a_F, a_E) != (w_F, w_E):
+            # what the allocation gives up: sigma2's residual (rounding counted as met), then sigma1's
+            r2 = abs(q3 * a_F + q4 * a_E - v2)
+            r2 = 0.0 if r2 <= 1e-9 * (abs(v2) + q3 * abs(a_F) + q4 * abs(a_E)) else r2
+            rank = (1, r2, abs(q1 * a_F + q2 * a_E - v1))
+        else:
+            rank = (0,)
+        w_F, w_E = a_F, a_E
+    return w_F, w_E, sigma1, rank
