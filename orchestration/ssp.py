@@ -354,42 +354,9 @@ def read_ssp(path: str | os.PathLike, step: float | None = None) -> System:
         raise SspError(f"{ssd}: no ssd:System")
     name = sys_el.get("name") or root.get("name") or "system"
     base_folder = folder.resolve()
-    components = []
-    for el in sys_el.findall("ssd:Elements/ssd:Component", NS):
-        cname, source = el.get("name"), el.get("source")
-        where = f"{ssd}: component {cname!r}"
-        if not cname or not source:
-            raise SspError(f"{ssd}: a component needs a name and a source")
-        if "://" in source and not source.startswith("file:"):
-            raise SspError(f"{where}: source {source!r} is not a file in the system's folder")
-        source = source[len("file:"):] if source.startswith("file:") else source
-        fmu = (folder / source).resolve()
-        if archive and base_folder not in fmu.parents:
-            raise SspError(f"{where}: source {source!r} points outside the archive")
-        hint = _osp_named(el, "StepSizeHint")
-        hinted = _float(hint, "value", where) if hint is not None else None
-        params = {}
-        for pb in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
-            if pb.get("source"):
-                src = (ssd.parent / pb.get("source")).resolve()
-                if archive and base_folder not in src.parents:
-                    raise SspError(f"{where}: parameter source {pb.get('source')!r} points outside the folder")
-                psets = [_parse(src)]
-            else:
-                psets = pb.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
-            for pset in psets:
-                for p in pset.findall("ssv:Parameters/ssv:Parameter", NS):
-                    params[p.get("name")] = _parameter_value(p, where)
-        components.append(Component(cname, str(fmu), hinted if hinted is not None else -1.0, params))
-    connections = []
-    for el in sys_el.findall("ssd:Connections/ssd:Connection", NS):
-        attrs = [el.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector")]
-        if not all(attrs):
-            raise SspError(f"{ssd}: a connection needs startElement, startConnector, endElement and endConnector")
-        lt = el.find("ssc:LinearTransformation", NS)
-        factor = _float(lt, "factor", f"{ssd}: connection", 1.0) if lt is not None else 1.0
-        offset = _float(lt, "offset", f"{ssd}: connection", 0.0) if lt is not None else 0.0
-        connections.append(Connection(f"{attrs[0]}.{attrs[1]}", f"{attrs[2]}.{attrs[3]}", factor, offset))
+    components = [_read_component(el, ssd, folder, base_folder, archive)
+                  for el in sys_el.findall("ssd:Elements/ssd:Component", NS)]
+    connections = [_read_connection(el, ssd) for el in sys_el.findall("ssd:Connections/ssd:Connection", NS)]
     de = root.find("ssd:DefaultExperiment", NS)
     start = _float(de, "startTime", f"{ssd}: DefaultExperiment", 0.0) if de is not None else 0.0
     stop = _float(de, "stopTime", f"{ssd}: DefaultExperiment", 10.0) if de is not None else 10.0
@@ -419,3 +386,44 @@ def read_ssp(path: str | os.PathLike, step: float | None = None) -> System:
         if c.step <= 0:
             c.step = base  # libcosim: no hint means every base step
     return System(name, components, connections, Experiment(start, stop, base))
+
+
+def _read_component(el, ssd: Path, folder: Path, base_folder: Path, archive: bool) -> Component:
+    """One ssd:Component: its FMU (inside the archive's folder), its step size hint (-1: none) and
+    its parameter values."""
+    cname, source = el.get("name"), el.get("source")
+    where = f"{ssd}: component {cname!r}"
+    if not cname or not source:
+        raise SspError(f"{ssd}: a component needs a name and a source")
+    if "://" in source and not source.startswith("file:"):
+        raise SspError(f"{where}: source {source!r} is not a file in the system's folder")
+    source = source[len("file:"):] if source.startswith("file:") else source
+    fmu = (folder / source).resolve()
+    if archive and base_folder not in fmu.parents:
+        raise SspError(f"{where}: source {source!r} points outside the archive")
+    hint = _osp_named(el, "StepSizeHint")
+    hinted = _float(hint, "value", where) if hint is not None else None
+    params = {}
+    for pb in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        if pb.get("source"):
+            src = (ssd.parent / pb.get("source")).resolve()
+            if archive and base_folder not in src.parents:
+                raise SspError(f"{where}: parameter source {pb.get('source')!r} points outside the folder")
+            psets = [_parse(src)]
+        else:
+            psets = pb.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
+        for pset in psets:
+            for p in pset.findall("ssv:Parameters/ssv:Parameter", NS):
+                params[p.get("name")] = _parameter_value(p, where)
+    return Component(cname, str(fmu), hinted if hinted is not None else -1.0, params)
+
+
+def _read_connection(el, ssd: Path) -> Connection:
+    """One ssd:Connection, with its linear transformation if it has one."""
+    attrs = [el.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector")]
+    if not all(attrs):
+        raise SspError(f"{ssd}: a connection needs startElement, startConnector, endElement and endConnector")
+    lt = el.find("ssc:LinearTransformation", NS)
+    factor = _float(lt, "factor", f"{ssd}: connection", 1.0) if lt is not None else 1.0
+    offset = _float(lt, "offset", f"{ssd}: connection", 0.0) if lt is not None else 0.0
+    return Connection(f"{attrs[0]}.{attrs[1]}", f"{attrs[2]}.{attrs[3]}", factor, offset)

@@ -80,6 +80,16 @@ def complete_model_description(xml: bytes, cls) -> bytes:
     missing = set(ports) - set(index)
     if missing:
         raise BuildError(f"{cls.__name__}: ports missing from the model description: {sorted(missing)}")
+    used_units = _complete_variables(svs, ports, index, cls)
+    _unit_definitions(root, used_units, cls)
+    _model_structure(root, ports, index, cls)
+    ET.indent(root, space="  ")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+
+
+def _complete_variables(svs, ports, index, cls) -> set[str]:
+    """Each variable's description, and each Real's unit, display unit, range, derivative and
+    start; returns the units used."""
     used_units = set()
     for sv in svs:
         p = ports.get(sv.get("name"))
@@ -109,7 +119,11 @@ def complete_model_description(xml: bytes, cls) -> bytes:
                 typ.set("min", str(int(p.min)))
             if p.max is not None:
                 typ.set("max", str(int(p.max)))
+    return used_units
 
+
+def _unit_definitions(root, used_units, cls) -> None:
+    """UnitDefinitions (from :data:`pmexo_fmu.units.UNITS`) and the DefaultExperiment."""
     # UnitDefinitions after CoSimulation, DefaultExperiment after LogCategories (schema order).
     units = ET.Element("UnitDefinitions")
     for name in sorted(used_units):
@@ -131,6 +145,10 @@ def complete_model_description(xml: bytes, cls) -> bytes:
     root.insert(mv_pos, ET.Element("DefaultExperiment", startTime="0.0", stopTime=_g(cls.DEFAULT_STOP),
                                    stepSize=_g(cls.DEFAULT_STEP)))
 
+
+def _model_structure(root, ports, index, cls) -> None:
+    """ModelStructure: the outputs with their declared direct dependencies, the derivatives, the
+    initial unknowns."""
     old = root.find("ModelStructure")
     root.remove(old)
     ms = ET.SubElement(root, "ModelStructure")
@@ -158,8 +176,6 @@ def complete_model_description(xml: bytes, cls) -> bytes:
         el = ET.SubElement(ms, "InitialUnknowns")
         for i in initial:
             ET.SubElement(el, "Unknown", index=str(i))
-    ET.indent(root, space="  ")
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
 PYTHON_RANGE = ((3, 8), (3, 13))

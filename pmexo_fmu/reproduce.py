@@ -548,6 +548,23 @@ def report_markdown(report: dict, outcomes: Sequence[Outcome]) -> str:
              "was tuned to make a trend appear. `Dn` are the model's decisions in `docs/model.md`.", ""]
     if report["failed"]:
         lines += ["**Failed runs:** " + "; ".join(f"`{f['name']}`: {f['error']}" for f in report["failed"]), ""]
+    lines += _trend_sections(report)
+    lines += _mechanisms(report)
+    lines += _fig4_section(report)
+    lines += _map_section(report, o)
+    lines += _figure_sections(report, o)
+    lines += ["## Subjects", "", "Leg segments from Winter's tables (D17); the controller keeps "
+              "TABLE I's J = 0.2 kg m^2 and G = 20 N m.", "", "| subject | sex | height (m) | mass (kg) |",
+              "|---|---|---|---|"]
+    for name, s in SUBJECTS.items():
+        lines.append(f"| {name} | {s.sex} | {s.height:g} | {s.mass:g} |")
+    lines += ["", "Files: `runs.csv`, `runs.json` (every run's metrics), `reproduce.json`, figures as PNG and SVG.", ""]
+    return "\n".join(lines)
+
+
+def _trend_sections(report: dict) -> list[str]:
+    """The trends judged under the default reading, and every trend under every reading."""
+    lines: list[str] = []
     judged = [i for i, t in enumerate(report["trends"]) if t["verdict"] != "not enough runs"]
     skipped = [t["claim"] for t in report["trends"] if t["verdict"] == "not enough runs"]
     if judged:
@@ -575,9 +592,12 @@ def report_markdown(report: dict, outcomes: Sequence[Outcome]) -> str:
             if i in judged:
                 lines.append(f"| {claim} | " + " | ".join(_cell(table[k][i]) for k in table) + " |")
         lines.append("")
-    lines += _mechanisms(report)
-    lines += _fig4_section(report)
-    lines += _map_section(report, o)
+    return lines
+
+
+def _figure_sections(report: dict, o: dict[str, Outcome]) -> list[str]:
+    """The sections of Fig 3-5: each figure and the table of its runs."""
+    lines: list[str] = []
     for key, title in (("fig3", "Fig 3: gait tracking and average-pressure steps"),
                        ("fig4", "Fig 4: compliance with five subjects"),
                        ("fig5", "Fig 5: bandwidth")):
@@ -620,13 +640,7 @@ def report_markdown(report: dict, outcomes: Sequence[Outcome]) -> str:
             if rows:
                 lines += ["| frequency | RMS error (deg) | max error (deg) | phase lag (% of cycle) | lag (ms) |",
                           "|---|---|---|---|---|"] + rows + [""]
-    lines += ["## Subjects", "", "Leg segments from Winter's tables (D17); the controller keeps "
-              "TABLE I's J = 0.2 kg m^2 and G = 20 N m.", "", "| subject | sex | height (m) | mass (kg) |",
-              "|---|---|---|---|"]
-    for name, s in SUBJECTS.items():
-        lines.append(f"| {name} | {s.sex} | {s.height:g} | {s.mass:g} |")
-    lines += ["", "Files: `runs.csv`, `runs.json` (every run's metrics), `reproduce.json`, figures as PNG and SVG.", ""]
-    return "\n".join(lines)
+    return lines
 
 
 def _fig4_section(report: dict) -> list[str]:
