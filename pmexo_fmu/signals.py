@@ -108,6 +108,7 @@ def _assess_law(state, inputs, params):
     """The GaitAssessment FMU's law (D24) on its inputs by port name."""
     return _assessed(*assess(state, inputs["theta"], inputs["theta_ref"], params))
 
+
 LOOP: list[Stage] = [
     Stage(
         "reference", ("GaitReference",), "controller",

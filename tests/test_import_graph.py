@@ -41,8 +41,16 @@ def _graph(top_level_only=True):
     return graph
 
 
+LAST = {("pmexo_fmu.fmu_build", "pmexo_fmu.c_controller")}
+"""Imports at the end of a module, after everything the imported module uses of it (the C FMU's
+build takes fmu_build's helpers): the one cycle the layers allow, said in docs/architecture.md."""
+
+
 def test_the_module_level_imports_have_no_cycle():
     graph = _graph()
+    for a, b in LAST:
+        assert b in graph[a], f"{a} no longer imports {b}: drop it from LAST"
+        graph[a].discard(b)
     state: dict[str, int] = {}
 
     def visit(m, trail):

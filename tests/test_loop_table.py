@@ -10,6 +10,7 @@ import pytest
 from pmexo_fmu import signals
 from pmexo_fmu.cosim import scenario_system
 from pmexo_fmu.errors import PmexoError
+from pmexo_fmu.fmu_build import NATIVE_FMUS
 from pmexo_fmu.fmus import FMU_CLASSES, fmu_class
 from pmexo_fmu.fmus.stages import DTHETA_LIMIT, THETA_LIMIT
 from pmexo_fmu.scenarios import build
@@ -19,9 +20,9 @@ from pmexo_fmu.signals import LOOP, PHASES
 @pytest.mark.parametrize("row", LOOP, ids=lambda r: r.instance)
 def test_each_row_names_real_ports(row):
     assert row.phase in PHASES and (row.law is not None) == (row.phase == "supervise")
-    for model in row.models:
-        outputs = {p.name for p in fmu_class(model).PORTS if p.causality == "output"}
-        assert set(row.signals) <= outputs, (model, set(row.signals) - outputs)
+    outputs = {p.name for p in row.ports() if p.causality == "output"}
+    assert set(row.signals) <= outputs, (row.model, set(row.signals) - outputs)
+    assert set(row.models) <= set(FMU_CLASSES) | set(NATIVE_FMUS), row.models
     for target, source in row.wiring.items():
         t_comp, _, t_var = target.partition(".")
         s_comp, _, s_var = source.partition(".")
@@ -33,7 +34,7 @@ def test_each_row_names_real_ports(row):
 def test_every_fmu_has_its_page_from_a_row():
     from pmexo_fmu.fmu_docs import page
 
-    for name in FMU_CLASSES:
+    for name in (*FMU_CLASSES, *NATIVE_FMUS):
         assert page(name).equations and page(name).reference["outputs"]
 
 
@@ -52,9 +53,17 @@ def test_the_optional_stage_follows_from_the_setup():
 
 def test_a_row_may_name_alternative_models_and_a_system_chooses_among_them():
     setup = build("gait", {}, 1.0)
-    system = scenario_system(setup, "fmus", models={"controller": "SlidingModeController"})
-    assert system.component("controller").fmu.endswith("SlidingModeController.fmu")
-    with pytest.raises(PmexoError, match=r"controller is one of \['SlidingModeController'\], not 'Other'"):
+    assert signals.stage("controller").models == ("SlidingModeController", "SlidingModeControllerC")
+    assert scenario_system(setup, "fmus").component("controller").fmu.endswith("SlidingModeController.fmu")
+    # the scenario parameter chooses through the row, and a system may ask for another of its models
+    c = build("gait", {"controller": "c"}, 1.0)
+    assert scenario_system(c, "fmus").component("controller").fmu.endswith("SlidingModeControllerC.fmu")
+    system = scenario_system(setup, "fmus", models={"controller": "SlidingModeControllerC"})
+    assert system.component("controller").fmu.endswith("SlidingModeControllerC.fmu")
+    assert [(w.source, w.target) for w in system.connections] == \
+        [(w.source, w.target) for w in scenario_system(setup, "fmus").connections]
+    with pytest.raises(PmexoError, match=r"controller is one of \['SlidingModeController', 'SlidingModeControllerC'\], "
+                                         r"not 'Other'"):
         scenario_system(setup, "fmus", models={"controller": "Other"})
     with pytest.raises(PmexoError, match="no stage 'assessment' in this loop"):
         scenario_system(setup, "fmus", models={"assessment": "GaitAssessment"})
