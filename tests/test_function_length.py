@@ -4,13 +4,8 @@ is split into named parts, each said in its docstring)."""
 import ast
 import pathlib
 
-import pytest
-
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 LIMIT = 80
-EXEMPT = {"pmexo_fmu/fmus/base.py", "orchestration/master.py"}
-"""Split in a change of their own (the slave base's roles and the execution's); until it lands,
-their functions are not held to the limit."""
 
 
 def _functions():
@@ -23,15 +18,11 @@ def _functions():
 
 
 def test_no_function_is_longer_than_the_limit():
-    long = [f"{rel}: {name} ({n} lines)" for rel, name, n in _functions() if n > LIMIT and rel not in EXEMPT]
+    long = [f"{rel}: {name} ({n} lines)" for rel, name, n in _functions() if n > LIMIT]
     assert not long, "split these: " + "; ".join(long)
 
 
 def test_the_walk_sees_the_packages():
     found = {rel for rel, _, _ in _functions()}
-    assert {"pmexo_fmu/cli.py", "pmexo_fmu/signals.py", "orchestration/system.py"} <= found
-
-
-@pytest.mark.parametrize("rel", sorted(EXEMPT))
-def test_the_exempt_files_exist(rel):
-    assert (ROOT / rel).is_file()
+    assert {"pmexo_fmu/cli.py", "pmexo_fmu/signals.py", "pmexo_fmu/fmus/base.py", "orchestration/system.py",
+            "orchestration/master.py"} <= found
