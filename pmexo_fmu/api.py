@@ -213,9 +213,6 @@ def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float
     engine would not use (``algorithm`` with ``engine="monolithic"``, ``step`` with
     ``"cosim"``, ...): nothing given is silently ignored.
     """
-    _check_types(scenario=scenario, set=set, stop_time=stop_time, engine=engine, steps=steps,
-                 algorithm=algorithm, integrator=integrator, step=step, fmu_dir=fmu_dir, out=out, figure=figure,
-                 overwrite=overwrite)
     given = {"steps": steps, "algorithm": algorithm, "fmu_dir": fmu_dir, "integrator": integrator, "step": step}
     unused = [k for k in (("steps", "algorithm", "fmu_dir") if engine == "monolithic" else ("integrator", "step"))
               if given[k] is not None]
@@ -223,6 +220,9 @@ def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float
         takes = "integrator= and step=" if engine == "monolithic" else "steps= and algorithm="
         raise PmexoError(f"{', '.join(k + '=' for k in unused)} {'does' if len(unused) == 1 else 'do'} not apply to "
                          f"engine={engine!r}, which takes {takes}")
+    _check_types(scenario=scenario, set=set, stop_time=stop_time, engine=engine, steps=steps,
+                 algorithm=algorithm, integrator=integrator, step=step, fmu_dir=fmu_dir, out=out, figure=figure,
+                 overwrite=overwrite)
     algorithm, integrator, step = algorithm or "gauss-seidel", integrator or "rk4", step or 1.0e-3
     fmu_dir = fmu_dir or default_fmu_dir()
     if out is not None:
