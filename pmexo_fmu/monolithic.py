@@ -27,6 +27,7 @@ from orchestration.run import RunResult
 from .controller_fmus import refuse_in_monolithic
 from .errors import ModelDomainError, ScenarioError
 from .model.assessment import assess
+from .model.bounds import check_plant_state
 from .model.controller import Reference, smc_control
 from .model.plant import PlantState, plant_signals
 from .model.sensors import sense
@@ -134,6 +135,7 @@ def run_monolithic(
             if not math.isfinite(value):
                 comp, var = _STATE_COMPONENT[i]
                 raise SimulationError(comp, var, t, value, "state is not finite")
+        guard(check_plant_state, t, x, plant)  # the plant's physical bounds (D26)
         r = ref_fn(t)
         P0, dP0 = sched(t)
         tau_h = human(t)

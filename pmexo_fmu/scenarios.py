@@ -24,6 +24,7 @@ from .controller_fmus import CONTROLLER_FMUS
 from .controller_fmus import DEFAULT as CONTROLLER_DEFAULT
 from .errors import ParameterError, ScenarioError
 from .model.assessment import AssessmentParams
+from .model.bounds import check_start_state
 from .model.controller import ACCELERATION_SOURCES, SATURATIONS, SURFACES, ControllerParams
 from .model.force import K_SWITCHES, ForceParams
 from .model.plant import PlantParams, PlantState, plant_signals
@@ -357,6 +358,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
             f"the {duration:g} s run to measure; the error metrics need at least {MIN_METRICS_WINDOW:g} s after the "
             "settling (run longer, or --set settle_cycles=0)")
     x0 = equilibrium_state(plant, reference, schedule(0.0)[0], name)
+    check_start_state(x0, plant, name, ("supply_kpa", "p0_schedule_kpa" if name == "gait" else "p0_kpa"))
     return ScenarioSetup(
         name=name, values=v, plant=plant, controller=controller, sensors=sensors, reference=reference,
         schedule=schedule, human=human, stop_time=duration, metrics_start=min(settle, duration),

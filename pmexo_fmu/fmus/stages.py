@@ -9,6 +9,8 @@ instant; stateful stages (MusclePressure, KneeLoad) integrate their states insid
 from __future__ import annotations
 
 
+from ..errors import ParameterError
+from ..model.bounds import DTHETA_MAX, check_finite, check_knee, check_pressure
 from ..model.common import P_GAUGE_MAX, P_GAUGE_MIN
 from ..model.force import flow_mode, joint_torque, muscle_forces
 from ..model.load import knee_acceleration, stop_torque
@@ -19,7 +21,7 @@ from .base import PmexoSlave, Port
 
 _PA_MIN, _PA_MAX = P_GAUGE_MIN, P_GAUGE_MAX
 _THETA_LIM = 3.0   # rad: beyond +-172 deg the geometry of eq 2/9 is meaningless
-_DTHETA_LIM = 100.0  # rad/s
+_DTHETA_LIM = DTHETA_MAX  # rad/s (D26)
 
 
 def _in(name, unit, description, lo=None, hi=None, start=0.0):
@@ -74,10 +76,14 @@ class ValveFlow(PmexoSlave):
                 if abs(A) > A_max:
                     self._warn_once(name, f"input {name} = {A!r} at t = {self.time:.6g} s is beyond "
                                           f"A_max = {A_max!r} m2: saturated")
+        # the muscle pressures between vacuum and the supply, with D26's margins
+        check_pressure(self.instance_name, "P_F", self.P_F, self.gas, self.valve, self.time)
+        check_pressure(self.instance_name, "P_E", self.P_E, self.gas, self.valve, self.time)
         self.A_F_eff = effective_area(self.A_F, self.valve)
         self.A_E_eff = effective_area(self.A_E, self.valve)
         self.mdot_F = valve_mass_flow(self.A_F_eff, self.P_F, self.gas, self.valve)
         self.mdot_E = valve_mass_flow(self.A_E_eff, self.P_E, self.gas, self.valve)
+        check_finite(self.instance_name, {"mdot_F": self.mdot_F, "mdot_E": self.mdot_E}, self.time)
 
 
 class MusclePressure(PmexoSlave):
@@ -108,14 +114,23 @@ class MusclePressure(PmexoSlave):
         self.gas = P.GAS.build(self)
         self.geo = P.GEOMETRY.build(self)
         P.require_positive(self, "max_step")
+        for name in ("P_F_start", "P_E_start"):  # the start state inside D26's bounds
+            try:
+                check_pressure(self.instance_name, name, getattr(self, name), self.gas)
+            except ValueError as exc:
+                raise ParameterError(self.instance_name, name, getattr(self, name), exc.requirement) from None
 
     def compute_outputs(self):
         self.dP_F, self.dP_E = pressure_rates(self.P_F, self.P_E, self.mdot_F, self.mdot_E,
                                               self.theta, self.dtheta, self.geo, self.gas)
+        check_finite(self.instance_name, {"dP_F": self.dP_F, "dP_E": self.dP_E}, self.time)
 
     def advance(self, t, h):
         mF, mE, th, dth, geo, gas = self.mdot_F, self.mdot_E, self.theta, self.dtheta, self.geo, self.gas
         self.integrate_states(lambda _t, y: pressure_rates(y[0], y[1], mF, mE, th, dth, geo, gas), t, h)
+        # the states between vacuum and the models' range (D26; ValveFlow checks them against the supply)
+        check_pressure(self.instance_name, "P_F", self.P_F, gas, None, t + h)
+        check_pressure(self.instance_name, "P_E", self.P_E, gas, None, t + h)
 
 
 
@@ -160,6 +175,7 @@ class MuscleForce(PmexoSlave):
         mF, mE = self._current_modes()
         self.F_F, self.F_E = muscle_forces(self.P_F, self.P_E, self.theta, self.dtheta, mF, mE, self.geo, self.fp)
         self.tau = joint_torque(self.F_F, self.F_E, self.geo)
+        check_finite(self.instance_name, {"F_F": self.F_F, "F_E": self.F_E, "tau": self.tau}, self.time)
 
     def advance(self, t, h):
         self._modes = self._current_modes()
@@ -193,15 +209,23 @@ class KneeLoad(PmexoSlave):
     def configure(self):
         self.lp = P.LOAD.build(self)
         P.require_positive(self, "max_step")
+        try:  # the start state inside D26's bounds
+            check_knee(self.instance_name, self.theta_start, self.dtheta_start, self.lp,
+                       names=("theta_start", "dtheta_start"))
+        except ValueError as exc:
+            raise ParameterError(self.instance_name, exc.variable, exc.value, exc.requirement) from None
 
     def compute_outputs(self):
         self.ddtheta = knee_acceleration(self.theta, self.dtheta, self.tau, self.tau_h, self.lp)
         self.tau_stop = stop_torque(self.theta, self.dtheta, self.lp)
+        check_finite(self.instance_name, {"ddtheta": self.ddtheta}, self.time)
         if not self.stepped:
             self.ddtheta_meas = self.ddtheta
 
     def advance(self, t, h):
         tau, tau_h, lp = self.tau, self.tau_h, self.lp
         self.integrate_states(lambda _t, y: (y[1], knee_acceleration(y[0], y[1], tau, tau_h, lp)), t, h)
+        check_knee(self.instance_name, self.theta, self.dtheta, lp, t + h)  # inside the end stops (D26)
         self.ddtheta_meas = knee_acceleration(self.theta, self.dtheta, tau, tau_h, lp)
+        check_finite(self.instance_name, {"ddtheta_meas": self.ddtheta_meas}, t + h)
 
