@@ -105,7 +105,7 @@ def check_plant_state(x, p, t: float | None = None) -> None:
 def check_start_state(x0, p, scenario: str, keys: tuple[str, ...]) -> None:
     """Refuse a scenario's start state outside the bounds, naming the parameters ``keys`` it follows from."""
     try:
-        check_plant_state(x0, p)
+        check_plant_state(x0, p, 0.0)
     except ModelDomainError as exc:
         raise ScenarioError(f"scenario {scenario!r}: the start state is outside the plant's bounds: {exc}; it follows "
                             f"from {', '.join(keys)} and the reference's start: change them") from None

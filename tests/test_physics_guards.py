@@ -1,0 +1,241 @@
+"""Impossible physics is never "ok": the plant's bounds (docs/model.md D26).
+
+A start state outside the bounds is refused before the run, naming the parameters it
+follows from; a bound crossed during a run fails it with the component, the variable,
+the time and the value: in a real ``pmexo`` process, in a plain fmpy host on a built
+FMU (``fmi2Discard`` with the message) and in the monolithic engine.
+"""
+
+import ctypes
+import dataclasses
+import math
+import re
+import subprocess
+import sys
+
+import pytest
+from fmpy import read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+from orchestration.errors import SimulationError
+from orchestration.fmi import unzipped
+from pmexo_fmu.model import bounds
+
+OK, DISCARD = 0, 2
+
+
+def pmexo(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "pmexo_fmu.cli", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=300)
+
+
+# -- refused before the run -------------------------------------------------------------------------
+
+@pytest.mark.parametrize("engine", ["cosim", "monolithic"])
+def test_a_start_above_the_supply_is_refused_naming_the_parameters(tmp_path, engine):
+    """--set supply_kpa=201 at a 200 kPa set point starts the extensor at 334 kPa (the torque balance of
+    the reference's start): refused before the run, naming the state, its value and the parameters."""
+    r = pmexo("run", "gait", "--engine", engine, "--set", "supply_kpa=201", "--set", "p0_schedule_kpa=0:200",
+              "--stop-time", "0.1", "--out", str(tmp_path / "out"), "--no-figure", cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    err = r.stderr
+    assert "muscle_pressure.P_E = 333960." in err
+    assert "at t = 0 s" in err
+    assert "supply 201 kPa" in err and "276.5 kPa" in err  # 201 + 0.25 * (201 + 101)
+    assert "supply_kpa" in err and "p0_schedule_kpa" in err
+    assert not (tmp_path / "out" / "results.csv").exists()
+
+
+def test_the_bounds_themselves():
+    from pmexo_fmu.model.plant import PlantParams
+
+    p = PlantParams()
+    assert bounds.pressure_floor(p.gas) == -100.0e3  # 1 kPa absolute
+    assert bounds.pressure_ceiling(p.gas, p.valve) == 606.0e3 + 0.25 * 707.0e3
+    assert bounds.pressure_ceiling(p.gas, None) == 1.0e6
+    lo, hi = bounds.angle_range(p.load)
+    assert math.degrees(lo) == pytest.approx(-25.0) and math.degrees(hi) == pytest.approx(130.0)
+    for x in ((0.1, 0.0, 200e3, 300e3), (hi, -100.0, -100e3, 782.75e3)):
+        bounds.check_plant_state(x, p)
+    for x, what in (((hi * 1.0001, 0, 0, 0), "knee.theta"), ((0, 100.001, 0, 0), "knee.dtheta"),
+                    ((0, 0, -100.001e3, 0), "muscle_pressure.P_F"), ((0, 0, 0, 782.76e3), "muscle_pressure.P_E"),
+                    ((0, 0, math.nan, 0), "muscle_pressure.P_F")):
+        with pytest.raises(ValueError, match=re.escape(what)):
+            bounds.check_plant_state(x, p)
+
+
+# -- crossed during a run: the FMUs through a plain fmpy host ------------------------------------------
+
+@pytest.fixture(scope="module")
+def plant_fmus(tmp_path_factory):
+    from pmexo_fmu.fmu_build import build_fmus
+
+    out = tmp_path_factory.mktemp("plant_fmus")
+    build_fmus(out, ["KneeLoad", "ValveFlow", "MusclePressure"])
+    return out
+
+
+class Host:
+    """A plain fmpy host: one instance, its log messages kept."""
+
+    def __init__(self, fmu, name):
+        md = read_model_description(str(fmu))
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.log = []
+
+        def logger(env, instance, status, category, message):
+            self.log.append((status, message.decode()))
+
+        from fmpy import calloc, free
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._cb = cb
+        self.s = FMU2Slave(guid=md.guid, unzipDirectory=unzipped(str(fmu)),
+                           modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.s.instantiate(callbacks=cb, loggingOn=True)
+        self.lib = ctypes.CDLL(self.s.dll._name, handle=self.s.dll._handle)
+        self.c = ctypes.c_void_p(self.s.component)
+
+    def start(self, **parameters):
+        self.s.setupExperiment(startTime=0.0)
+        self.s.enterInitializationMode()
+        self.set(**parameters)
+        self.s.exitInitializationMode()
+
+    def set(self, **values):
+        self.s.setReal([self.vr[k] for k in values], list(values.values()))
+
+    def get(self, name):
+        return self.s.getReal([self.vr[name]])[0]
+
+    def step(self, t, h):  # the raw status (fmpy raises on anything but OK)
+        return self.lib.fmi2DoStep(self.c, ctypes.c_double(t), ctypes.c_double(h), 1)
+
+    def messages(self):
+        return "\n".join(m for _, m in self.log)
+
+    def close(self):
+        self.s.terminate()
+        self.s.freeInstance()
+
+
+def test_kneeload_driven_beyond_its_stops_discards_with_the_value(plant_fmus):
+    """tau = 1e300 gave theta ~ 2e294 rad with status OK: now fmi2Discard naming the instance, theta,
+    the time and the value, and every later step discards too."""
+    h = Host(plant_fmus / "KneeLoad.fmu", "knee")
+    try:
+        h.start()
+        h.set(tau=1e300, tau_h=0.0)
+        assert h.step(0.0, 1e-3) == DISCARD
+        msg = h.messages()
+        assert re.search(r"KneeLoad 'knee': step at t = 0 s failed: knee\.theta = 2\.4364583\d*e\+294 is outside", msg), msg
+        assert "end stops [-5, 110] deg" in msg and "(at t = 0.001 s)" in msg
+        assert h.step(0.0, 1e-3) == DISCARD  # the fault stays
+    finally:
+        h.close()
+
+
+def test_kneeload_inside_its_stops_steps_ok(plant_fmus):
+    h = Host(plant_fmus / "KneeLoad.fmu", "knee")
+    try:
+        h.start()
+        h.set(tau=5.0, tau_h=0.0)
+        assert h.step(0.0, 1e-3) == OK
+        assert 0.0 < h.get("theta") < 1e-4
+    finally:
+        h.close()
+
+
+def test_kneeload_start_beyond_its_stops_is_refused(plant_fmus):
+    """theta_start = 2.5 rad (143 deg) is inside the port's range but 13 deg beyond D26's margin."""
+    h = Host(plant_fmus / "KneeLoad.fmu", "knee")
+    try:
+        h.start(theta_start=2.5)
+        assert h.step(0.0, 1e-3) == DISCARD
+        msg = h.messages()
+        assert "invalid parameters: knee.theta_start = 2.5 is invalid: the knee must stay within its end stops" in msg
+    finally:
+        h.close()
+
+
+def test_valveflow_above_its_supply_discards_with_the_value(plant_fmus):
+    """A supply of 1 Pa with 334 kPa muscles (as an SSP's start value valve.P_s = 1 gives) ran "ok"."""
+    h = Host(plant_fmus / "ValveFlow.fmu", "valve")
+    try:
+        h.start(P_s=1.0)
+        h.set(P_F=66.0e3, P_E=333.96e3, A_F=0.0, A_E=0.0)
+        assert h.step(0.0, 1e-3) == DISCARD
+        msg = h.messages()
+        assert "ValveFlow 'valve': computing outputs at t = 0 s failed: valve.P_F = 66000.0 is outside" in msg, msg
+        assert "the supply 0.001 kPa plus 0.25 times its absolute pressure, 25.2512 kPa (D26)" in msg
+    finally:
+        h.close()
+
+
+def test_musclepressure_beyond_the_models_range_discards_with_the_value(plant_fmus):
+    """10 kg/s into the flexors for 1 ms gives 6 MPa, finite but far beyond the models' 1 MPa."""
+    h = Host(plant_fmus / "MusclePressure.fmu", "muscle_pressure")
+    try:
+        h.start()
+        h.set(mdot_F=10.0, mdot_E=0.0, theta=0.1, dtheta=0.0)
+        assert h.step(0.0, 1e-3) == DISCARD
+        msg = h.messages()
+        assert re.search(r"MusclePressure 'muscle_pressure': step at t = 0 s failed: muscle_pressure\.P_F = "
+                         r"6065714\.17\d* is outside the model's range: a muscle pressure must lie between -100 kPa "
+                         r"gauge \(1 kPa above vacuum\) and the models' range 1000 kPa \(D26\) \(at t = 0\.001 s\)",
+                         msg), msg
+    finally:
+        h.close()
+
+
+# -- crossed during a run: a real pmexo process on an SSP, and the monolithic engine ---------------------
+
+@pytest.fixture(scope="module")
+def gait_ssp(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ssp")
+    r = pmexo("export-ssp", "gait", "--out", str(out / "gait.ssp"), "--fmu-dir", str(out / "fmus"), "-q", cwd=out)
+    assert r.returncode == 0, r.stderr
+    return out / "gait.ssp"
+
+
+def test_a_supply_of_one_pascal_fails_the_run_at_its_start(gait_ssp, tmp_path):
+    r = pmexo("run", "--ssp", str(gait_ssp), "--start-values", "valve.P_s", "1", "--stop-time", "0.05",
+              "--out", str(tmp_path / "out"), "--no-figure", cwd=tmp_path)
+    assert r.returncode == 1, r.stderr
+    assert "valve: fmi2DoStep at t = 0 s returned discard" in r.stderr
+    assert "valve.P_F = 66039.5627" in r.stderr and "25.2512 kPa" in r.stderr
+
+
+def test_a_huge_inertia_through_the_flexion_stop_fails_the_run(gait_ssp, tmp_path):
+    """knee.J = 1e6 coasts through the 110 deg stop (1000 N m/rad cannot stop it) and on to 146 deg,
+    where eq 9's extensor volume reaches zero (D26). Started at 126 deg, it crosses 130 deg in ~0.2 s."""
+    r = pmexo("run", "--ssp", str(gait_ssp), "--start-values", "knee.J", "1e6", "knee.theta_start", "2.2",
+              "--stop-time", "0.5", "--out", str(tmp_path / "out"), "--no-figure", cwd=tmp_path)
+    assert r.returncode == 1, r.stderr
+    m = re.search(r"knee: fmi2DoStep at t = (\S+) s returned discard: KneeLoad 'knee': step at t = \S+ s failed: "
+                  r"knee\.theta = (\S+) is outside", r.stderr)
+    assert m, r.stderr
+    assert 0.1 < float(m.group(1)) < 0.3
+    assert 2.2689 < float(m.group(2)) < 2.272
+
+
+def test_the_monolithic_engine_fails_a_run_that_leaves_the_stops():
+    import importlib
+
+    sc = importlib.import_module("pmexo_fmu.scenarios")
+    from pmexo_fmu.monolithic import run_monolithic
+
+    s = sc.build("gait", stop_time=0.5)
+    x = s.initial_state
+    s = dataclasses.replace(s, plant=s.plant.with_changes(load={"J": 1e6}),
+                            initial_state=type(x)(2.2, x.dtheta, x.P_F, x.P_E))
+    with pytest.raises(SimulationError) as info:
+        run_monolithic(s)
+    e = info.value
+    assert (e.component, e.variable) == ("knee", "theta")
+    assert 0.1 < e.time < 0.3 and 2.26893 < e.value < 2.272
+    assert "end stops [-5, 110] deg with a 20 deg margin" in str(e)
