@@ -42,27 +42,48 @@ def test_a_start_above_the_supply_is_refused_naming_the_parameters(tmp_path, eng
     err = r.stderr
     assert "muscle_pressure.P_E = 333960." in err
     assert "at t = 0 s" in err
-    assert "supply 201 kPa" in err and "276.5 kPa" in err  # 201 + 0.25 * (201 + 101)
+    assert "256.782 kPa, the supply's 201 kPa compressed adiabatically" in err  # 302 (4.368 / 4.040)^1.4 - 101
     assert "supply_kpa" in err and "p0_schedule_kpa" in err
     assert not (tmp_path / "out" / "results.csv").exists()
 
 
 def test_the_bounds_themselves():
     from pmexo_fmu.model.plant import PlantParams
+    from pmexo_fmu.model.pressure import contractions, muscle_volume
 
     p = PlantParams()
     assert bounds.pressure_floor(p.gas) == -100.0e3  # 1 kPa absolute
-    assert bounds.pressure_ceiling(p.gas, p.valve) == 606.0e3 + 0.25 * 707.0e3
-    assert bounds.pressure_ceiling(p.gas, None) == 1.0e6
     lo, hi = bounds.angle_range(p.load)
     assert math.degrees(lo) == pytest.approx(-25.0) and math.degrees(hi) == pytest.approx(130.0)
-    for x in ((0.1, 0.0, 200e3, 300e3), (hi, -100.0, -100e3, 782.75e3)):
+    V_F, V_E = bounds.largest_volumes(p.geometry, p.load)
+    assert V_F == muscle_volume(contractions(hi, p.geometry)[0], p.geometry)  # the flexors, stretched most at 130 deg
+    assert V_E == muscle_volume(contractions(lo, p.geometry)[1], p.geometry)
+    # at its largest volume a side holds at most the supply; compressed, more
+    assert bounds.compression_ceiling(V_E, V_E, p.gas, p.valve) == pytest.approx(606.0e3)
+    assert bounds.compression_ceiling(V_E / 1.2, V_E, p.gas, p.valve) == pytest.approx(707.0e3 * 1.2 ** 1.4 - 101.0e3)
+    assert bounds.compression_ceiling(V_E / 2.0, V_E, p.gas, p.valve) == 1.0e6  # the models' range
+    for x in ((0.1, 0.0, 200e3, 300e3), (hi, -100.0, -100e3, 1.0e6), (0.36, 0.0, 708e3, 0.0)):
         bounds.check_plant_state(x, p)
     for x, what in (((hi * 1.0001, 0, 0, 0), "knee.theta"), ((0, 100.001, 0, 0), "knee.dtheta"),
-                    ((0, 0, -100.001e3, 0), "muscle_pressure.P_F"), ((0, 0, 0, 782.76e3), "muscle_pressure.P_E"),
+                    ((0, 0, -100.001e3, 0), "muscle_pressure.P_F"), ((lo, 0, 0, 606.01e3), "muscle_pressure.P_E"),
                     ((0, 0, math.nan, 0), "muscle_pressure.P_F")):
         with pytest.raises(ValueError, match=re.escape(what)):
             bounds.check_plant_state(x, p)
+
+
+def test_a_push_that_compresses_a_closed_flexor_above_the_supply_runs(tmp_path):
+    """An 80 N m push into extension squeezes the flexors, their valve shut, to ~790 kPa on the 606 kPa
+    supply: a state the physics allows (D26), which the bound must not refuse."""
+    import csv
+
+    out = tmp_path / "out"
+    r = pmexo("run", "compliance", "--engine", "monolithic", "--set", "human=obstruct", "--set",
+              "obstruct_torque_nm=80", "--set", "p0_kpa=360", "--set", "saturation=clip", "--set", "settle_cycles=0",
+              "--stop-time", "3.5", "--out", str(out), "--no-figure", "-q", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    with open(out / "results.csv") as f:
+        P_F = max(float(row["muscle_pressure.P_F"]) for row in csv.DictReader(f))
+    assert P_F > 780.0e3
 
 
 # -- crossed during a run: the FMUs through a plain fmpy host ------------------------------------------
@@ -72,7 +93,7 @@ def plant_fmus(tmp_path_factory):
     from pmexo_fmu.fmu_build import build_fmus
 
     out = tmp_path_factory.mktemp("plant_fmus")
-    build_fmus(out, ["KneeLoad", "ValveFlow", "MusclePressure"])
+    build_fmus(out, ["KneeLoad", "MusclePressure"])
     return out
 
 
@@ -162,20 +183,6 @@ def test_kneeload_start_beyond_its_stops_is_refused(plant_fmus):
         h.close()
 
 
-def test_valveflow_above_its_supply_discards_with_the_value(plant_fmus):
-    """A supply of 1 Pa with 334 kPa muscles (as an SSP's start value valve.P_s = 1 gives) ran "ok"."""
-    h = Host(plant_fmus / "ValveFlow.fmu", "valve")
-    try:
-        h.start(P_s=1.0)
-        h.set(P_F=66.0e3, P_E=333.96e3, A_F=0.0, A_E=0.0)
-        assert h.step(0.0, 1e-3) == DISCARD
-        msg = h.messages()
-        assert "ValveFlow 'valve': computing outputs at t = 0 s failed: valve.P_F = 66000.0 is outside" in msg, msg
-        assert "the supply 0.001 kPa plus 0.25 times its absolute pressure, 25.2512 kPa (D26)" in msg
-    finally:
-        h.close()
-
-
 def test_musclepressure_beyond_the_models_range_discards_with_the_value(plant_fmus):
     """10 kg/s into the flexors for 1 ms gives 6 MPa, finite but far beyond the models' 1 MPa."""
     h = Host(plant_fmus / "MusclePressure.fmu", "muscle_pressure")
@@ -200,14 +207,6 @@ def gait_ssp(tmp_path_factory):
     r = pmexo("export-ssp", "gait", "--out", str(out / "gait.ssp"), "--fmu-dir", str(out / "fmus"), "-q", cwd=out)
     assert r.returncode == 0, r.stderr
     return out / "gait.ssp"
-
-
-def test_a_supply_of_one_pascal_fails_the_run_at_its_start(gait_ssp, tmp_path):
-    r = pmexo("run", "--ssp", str(gait_ssp), "--start-values", "valve.P_s", "1", "--stop-time", "0.05",
-              "--out", str(tmp_path / "out"), "--no-figure", cwd=tmp_path)
-    assert r.returncode == 1, r.stderr
-    assert "valve: fmi2DoStep at t = 0 s returned discard" in r.stderr
-    assert "valve.P_F = 66039.5627" in r.stderr and "25.2512 kPa" in r.stderr
 
 
 def test_a_huge_inertia_through_the_flexion_stop_fails_the_run(gait_ssp, tmp_path):

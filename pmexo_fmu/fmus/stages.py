@@ -76,9 +76,6 @@ class ValveFlow(PmexoSlave):
                 if abs(A) > A_max:
                     self._warn_once(name, f"input {name} = {A!r} at t = {self.time:.6g} s is beyond "
                                           f"A_max = {A_max!r} m2: saturated")
-        # the muscle pressures between vacuum and the supply, with D26's margins
-        check_pressure(self.instance_name, "P_F", self.P_F, self.gas, self.valve, self.time)
-        check_pressure(self.instance_name, "P_E", self.P_E, self.gas, self.valve, self.time)
         self.A_F_eff = effective_area(self.A_F, self.valve)
         self.A_E_eff = effective_area(self.A_E, self.valve)
         self.mdot_F = valve_mass_flow(self.A_F_eff, self.P_F, self.gas, self.valve)
@@ -128,7 +125,7 @@ class MusclePressure(PmexoSlave):
     def advance(self, t, h):
         mF, mE, th, dth, geo, gas = self.mdot_F, self.mdot_E, self.theta, self.dtheta, self.geo, self.gas
         self.integrate_states(lambda _t, y: pressure_rates(y[0], y[1], mF, mE, th, dth, geo, gas), t, h)
-        # the states between vacuum and the models' range (D26; ValveFlow checks them against the supply)
+        # the states between vacuum and the models' range (D26: the supply's bound needs P_s, which this stage lacks)
         check_pressure(self.instance_name, "P_F", self.P_F, gas, None, t + h)
         check_pressure(self.instance_name, "P_E", self.P_E, gas, None, t + h)
 

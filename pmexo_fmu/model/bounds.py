@@ -1,9 +1,11 @@
 """The plant states' physical bounds (D26): one place for the FMUs and the monolithic engine.
 
-- Each muscle's pressure lies between vacuum and the supply, with a margin on both
-  sides: at least ``VACUUM_MARGIN`` absolute (above vacuum), at most the supply plus
-  ``SUPPLY_MARGIN`` of the supply's absolute pressure (a chamber the joint compresses
-  can rise above the supply), and never beyond the models' range ``P_GAUGE_MAX``.
+- Each muscle's pressure lies between vacuum and the highest pressure the supply can
+  give it at its present volume: at least ``VACUUM_MARGIN`` absolute, and at most the
+  supply's absolute pressure raised by an adiabatic compression from the side's largest
+  volume inside the knee's range to its present one (:func:`compression_ceiling`: a
+  chamber the joint compresses rises above the supply), and never beyond the models'
+  range ``P_GAUGE_MAX``.
 - The knee lies inside its end stops (D20) with a margin of ``THETA_MARGIN`` on each
   side, and moves at most ``DTHETA_MAX`` fast.
 - Every state and output is finite.
@@ -21,14 +23,13 @@ from __future__ import annotations
 import math
 
 from ..errors import ModelDomainError, ScenarioError
-from .common import P_GAUGE_MAX, GasParams
+from .common import P_GAUGE_MAX, GasParams, MuscleGeometry
 from .load import LoadParams
+from .pressure import contractions, muscle_volume
 from .valve import ValveParams
 
 VACUUM_MARGIN = 1.0e3
 """Lowest absolute pressure of a muscle, Pa (1 kPa above vacuum: below it the gas laws of eq 8-11 break down)."""
-SUPPLY_MARGIN = 0.25
-"""Highest muscle pressure above the supply, as a share of the supply's absolute pressure (D26)."""
 THETA_MARGIN = math.radians(20.0)
 """How far beyond either end stop (D20) the knee may go, rad (D26)."""
 DTHETA_MAX = 100.0
@@ -38,14 +39,6 @@ DTHETA_MAX = 100.0
 def pressure_floor(gas: GasParams) -> float:
     """Lowest muscle pressure, gauge Pa: vacuum plus :data:`VACUUM_MARGIN`."""
     return -gas.P_atm + VACUUM_MARGIN
-
-
-def pressure_ceiling(gas: GasParams, valve: ValveParams | None = None) -> float:
-    """Highest muscle pressure, gauge Pa: the supply plus :data:`SUPPLY_MARGIN` of its absolute
-    pressure, at most :data:`P_GAUGE_MAX`; without a valve (the supply unknown), ``P_GAUGE_MAX``."""
-    if valve is None:
-        return P_GAUGE_MAX
-    return min(P_GAUGE_MAX, valve.P_s + SUPPLY_MARGIN * (valve.P_s + gas.P_atm))
 
 
 def angle_range(lp: LoadParams) -> tuple[float, float]:
@@ -64,16 +57,43 @@ def check_finite(component: str, values: dict, t: float | None = None) -> None:
             raise ModelDomainError(name, v, "is not finite" + _at(t), component)
 
 
-def check_pressure(component: str, name: str, P: float, gas: GasParams, valve: ValveParams | None = None,
-                   t: float | None = None) -> None:
-    """A muscle pressure (gauge Pa) is finite and within [:func:`pressure_floor`, :func:`pressure_ceiling`]."""
-    lo, hi = pressure_floor(gas), pressure_ceiling(gas, valve)
+def largest_volumes(geo: MuscleGeometry, lp: LoadParams) -> tuple[float, float]:
+    """(flexors, extensors): each side's largest volume over the knee's range (:func:`angle_range`), m^3.
+
+    The volume fit of eq 9 is a quadratic in the contraction: its largest value on the
+    range's contractions is at an end or, if it lies inside, at its vertex."""
+    lo, hi = angle_range(lp)
+    out = []
+    for side in (0, 1):
+        ends = sorted((contractions(lo, geo)[side], contractions(hi, geo)[side]))
+        xs = list(ends)
+        if geo.a1 < 0.0 and ends[0] < -geo.a2 / (2.0 * geo.a1) < ends[1]:
+            xs.append(-geo.a2 / (2.0 * geo.a1))
+        out.append(max(muscle_volume(x, geo) for x in xs))
+    return out[0], out[1]
+
+
+def compression_ceiling(V: float, V_max: float, gas: GasParams, valve: ValveParams) -> float:
+    """Highest pressure, gauge Pa, a side of volume ``V`` can hold when its largest volume is ``V_max``:
+    ``(P_s + P_atm) (V_max / V)^gamma - P_atm`` (D26), at most :data:`P_GAUGE_MAX`.
+
+    Eq 8 gives d(P_abs V^gamma)/dt = gamma R T mdot V^(gamma - 1): only a flow into the muscle
+    raises P_abs V^gamma, and the valve lets air in only while the muscle is below the supply
+    (or below the atmosphere, when it exhausts). So P_abs V^gamma never exceeds
+    (P_s + P_atm) V_max^gamma once it is below it: the supply's pressure at the largest volume,
+    compressed adiabatically to the present one."""
+    return min(P_GAUGE_MAX, (valve.P_s + gas.P_atm) * (V_max / V) ** gas.gamma - gas.P_atm)
+
+
+def check_pressure(component: str, name: str, P: float, gas: GasParams, ceiling: float | None = None,
+                   t: float | None = None, supply: float | None = None) -> None:
+    """A muscle pressure (gauge Pa) is finite, at least :func:`pressure_floor` and at most ``ceiling``
+    (:func:`compression_ceiling`; None: the models' range, for a stage that does not know the supply)."""
+    lo, hi = pressure_floor(gas), P_GAUGE_MAX if ceiling is None else ceiling
     if not lo <= P <= hi:  # also nan
-        if valve is None or hi == P_GAUGE_MAX and valve.P_s + SUPPLY_MARGIN * (valve.P_s + gas.P_atm) > hi:
-            top = f"the models' range {hi / 1e3:g} kPa"
-        else:
-            top = (f"the supply {valve.P_s / 1e3:g} kPa plus {SUPPLY_MARGIN:g} times its absolute pressure, "
-                   f"{hi / 1e3:g} kPa")
+        top = (f"the models' range {hi / 1e3:g} kPa" if hi == P_GAUGE_MAX else
+               f"{hi / 1e3:.6g} kPa, the supply's {supply / 1e3:g} kPa compressed adiabatically from this side's "
+               "largest volume to its present one")
         raise ModelDomainError(
             name, P, f"a muscle pressure must lie between {lo / 1e3:g} kPa gauge ({VACUUM_MARGIN / 1e3:g} kPa above "
                      f"vacuum) and {top} (D26){_at(t)}", component)
@@ -98,8 +118,12 @@ def check_plant_state(x, p, t: float | None = None) -> None:
     named as the co-simulation names it (``knee.theta``, ``muscle_pressure.P_F``, ...)."""
     theta, dtheta, P_F, P_E = x
     check_knee("knee", theta, dtheta, p.load, t)
-    check_pressure("muscle_pressure", "P_F", P_F, p.gas, p.valve, t)
-    check_pressure("muscle_pressure", "P_E", P_E, p.gas, p.valve, t)
+    geo = p.geometry
+    V_max = largest_volumes(geo, p.load)
+    for side, (name, P) in enumerate((("P_F", P_F), ("P_E", P_E))):
+        V = muscle_volume(contractions(theta, geo)[side], geo)
+        check_pressure("muscle_pressure", name, P, p.gas, compression_ceiling(V, V_max[side], p.gas, p.valve), t,
+                       p.valve.P_s)
 
 
 def check_start_state(x0, p, scenario: str, keys: tuple[str, ...]) -> None:
