@@ -72,8 +72,9 @@ def test_the_bounds_themselves():
 
 
 def test_a_push_that_compresses_a_closed_flexor_above_the_supply_runs(tmp_path):
-    """An 80 N m push into extension squeezes the flexors, their valve shut, to ~790 kPa on the 606 kPa
-    supply: a state the physics allows (D26), which the bound must not refuse."""
+    """An 80 N m push into extension squeezes the flexors, their valve shut, to 933 kPa on the 606 kPa
+    supply (within 3.5 s): a state the physics allows (D26), which the bound must not refuse (a fixed margin
+    of 0.25 of the supply's absolute pressure, 783 kPa, did)."""
     import csv
 
     out = tmp_path / "out"
@@ -83,7 +84,7 @@ def test_a_push_that_compresses_a_closed_flexor_above_the_supply_runs(tmp_path):
     assert r.returncode == 0, r.stderr
     with open(out / "results.csv") as f:
         P_F = max(float(row["muscle_pressure.P_F"]) for row in csv.DictReader(f))
-    assert P_F > 780.0e3
+    assert P_F > 900.0e3
 
 
 # -- crossed during a run: the FMUs through a plain fmpy host ------------------------------------------
