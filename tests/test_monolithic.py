@@ -150,7 +150,9 @@ def test_a_state_that_turns_non_finite_is_named(monkeypatch):
 def test_a_pressure_outside_the_model_is_named(monkeypatch):
     s = build("gait", stop_time=1.0)
     s = dataclasses.replace(s, initial_state=s.initial_state._replace(P_F=-150e3))
-    with pytest.raises(SimulationError, match=r"valve\.P_muscle = -150000.0 at t = 0 s: must be finite"):
+    # the state's own bound (D26) names it before the valve's law would
+    with pytest.raises(SimulationError, match=r"muscle_pressure\.P_F = -150000.0 at t = 0 s: a muscle pressure must "
+                                              r"lie between -100 kPa gauge \(1 kPa above vacuum\)"):
         run_monolithic(s)
 
 
