@@ -10,7 +10,7 @@ from __future__ import annotations
 
 
 from ..errors import ParameterError
-from ..model.bounds import DTHETA_MAX, check_finite, check_knee, check_pressure
+from ..model.bounds import DTHETA_MAX, angle_range, check_finite, check_knee, check_pressure, pressure_floor
 from ..model.common import P_GAUGE_MAX, P_GAUGE_MIN
 from ..model.force import flow_mode, joint_torque, muscle_forces
 from ..model.load import knee_acceleration, stop_torque
@@ -80,7 +80,8 @@ class ValveFlow(PmexoSlave):
         self.A_E_eff = effective_area(self.A_E, self.valve)
         self.mdot_F = valve_mass_flow(self.A_F_eff, self.P_F, self.gas, self.valve)
         self.mdot_E = valve_mass_flow(self.A_E_eff, self.P_E, self.gas, self.valve)
-        check_finite(self.instance_name, {"mdot_F": self.mdot_F, "mdot_E": self.mdot_E}, self.time)
+        if self.mdot_F - self.mdot_F != 0.0 or self.mdot_E - self.mdot_E != 0.0:  # nan or inf (D26)
+            check_finite(self.instance_name, {"mdot_F": self.mdot_F, "mdot_E": self.mdot_E}, self.time)
 
 
 class MusclePressure(PmexoSlave):
@@ -111,6 +112,7 @@ class MusclePressure(PmexoSlave):
         self.gas = P.GAS.build(self)
         self.geo = P.GEOMETRY.build(self)
         P.require_positive(self, "max_step")
+        self._P_range = (pressure_floor(self.gas), P_GAUGE_MAX)
         for name in ("P_F_start", "P_E_start"):  # the start state inside D26's bounds
             try:
                 check_pressure(self.instance_name, name, getattr(self, name), self.gas)
@@ -120,14 +122,17 @@ class MusclePressure(PmexoSlave):
     def compute_outputs(self):
         self.dP_F, self.dP_E = pressure_rates(self.P_F, self.P_E, self.mdot_F, self.mdot_E,
                                               self.theta, self.dtheta, self.geo, self.gas)
-        check_finite(self.instance_name, {"dP_F": self.dP_F, "dP_E": self.dP_E}, self.time)
+        if self.dP_F - self.dP_F != 0.0 or self.dP_E - self.dP_E != 0.0:  # nan or inf (D26)
+            check_finite(self.instance_name, {"dP_F": self.dP_F, "dP_E": self.dP_E}, self.time)
 
     def advance(self, t, h):
         mF, mE, th, dth, geo, gas = self.mdot_F, self.mdot_E, self.theta, self.dtheta, self.geo, self.gas
         self.integrate_states(lambda _t, y: pressure_rates(y[0], y[1], mF, mE, th, dth, geo, gas), t, h)
         # the states between vacuum and the models' range (D26: the supply's bound needs P_s, which this stage lacks)
-        check_pressure(self.instance_name, "P_F", self.P_F, gas, None, t + h)
-        check_pressure(self.instance_name, "P_E", self.P_E, gas, None, t + h)
+        lo, hi = self._P_range
+        if not (lo <= self.P_F <= hi and lo <= self.P_E <= hi):
+            check_pressure(self.instance_name, "P_F", self.P_F, gas, None, t + h)
+            check_pressure(self.instance_name, "P_E", self.P_E, gas, None, t + h)
 
 
 
@@ -172,7 +177,8 @@ class MuscleForce(PmexoSlave):
         mF, mE = self._current_modes()
         self.F_F, self.F_E = muscle_forces(self.P_F, self.P_E, self.theta, self.dtheta, mF, mE, self.geo, self.fp)
         self.tau = joint_torque(self.F_F, self.F_E, self.geo)
-        check_finite(self.instance_name, {"F_F": self.F_F, "F_E": self.F_E, "tau": self.tau}, self.time)
+        if self.F_F - self.F_F != 0.0 or self.F_E - self.F_E != 0.0 or self.tau - self.tau != 0.0:  # (D26)
+            check_finite(self.instance_name, {"F_F": self.F_F, "F_E": self.F_E, "tau": self.tau}, self.time)
 
     def advance(self, t, h):
         self._modes = self._current_modes()
@@ -206,6 +212,7 @@ class KneeLoad(PmexoSlave):
     def configure(self):
         self.lp = P.LOAD.build(self)
         P.require_positive(self, "max_step")
+        self._theta_range = angle_range(self.lp)
         try:  # the start state inside D26's bounds
             check_knee(self.instance_name, self.theta_start, self.dtheta_start, self.lp,
                        names=("theta_start", "dtheta_start"))
@@ -215,14 +222,18 @@ class KneeLoad(PmexoSlave):
     def compute_outputs(self):
         self.ddtheta = knee_acceleration(self.theta, self.dtheta, self.tau, self.tau_h, self.lp)
         self.tau_stop = stop_torque(self.theta, self.dtheta, self.lp)
-        check_finite(self.instance_name, {"ddtheta": self.ddtheta}, self.time)
+        if self.ddtheta - self.ddtheta != 0.0 or self.tau_stop - self.tau_stop != 0.0:  # nan or inf (D26)
+            check_finite(self.instance_name, {"ddtheta": self.ddtheta, "tau_stop": self.tau_stop}, self.time)
         if not self.stepped:
             self.ddtheta_meas = self.ddtheta
 
     def advance(self, t, h):
         tau, tau_h, lp = self.tau, self.tau_h, self.lp
         self.integrate_states(lambda _t, y: (y[1], knee_acceleration(y[0], y[1], tau, tau_h, lp)), t, h)
-        check_knee(self.instance_name, self.theta, self.dtheta, lp, t + h)  # inside the end stops (D26)
+        lo, hi = self._theta_range
+        if not (lo <= self.theta <= hi and -DTHETA_MAX <= self.dtheta <= DTHETA_MAX):  # inside the end stops (D26)
+            check_knee(self.instance_name, self.theta, self.dtheta, lp, t + h)
         self.ddtheta_meas = knee_acceleration(self.theta, self.dtheta, tau, tau_h, lp)
-        check_finite(self.instance_name, {"ddtheta_meas": self.ddtheta_meas}, t + h)
+        if self.ddtheta_meas - self.ddtheta_meas != 0.0:
+            check_finite(self.instance_name, {"ddtheta_meas": self.ddtheta_meas}, t + h)
 
