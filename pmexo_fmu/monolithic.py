@@ -27,6 +27,7 @@ from orchestration.run import RunResult
 
 from .controller_fmus import refuse_in_monolithic
 from .errors import ModelDomainError, ScenarioError
+from .model.bounds import check_plant_state
 from .model.controller import Reference, smc_control
 from .model.plant import PlantState, plant_signals
 from .model.sensors import sense
@@ -222,6 +223,7 @@ class _Engine:
             if not math.isfinite(value):
                 comp, var = _STATE_COMPONENT[i]
                 raise SimulationError(comp, var, t, value, "state is not finite")
+        _guard(check_plant_state, t, x, setup.plant)  # the plant's physical bounds (D26)
         r = setup.reference(t)
         P0, dP0 = setup.schedule(t)
         tau_h = setup.human(t)

@@ -9,6 +9,8 @@ instant; stateful stages (MusclePressure, KneeLoad) integrate their states insid
 from __future__ import annotations
 
 
+from ..errors import ParameterError
+from ..model.bounds import DTHETA_MAX, angle_range, check_finite, check_knee, check_pressure, pressure_floor
 from ..model.common import P_GAUGE_MAX, P_GAUGE_MIN
 from ..model.force import flow_mode, joint_torque, muscle_forces
 from ..model.load import knee_acceleration, stop_torque
@@ -21,8 +23,8 @@ _PA_MIN, _PA_MAX = P_GAUGE_MIN, P_GAUGE_MAX
 THETA_LIMIT = 3.0
 """rad: the range of every knee-angle port, here and in the controller's FMUs (beyond +-172 deg the
 geometry of eq 2/9 is meaningless)."""
-DTHETA_LIMIT = 100.0
-"""rad/s: the range of every knee-velocity port."""
+DTHETA_LIMIT = DTHETA_MAX
+"""rad/s: the range of every knee-velocity port (D26)."""
 
 
 def _in(name, unit, description, lo=None, hi=None, start=0.0):
@@ -81,6 +83,8 @@ class ValveFlow(PmexoSlave):
         self.A_E_eff = effective_area(self.A_E, self.valve)
         self.mdot_F = valve_mass_flow(self.A_F_eff, self.P_F, self.gas, self.valve)
         self.mdot_E = valve_mass_flow(self.A_E_eff, self.P_E, self.gas, self.valve)
+        if self.mdot_F - self.mdot_F != 0.0 or self.mdot_E - self.mdot_E != 0.0:  # nan or inf (D26)
+            check_finite(self.instance_name, {"mdot_F": self.mdot_F, "mdot_E": self.mdot_E}, self.time)
 
 
 class MusclePressure(PmexoSlave):
@@ -111,14 +115,27 @@ class MusclePressure(PmexoSlave):
         self.gas = P.GAS.build(self)
         self.geo = P.GEOMETRY.build(self)
         P.require_positive(self, "max_step")
+        self._P_range = (pressure_floor(self.gas), P_GAUGE_MAX)
+        for name in ("P_F_start", "P_E_start"):  # the start state inside D26's bounds
+            try:
+                check_pressure(self.instance_name, name, getattr(self, name), self.gas)
+            except ValueError as exc:
+                raise ParameterError(self.instance_name, name, getattr(self, name), exc.requirement) from None
 
     def compute_outputs(self):
         self.dP_F, self.dP_E = pressure_rates(self.P_F, self.P_E, self.mdot_F, self.mdot_E,
                                               self.theta, self.dtheta, self.geo, self.gas)
+        if self.dP_F - self.dP_F != 0.0 or self.dP_E - self.dP_E != 0.0:  # nan or inf (D26)
+            check_finite(self.instance_name, {"dP_F": self.dP_F, "dP_E": self.dP_E}, self.time)
 
     def advance(self, t, h):
         mF, mE, th, dth, geo, gas = self.mdot_F, self.mdot_E, self.theta, self.dtheta, self.geo, self.gas
         self.integrate_states(lambda _t, y: pressure_rates(y[0], y[1], mF, mE, th, dth, geo, gas), t, h)
+        # the states between vacuum and the models' range (D26: the supply's bound needs P_s, which this stage lacks)
+        lo, hi = self._P_range
+        if not (lo <= self.P_F <= hi and lo <= self.P_E <= hi):
+            check_pressure(self.instance_name, "P_F", self.P_F, gas, None, t + h)
+            check_pressure(self.instance_name, "P_E", self.P_E, gas, None, t + h)
 
 
 
@@ -163,6 +180,8 @@ class MuscleForce(PmexoSlave):
         mF, mE = self._current_modes()
         self.F_F, self.F_E = muscle_forces(self.P_F, self.P_E, self.theta, self.dtheta, mF, mE, self.geo, self.fp)
         self.tau = joint_torque(self.F_F, self.F_E, self.geo)
+        if self.F_F - self.F_F != 0.0 or self.F_E - self.F_E != 0.0 or self.tau - self.tau != 0.0:  # (D26)
+            check_finite(self.instance_name, {"F_F": self.F_F, "F_E": self.F_E, "tau": self.tau}, self.time)
 
     def advance(self, t, h):
         self._modes = self._current_modes()
@@ -196,15 +215,28 @@ class KneeLoad(PmexoSlave):
     def configure(self):
         self.lp = P.LOAD.build(self)
         P.require_positive(self, "max_step")
+        self._theta_range = angle_range(self.lp)
+        try:  # the start state inside D26's bounds
+            check_knee(self.instance_name, self.theta_start, self.dtheta_start, self.lp,
+                       names=("theta_start", "dtheta_start"))
+        except ValueError as exc:
+            raise ParameterError(self.instance_name, exc.variable, exc.value, exc.requirement) from None
 
     def compute_outputs(self):
         self.ddtheta = knee_acceleration(self.theta, self.dtheta, self.tau, self.tau_h, self.lp)
         self.tau_stop = stop_torque(self.theta, self.dtheta, self.lp)
+        if self.ddtheta - self.ddtheta != 0.0 or self.tau_stop - self.tau_stop != 0.0:  # nan or inf (D26)
+            check_finite(self.instance_name, {"ddtheta": self.ddtheta, "tau_stop": self.tau_stop}, self.time)
         if not self.stepped:
             self.ddtheta_meas = self.ddtheta
 
     def advance(self, t, h):
         tau, tau_h, lp = self.tau, self.tau_h, self.lp
         self.integrate_states(lambda _t, y: (y[1], knee_acceleration(y[0], y[1], tau, tau_h, lp)), t, h)
+        lo, hi = self._theta_range
+        if not (lo <= self.theta <= hi and -DTHETA_MAX <= self.dtheta <= DTHETA_MAX):  # inside the end stops (D26)
+            check_knee(self.instance_name, self.theta, self.dtheta, lp, t + h)
         self.ddtheta_meas = knee_acceleration(self.theta, self.dtheta, tau, tau_h, lp)
+        if self.ddtheta_meas - self.ddtheta_meas != 0.0:
+            check_finite(self.instance_name, {"ddtheta_meas": self.ddtheta_meas}, t + h)
 
