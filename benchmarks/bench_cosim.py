@@ -50,7 +50,7 @@ from pmexo_fmu.fmu_build import build_fmus
 from orchestration.fmi import unzipped
 from pmexo_fmu.monolithic import run_monolithic
 from pmexo_fmu.scenarios import build
-from pmexo_fmu.signals import SIGNALS
+from pmexo_fmu.loop import SIGNALS
 
 
 def without_sensors(system: System) -> System:

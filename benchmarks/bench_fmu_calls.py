@@ -40,7 +40,7 @@ from pythonfmu.builder import FmuBuilder
 from orchestration.fmi import unzipped
 from pmexo_fmu.c_controller import MODEL_NAME as C_CONTROLLER
 from pmexo_fmu.fmu_build import build_fmus
-from pmexo_fmu.fmus import FMU_CLASSES, fmu_class
+from pmexo_fmu.slaves import FMU_CLASSES, fmu_class
 
 TRIVIAL = """
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real

@@ -43,16 +43,16 @@ def remove_private_tempdirs(pid: int) -> None:
     """Remove the private folders of a process known to have ended (e.g. a killed worker)."""
     root = tempfile.gettempdir()
     for name in os.listdir(root):
-        if name.startswith("pmexo_") and name.split("_")[2:3] == [str(pid)]:
+        if name.startswith("cosim_") and name.split("_")[2:3] == [str(pid)]:
             shutil.rmtree(os.path.join(root, name), ignore_errors=True)
 
 
 def private_tempdir(kind: str = "fmus") -> str:
-    """A fresh private folder (mode 0700) ``pmexo_<kind>_<pid>_*`` named after this process;
+    """A fresh private folder (mode 0700) ``cosim_<kind>_<pid>_*`` named after this process;
     folders of the same kind left by processes that no longer run (killed before they
     could clean up) are removed first."""
     root = tempfile.gettempdir()
-    prefix = f"pmexo_{kind}_"
+    prefix = f"cosim_{kind}_"
     for name in os.listdir(root):
         if not name.startswith(prefix):
             continue

@@ -28,7 +28,7 @@ from .cosim import StepSizes
 from .errors import PmexoError
 from .fmu_build import source_digest
 from .results import DISPLAY_UNITS, CsvRecorder, column_info, tracking_figure, write_columns
-from .rundir import RunFolder
+from .folders import RunFolder
 from .runner import prepare_scenario, run_scenario, summarise
 from .runner import run_ssp as _run_ssp
 from .scenarios import SCENARIOS, scenario_info

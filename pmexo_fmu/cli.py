@@ -20,7 +20,7 @@ from orchestration.errors import CosimError, OrchestrationError, SimulationError
 
 from . import __version__
 from .errors import PmexoError
-from .rundir import Interrupted, StopRequest, json_safe
+from .folders import Interrupted, StopRequest, json_safe
 from .scenarios import SCENARIOS
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -568,7 +568,7 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_study(args) -> int:
-    from .beyond import assist_study, integral_study
+    from .studies import assist_study, integral_study
 
     out = args.out or os.path.join("results", f"study-{args.name}")
     fn = integral_study if args.name == "integral" else assist_study
@@ -674,7 +674,7 @@ def default_run_name(args) -> str:
     settings is not the default (gait, gait-monolithic, gait-jacobi, gait-pneumatics0.5ms,
     gait-monolithic-solve_ivp), so that runs of other settings never share a folder. The
     scenario parameters are not in it: another --set into the same folder is refused, naming
-    the difference (pmexo_fmu.rundir.check_folder)."""
+    the difference (pmexo_fmu.folders.check_folder)."""
     parts = [args.scenario]
     if args.engine != "cosim":
         parts.append(args.engine)

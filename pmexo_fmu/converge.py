@@ -29,7 +29,7 @@ from .cosim import StepSizes, run_cosim
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .monolithic import run_monolithic
-from .rundir import StudyFolder
+from .folders import StudyFolder
 from .scenarios import build
 
 
@@ -84,7 +84,7 @@ def run_study(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
               window: tuple[float, float] | None = None, overwrite: bool = False) -> dict:
     """Run the study, write ``converge.json``, ``converge.csv`` and ``converge.png``; return the report.
 
-    ``out_dir`` is a :class:`~pmexo_fmu.rundir.StudyFolder`: a folder holding a study of
+    ``out_dir`` is a :class:`~pmexo_fmu.folders.StudyFolder`: a folder holding a study of
     another configuration is replaced only with ``overwrite``."""
     say = print if verbose else (lambda *a, **k: None)
     setup = build(name, overrides, stop_time)

@@ -20,7 +20,7 @@ from orchestration.system import Component, Connection, Experiment, System, step
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .scenarios import ScenarioSetup
-from .signals import LOOP, columns_for, connections, stages_for, wiring_exceptions
+from .loop import LOOP, columns_for, connections, stages_for, wiring_exceptions
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,7 @@ WIRING_EXCEPTIONS = wiring_exceptions([s for s in LOOP if not s.optional])
 """The inputs not driven by the output of the same name (the stages every scenario has)."""
 
 CONNECTIONS = connections([s for s in LOOP if not s.optional])
-"""The closed loop's connections, by port name (see :func:`pmexo_fmu.signals.wire_by_name`)."""
+"""The closed loop's connections, by port name (see :func:`pmexo_fmu.loop.wire_by_name`)."""
 
 
 def fmu_path(fmu_dir: str, model: str) -> str:
@@ -59,7 +59,7 @@ def fmu_path(fmu_dir: str, model: str) -> str:
 def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSizes = StepSizes(),
                     models: dict[str, str] | None = None) -> System:
     """The co-simulation system of a scenario (see :func:`pmexo_fmu.scenarios.build`): a component
-    per stage of :data:`pmexo_fmu.signals.LOOP` in the loop, wired by port name.
+    per stage of :data:`pmexo_fmu.loop.LOOP` in the loop, wired by port name.
 
     Each stage's FMU is the one its row's ``choose`` takes from the setup (the controller:
     ``controller=python|c``); ``models`` (instance -> FMU model) chooses another of a row's models.

@@ -28,9 +28,9 @@ from .cosim import StepSizes, scenario_system
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .monolithic import run_monolithic
-from .rundir import StudyFolder
+from .folders import StudyFolder
 from .scenarios import build
-from .signals import SIGNALS
+from .loop import SIGNALS
 
 
 def run_libcosim(ssp_path: str, signals: Sequence[str], stop_time: float) -> RunResult:
@@ -99,7 +99,7 @@ def crosscheck(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
                overwrite: bool = False) -> dict:
     """Run the cross-check; write ``crosscheck.json``, ``crosscheck.md`` (and ``.png``); return the report.
 
-    ``out_dir`` is a :class:`~pmexo_fmu.rundir.StudyFolder`: a folder holding a cross-check of
+    ``out_dir`` is a :class:`~pmexo_fmu.folders.StudyFolder`: a folder holding a cross-check of
     another configuration is replaced only with ``overwrite``."""
     say = print if verbose else (lambda *a, **k: None)
     setup = build(name, overrides, stop_time)

@@ -49,14 +49,14 @@ from pythonfmu.builder import FmuBuilder
 
 from . import __version__
 from .errors import PmexoError
-from .fmus import FMU_CLASSES, fmu_class
+from .slaves import FMU_CLASSES, fmu_class
 from .units import UNITS
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 LOADER_SOURCE = PACKAGE_DIR / "native" / "loader.c"
 LOADER_TARGET = "libpythonfmu-export.so"
 """The name pythonfmu's library takes beside the loader in ``binaries/linux64``."""
-_BUNDLED = ("__init__.py", "errors.py", "model", "fmus", "data")
+_BUNDLED = ("__init__.py", "errors.py", "model", "slaves", "data")
 """What of this package travels inside each FMU: nothing that needs numpy."""
 
 class BuildError(PmexoError):
@@ -276,7 +276,7 @@ def _pmexo_slave_class(first):
         if own_runtime:
             package("pythonfmu", runtime)
         package(private, os.path.join(folder, "pmexo_fmu"))
-        cls = getattr(importlib.import_module(private + ".fmus.@MODULE@"), "@NAME@")
+        cls = getattr(importlib.import_module(private + ".slaves.@MODULE@"), "@NAME@")
     except BaseException:
         for name in [n for n in sys.modules if n == private or n.startswith(private + ".")]:
             del sys.modules[name]

@@ -1,5 +1,5 @@
 """Per-FMU documentation: equations, port table and a reference result (the equations and the
-reference input from each stage's row of :data:`pmexo_fmu.signals.LOOP`).
+reference input from each stage's row of :data:`pmexo_fmu.loop.LOOP`).
 
 ``python -m pmexo_fmu.fmu_docs [DOCS_DIR]`` builds the FMUs into a temporary
 folder, runs each on its reference input with fmpy, and writes
@@ -17,8 +17,8 @@ import numpy as np
 from fmpy import simulate_fmu
 
 from .fmu_build import NATIVE_FMUS, build_fmus
-from .fmus import FMU_CLASSES, fmu_class
-from .signals import LOOP, Page, Stage
+from .slaves import FMU_CLASSES, fmu_class
+from .loop import LOOP, Page, Stage
 
 PAGES = (*FMU_CLASSES, *NATIVE_FMUS)
 """Every FMU with a page."""
@@ -32,7 +32,7 @@ def _stage_of(name: str) -> Stage:
 
 
 def page(name: str) -> Page:
-    """The FMU page data of a model: its stage's row in :data:`pmexo_fmu.signals.LOOP` (every model a
+    """The FMU page data of a model: its stage's row in :data:`pmexo_fmu.loop.LOOP` (every model a
     row names fills the same role, so shares its equations and reference run)."""
     st = _stage_of(name)
     if st.page is None:
@@ -149,7 +149,7 @@ communication step {cls.DEFAULT_STEP:g} s. Units are SI; pressures are gauge.{fo
 
 [`{name}_ref.csv`]({name}_ref.csv): fmpy's `simulate_fmu` to {spec['stop']:g} s with
 communication step {spec['step']:g} s, parameters {starts}, inputs {inputs} as defined in
-its stage's row of `LOOP` in `pmexo_fmu/signals.py`. The test suite re-runs it on every build.
+its stage's row of `LOOP` in `pmexo_fmu/loop.py`. The test suite re-runs it on every build.
 """
 
 

@@ -1,11 +1,91 @@
-"""Metrics of a run beyond the tracking errors: the error inside the obstruction
-window of each gait cycle, and the phase lag of the knee behind its reference."""
+"""Metrics of a run: the tracking errors (knee angle, average pressure, per set-point level
+with the pressure step's response), the error inside the obstruction window of each gait
+cycle, and the phase lag of the knee behind its reference."""
 
 from __future__ import annotations
 
+import math
+from typing import Any, Sequence
+
 import numpy as np
 
+from . import loop as sig
 from .scenarios import ScenarioSetup
+
+
+def column(columns: Sequence[str], data: np.ndarray, name: str) -> np.ndarray:
+    """The column ``name``, or else the one whose variable part matches (``*.theta``)."""
+    columns = list(columns)
+    if name in columns:
+        return data[:, columns.index(name)]
+    var = "." + name.split(".")[-1]
+    for i, c in enumerate(columns):
+        if c.endswith(var):
+            return data[:, i]
+    raise KeyError(f"no column {name!r} (or ending in {var!r}) among {columns}")
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
+
+
+def _maxabs(x: np.ndarray) -> float:
+    return float(np.max(np.abs(x))) if x.size else float("nan")
+
+
+def tracking_metrics(
+    columns: Sequence[str], data: np.ndarray, metrics_start: float = 0.0,
+    levels: Sequence[tuple[float, float]] = (),
+) -> dict[str, Any]:
+    """Tracking metrics of a run from its recorded columns.
+
+    Knee error ``theta - theta_ref`` and average-pressure error
+    ``(P_F + P_E)/2 - P0_ref`` over ``t >= metrics_start``; per set-point level
+    (``levels``: (time s, gauge Pa) of the schedule) the same over the level's
+    span, with the pressure step's 10-90 % rise time and overshoot.
+    """
+    t = column(columns, data, "time")
+    err_deg = np.degrees(column(columns, data, sig.THETA) - column(columns, data, sig.THETA_REF))
+    p_avg = 0.5 * (column(columns, data, sig.P_F) + column(columns, data, sig.P_E))
+    p_ref = column(columns, data, sig.p0_column(columns))
+    perr_kpa = (p_avg - p_ref) / 1e3
+    m = t >= metrics_start - 1e-12
+    out: dict[str, Any] = {
+        "metrics_start_s": float(metrics_start),
+        "rms_error_deg": _rms(err_deg[m]),
+        "max_error_deg": _maxabs(err_deg[m]),
+        "rms_pressure_error_kpa": _rms(perr_kpa[m]),
+        "max_pressure_error_kpa": _maxabs(perr_kpa[m]),
+    }
+    segments = []
+    for i, (t_i, p_i) in enumerate(levels):
+        t_end = levels[i + 1][0] if i + 1 < len(levels) else math.inf
+        s = (t >= max(t_i, metrics_start) - 1e-12) & (t < t_end - 1e-12)
+        if not s.any():
+            continue
+        seg: dict[str, Any] = {
+            "start_s": float(max(t_i, metrics_start)), "end_s": float(min(t_end, t[-1])), "p0_kpa": p_i / 1e3,
+            "rms_error_deg": _rms(err_deg[s]), "max_error_deg": _maxabs(err_deg[s]),
+            "rms_pressure_error_kpa": _rms(perr_kpa[s]),
+        }
+        if i > 0:
+            seg.update(step_response(t[s], p_avg[s], levels[i - 1][1], p_i))
+        segments.append(seg)
+    if segments:
+        out["segments"] = segments
+    return out
+
+
+def step_response(t: np.ndarray, y: np.ndarray, y0: float, y1: float) -> dict[str, float]:
+    """10-90 % rise time (s) and overshoot (kPa, >= 0) of a pressure step y0 -> y1 (Pa)."""
+    span = y1 - y0
+    if span == 0.0 or t.size == 0:
+        return {}
+    u = (y - y0) / span
+    t10 = t[np.argmax(u >= 0.1)] if (u >= 0.1).any() else math.nan
+    t90 = t[np.argmax(u >= 0.9)] if (u >= 0.9).any() else math.nan
+    over = float(max(0.0, np.max((y - y1) * np.sign(span)))) / 1e3
+    return {"rise_time_s": float(t90 - t10), "overshoot_kpa": over}
 
 
 def window_mask(t: np.ndarray, setup: ScenarioSetup) -> np.ndarray:

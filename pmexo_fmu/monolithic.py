@@ -32,7 +32,7 @@ from .model.controller import Reference, smc_control
 from .model.plant import PlantState, plant_signals
 from .model.sensors import sense
 from .scenarios import ScenarioSetup
-from .signals import PHASES, columns_for, connections, stages_for
+from .loop import PHASES, columns_for, connections, stages_for
 
 INTEGRATORS = ("rk4", "solve_ivp")
 _STATE_COMPONENT = (("knee", "theta"), ("knee", "dtheta"), ("muscle_pressure", "P_F"), ("muscle_pressure", "P_E"))
@@ -76,7 +76,7 @@ def check_monolithic(setup: ScenarioSetup, integrator: str = "rk4", step: float 
 @dataclass
 class Sample:
     """What the monolithic engine knows at a controller sample, for the stages' ``record``
-    (:class:`pmexo_fmu.signals.Stage`): ``sense`` stages read ``t``, ``x``, ``r``, ``P0``, ``dP0``,
+    (:class:`pmexo_fmu.loop.Stage`): ``sense`` stages read ``t``, ``x``, ``r``, ``P0``, ``dP0``,
     ``tau_h`` and ``m``; ``supervise`` stages ``supervised`` (their law's outputs by instance); ``act``
     stages also ``u`` (the command), ``s`` (the plant's signals under it), ``integral`` (the integral of
     e the command used) and ``values`` (the columns recorded so far)."""
@@ -158,7 +158,7 @@ def run_monolithic(
     controller reads its latest reading. The acceleration a sensor sees at an
     instant is the plant's under the command held over the interval that ends there.
     The recorded columns and the supervising stages (the GaitAssessment module, D24) are
-    those of the scenario's loop (:func:`pmexo_fmu.signals.stages_for`).
+    those of the scenario's loop (:func:`pmexo_fmu.loop.stages_for`).
     """
     n_samples, n_sense, n_sub = check_monolithic(setup, integrator, step)
     engine = _Engine(setup, n_sense, n_sub, integrator, rtol, atol)

@@ -32,7 +32,7 @@ from .errors import PmexoError
 from .model.plant import torque_authority
 from .model.sources import SUBJECTS, HumanTorque
 from .results import save_figure
-from .rundir import StudyFolder
+from .folders import StudyFolder
 from .scenarios import build
 from .sweep import Outcome, Task, json_safe, run_batch, shortened, trace_array, write_table
 
@@ -487,7 +487,7 @@ def reproduce(out_dir: str, jobs: int | None = None, scheduler: str | None = Non
               readings: Sequence[str] = tuple(READINGS), overwrite: bool = False) -> dict:
     """Run the experiments (or those whose names start with one of ``only``) under
     ``readings``; write the table, figures, ``reproduce.json`` and ``report.md`` into
-    ``out_dir`` (a :class:`~pmexo_fmu.rundir.StudyFolder`: results of another configuration
+    ``out_dir`` (a :class:`~pmexo_fmu.folders.StudyFolder`: results of another configuration
     there are replaced only with ``overwrite``); return the report."""
     unknown = [r for r in readings if r not in READINGS]
     if unknown:

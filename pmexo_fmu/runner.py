@@ -20,10 +20,11 @@ from .cosim import StepSizes, run_cosim, scenario_system
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .monolithic import INTEGRATORS, check_monolithic, run_monolithic
-from .results import CsvRecorder, plot_tracking, tracking_metrics, write_columns
-from .rundir import Interrupted, RunFolder, StopRequest
+from .metrics import tracking_metrics
+from .results import CsvRecorder, plot_tracking, write_columns
+from .folders import Interrupted, RunFolder, StopRequest
 from .scenarios import ScenarioSetup, build
-from .signals import P0_REF, THETA, THETA_REF, columns_for
+from .loop import P0_REF, THETA, THETA_REF, columns_for
 
 ENGINES = ("cosim", "monolithic")
 USER_ERRORS = (PmexoError, OrchestrationError)

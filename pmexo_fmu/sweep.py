@@ -35,8 +35,9 @@ from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .metrics import run_metrics
 from .monolithic import run_monolithic
-from .results import CsvRecorder, tracking_metrics, write_columns
-from .rundir import StopRequest, StudyFolder, json_safe
+from .metrics import tracking_metrics
+from .results import CsvRecorder, write_columns
+from .folders import StopRequest, StudyFolder, json_safe
 from .scenarios import MIN_METRICS_WINDOW, build, resolve
 
 
@@ -367,7 +368,7 @@ def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dic
     ``sweep.csv`` grows by a row as each run ends; when the batch is interrupted, the
     runs that finished stay in both files and the interrupt is then re-raised.
 
-    ``out_dir`` is a :class:`~pmexo_fmu.rundir.StudyFolder`: a folder holding a sweep of
+    ``out_dir`` is a :class:`~pmexo_fmu.folders.StudyFolder`: a folder holding a sweep of
     another configuration is replaced only with ``overwrite``.
     """
     if not grid:

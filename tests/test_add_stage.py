@@ -27,22 +27,22 @@ ROW = '''    Stage(
 def _add_stage(package):
     """The documented edits, each one place; returns their list."""
     places = []
-    # 1. the slave class: a module of pmexo_fmu/fmus
-    shutil.copy(SOURCE, package / "fmus" / "relay.py")
-    places.append("fmus/relay.py: the TorqueRelay class")
+    # 1. the slave class: a module of pmexo_fmu/slaves
+    shutil.copy(SOURCE, package / "slaves" / "relay.py")
+    places.append("slaves/relay.py: the TorqueRelay class")
     # 2. its registration by model name
-    init = package / "fmus" / "__init__.py"
+    init = package / "slaves" / "__init__.py"
     text = init.read_text()
     assert text.count('    "KneeLoad": "stages",\n') == 1
     init.write_text(text.replace('    "KneeLoad": "stages",\n', '    "KneeLoad": "stages",\n    "TorqueRelay": "relay",\n'))
-    places.append("fmus/__init__.py: FMU_CLASSES")
+    places.append("slaves/__init__.py: FMU_CLASSES")
     # 3. its row in the loop table, between MuscleForce and KneeLoad
-    table = package / "signals.py"
+    table = package / "loop.py"
     text = table.read_text()
     anchor = '    Stage(\n        "knee", ("KneeLoad",)'
     assert text.count(anchor) == 1
     table.write_text(text.replace(anchor, ROW + anchor))
-    places.append("signals.py: its row of LOOP")
+    places.append("loop.py: its row of LOOP")
     return places
 
 

@@ -9,7 +9,7 @@ import pytest
 
 from orchestration.fmi import FmuInstance
 from pmexo_fmu import c_controller
-from pmexo_fmu.fmus import fmu_class
+from pmexo_fmu.slaves import fmu_class
 
 PY, C = "SlidingModeController", "SlidingModeControllerC"
 

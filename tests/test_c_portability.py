@@ -11,7 +11,6 @@ import warnings
 import zipfile
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from pmexo_fmu import c_controller, fmu_build

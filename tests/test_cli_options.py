@@ -213,7 +213,7 @@ def recorded(monkeypatch):
         return fn
 
     import orchestration.ssp
-    import pmexo_fmu.beyond
+    import pmexo_fmu.studies
     import pmexo_fmu.compare
     import pmexo_fmu.converge
     import pmexo_fmu.crosscheck
@@ -242,8 +242,8 @@ def recorded(monkeypatch):
     compare_module = importlib.import_module("pmexo_fmu.compare")  # pmexo_fmu.compare is the API function
     monkeypatch.setattr(compare_module, "compare", recorder(
         {"baseline": "a", "runs": [], "differences": {}, "figure": None, "signals": []}))
-    monkeypatch.setattr(pmexo_fmu.beyond, "integral_study", recorder({"verdict": {"paper_claim": "-"}}))
-    monkeypatch.setattr(pmexo_fmu.beyond, "assist_study", recorder({}))
+    monkeypatch.setattr(pmexo_fmu.studies, "integral_study", recorder({"verdict": {"paper_claim": "-"}}))
+    monkeypatch.setattr(pmexo_fmu.studies, "assist_study", recorder({}))
     return calls
 
 

@@ -6,10 +6,10 @@ import pytest
 from helpers import InProcess
 
 from pmexo_fmu.cosim import StepSizes, run_cosim, scenario_system
-from pmexo_fmu.fmus import fmu_class
+from pmexo_fmu.slaves import fmu_class
 from pmexo_fmu.monolithic import run_monolithic
 from pmexo_fmu.scenarios import build
-from pmexo_fmu.signals import COMPONENTS
+from pmexo_fmu.loop import COMPONENTS
 
 # every value away from its default, so that a value not passed on shows
 OVERRIDES = {
@@ -91,9 +91,9 @@ def test_both_engines_record_every_signal_alike(fmu_dir):
 
 def test_wiring_by_name_and_its_exceptions():
     from pmexo_fmu.cosim import CONNECTIONS, WIRING_EXCEPTIONS
-    from pmexo_fmu.signals import wire_by_name
+    from pmexo_fmu.loop import wire_by_name
     from pmexo_fmu.errors import PmexoError
-    from pmexo_fmu.fmus.base import Port
+    from pmexo_fmu.slaves.base import Port
 
     def ports(*spec):
         return tuple(Port(n, c, "1", "") for n, c in spec)

@@ -16,7 +16,7 @@ from pmexo_fmu.model.plant import PlantState, plant_derivatives, plant_signals  
 from pmexo_fmu.cosim import run_cosim  # noqa: E402
 from pmexo_fmu.monolithic import run_monolithic  # noqa: E402
 from pmexo_fmu.scenarios import build  # noqa: E402
-from pmexo_fmu.signals import SIGNALS  # noqa: E402
+from pmexo_fmu.loop import SIGNALS  # noqa: E402
 
 
 @pytest.fixture(scope="module")

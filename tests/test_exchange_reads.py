@@ -141,7 +141,7 @@ def test_the_gait_loop_sets_each_component_once_and_reads_at_most_what_it_uses(f
     controller's outputs, nor an output that is only recorded."""
     from pmexo_fmu.cosim import scenario_system
     from pmexo_fmu.scenarios import build
-    from pmexo_fmu.signals import SIGNALS
+    from pmexo_fmu.loop import SIGNALS
 
     ex = Execution(scenario_system(build("gait", stop_time=0.1), str(fmu_dir)),
                    observers=[Recorder(list(SIGNALS), every=10)])

@@ -1,6 +1,6 @@
 """The three fast paths against their plain paths, and what they rest on.
 
-- the slaves' generated value exchange (``pmexo_fmu/fmus/exchange.py``) against
+- the slaves' generated value exchange (``pmexo_fmu/slaves/exchange.py``) against
   pythonfmu's own ``get_real``/``set_real``;
 - the loader's direct step calls (``pmexo_fmu/native/loader.c``) against pythonfmu's
   library;
@@ -14,7 +14,6 @@ attribute the master reads.
 """
 
 import ctypes
-import math
 import os
 import subprocess
 import sys
@@ -30,7 +29,7 @@ from fmpy.fmi2 import FMU2Slave
 from orchestration.bare_calls import FMPY_INTERNALS, fast_calls_enabled, fmi_function
 from orchestration.errors import OrchestrationError
 from orchestration.fmi import _LIVE, FmuInstance, _callbacks, unzipped
-from pmexo_fmu.fmus.exchange import fast_paths
+from pmexo_fmu.slaves.exchange import fast_paths
 
 from test_loader_direct import Opened, _slave_named
 

@@ -8,9 +8,9 @@ import random
 import pytest
 from helpers import InProcess
 
-from pmexo_fmu.fmus import FMU_CLASSES, fmu_class
-from pmexo_fmu.fmus.control import Sensors
-from pmexo_fmu.fmus.stages import KneeLoad, MusclePressure, ValveFlow
+from pmexo_fmu.slaves import FMU_CLASSES, fmu_class
+from pmexo_fmu.slaves.control import Sensors
+from pmexo_fmu.slaves.stages import KneeLoad, MusclePressure, ValveFlow
 
 
 def _vrs(s, causality):
@@ -167,7 +167,7 @@ def test_before_the_first_step_the_states_follow_their_start_parameters():
 
 
 def test_the_unrolled_two_state_rk4_is_the_general_one_bit_for_bit():
-    from pmexo_fmu.fmus.base import rk4
+    from pmexo_fmu.slaves.base import rk4
 
     def f2(t, y):
         return [y[1] * math.cos(t) - 0.3 * y[0] ** 3, -math.sin(y[0]) + 1e-3 * y[1] * t]

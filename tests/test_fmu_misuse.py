@@ -9,9 +9,9 @@ from fmpy.fmi2 import FMU2Slave
 from helpers import InProcess
 
 from orchestration.fmi import unzipped
-from pmexo_fmu.fmus.base import MAX_SUBSTEPS
-from pmexo_fmu.fmus.control import GaitReference, HumanTorque
-from pmexo_fmu.fmus.stages import KneeLoad, MusclePressure
+from pmexo_fmu.slaves.base import MAX_SUBSTEPS
+from pmexo_fmu.slaves.control import GaitReference, HumanTorque
+from pmexo_fmu.slaves.stages import KneeLoad, MusclePressure
 
 
 @pytest.mark.parametrize("t, h, match", [

@@ -12,7 +12,7 @@ from scipy.integrate import solve_ivp
 
 from orchestration.errors import CosimError
 from orchestration.fmi import FmuInstance
-from pmexo_fmu.fmus import FMU_CLASSES
+from pmexo_fmu.slaves import FMU_CLASSES
 from pmexo_fmu.model.common import GasParams, MuscleGeometry
 from pmexo_fmu.model.force import ForceParams, flow_mode, joint_torque, muscle_forces
 from pmexo_fmu.model.load import LoadParams, knee_acceleration

@@ -6,9 +6,9 @@ import math
 import pytest
 from helpers import InProcess
 
-from pmexo_fmu.fmus import FMU_CLASSES, fmu_class
-from pmexo_fmu.fmus.control import GaitReference, HumanTorque, SlidingModeController
-from pmexo_fmu.fmus.stages import KneeLoad, MuscleForce, MusclePressure, ValveFlow
+from pmexo_fmu.slaves import FMU_CLASSES, fmu_class
+from pmexo_fmu.slaves.control import GaitReference, HumanTorque, SlidingModeController
+from pmexo_fmu.slaves.stages import KneeLoad, MuscleForce, MusclePressure, ValveFlow
 from pmexo_fmu.model.common import GasParams, MuscleGeometry
 from pmexo_fmu.model.controller import ControllerParams, Reference, smc_control
 from pmexo_fmu.model.force import ForceParams, joint_torque, muscle_forces

@@ -4,8 +4,6 @@ no traceback, every study's record ending as ok, failed or interrupted."""
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 
 import pytest
 

@@ -65,7 +65,7 @@ def test_the_module_level_imports_have_no_cycle():
 
     for m in sorted(graph):
         visit(m, [])
-    assert "pmexo_fmu.signals" in graph["pmexo_fmu.cosim"]  # the walk sees the imports
+    assert "pmexo_fmu.loop" in graph["pmexo_fmu.cosim"]  # the walk sees the imports
 
 
 def test_the_master_imports_nothing_of_the_application_and_knows_no_knee():

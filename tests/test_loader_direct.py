@@ -20,8 +20,8 @@ from fmpy.fmi2 import FMU2Slave
 from pythonfmu import Fmi2Slave
 
 from orchestration.fmi import _LIVE, _callbacks, unzipped
-from pmexo_fmu.fmus import FMU_CLASSES, fmu_class
-from pmexo_fmu.fmus.base import PmexoSlave
+from pmexo_fmu.slaves import FMU_CLASSES, fmu_class
+from pmexo_fmu.slaves.base import PmexoSlave
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the loader is the linux64 binary")
 

@@ -1,4 +1,4 @@
-"""The loop table (signals.LOOP) is consistent with the FMUs it names, and what derives from
+"""The loop table (loop.LOOP) is consistent with the FMUs it names, and what derives from
 it (the systems, the columns, the pages) follows the optional stage without naming it."""
 
 import ast
@@ -7,14 +7,14 @@ import inspect
 
 import pytest
 
-from pmexo_fmu import signals
+from pmexo_fmu import loop
 from pmexo_fmu.cosim import scenario_system
 from pmexo_fmu.errors import PmexoError
 from pmexo_fmu.fmu_build import NATIVE_FMUS
-from pmexo_fmu.fmus import FMU_CLASSES, fmu_class
-from pmexo_fmu.fmus.stages import DTHETA_LIMIT, THETA_LIMIT
+from pmexo_fmu.slaves import FMU_CLASSES, fmu_class
+from pmexo_fmu.slaves.stages import DTHETA_LIMIT, THETA_LIMIT
 from pmexo_fmu.scenarios import build
-from pmexo_fmu.signals import LOOP, PHASES
+from pmexo_fmu.loop import LOOP, PHASES
 
 
 @pytest.mark.parametrize("row", LOOP, ids=lambda r: r.instance)
@@ -26,8 +26,8 @@ def test_each_row_names_real_ports(row):
     for target, source in row.wiring.items():
         t_comp, _, t_var = target.partition(".")
         s_comp, _, s_var = source.partition(".")
-        t_ports = {p.name: p.causality for p in signals.stage(t_comp).ports()}
-        s_ports = {p.name: p.causality for p in signals.stage(s_comp).ports()}
+        t_ports = {p.name: p.causality for p in loop.stage(t_comp).ports()}
+        s_ports = {p.name: p.causality for p in loop.stage(s_comp).ports()}
         assert t_ports.get(t_var) == "input" and s_ports.get(s_var) == "output", (target, source)
 
 
@@ -43,9 +43,9 @@ def test_the_optional_stage_follows_from_the_setup():
     names_on = [c.name for c in scenario_system(on, "fmus").components]
     names_off = [c.name for c in scenario_system(off, "fmus").components]
     assert names_on == names_off + ["assessment"]
-    assert signals.columns_for(on) == signals.columns_for(off) + signals.optional_columns()
-    assert signals.p0_column(signals.columns_for(on)) == "assessment.P0_ref"
-    assert signals.p0_column(signals.columns_for(off)) == "reference.P0_ref"
+    assert loop.columns_for(on) == loop.columns_for(off) + loop.optional_columns()
+    assert loop.p0_column(loop.columns_for(on)) == "assessment.P0_ref"
+    assert loop.p0_column(loop.columns_for(off)) == "reference.P0_ref"
     wires_on = {(c.source, c.target) for c in scenario_system(on, "fmus").connections}
     assert ("assessment.P0_ref", "controller.P0_ref") in wires_on and \
         ("reference.P0_ref", "controller.P0_ref") not in wires_on
@@ -53,7 +53,7 @@ def test_the_optional_stage_follows_from_the_setup():
 
 def test_a_row_may_name_alternative_models_and_a_system_chooses_among_them():
     setup = build("gait", {}, 1.0)
-    assert signals.stage("controller").models == ("SlidingModeController", "SlidingModeControllerC")
+    assert loop.stage("controller").models == ("SlidingModeController", "SlidingModeControllerC")
     assert scenario_system(setup, "fmus").component("controller").fmu.endswith("SlidingModeController.fmu")
     # the scenario parameter chooses through the row, and a system may ask for another of its models
     c = build("gait", {"controller": "c"}, 1.0)

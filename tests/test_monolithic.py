@@ -11,7 +11,8 @@ import pytest
 from orchestration.errors import SimulationError
 from pmexo_fmu.errors import ScenarioError
 from pmexo_fmu.monolithic import run_monolithic
-from pmexo_fmu.results import read_results, tracking_metrics
+from pmexo_fmu.metrics import tracking_metrics
+from pmexo_fmu.results import read_results
 from pmexo_fmu.runner import run_scenario
 from pmexo_fmu.scenarios import build
 

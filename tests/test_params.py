@@ -6,7 +6,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from pmexo_fmu.fmus import params as P
+from pmexo_fmu.slaves import params as P
 from pmexo_fmu.model.sources import GaitReference, HumanTorque, PressureSchedule
 from pmexo_fmu.scenarios import build
 

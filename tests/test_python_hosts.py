@@ -21,7 +21,7 @@ from types import SimpleNamespace
 import pytest
 
 from pmexo_fmu.fmu_build import PACKAGE_DIR, PYTHON_RANGE, build_fmu, python_range_text
-from pmexo_fmu.fmus import FMU_CLASSES
+from pmexo_fmu.slaves import FMU_CLASSES
 
 from helpers import python_version_of, pythons_on_machine
 

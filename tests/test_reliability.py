@@ -187,7 +187,7 @@ def test_an_interrupted_sweep_keeps_the_runs_that_finished(fmu_dir, tmp_path):
     deadline = time.time() + 120
 
     def worker_folders():
-        return [d for d in set(glob.glob(os.path.join(tempfile.gettempdir(), "pmexo_fmus_*"))) - before
+        return [d for d in set(glob.glob(os.path.join(tempfile.gettempdir(), "cosim_fmus_*"))) - before
                 if os.path.basename(d).split("_")[2] != str(proc.pid)]
 
     while time.time() < deadline:  # two runs done, and a worker busy with the next one
@@ -218,15 +218,15 @@ def test_the_private_folders_of_a_killed_process_are_removed_at_the_next_start(t
 
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    left = tempfile.mkdtemp(prefix=f"pmexo_fmus_{dead.pid}_")
-    recent = tempfile.mkdtemp(prefix=f"pmexo_fmus_{dead.pid}_")
+    left = tempfile.mkdtemp(prefix=f"cosim_fmus_{dead.pid}_")
+    recent = tempfile.mkdtemp(prefix=f"cosim_fmus_{dead.pid}_")
     open(os.path.join(left, "KneeLoad.fmu"), "w").close()
     os.utime(left, (time.time() - 7200, time.time() - 7200))  # left two hours ago
     mine = private_tempdir()
     assert not os.path.exists(left) and os.path.isdir(mine)
     assert os.path.isdir(recent)  # an hour's grace: the number may be a live process of another namespace
     os.rmdir(recent)
-    assert os.path.basename(mine).startswith(f"pmexo_fmus_{os.getpid()}_")
+    assert os.path.basename(mine).startswith(f"cosim_fmus_{os.getpid()}_")
     os.rmdir(mine)
 
 
@@ -239,7 +239,7 @@ def test_two_processes_cleaning_the_same_dead_folder_do_not_fail(monkeypatch):
 
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    left = tempfile.mkdtemp(prefix=f"pmexo_shipped_{dead.pid}_")
+    left = tempfile.mkdtemp(prefix=f"cosim_shipped_{dead.pid}_")
     real_getmtime = os.path.getmtime
 
     def removed_meanwhile(path):
@@ -284,7 +284,7 @@ def test_a_recording_too_large_for_memory_is_refused_before_it_starts(probe_fmu)
 
 
 def test_a_signal_to_a_command_that_never_checks_still_ends_it_as_interrupted():
-    from pmexo_fmu.rundir import Interrupted, StopRequest
+    from pmexo_fmu.folders import Interrupted, StopRequest
 
     with pytest.raises(Interrupted) as info:
         with StopRequest():
@@ -301,7 +301,7 @@ def test_a_signal_to_a_command_that_never_checks_still_ends_it_as_interrupted():
 
 
 def test_an_unreported_error_still_marks_the_summary(tmp_path):
-    from pmexo_fmu.rundir import RunFolder
+    from pmexo_fmu.folders import RunFolder
 
     with pytest.raises(RuntimeError):
         with RunFolder(str(tmp_path / "r"), {"scenario": "x"}):
@@ -313,7 +313,7 @@ def test_an_unreported_error_still_marks_the_summary(tmp_path):
 def test_setting_an_output_is_refused(fmu_dir):
     from helpers import InProcess
 
-    from pmexo_fmu.fmus.control import Sensors
+    from pmexo_fmu.slaves.control import Sensors
 
     s = InProcess(Sensors)
     vr = s.by_name["theta_meas"].value_reference

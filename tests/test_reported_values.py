@@ -37,7 +37,7 @@ def test_a_shortened_reproduce_still_measures_every_run():
 
 
 def test_fmus_readme_lists_every_fmu():
-    from pmexo_fmu.fmus import FMU_CLASSES
+    from pmexo_fmu.slaves import FMU_CLASSES
 
     text = open(os.path.join(ROOT, "fmus", "README.md")).read()
     assert set(re.findall(r"`(\w+)\.fmu`", text)) == set(FMU_CLASSES)
@@ -46,7 +46,7 @@ def test_fmus_readme_lists_every_fmu():
 def test_the_start_values_example_of_the_help_names_real_parameters(fmu_dir):
     from orchestration.system import describe_fmu
 
-    from pmexo_fmu.signals import COMPONENTS
+    from pmexo_fmu.loop import COMPONENTS
 
     from pmexo_fmu.cli import parser
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pmexo_fmu.errors import ParameterError, ScenarioError
-from pmexo_fmu.fmus.control import Sensors
+from pmexo_fmu.slaves.control import Sensors
 from pmexo_fmu.model.sensors import Butterworth2, SensorParams, gaussian, quantise, sense
 from pmexo_fmu.scenarios import build
 

@@ -502,7 +502,7 @@ static int load_real(char *why, size_t size, char *taken, size_t taken_size, int
 
 /* The switch (docs/using-fmus.md): PMEXO_FAST_PATHS unset, empty, "all" or "1" keeps every
  * fast path, "none" or "0" none, else it is a comma-separated list of those to keep among
- * exchange, loader and master (pmexo_fmu/fmus/exchange.py reads it the same way). 1 when
+ * exchange, loader and master (pmexo_fmu/slaves/exchange.py reads it the same way). 1 when
  * it keeps this loader's direct step calls, 0 when it does not, -1 (with `why`) when it
  * names something that is not a fast path. */
 static int direct_calls_allowed(char *why, size_t size) {

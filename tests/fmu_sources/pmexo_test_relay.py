@@ -1,6 +1,6 @@
 """A pass-through stage for the test that adds a stage to the loop: ``tau_out = tau``.
 
-It is written as a module of ``pmexo_fmu.fmus`` (the test copies it there), as a new stage
+It is written as a module of ``pmexo_fmu.slaves`` (the test copies it there), as a new stage
 of the loop is: a slave class over the base class, its ports and its direct dependencies.
 """
 

@@ -1,8 +1,8 @@
 /* SlidingModeControllerC: the FMI 2.0 co-simulation interface of the sliding-mode law in
  * smc_law.c, with no dependency beyond the C library and libm.
  *
- * It behaves as the Python FMU SlidingModeController does (pmexo_fmu/fmus/base.py,
- * PmexoSlave and SampledSlave; pmexo_fmu/fmus/control.py):
+ * It behaves as the Python FMU SlidingModeController does (pmexo_fmu/slaves/base.py,
+ * PmexoSlave and SampledSlave; pmexo_fmu/slaves/control.py):
  * - sampled every `period` s from the start time with zero-order hold: at a communication
  *   point on a sample instant the outputs are computed from the inputs of that instant
  *   (direct feedthrough); between samples they hold; the state a sample produced (the flow

@@ -25,9 +25,9 @@ from matplotlib.figure import Figure
 
 from .errors import PmexoError
 from .results import save_figure
-from .rundir import StudyFolder, json_safe
+from .folders import StudyFolder, json_safe
 from .scenarios import build
-from .signals import optional_columns, p0_column
+from .loop import optional_columns, p0_column
 from .sweep import Task, run_batch
 
 ENGINES = ("cosim", "monolithic")
@@ -145,7 +145,7 @@ def integral_study(out_dir: str, engine: str = "cosim", fmu_dir: str = "fmus", j
                    pressures: Sequence[float] = PRESSURES_KPA, torques: Sequence[float] = OBSTRUCT_TORQUES_NM,
                    subject: str = "S1", cycles: int = 3, figure: bool = True, overwrite: bool = False) -> dict:
     """The integral-surface safety study (module docstring); writes integral.json/.md/.png into
-    ``out_dir``, a :class:`~pmexo_fmu.rundir.StudyFolder` (a study of another configuration there
+    ``out_dir``, a :class:`~pmexo_fmu.folders.StudyFolder` (a study of another configuration there
     is replaced only with ``overwrite``)."""
     configuration = {"engine": engine, "pressures_kpa": list(pressures), "torques_nm": list(torques),
                      "subject": subject, "cycles": cycles}
@@ -328,7 +328,7 @@ def assist_study(out_dir: str, engine: str = "cosim", fmu_dir: str = "fmus", job
                  tolerances: Sequence[float] = ASSIST_TOLERANCES_DEG, overrides: dict | None = None,
                  figure: bool = True, overwrite: bool = False) -> dict:
     """The training run with the GaitAssessment module against the fixed set point; writes
-    assist.json/.md/.png into ``out_dir``, a :class:`~pmexo_fmu.rundir.StudyFolder` (a study of
+    assist.json/.md/.png into ``out_dir``, a :class:`~pmexo_fmu.folders.StudyFolder` (a study of
     another configuration there is replaced only with ``overwrite``)."""
     configuration = {"engine": engine, "tolerances_deg": list(tolerances), "set": dict(overrides or {})}
     with StudyFolder(out_dir, "pmexo study assist", configuration, overwrite):

@@ -26,9 +26,9 @@ import numpy as np
 
 from .controller_fmus import CONTROLLER_FMUS, controller_fmu
 from .errors import PmexoError
-from .fmus import fmu_class
-from .fmus import params as P
-from .fmus.base import Port
+from .slaves import fmu_class
+from .slaves import params as P
+from .slaves.base import Port
 from .model.assessment import assess
 
 PHASES = ("sense", "supervise", "act")

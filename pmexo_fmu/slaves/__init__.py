@@ -18,7 +18,7 @@ FMU_CLASSES = {
     "HumanTorque": "control",
     "GaitAssessment": "control",
 }
-"""FMU model name -> module of ``pmexo_fmu.fmus`` that defines its class."""
+"""FMU model name -> module of ``pmexo_fmu.slaves`` that defines its class."""
 
 
 def fmu_class(name: str):
