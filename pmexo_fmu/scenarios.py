@@ -300,8 +300,13 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
         )
         schedule, duration = _schedule_and_duration(name, v, f, controller.period)
     except ParameterError as exc:
+        named = _MODEL_FIELDS.get((exc.owner, exc.name))
+        if named in v:
+            raise ScenarioError(f"scenario {name!r}: parameter {named!r} = {v[named]!r} is invalid: "
+                                f"{exc.requirement}") from None
         raise ScenarioError(f"scenario {name!r}: {exc}") from None
-    _check_schedule(name, schedule, P_s)
+    _check_schedule(name, schedule, P_s, "p0_schedule_kpa" if "p0_schedule_kpa" in v else "p0_kpa")
+    _check_sampling(name, v, f, rate)
     if stop_time is not None:
         duration = stop_time
     if not (math.isfinite(duration) and duration > 0.0):
@@ -389,12 +394,43 @@ def _schedule_and_duration(name: str, v: dict, f: float, period: float) -> tuple
     return schedule, n * period
 
 
-def _check_schedule(name: str, schedule: PressureSchedule, P_s: float) -> None:
+_MODEL_FIELDS = {("PressureSchedule", "ramp"): "p0_ramp_s", ("PressureSchedule", "levels"): "p0_schedule_kpa",
+                 ("GaitReference", "harmonics"): "harmonics", ("GaitReference", "frequency"): "gait_frequency_hz"}
+"""The scenario parameter a model field comes from, to name it in a refusal."""
+
+
+def _check_sampling(name: str, v: dict, f: float, rate: float) -> None:
+    """What a controller sampled at ``rate`` can do (Nyquist): follow the reference's highest
+    harmonic, realise a sliding surface of bandwidth ``lam``; and what the sensing can read."""
+    sensing = 1.0 / _SENSORS.period
+    n = rate and sensing / rate
+    if rate > sensing or abs(n - round(n)) > 1e-9:
+        raise ScenarioError(f"scenario {name!r}: parameter 'controller_rate_hz' = {rate:g} Hz must divide the "
+                            f"{sensing:g} Hz sensing rate (the controller reads the latest sensor sample)")
+    top = f * v["harmonics"]
+    if not top < rate / 2:
+        raise ScenarioError(f"scenario {name!r}: parameter 'gait_frequency_hz' = {f:g} Hz with 'harmonics' = "
+                            f"{v['harmonics']} puts the reference's highest harmonic at {top:g} Hz, not below the "
+                            f"Nyquist rate {rate / 2:g} Hz of the {rate:g} Hz controller")
+    if not v["lam"] < math.pi * rate:
+        raise ScenarioError(f"scenario {name!r}: parameter 'lam' = {v['lam']!r} 1/s is not below the controller's "
+                            f"Nyquist frequency pi x controller_rate_hz = {math.pi * rate:g} rad/s: a sampled "
+                            "controller cannot realise that sliding-surface bandwidth")
+    if not v["pressure_noise_kpa"] < v["supply_kpa"]:
+        raise ScenarioError(f"scenario {name!r}: parameter 'pressure_noise_kpa' = {v['pressure_noise_kpa']!r} must be "
+                            f"below 'supply_kpa' = {v['supply_kpa']!r}: a sensor noisier than the whole range "
+                            "measures nothing")
+    if not v["angle_quantum_deg"] < 360.0:
+        raise ScenarioError(f"scenario {name!r}: parameter 'angle_quantum_deg' = {v['angle_quantum_deg']!r} must be "
+                            "below 360 deg: an encoder step of a whole turn measures nothing")
+
+
+def _check_schedule(name: str, schedule: PressureSchedule, P_s: float, source: str = "p0_kpa") -> None:
     for t, p in schedule.levels:
         if p >= P_s:
             raise ScenarioError(
-                f"scenario {name!r}: average-pressure set point {p / 1e3:g} kPa (at t = {t:g} s) "
-                f"is not below the supply pressure {P_s / 1e3:g} kPa"
+                f"scenario {name!r}: average-pressure set point {p / 1e3:g} kPa (at t = {t:g} s, parameter "
+                f"{source!r}) is not below the supply pressure, parameter 'supply_kpa' = {P_s / 1e3:g} kPa"
             )
     if schedule.levels[0][0] > 0.0:
         raise ScenarioError(f"scenario {name!r}: the first set point must start at t <= 0 s")

@@ -194,3 +194,24 @@ def test_an_ssp_beyond_the_limits_or_types_of_the_standards_is_refused(gait_ssp,
                                                                                    'stopTime="2.0"', 1)
     bad = _rewritten(gait_ssp, tmp_path / f"{case}.ssp", edit, extra)
     _ssp_refused(bad, capsys, message)
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("lam=1e300", "parameter 'lam' = 1e+300 1/s is not below the controller's Nyquist frequency"),
+    ("gait_frequency_hz=1e6", "parameter 'gait_frequency_hz' = 1e+06 Hz with 'harmonics' = 6"),
+    ("controller_rate_hz=1e9", "parameter 'controller_rate_hz' = 1e+09 Hz must divide the 1000 Hz sensing rate"),
+    ("controller_rate_hz=1500", "parameter 'controller_rate_hz' = 1500 Hz must divide"),
+    ("pressure_noise_kpa=1e300", "parameter 'pressure_noise_kpa' = 1e+300 must be below 'supply_kpa'"),
+    ("angle_quantum_deg=1e300", "parameter 'angle_quantum_deg' = 1e+300 must be below 360 deg"),
+    ("p0_ramp_s=1e300", "parameter 'p0_ramp_s' = 1e+300 is invalid"),
+    ("supply_kpa=1e-3", "parameter 'supply_kpa' = 0.001 kPa"),
+])
+def test_a_value_far_beyond_its_meaning_is_refused_naming_the_parameter(tmp_path, capsys, setting, message):
+    assert main(RUN + ["--set", setting, "--out", str(tmp_path / "r")]) == 2
+    assert message in capsys.readouterr().err
+    assert not os.path.exists(tmp_path / "r")
+
+
+def test_a_legal_extreme_still_runs(tmp_path):
+    # a huge robust gain and a vanishing boundary layer: a bang-bang controller the valves saturate
+    assert main(RUN + ["--set", "k1=1e300", "--set", "phi1=1e-300", "--out", str(tmp_path / "r")]) == 0
