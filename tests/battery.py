@@ -120,7 +120,7 @@ def parameter_cases() -> list[Case]:
 LEGAL_EXTREMES = {"k1": "1e300", "k2": "1e300", "phi1": "1e-300", "phi2": "1e-300"}
 """A huge robust gain or a vanishing boundary layer: a bang-bang controller the valves saturate, legal."""
 EXTREMES = {"lam": "1e300", "gait_frequency_hz": "1e6", "controller_rate_hz": "1e9", "supply_kpa": "1e-3",
-            "obstruct_torque_nm": "1e300", "harmonics": "100000", "pressure_noise_kpa": "1e300",
+            "harmonics": "100000", "pressure_noise_kpa": "1e300",
             "velocity_cutoff_hz": "1e300", "angle_quantum_deg": "1e300", "p0_ramp_s": "1e300"}
 
 
@@ -398,8 +398,11 @@ def physics_cases() -> list[Case]:
     run = ["run", "gait", "--stop-time", "0.5", "--no-figure", "-q"]
     return [Case("physics", f"--set {k}={v} ({engine})", run + ["--set", f"{k}={v}", "--engine", engine], "error",
                  words) for engine in ("cosim", "monolithic") for k, v, words in
-            (("supply_kpa", "201", ("supply",)), ("supply_kpa", "0.001", ("supply",)),
-             ("obstruct_torque_nm", "1e6", ()))]
+            (("supply_kpa", "201", ("supply_kpa",)), ("supply_kpa", "0.001", ("supply_kpa",)))] + [
+        Case("physics", f"a {tq} N m obstruction ({engine})",
+             ["run", "gait", "--stop-time", "4", "--no-figure", "-q", "--engine", engine, "--set", "human=obstruct",
+              "--set", f"obstruct_torque_nm={tq}"], "error", ("knee",))
+        for engine in ("cosim", "monolithic") for tq in ("1e6", "1e300")]
 
 
 def boundary_cases() -> list[Case]:
