@@ -18,6 +18,7 @@ import os
 import shutil
 import tempfile
 import time
+import zipfile
 from ctypes import byref
 from typing import Iterable, NamedTuple, Sequence
 
@@ -75,11 +76,43 @@ def private_tempdir(kind: str = "fmus") -> str:
     return tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}_")
 
 
+MAX_FMU_MEMBERS = 10_000
+"""Most members of an FMU that is extracted (one of these FMUs has a few dozen)."""
+MAX_FMU_BYTES = 2 * 1024 ** 3
+"""Largest total uncompressed size of an FMU that is extracted."""
+MAX_FMU_RATIO = 1000
+"""Largest compression ratio of a member larger than 1 MiB (a zip bomb's is in the millions)."""
+
+
+def check_archive(path: str) -> None:
+    """Refuse an FMU that is not a regular file, not a zip archive, or one whose extraction
+    would exhaust the machine (members, size, ratio), before anything is extracted."""
+    if os.path.islink(path) or not os.path.isfile(path):
+        raise OrchestrationError(f"{path}: an FMU must be a regular file (not a link, a device or a folder)")
+    try:
+        with zipfile.ZipFile(path) as z:
+            members = z.infolist()
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise OrchestrationError(f"{path}: not a readable FMU (zip) archive: {exc}") from None
+    if len(members) > MAX_FMU_MEMBERS:
+        raise OrchestrationError(f"{path}: {len(members)} members, more than {MAX_FMU_MEMBERS}; refused")
+    total = 0
+    for m in members:
+        if m.file_size > 2 ** 20 and m.file_size > MAX_FMU_RATIO * max(m.compress_size, 1):
+            raise OrchestrationError(f"{path}: member {m.filename!r} expands "
+                                     f"{m.file_size // max(m.compress_size, 1)} times (more than {MAX_FMU_RATIO})")
+        total += m.file_size
+        if total > MAX_FMU_BYTES:
+            raise OrchestrationError(f"{path}: more than {MAX_FMU_BYTES} bytes uncompressed; refused")
+
+
 def unzipped(fmu_path: str) -> str:
-    """The folder an FMU is extracted to, extracting it once per process and file version."""
+    """The folder an FMU is extracted to, extracting it once per process and file version
+    (after :func:`check_archive`)."""
     path = os.path.abspath(fmu_path)
     key = (path, os.path.getmtime(path))
     if key not in _UNZIPPED:
+        check_archive(path)
         if not _ROOT:
             _ROOT.append(private_tempdir())
             atexit.register(_cleanup)

@@ -4,6 +4,7 @@ no traceback, every study's record ending as ok, failed or interrupted."""
 from __future__ import annotations
 
 import os
+import re
 
 import pytest
 
@@ -215,3 +216,34 @@ def test_a_value_far_beyond_its_meaning_is_refused_naming_the_parameter(tmp_path
 def test_a_legal_extreme_still_runs(tmp_path):
     # a huge robust gain and a vanishing boundary layer: a bang-bang controller the valves saturate
     assert main(RUN + ["--set", "k1=1e300", "--set", "phi1=1e-300", "--out", str(tmp_path / "r")]) == 0
+
+
+@pytest.mark.parametrize("case, message", [
+    ("members", "10001 members, more than 10000"),
+    ("bomb", "member 'binaries/zeros.bin' expands"),
+    ("not a zip", "not a readable FMU (zip) archive"),
+    ("link", "an FMU must be a regular file"),
+])
+def test_an_fmu_whose_extraction_would_exhaust_the_machine_is_refused_before_it(tmp_path, case, message):
+    import zipfile
+
+    from orchestration.errors import OrchestrationError
+    from orchestration.fmi import unzipped
+
+    path = tmp_path / "x.fmu"
+    if case == "members":
+        with zipfile.ZipFile(path, "w") as z:
+            for i in range(10001):
+                z.writestr(f"resources/{i}.txt", b"")
+    elif case == "bomb":
+        with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("modelDescription.xml", b"<fmiModelDescription/>")
+            z.writestr("binaries/zeros.bin", bytes(50 * 2 ** 20))
+    elif case == "not a zip":
+        path.write_text("hello")
+    else:
+        (tmp_path / "real.fmu").write_text("hello")
+        os.symlink(tmp_path / "real.fmu", path)
+    with pytest.raises(OrchestrationError, match=re.escape(message)):
+        unzipped(str(path))
+    assert not list(tmp_path.glob("**/zeros.bin"))
