@@ -37,10 +37,10 @@ def test_a_fault_is_named_by_the_fmu_that_raised_it(fmu_dir):
     setup = build("gait", {"human": "obstruct", "obstruct_torque_nm": 1e6}, stop_time=5.0)
     with pytest.raises(CosimError) as info:
         run_cosim(setup, str(fmu_dir), build=False)
-    e = info.value
-    assert e.component == "sensors" and e.function == "fmi2DoStep" and e.status == "discard"
-    assert e.messages and all("Sensors 'sensors'" in m for m in e.messages)
-    assert "input dtheta" in str(e)
+    e = info.value  # the knee leaves its speed bound (D26) before any other FMU sees it
+    assert e.component == "knee" and e.function == "fmi2DoStep" and e.status == "discard"
+    assert e.messages and all("KneeLoad 'knee'" in m for m in e.messages)
+    assert "knee.dtheta" in str(e) and "at most 100 rad/s" in str(e)
 
 
 def test_two_runs_into_one_folder_the_second_is_refused(fmu_dir, tmp_path):
@@ -124,9 +124,11 @@ def test_bad_runs_end_in_one_line_that_names_what_to_change(fmu_dir, tmp_path, a
 
 
 def test_garbage_is_a_failure_in_the_monolithic_engine_too(tmp_path):
-    r = pmexo("run", "gait", "--engine", "monolithic", "--set", "lam=1e308", "--stop-time", "1", "--out",
-              str(tmp_path / "m"))
-    assert r.returncode == 1 and "is not finite" in r.stderr
+    # lam=1e308 is refused before the run now (the controller's Nyquist frequency); a push of
+    # 1e308 N m is finite input that the scenario takes, and the plant's state cannot
+    r = pmexo("run", "gait", "--engine", "monolithic", "--set", "human=obstruct", "--set", "obstruct_torque_nm=1e308",
+              "--stop-time", "4", "--out", str(tmp_path / "m"))
+    assert r.returncode == 1 and "must be finite" in r.stderr and "at t = 3 s" in r.stderr
     assert json.loads((tmp_path / "m" / "summary.json").read_text())["status"] == "failed"
 
 
