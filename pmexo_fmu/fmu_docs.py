@@ -9,6 +9,7 @@ The test suite checks that the committed files match the code.
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import tempfile
@@ -185,8 +186,11 @@ def write_docs(docs_dir: str, fmu_dir: str) -> None:
 
 
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    docs_dir = argv[0] if argv else os.path.join("docs", "fmus")
+    ap = argparse.ArgumentParser(prog="python -m pmexo_fmu.fmu_docs",
+                                 description="Build the FMUs and write their pages and reference results.")
+    ap.add_argument("docs_dir", nargs="?", default=os.path.join("docs", "fmus"),
+                    help="the folder to write the pages into (default: docs/fmus)")
+    docs_dir = ap.parse_args(argv).docs_dir
     with tempfile.TemporaryDirectory() as tmp:
         build_fmus(tmp)
         write_docs(docs_dir, tmp)

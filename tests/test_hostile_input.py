@@ -247,3 +247,13 @@ def test_an_fmu_whose_extraction_would_exhaust_the_machine_is_refused_before_it(
     with pytest.raises(OrchestrationError, match=re.escape(message)):
         unzipped(str(path))
     assert not list(tmp_path.glob("**/zeros.bin"))
+
+
+def test_the_fmu_pages_tool_answers_help_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    from pmexo_fmu import fmu_docs
+
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as info:
+        fmu_docs.main(["--help"])
+    assert info.value.code == 0 and "usage: python -m pmexo_fmu.fmu_docs" in capsys.readouterr().out
+    assert os.listdir(tmp_path) == []  # no folder named --help
