@@ -84,9 +84,26 @@ MAX_FMU_RATIO = 1000
 """Largest compression ratio of a member larger than 1 MiB (a zip bomb's is in the millions)."""
 
 
+def check_members(path, members, error=OrchestrationError, most=MAX_FMU_MEMBERS, largest=MAX_FMU_BYTES,
+                  ratio=MAX_FMU_RATIO) -> None:
+    """Refuse an archive (an FMU, an SSP) whose extraction would exhaust the machine: more than
+    ``most`` members, ``largest`` bytes in all, or a member over 1 MiB expanding more than ``ratio``
+    times. Raises ``error`` naming ``path``."""
+    if len(members) > most:
+        raise error(f"{path}: {len(members)} members, more than {most}; refused")
+    total = 0
+    for m in members:
+        if m.file_size > 2 ** 20 and m.file_size > ratio * max(m.compress_size, 1):
+            raise error(f"{path}: member {m.filename!r} expands {m.file_size // max(m.compress_size, 1)} times "
+                        f"(more than {ratio}); refused")
+        total += m.file_size
+        if total > largest:
+            raise error(f"{path}: more than {largest} bytes uncompressed; refused")
+
+
 def check_archive(path: str) -> None:
     """Refuse an FMU that is not a regular file, not a zip archive, or one whose extraction
-    would exhaust the machine (members, size, ratio), before anything is extracted."""
+    would exhaust the machine (:func:`check_members`), before anything is extracted."""
     if os.path.islink(path) or not os.path.isfile(path):
         raise OrchestrationError(f"{path}: an FMU must be a regular file (not a link, a device or a folder)")
     try:
@@ -94,16 +111,7 @@ def check_archive(path: str) -> None:
             members = z.infolist()
     except (zipfile.BadZipFile, OSError) as exc:
         raise OrchestrationError(f"{path}: not a readable FMU (zip) archive: {exc}") from None
-    if len(members) > MAX_FMU_MEMBERS:
-        raise OrchestrationError(f"{path}: {len(members)} members, more than {MAX_FMU_MEMBERS}; refused")
-    total = 0
-    for m in members:
-        if m.file_size > 2 ** 20 and m.file_size > MAX_FMU_RATIO * max(m.compress_size, 1):
-            raise OrchestrationError(f"{path}: member {m.filename!r} expands "
-                                     f"{m.file_size // max(m.compress_size, 1)} times (more than {MAX_FMU_RATIO})")
-        total += m.file_size
-        if total > MAX_FMU_BYTES:
-            raise OrchestrationError(f"{path}: more than {MAX_FMU_BYTES} bytes uncompressed; refused")
+    check_members(path, members)
 
 
 def unzipped(fmu_path: str) -> str:

@@ -30,7 +30,7 @@ from defusedxml import ElementTree as DET
 from defusedxml.common import DefusedXmlException
 
 from .errors import OrchestrationError
-from .fmi import private_tempdir
+from .fmi import check_members, private_tempdir
 from fmpy import read_model_description
 
 from .system import Component, Connection, Experiment, System, describe_fmu, step_gcd, unit_definitions
@@ -183,9 +183,7 @@ def _safe_extract(archive: Path) -> Path:
     except (zipfile.BadZipFile, OSError) as exc:
         raise SspError(f"{archive}: not a readable .ssp (zip) archive: {exc}") from None
     with z:
-        total = 0
-        if len(z.infolist()) > MAX_MEMBERS:
-            raise SspError(f"{archive}: {len(z.infolist())} members, more than {MAX_MEMBERS}; refused")
+        check_members(archive, z.infolist(), SspError, MAX_MEMBERS, MAX_ARCHIVE_BYTES, MAX_RATIO)
         for info in z.infolist():
             name = info.filename
             parts = Path(name).parts
@@ -194,12 +192,6 @@ def _safe_extract(archive: Path) -> Path:
             mode = info.external_attr >> 16
             if stat.S_ISLNK(mode):
                 raise SspError(f"{archive}: member {name!r} is a symbolic link")
-            if info.file_size > 2 ** 20 and info.file_size > MAX_RATIO * max(info.compress_size, 1):
-                raise SspError(f"{archive}: member {name!r} expands {info.file_size // max(info.compress_size, 1)} "
-                               f"times (more than {MAX_RATIO}); refused")
-            total += info.file_size
-            if total > MAX_ARCHIVE_BYTES:
-                raise SspError(f"{archive}: more than {MAX_ARCHIVE_BYTES} bytes uncompressed; refused")
         dest = Path(private_tempdir("ssp"))
         if not _EXTRACTED:
             atexit.register(_cleanup)

@@ -359,12 +359,3 @@ def build_c_fmu(out_dir: str | os.PathLike = "fmus", log=None) -> Path:
                 "binaries": sorted(binaries), "compiler": cc if binaries else None}))
         os.replace(part, dest)
     return dest
-
-
-def built_digest(fmu_path: str | os.PathLike) -> str | None:
-    """The digest recorded in a built C FMU, or None."""
-    try:
-        with zipfile.ZipFile(fmu_path) as z:
-            return json.loads(z.read("resources/pmexo_build.json"))["digest"]
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
-        return None

@@ -485,7 +485,7 @@ def ensure_fmus(fmu_dir: str | os.PathLike = "fmus", names=None, log=None) -> li
     digest = source_digest()
     stale = [n for n in names if n in FMU_CLASSES and built_digest(Path(fmu_dir) / f"{n}.fmu") != digest]
     if any(n in NATIVE_FMUS for n in names):
-        if c_controller.built_digest(Path(fmu_dir) / f"{c_controller.MODEL_NAME}.fmu") != c_controller.c_digest():
+        if built_digest(Path(fmu_dir) / f"{c_controller.MODEL_NAME}.fmu") != c_controller.c_digest():
             stale.append(c_controller.MODEL_NAME)
     if stale:
         if log:

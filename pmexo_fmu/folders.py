@@ -105,8 +105,7 @@ def check_folder(path: str, summary: dict[str, Any], overwrite: bool = False, co
                          "files; give this run another --out")
     foreign = sorted(names - set(RUN_FILES) - set(DERIVED_FILES) - {LOCK})
     if foreign:
-        shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
-        raise PmexoError(f"{path!r} holds files that are not a run's ({shown}): a run's folder holds only its "
+        raise PmexoError(f"{path!r} holds files that are not a run's ({_shown(foreign)}): a run's folder holds only its "
                          "own run's files; give this run an empty folder or a run's (--out)")
     if overwrite or not configuration_too or "summary.json" not in names:
         return
@@ -192,6 +191,27 @@ def _lock(path: str) -> int:
     return fd
 
 
+def _unlock(fd: int | None) -> None:
+    """Release a lock :func:`_lock` took (closing its descriptor); None, for the holder to keep."""
+    if fd is not None:
+        os.close(fd)
+    return None
+
+
+def _write_json(path: str, record: dict) -> None:
+    """``record`` written whole as JSON: to ``path.tmp``, then renamed over ``path``."""
+    tmp = path + ".tmp"
+    with open(tmp, "w") as fh:
+        json.dump(json_safe(record), fh, indent=2, allow_nan=False)
+        fh.write("\n")
+    os.replace(tmp, path)
+
+
+def _shown(names: list[str]) -> str:
+    """The first five of ``names``, and how many more."""
+    return ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
+
+
 class RunFolder:
     """The output folder of one run (a context manager); see the module docstring."""
 
@@ -230,11 +250,7 @@ class RunFolder:
     def write_summary(self, **fields) -> None:
         """Update the summary and write it whole (a temporary file renamed over it)."""
         self.summary.update(fields)
-        tmp = self.file("summary.json.tmp")
-        with open(tmp, "w") as fh:
-            json.dump(json_safe(self.summary), fh, indent=2, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, self.file("summary.json"))
+        _write_json(self.file("summary.json"), self.summary)
 
     def __exit__(self, exc_type, exc, tb) -> None:
         try:
@@ -249,9 +265,7 @@ class RunFolder:
     def _release(self) -> None:
         # The lock file stays: unlinking it before the lock is released would let a run that
         # opened it and one that creates a new one hold the folder at the same time.
-        if self._fd is not None:
-            os.close(self._fd)  # releases the lock
-            self._fd = None
+        self._fd = _unlock(self._fd)
 
 
 class StudyFolder:
@@ -294,8 +308,8 @@ class StudyFolder:
                              "files; give this one another --out")
         foreign = [n for n in names if not self._own(n)]
         if foreign:
-            shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
-            raise PmexoError(f"{self.path!r} holds files that {self.command} does not write ({shown}): give it an "
+            raise PmexoError(f"{self.path!r} holds files that {self.command} does not write ({_shown(foreign)}): "
+                             "give it an "
                              "empty folder or one of its own (--out)")
         if names and not self.overwrite:
             if before is None:
@@ -340,11 +354,7 @@ class StudyFolder:
     def write(self, **fields) -> None:
         """Update ``study.json`` and write it whole."""
         self.record.update(fields)
-        tmp = os.path.join(self.path, STUDY_RECORD + ".tmp")
-        with open(tmp, "w") as fh:
-            json.dump(json_safe(self.record), fh, indent=2, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, os.path.join(self.path, STUDY_RECORD))
+        _write_json(os.path.join(self.path, STUDY_RECORD), self.record)
 
     def __exit__(self, exc_type, exc, tb) -> None:
         try:
@@ -360,9 +370,7 @@ class StudyFolder:
             self._release()
 
     def _release(self) -> None:
-        if self._fd is not None:
-            os.close(self._fd)
-            self._fd = None
+        self._fd = _unlock(self._fd)
 
 
 class Interrupted(KeyboardInterrupt):
