@@ -33,7 +33,8 @@ from .errors import OrchestrationError
 from .fmi import check_members, private_tempdir
 from fmpy import read_model_description
 
-from .system import Component, Connection, Experiment, System, describe_fmu, step_gcd, unit_definitions
+from .system import (FMI_INTEGER, Component, Connection, Experiment, System, describe_fmu, step_gcd,
+                     unit_definitions)
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -50,8 +51,6 @@ MAX_RATIO = 1000
 """Largest compression ratio of a member larger than 1 MiB (a zip bomb has millions)."""
 MAX_SSD_BYTES = 64 * 1024 ** 2
 """Largest SystemStructure.ssd or parameter file that is parsed (real ones are kilobytes)."""
-FMI_INTEGER = (-2 ** 31, 2 ** 31 - 1)
-"""The range of an FMI 2.0 Integer (fmi2Integer, 32 bits)."""
 
 
 class SspError(OrchestrationError, ValueError):

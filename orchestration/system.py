@@ -86,6 +86,10 @@ class VariableInfo:
     variability: str | None
     dependencies: list[str] | None = None
     """For outputs: the inputs it depends on directly; None if the FMU does not say (all)."""
+    min: float | None = None
+    """The smallest value the model description allows (its own or its declared type's); None: no bound."""
+    max: float | None = None
+    """The largest value the model description allows; None: no bound."""
 
 
 _MD_CACHE: dict[tuple[str, float], dict[str, VariableInfo]] = {}
@@ -99,19 +103,65 @@ def describe_fmu(path: str) -> dict[str, VariableInfo]:
     md = read_model_description(path)
     if md.fmiVersion != "2.0" or md.coSimulation is None:
         raise SystemDefinitionError([f"{path}: not an FMI 2.0 co-simulation FMU (fmiVersion {md.fmiVersion})"])
-    units = {}
+    info = {}
     for v in md.modelVariables:
-        unit = v.unit
-        if unit is None and v.declaredType is not None:
-            unit = getattr(v.declaredType, "unit", None)
-        units[v.name] = unit
-    info = {v.name: VariableInfo(v.name, v.causality, v.type, units[v.name], v.variability)
-            for v in md.modelVariables}
+        info[v.name] = VariableInfo(v.name, v.causality, v.type, _declared(v, "unit"), v.variability,
+                                    min=_bound(_declared(v, "min")), max=_bound(_declared(v, "max")))
     for u in md.outputs:
         if u.dependencies is not None:
             info[u.variable.name].dependencies = [d.name for d in u.dependencies]
     _MD_CACHE[key] = info
     return info
+
+
+def _declared(v, attr: str):
+    """A variable's attribute, else its declared type's (FMI 2.0: the variable's own wins)."""
+    value = getattr(v, attr, None)
+    if value is None and v.declaredType is not None:
+        value = getattr(v.declaredType, attr, None)
+    return value
+
+
+def _bound(raw) -> float | None:
+    if raw is None or raw == "":
+        return None
+    try:
+        return float(raw)
+    except (TypeError, ValueError):
+        return None  # a bound fmpy could not read is left to the FMU's own check
+
+
+FMI_INTEGER = (-2 ** 31, 2 ** 31 - 1)
+"""The range of an FMI 2.0 Integer (fmi2Integer, 32 bits)."""
+
+
+def value_problem(v: VariableInfo, value) -> str | None:
+    """Why ``value`` cannot be a start value of ``v`` (its FMI type, then its min and max), or None.
+
+    The types as FMI 2.0 defines them, with no coercion: a Real takes an int or a float, an
+    Integer or Enumeration an int (32 bits), a Boolean a bool, a String a str."""
+    if v.type == "Real":
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if ok and not math.isfinite(value):
+            return f"{value!r} is not finite"
+    elif v.type in ("Integer", "Enumeration"):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+        if ok and not FMI_INTEGER[0] <= value <= FMI_INTEGER[1]:
+            return f"{value!r} is outside an FMI Integer's range ({FMI_INTEGER[0]} to {FMI_INTEGER[1]})"
+    elif v.type == "Boolean":
+        ok = isinstance(value, bool)
+    elif v.type == "String":
+        ok = isinstance(value, str)
+    else:
+        return None
+    if not ok:
+        return f"{value!r} ({type(value).__name__}) is not a value of its type {v.type}"
+    if v.type != "Boolean" and v.type != "String":
+        if v.min is not None and value < v.min:
+            return f"{value!r} is below its min {v.min!r} (the model description's range)"
+        if v.max is not None and value > v.max:
+            return f"{value!r} is above its max {v.max!r} (the model description's range)"
+    return None
 
 
 def unit_definitions(path: str) -> dict[str, tuple[dict[str, int], float, float]]:
@@ -172,7 +222,8 @@ def check_system(system: System, describe=describe_fmu) -> list[str]:
 
     Errors: duplicate or unknown components, missing FMU files, unknown variables,
     wrong causality, type or unit mismatch, an input driven twice, a parameter that
-    is not settable, a step size (or stop time) that is not a whole multiple of the
+    is not settable or whose value is not of its variable's type or outside its declared
+    min/max, a step size (or stop time) that is not a whole multiple of the
     base step, a cycle of direct feedthrough (an algebraic loop, named).
     Warnings: unconnected inputs that keep their start value. ``describe(fmu)`` reads a
     component's variables (its model description by default).
@@ -248,6 +299,8 @@ def _check_components(system: System, describe,
             elif v.causality not in ("parameter", "input") or v.variability == "constant":
                 errors.append(f"component {c.name!r}: {pname!r} has causality {v.causality!r} and cannot be "
                               f"set (value {value!r})")
+            elif (why := value_problem(v, value)) is not None:
+                errors.append(f"component {c.name!r}: {pname!r} = {why}")
     return infos, seen
 
 

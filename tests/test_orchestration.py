@@ -242,16 +242,21 @@ def test_fmu_faults_stop_the_run_with_a_clear_message_and_free_everything(fmu_di
     assert all(inst._freed for inst in ex.instances.values())
 
 
-def test_a_bad_parameter_discards_at_the_first_step(fmu_dir):
+def test_a_parameter_outside_its_declared_range_is_refused_before_any_instance(fmu_dir):
     system = gait_system(fmu_dir)
-    for c in system.components:
-        if c.name == "knee":
-            c.parameters["J"] = -1.0
+    system.component("knee").parameters["J"] = -1.0
+    with pytest.raises(SystemDefinitionError, match=r"component 'knee': 'J' = -1\.0 is below its min 0\.0"):
+        Execution(system)  # checked as the execution is made: no FMU instantiated
+
+
+def test_a_bad_parameter_inside_its_declared_range_discards_at_the_first_step(fmu_dir):
+    system = gait_system(fmu_dir)
+    system.component("knee").parameters["J"] = 0.0  # the range allows 0; the model needs J > 0
     ex = Execution(system)
     with pytest.raises(CosimError, match=r"knee: fmi2DoStep at t = 0 s returned discard: "
-                                         r".*parameter J = -1\.0 is outside its range") as info:
+                                         r".*J = 0\.0 is invalid: must be > 0") as info:
         ex.run()
-    assert any("KneeLoad 'knee': parameter J = -1.0" in m for m in info.value.messages)
+    assert any("KneeLoad 'knee'" in m and "J = 0.0" in m for m in info.value.messages)
     assert all(inst._freed for inst in ex.instances.values())
 
 

@@ -263,3 +263,39 @@ def test_an_unknown_saturation_in_an_ssp_is_refused_with_the_three_readings(gait
         run_system(read_ssp(bad), signals=["knee.theta"])
     text = str(info.value) + " ".join(getattr(info.value, "messages", []))
     assert "saturation" in text and "'pressure'" in text and "'scale'" in text and "'clip'" in text
+
+
+def _edited(src, dest, old: bytes, new: bytes):
+    """The same SSP with one edit of its SystemStructure.ssd."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w") as zout:
+        for name in zin.namelist():
+            data = zin.read(name)
+            if name == "SystemStructure.ssd":
+                assert old in data, old
+                data = data.replace(old, new, 1)
+            zout.writestr(name, data)
+    return dest
+
+
+@pytest.mark.parametrize("old, new, match", [
+    # a Real where the FMU's variable is an Integer (harmonics), and the other way round
+    (b'<ssv:Integer value="6"', b'<ssv:Real value="6.5"',
+     r"component 'reference': 'harmonics' = 6\.5 \(float\) is not a value of its type Integer"),
+    (b'<ssv:Real value="0.2" />', b'<ssv:String value="0.2" />',
+     r"'gait_frequency' = '0\.2' \(str\) is not a value of its type Real"),
+    # inside a 64-bit integer, outside the variable's declared range (1 to 24)
+    (b'<ssv:Integer value="6"', b'<ssv:Integer value="25"', r"'harmonics' = 25 is above its max 24"),
+    # the subject's inertia (S3's) made negative: below the KneeLoad's declared min
+    (b'<ssv:Real value="0.7942425393292667" />', b'<ssv:Real value="-0.79" />',
+     r"component 'knee': 'J' = -0\.79 is below its min 0\.0"),
+])
+def test_a_parameter_is_checked_against_its_fmu_variables_type_and_range_before_the_run(
+        gait, tmp_path, old, new, match):
+    """What an SSP sets must be a value of the FMU variable it sets: its FMI type (no coercion)
+    and its declared min and max, refused by the system check before any FMU is instantiated."""
+    from orchestration.errors import SystemDefinitionError
+
+    src = export_ssp(gait, tmp_path / "gait.ssp")
+    bad = _edited(src, tmp_path / "bad.ssp", old, new)
+    with pytest.raises(SystemDefinitionError, match=match):
+        run_system(read_ssp(bad), signals=["knee.theta"])
