@@ -253,6 +253,44 @@ def _parse(path: Path):
         raise SspError(f"{path}: cannot read: {exc}") from None
 
 
+_SCHEMAS: dict[str, object] = {}
+SCHEMA_ERRORS_SHOWN = 5
+"""How many of a file's schema violations a refusal lists."""
+
+
+def _schema(name: str):
+    """One of the SSP 1.0 XML schemas fmpy ships (``fmpy/ssp/schema``), loaded once."""
+    if name not in _SCHEMAS:
+        from lxml import etree
+        import fmpy.ssp
+
+        _SCHEMAS[name] = etree.XMLSchema(file=os.path.join(os.path.dirname(fmpy.ssp.__file__), "schema", name))
+    return _SCHEMAS[name]
+
+
+def _validate(path: Path, schema: str, what: str) -> None:
+    """Check a file already read through defusedxml (no DTD, no entity) against an SSP 1.0 schema,
+    and each inline ``ssv:ParameterSet`` of a system description against the parameter values'
+    schema; refuse it with the first violations, each with its line."""
+    from lxml import etree
+
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False)
+    try:
+        tree = etree.parse(str(path), parser)
+    except etree.XMLSyntaxError as exc:  # what lxml's limits refuse beyond defusedxml's (a 10 MB text node)
+        raise SspError(f"{path}: refused by the XML parser's limits: {' '.join(str(exc).split())}") from None
+    checks = [(tree, schema)]
+    if schema == "SystemStructureDescription.xsd":
+        checks += [(pset, "SystemStructureParameterValues.xsd") for pset in tree.iterfind(".//ssv:ParameterSet", NS)]
+    for node, name in checks:
+        xsd = _schema(name)
+        if not xsd.validate(node):
+            errors = [f"line {e.line}: {e.message}" for e in list(xsd.error_log)[:SCHEMA_ERRORS_SHOWN]]
+            more = len(xsd.error_log) - len(errors)
+            raise SspError(f"{path}: {what} is not valid SSP 1.0 ({name}): " + "; ".join(errors)
+                           + (f"; and {more} more" if more > 0 else ""))
+
+
 def _float(el, attr: str, where: str, default=None) -> float:
     raw = el.get(attr)
     if raw is None:
@@ -335,6 +373,15 @@ def read_ssp(path: str | os.PathLike, step: float | None = None) -> System:
         ssd = folder / "SystemStructure.ssd"
     else:
         folder, ssd = path.parent, path
+    if not archive:
+        return _read_system(path, folder, ssd, archive, step)
+    try:
+        return _read_system(path, folder, ssd, archive, step)
+    except SspError as exc:  # name the archive's member, not the folder it was extracted to
+        raise SspError(str(exc).replace(f"{folder}{os.sep}", f"{path}: member ")) from None
+
+
+def _read_system(path: Path, folder: Path, ssd: Path, archive: bool, step: float | None) -> System:
     if not ssd.is_file():
         raise SspError(f"{path}: no SystemStructure.ssd")
     root = _parse(ssd)
@@ -376,6 +423,7 @@ def read_ssp(path: str | os.PathLike, step: float | None = None) -> System:
     for c in components:
         if c.step <= 0:
             c.step = base  # libcosim: no hint means every base step
+    _validate(ssd, "SystemStructureDescription.xsd", "the system description")  # what the checks above did not name
     return System(name, components, connections, Experiment(start, stop, base))
 
 
@@ -401,6 +449,7 @@ def _read_component(el, ssd: Path, folder: Path, base_folder: Path, archive: boo
             if archive and base_folder not in src.parents:
                 raise SspError(f"{where}: parameter source {pb.get('source')!r} points outside the folder")
             psets = [_parse(src)]
+            _validate(src, "SystemStructureParameterValues.xsd", "the parameter file")
         else:
             psets = pb.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
         for pset in psets:

@@ -299,3 +299,42 @@ def test_a_parameter_is_checked_against_its_fmu_variables_type_and_range_before_
     bad = _edited(src, tmp_path / "bad.ssp", old, new)
     with pytest.raises(SystemDefinitionError, match=match):
         run_system(read_ssp(bad), signals=["knee.theta"])
+
+
+@pytest.mark.parametrize("old, new, match", [
+    # a connector kind the schema does not define
+    (b'kind="output"', b'kind="sideways"',
+     r"the system description is not valid SSP 1\.0 \(SystemStructureDescription\.xsd\): line \d+: .*kind.*sideways"),
+    # an element an inline parameter set may not hold (checked against the parameter values' schema)
+    (b'<ssv:Parameters>', b'<ssv:Parameters><ssv:Bogus/>',
+     r"not valid SSP 1\.0 \(SystemStructureParameterValues\.xsd\): line \d+: .*Bogus"),
+    # an element the system may not hold
+    (b'<ssd:Elements>', b'<ssd:Elements><ssd:Gadget name="g"/>',
+     r"\(SystemStructureDescription\.xsd\): line \d+: .*Gadget"),
+])
+def test_an_ssd_is_checked_against_the_ssp_schemas(gait, tmp_path, old, new, match):
+    src = export_ssp(gait, tmp_path / "gait.ssp")
+    bad = _edited(src, tmp_path / "bad.ssp", old, new)
+    with pytest.raises(SspError, match=match):
+        read_ssp(bad)
+
+
+def test_a_parameter_file_is_checked_against_the_parameter_values_schema(tmp_path):
+    ssd = (SSD_HEAD + "<ssd:System name='x'><ssd:Elements><ssd:Component name='a' source='resources/a.fmu'>"
+           "<ssd:ParameterBindings><ssd:ParameterBinding source='values.ssv'/></ssd:ParameterBindings>"
+           "</ssd:Component></ssd:Elements></ssd:System></ssd:SystemStructureDescription>")
+    ssv = ('<?xml version="1.0"?><ssv:ParameterSet version="1.0" name="p" '
+           'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"><ssv:Parameters>'
+           '<ssv:Parameter name="n"><ssv:Real value="1.5" unit="m" colour="red"/></ssv:Parameter>'
+           '</ssv:Parameters></ssv:ParameterSet>')
+    with pytest.raises(SspError, match=r"values\.ssv: the parameter file is not valid SSP 1\.0 "
+                                       r"\(SystemStructureParameterValues\.xsd\): line 1: .*colour"):
+        read_ssp(_ssp(tmp_path, ssd, [("values.ssv", ssv)]))
+
+
+def test_an_attribute_over_ten_megabytes_is_refused_naming_the_archives_member(gait, tmp_path):
+    src = export_ssp(gait, tmp_path / "gait.ssp")
+    bad = _edited(src, tmp_path / "bad.ssp", b'<ssd:System name="gait">',
+                  b'<ssd:System name="gait" description="' + b"x" * 10_500_000 + b'">')
+    with pytest.raises(SspError, match=r"bad\.ssp: member SystemStructure\.ssd: refused by the XML parser's limits"):
+        read_ssp(bad)
