@@ -8,8 +8,9 @@ given by name gets every component's values, and one that applies all gets them 
 ``osp:StepSizeHint`` per component and ``osp:FixedStepAlgorithm baseStepSize`` in
 the default experiment. Read by namespace, so other tools' prefixes work too.
 
-Reading is defensive: XML goes through defusedxml (no DTDs, no entity expansion),
-archive members must stay inside the archive (no absolute paths, ``..``, or links)
+Reading is defensive: XML is parsed by lxml with no network, no DTD loaded and no entity
+expanded (a document with a DTD is refused), within libxml2's limits (a text node or an
+attribute of at most 10 MB), and checked against the SSP 1.0 schemas; archive members must stay inside the archive (no absolute paths, ``..``, or links)
 and within a size budget, and the components of an archive must come from
 inside it.
 """
@@ -26,8 +27,6 @@ import zipfile
 import zlib
 from pathlib import Path
 
-from defusedxml import ElementTree as DET
-from defusedxml.common import DefusedXmlException
 
 from .errors import OrchestrationError
 from .fmi import check_members, private_tempdir
@@ -49,8 +48,9 @@ MAX_MEMBERS = 10_000
 """Most members of an .ssp archive that is extracted (a system of a few FMUs has tens)."""
 MAX_RATIO = 1000
 """Largest compression ratio of a member larger than 1 MiB (a zip bomb has millions)."""
-MAX_SSD_BYTES = 64 * 1024 ** 2
-"""Largest SystemStructure.ssd or parameter file that is parsed (real ones are kilobytes)."""
+MAX_SSD_BYTES = 16 * 1024 ** 2
+"""Largest SystemStructure.ssd or parameter file that is parsed (real ones are kilobytes; a system of
+hundreds of components a few MB). Parsing and checking one this size takes about two seconds."""
 
 
 class SspError(OrchestrationError, ValueError):
@@ -241,16 +241,27 @@ def _regular(path: Path, what: str) -> None:
 
 
 def _parse(path: Path):
-    _regular(path, "a system or parameter file")
+    """A system or parameter file's root element (lxml), comments and processing instructions dropped."""
+    from lxml import etree
 
+    _regular(path, "a system or parameter file")
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False,
+                             remove_comments=True, remove_pis=True)
     try:
-        return DET.parse(str(path)).getroot()
-    except DefusedXmlException as exc:
-        raise SspError(f"{path}: refused: {type(exc).__name__} (DTDs and entities are not allowed)") from None
-    except ET.ParseError as exc:
-        raise SspError(f"{path}: malformed XML: {exc}") from None
+        with open(path, "rb") as f:  # fed a MiB at a time: a stop signal is heard between two
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                parser.feed(chunk)
+        tree = parser.close().getroottree()
+    except etree.XMLSyntaxError as exc:
+        text = " ".join(str(exc).split())
+        if "limit" in text.lower():
+            raise SspError(f"{path}: refused by the XML parser's limits: {text}") from None
+        raise SspError(f"{path}: malformed XML: {text}") from None
     except OSError as exc:
         raise SspError(f"{path}: cannot read: {exc}") from None
+    if tree.docinfo.doctype or tree.docinfo.internalDTD is not None:
+        raise SspError(f"{path}: refused: DTDForbidden (DTDs and entities are not allowed)")
+    return tree.getroot()
 
 
 _SCHEMAS: dict[str, object] = {}
@@ -268,20 +279,13 @@ def _schema(name: str):
     return _SCHEMAS[name]
 
 
-def _validate(path: Path, schema: str, what: str) -> None:
-    """Check a file already read through defusedxml (no DTD, no entity) against an SSP 1.0 schema,
-    and each inline ``ssv:ParameterSet`` of a system description against the parameter values'
-    schema; refuse it with the first violations, each with its line."""
-    from lxml import etree
-
-    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False)
-    try:
-        tree = etree.parse(str(path), parser)
-    except etree.XMLSyntaxError as exc:  # what lxml's limits refuse beyond defusedxml's (a 10 MB text node)
-        raise SspError(f"{path}: refused by the XML parser's limits: {' '.join(str(exc).split())}") from None
-    checks = [(tree, schema)]
+def _validate(path: Path, root, schema: str, what: str) -> None:
+    """Check a parsed file (its root element) against an SSP 1.0 schema, and each inline
+    ``ssv:ParameterSet`` of a system description against the parameter values' schema; refuse
+    it with the first violations, each with its line."""
+    checks = [(root.getroottree(), schema)]
     if schema == "SystemStructureDescription.xsd":
-        checks += [(pset, "SystemStructureParameterValues.xsd") for pset in tree.iterfind(".//ssv:ParameterSet", NS)]
+        checks += [(pset, "SystemStructureParameterValues.xsd") for pset in root.iterfind(".//ssv:ParameterSet", NS)]
     for node, name in checks:
         xsd = _schema(name)
         if not xsd.validate(node):
@@ -423,7 +427,7 @@ def _read_system(path: Path, folder: Path, ssd: Path, archive: bool, step: float
     for c in components:
         if c.step <= 0:
             c.step = base  # libcosim: no hint means every base step
-    _validate(ssd, "SystemStructureDescription.xsd", "the system description")  # what the checks above did not name
+    _validate(ssd, root, "SystemStructureDescription.xsd", "the system description")  # what the checks above did not name
     return System(name, components, connections, Experiment(start, stop, base))
 
 
@@ -449,7 +453,7 @@ def _read_component(el, ssd: Path, folder: Path, base_folder: Path, archive: boo
             if archive and base_folder not in src.parents:
                 raise SspError(f"{where}: parameter source {pb.get('source')!r} points outside the folder")
             psets = [_parse(src)]
-            _validate(src, "SystemStructureParameterValues.xsd", "the parameter file")
+            _validate(src, psets[0], "SystemStructureParameterValues.xsd", "the parameter file")
         else:
             psets = pb.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
         for pset in psets:

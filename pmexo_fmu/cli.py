@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import importlib
 import os
 import sys
 import warnings
@@ -397,7 +398,9 @@ def _main(args) -> int:
             return code
     except Interrupted as exc:
         out = getattr(args, "out", None)
-        print(f"\npmexo: {exc}" + (f"; what was recorded is in {out}" if out else ""), file=sys.stderr)
+        kept = out and any(os.path.isfile(os.path.join(out, f)) for f in ("summary.json", "study.json"))
+        print(f"\npmexo: {exc}" + (f"; what was recorded is in {out}" if kept else
+                                   "; nothing was written" if out else ""), file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("\npmexo: interrupted", file=sys.stderr)
@@ -478,6 +481,9 @@ def _run(args) -> int:
     out = getattr(args, "out", None)
     if out is not None and not out.strip():
         raise PmexoError(f"--out {out!r} names no folder or file: give a path, or leave --out out for the default")
+    with StopRequest.immediate():  # the command's modules (scipy, matplotlib, fmpy: a second or two), before
+        for module in _MODULES.get(args.command, ()):  # any FMU: Ctrl-C stops the import at once
+            importlib.import_module(module, __package__)
     try:
         return _COMMANDS[args.command](args)
     except (SimulationError, CosimError) as exc:
@@ -667,6 +673,11 @@ _COMMANDS = {"build": _cmd_build, "validate": _validate, "scenarios": _cmd_scena
              "compare": _cmd_compare, "sweep": _cmd_sweep, "study": _cmd_study, "reproduce": _cmd_reproduce,
              "crosscheck": _cmd_crosscheck, "converge": _cmd_converge, "run": _cmd_run}
 """Each command's function: it prints, sets ``args.result`` (what ``--json`` prints) and returns the exit status."""
+
+_MODULES = {"build": (".fmu_build",), "validate": (".validate",), "export-ssp": (".cosim", ".fmu_build"),
+            "compare": (".compare",), "sweep": (".sweep",), "study": (".studies",), "reproduce": (".reproduce",),
+            "crosscheck": (".crosscheck",), "converge": (".converge",), "run": (".runner",)}
+"""The modules each command imports: loaded where a stop signal interrupts at once (no FMU is loaded yet)."""
 
 
 def default_run_name(args) -> str:

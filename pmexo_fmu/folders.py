@@ -18,6 +18,7 @@ SIGINT stops at once.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import fcntl
 import fnmatch
@@ -390,23 +391,42 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 class StopRequest:
-    """The :data:`STOP_SIGNALS` as a flag while installed (a context manager; main thread only)."""
+    """The :data:`STOP_SIGNALS` as a flag while installed (a context manager; main thread only).
+
+    The flag is checked between FMI calls, so that a signal never lands inside an FMU. Where no
+    FMU is instantiated (reading and extracting an SSP, checking a system), :meth:`immediate`
+    makes a signal raise at once instead: the wait is never longer than a Python step."""
 
     requested: str | None = None
+    _immediate: int = 0
 
     def __enter__(self) -> "StopRequest":
         StopRequest.requested = None
         self._old = {}
         for sig in STOP_SIGNALS:
-            self._old[sig] = signal.signal(sig, self._handler)
+            if signal.getsignal(sig) is not signal.SIG_IGN:  # an ignored one stays ignored (nohup, a job started with &)
+                self._old[sig] = signal.signal(sig, self._handler)
         return self
 
     @staticmethod
     def _handler(signum, frame) -> None:
         name = signal.Signals(signum).name
-        if StopRequest.requested is not None:
-            raise Interrupted(name)  # a second signal: at once
+        if StopRequest.requested is not None or StopRequest._immediate:
+            StopRequest.requested = name
+            raise Interrupted(name)  # a second signal, or no FMU to protect: at once
         StopRequest.requested = name
+
+    @staticmethod
+    @contextlib.contextmanager
+    def immediate():
+        """While inside, a stop signal raises :class:`Interrupted` at once (for work that holds no
+        FMU instance); a stop requested before raises on entry."""
+        StopRequest.check()
+        StopRequest._immediate += 1
+        try:
+            yield
+        finally:
+            StopRequest._immediate -= 1
 
     @staticmethod
     def check() -> None:

@@ -150,8 +150,9 @@ def prepare_scenario(name: str, overrides: dict[str, Any] | None = None, stop_ti
         summary.update(algorithm=algorithm, fmu_dir=os.path.abspath(fmu_dir), step_sizes_s={
             "pneumatics": steps.pneumatics, "mechanics": steps.mechanics, "sensors": steps.sensors,
             "controller": steps.controller, "base": steps.base})
-        ensure_fmus(fmu_dir, log=(lambda m: print(f"pmexo: {m}", file=sys.stderr)) if log else None)
-        Execution.check(scenario_system(setup, fmu_dir, steps), algorithm, max_ticks=max_ticks)  # before any file
+        with StopRequest.immediate():  # building and checking, no FMU instantiated: a signal stops it at once
+            ensure_fmus(fmu_dir, log=(lambda m: print(f"pmexo: {m}", file=sys.stderr)) if log else None)
+            Execution.check(scenario_system(setup, fmu_dir, steps), algorithm, max_ticks=max_ticks)  # before any file
 
     def simulate(on_row=None, progress=None):
         if engine == "monolithic":
@@ -175,6 +176,29 @@ def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: 
     ``record_step`` defaults to the longest component step: every component has
     stepped at each record, so a signal held between samples (a 100 Hz reference)
     is recorded once per sample, as a scenario run records it."""
+    with StopRequest.immediate():  # no FMU instantiated yet: a signal stops the extraction and checks at once
+        system, summary, signals = _ssp_setup(path, stop_time, algorithm, record_step, max_ticks, step,
+                                              start_values, signals)
+    record_step, duration = summary["output_interval_s"], summary["stop_time_s"]
+    with RunFolder(out_dir, summary, overwrite) as folder:
+        result, warnings = _recorded(
+            folder, ("time",) + tuple(signals), Progress(duration, progress, system.name),
+            lambda rec, bar: run_system(system, algorithm, signals, record_step, rec, bar, max_ticks=max_ticks))
+        summary.update(status="ok", warnings=warnings, wall_time_s=result.wall_time,
+                       real_time_factor=duration / result.wall_time if result.wall_time > 0 else float("inf"),
+                       rows=int(result.data.shape[0]))
+        has = lambda name: any(c == name or c.endswith("." + name.split(".")[-1]) for c in result.columns)
+        if all(has(n) for n in (THETA, THETA_REF, P0_REF)):
+            summary.update(tracking_metrics(result.columns, result.data))
+        else:
+            figure = False
+        units = {f"{c.name}.{v}": info.unit for c in system.components
+                 for v, info in describe_fmu(c.fmu).items()}
+        return _finish(folder, summary, result, figure, f"{system.name} (ssp)", units)
+
+
+def _ssp_setup(path, stop_time, algorithm, record_step, max_ticks, step, start_values, signals):
+    """An SSP's system read and checked with its start values, its summary, and its recorded signals."""
     system = read_ssp(path, step)
     _apply_start_values(system, start_values or {})
     if record_step is None:
@@ -197,21 +221,7 @@ def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: 
         if unknown:
             raise PmexoError(f"--output-variables: {', '.join(unknown)} not outputs of {system.name}; "
                              f"it has {', '.join(available[:12])}{' ...' if len(available) > 12 else ''}")
-    with RunFolder(out_dir, summary, overwrite) as folder:
-        result, warnings = _recorded(
-            folder, ("time",) + tuple(signals), Progress(duration, progress, system.name),
-            lambda rec, bar: run_system(system, algorithm, signals, record_step, rec, bar, max_ticks=max_ticks))
-        summary.update(status="ok", warnings=warnings, wall_time_s=result.wall_time,
-                       real_time_factor=duration / result.wall_time if result.wall_time > 0 else float("inf"),
-                       rows=int(result.data.shape[0]))
-        has = lambda name: any(c == name or c.endswith("." + name.split(".")[-1]) for c in result.columns)
-        if all(has(n) for n in (THETA, THETA_REF, P0_REF)):
-            summary.update(tracking_metrics(result.columns, result.data))
-        else:
-            figure = False
-        units = {f"{c.name}.{v}": info.unit for c in system.components
-                 for v, info in describe_fmu(c.fmu).items()}
-        return _finish(folder, summary, result, figure, f"{system.name} (ssp)", units)
+    return system, summary, signals
 
 
 def _apply_start_values(system, values: dict[str, Any]) -> None:

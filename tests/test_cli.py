@@ -73,7 +73,7 @@ def test_console_script_is_installed():
     from importlib.metadata import entry_points
 
     (ep,) = [e for e in entry_points(group="console_scripts") if e.name == "pmexo"]
-    assert ep.value == "pmexo_fmu.cli:main"
+    assert ep.value == "pmexo_fmu.entry:main"
     script = os.path.join(os.path.dirname(sys.executable), "pmexo")
     assert os.path.exists(script), f"no pmexo script beside {sys.executable}: install the package (pip install -e .)"
     r = subprocess.run([script, "scenarios", "gait"], capture_output=True, text=True)

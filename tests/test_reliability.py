@@ -322,3 +322,59 @@ def test_setting_an_output_is_refused(fmu_dir):
     s.slave.set_real([vr], [2.5])
     assert s.get("theta_meas") == 0.0
     assert any("'theta_meas' is an output: it cannot be set" in m for m in s.messages)
+
+
+def test_a_signal_during_an_ssp_extraction_stops_it_at_once_and_writes_nothing(fmu_dir, tmp_path, monkeypatch):
+    """No FMU is instantiated while an SSP is extracted and checked: a stop signal ends the
+    command at once (not after the extraction, parsing and checks, which for a large archive
+    take seconds), and no run folder is made."""
+    import orchestration.ssp as ossp
+    from pmexo_fmu.cli import main
+    from pmexo_fmu.cosim import scenario_system
+
+    ssp = ossp.export_ssp(scenario_system(build("gait", {}, 1.0), str(fmu_dir)), tmp_path / "gait.ssp")
+    copied = []
+    real = ossp._copy_at_most
+
+    def copy_and_signal(src, out, size):
+        copied.append(size)
+        real(src, out, size)
+        if len(copied) == 1:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(ossp, "_copy_at_most", copy_and_signal)
+    out = tmp_path / "run"
+    assert main(["run", "--ssp", str(ssp), "--out", str(out)]) == 143
+    assert len(copied) == 1  # the next member was never extracted
+    assert not out.exists()
+
+
+def test_an_ignored_hangup_stays_ignored(fmu_dir, tmp_path):
+    """Under nohup (SIGHUP ignored), the terminal going away does not stop a run."""
+    out = tmp_path / "run"
+    proc = subprocess.Popen([PMEXO, "run", "gait", "--stop-time", "3", "--out", str(out), "--fmu-dir", str(fmu_dir),
+                             "--no-figure"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
+    deadline = time.time() + 60
+    while time.time() < deadline and not (out / "results.csv").exists():
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGHUP)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 0, stderr
+    assert json.loads((out / "summary.json").read_text())["status"] == "ok"
+
+
+def test_ctrl_c_while_the_command_line_interface_is_imported_ends_without_a_traceback(monkeypatch, capsys):
+    """The ``pmexo`` entry point imports the CLI (a tenth of a second) where Ctrl-C is answered."""
+    from pmexo_fmu import entry
+
+    class Interrupting:
+        def find_spec(self, name, path=None, target=None):
+            if name == "pmexo_fmu.cli":
+                raise KeyboardInterrupt
+            return None
+
+    monkeypatch.delitem(sys.modules, "pmexo_fmu.cli", raising=False)
+    monkeypatch.setattr(sys, "meta_path", [Interrupting()] + sys.meta_path)
+    assert entry.main() == 130
+    assert capsys.readouterr().err.strip() == "pmexo: interrupted"
