@@ -27,11 +27,12 @@ import zipfile
 import zlib
 from pathlib import Path
 
+import fmpy.ssp
+from fmpy import read_model_description
+from lxml import etree
 
 from .errors import OrchestrationError
 from .fmi import check_members, private_tempdir
-from fmpy import read_model_description
-
 from .system import (FMI_INTEGER, Component, Connection, Experiment, System, describe_fmu, step_gcd,
                      unit_definitions)
 
@@ -242,8 +243,6 @@ def _regular(path: Path, what: str) -> None:
 
 def _parse(path: Path):
     """A system or parameter file's root element (lxml), comments and processing instructions dropped."""
-    from lxml import etree
-
     _regular(path, "a system or parameter file")
     parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False,
                              remove_comments=True, remove_pis=True)
@@ -272,9 +271,6 @@ SCHEMA_ERRORS_SHOWN = 5
 def _schema(name: str):
     """One of the SSP 1.0 XML schemas fmpy ships (``fmpy/ssp/schema``), loaded once."""
     if name not in _SCHEMAS:
-        from lxml import etree
-        import fmpy.ssp
-
         _SCHEMAS[name] = etree.XMLSchema(file=os.path.join(os.path.dirname(fmpy.ssp.__file__), "schema", name))
     return _SCHEMAS[name]
 

@@ -23,6 +23,7 @@ from .monolithic import INTEGRATORS, check_monolithic, run_monolithic
 from .metrics import tracking_metrics
 from .results import CsvRecorder, plot_tracking, write_columns
 from .folders import Interrupted, RunFolder, StopRequest
+from .plant_start import check_plant_start
 from .scenarios import ScenarioSetup, build
 from .loop import P0_REF, THETA, THETA_REF, columns_for
 
@@ -201,6 +202,7 @@ def _ssp_setup(path, stop_time, algorithm, record_step, max_ticks, step, start_v
     """An SSP's system read and checked with its start values, its summary, and its recorded signals."""
     system = read_ssp(path, step)
     _apply_start_values(system, start_values or {})
+    check_plant_start(system, path)
     if record_step is None:
         record_step = max((c.step for c in system.components), default=system.experiment.base_step)
     if stop_time is not None:

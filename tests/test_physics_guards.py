@@ -210,6 +210,26 @@ def gait_ssp(tmp_path_factory):
     return out / "gait.ssp"
 
 
+@pytest.mark.parametrize("values, named", [
+    # a 1 Pa supply: the extensor's 334 kPa start is far above what it can give
+    (("valve.P_s", "1"), "muscle_pressure.P_E = 333960."),
+    # a knee start beyond the flexion stop's margin
+    (("knee.theta_start", "2.5"), "knee.theta = 2.5"),
+])
+def test_an_ssp_plant_start_outside_the_bounds_is_refused_naming_its_component_variables(gait_ssp, tmp_path,
+                                                                                        values, named):
+    """An SSP's start values are spread over the valve (the supply), the pressures and the knee, and
+    no single FMU can judge them: the run is refused before it starts, naming each of them."""
+    r = pmexo("run", "--ssp", str(gait_ssp), "--start-values", *values, "--stop-time", "0.1",
+              "--out", str(tmp_path / "out"), "--no-figure", cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert "the plant's start state is outside its bounds" in r.stderr and named in r.stderr
+    assert f"{values[0]} = {float(values[1])!r}" in r.stderr
+    assert all(v in r.stderr for v in ("valve.P_s", "muscle_pressure.P_F_start", "muscle_pressure.P_E_start",
+                                       "knee.theta_start", "knee.dtheta_start"))
+    assert not (tmp_path / "out").exists()
+
+
 def test_a_huge_inertia_through_the_flexion_stop_fails_the_run(gait_ssp, tmp_path):
     """knee.J = 1e6 coasts through the 110 deg stop (1000 N m/rad cannot stop it) and on to 146 deg,
     where eq 9's extensor volume reaches zero (D26). Started at 126 deg, it crosses 130 deg in ~0.2 s."""

@@ -338,3 +338,17 @@ def test_an_attribute_over_ten_megabytes_is_refused_naming_the_archives_member(g
                   b'<ssd:System name="gait" description="' + b"x" * 10_500_000 + b'">')
     with pytest.raises(SspError, match=r"bad\.ssp: member SystemStructure\.ssd: refused by the XML parser's limits"):
         read_ssp(bad)
+
+
+def test_a_start_value_that_breaks_a_sampled_fmus_period_is_said_with_the_runs_warnings(gait, tmp_path):
+    """The controller samples every ``period`` s; its communication step (10 ms) must divide it. A
+    period of 12.5 ms still runs (each sample at the first communication point after its instant,
+    as the FMU documents) and the FMU's warning reaches the run's warnings, not only its log."""
+    system = read_ssp(export_ssp(gait, tmp_path / "gait.ssp"))
+    system.experiment.stop = 0.1
+    _, warnings = run_system(system, signals=["knee.theta"])
+    assert warnings == []
+    system.component("controller").parameters["period"] = 0.0125
+    _, warnings = run_system(system, signals=["knee.theta"])
+    assert [w for w in warnings if "does not divide the sampling period 0.0125 s" in w
+            and w.startswith("SlidingModeController 'controller'")] == warnings and len(warnings) == 1
