@@ -27,7 +27,7 @@ from orchestration.run import RunResult
 
 from .controller_fmus import refuse_in_monolithic
 from .errors import ModelDomainError, ScenarioError
-from .model.bounds import check_plant_state
+from .model.bounds import DTHETA_MAX, angle_range, check_knee, check_plant_state
 from .model.controller import Reference, smc_control
 from .model.plant import PlantState, plant_signals
 from .model.sensors import sense
@@ -201,8 +201,13 @@ class _Engine:
         self.integral = 0.0  # the integral of e (integral surface, D23)
         self.held = (0.0, 0.0)
         self.sensor_state = None
+        self._theta_range = angle_range(setup.plant.load)
 
     def deriv(self, t, y, A_F, A_E, modes):
+        if not (self._theta_range[0] <= y[0] <= self._theta_range[1] and -DTHETA_MAX <= y[1] <= DTHETA_MAX):
+            # the knee's bounds (D26) on every state the integrator evaluates, before the pressure stage's
+            # volume fit sees an angle beyond them: a knee driven through its stops is named as the cause
+            _guard(check_knee, t, "knee", y[0], y[1], self.setup.plant.load)
         tau_h = self.setup.human(t)
         if not math.isfinite(tau_h):
             raise SimulationError("human", "tau_h", t, tau_h, "input is not finite")

@@ -3,6 +3,7 @@ by the FMU that raised them, run as a user runs them (real processes where it ma
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -125,10 +126,14 @@ def test_bad_runs_end_in_one_line_that_names_what_to_change(fmu_dir, tmp_path, a
 
 def test_garbage_is_a_failure_in_the_monolithic_engine_too(tmp_path):
     # lam=1e308 is refused before the run now (the controller's Nyquist frequency); a push of
-    # 1e308 N m is finite input that the scenario takes, and the plant's state cannot
+    # 1e308 N m is finite input that the scenario takes, and the plant's state cannot: the knee,
+    # which the push drives, is named as it leaves its bounds (D26), within the integrator's step
+    # where it does, not the valve or the pressures that would overflow after it
     r = pmexo("run", "gait", "--engine", "monolithic", "--set", "human=obstruct", "--set", "obstruct_torque_nm=1e308",
               "--stop-time", "4", "--out", str(tmp_path / "m"))
-    assert r.returncode == 1 and "must be finite" in r.stderr and "at t = 3 s" in r.stderr
+    assert r.returncode == 1, r.stderr
+    assert re.search(r"run failed: knee\.dtheta = -\S+e\+30\d at t = 3\.0005 s: the knee's speed must be at most "
+                     r"100 rad/s", r.stderr), r.stderr
     assert json.loads((tmp_path / "m" / "summary.json").read_text())["status"] == "failed"
 
 
