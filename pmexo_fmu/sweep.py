@@ -244,7 +244,7 @@ def _run_local(tasks, jobs, fmu_dir, progress, runner=run_task) -> list[Outcome]
 
 def _run_dask(tasks, scheduler, fmu_dir, progress, client=None, runner=run_task) -> list[Outcome]:
     try:  # dask.distributed is optional (the dask extra)
-        from distributed import Client, as_completed
+        from distributed import Client, wait
     except ImportError as exc:
         raise PmexoError("a Dask scheduler needs dask.distributed: pip install 'pmexo-fmu[dask]'") from exc
     own = client is None
@@ -265,17 +265,28 @@ def _run_dask(tasks, scheduler, fmu_dir, progress, client=None, runner=run_task)
         futures = {client.submit(runner, t, None, shipped, key=f"pmexo-{t.name}-{id(t)}", pure=False,
                                  retries=0): i for i, t in enumerate(tasks)}
         results: dict[int, Outcome] = {}
-        for fut in as_completed(list(futures)):
-            i = futures[fut]
-            t = tasks[i]
-            try:
-                outcome = fut.result()
-            except Exception as exc:  # a worker that died, or a task lost with it
-                outcome = Outcome(t.name, t.scenario, dict(t.overrides), "failed", {},
-                                  f"lost on the cluster: {type(exc).__name__}: {exc}")
-            results[i] = outcome
-            if progress:
-                progress(outcome, len(results), len(tasks))
+        pending = set(futures)
+        try:
+            while pending:
+                try:  # a fifth of a second at most between two looks at the stop signals
+                    done, pending = wait(pending, timeout=0.2, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    done = set()
+                StopRequest.check()  # Ctrl-C or SIGTERM: what is still pending is cancelled below
+                for fut in sorted(done, key=futures.get):
+                    i = futures[fut]
+                    t = tasks[i]
+                    try:
+                        outcome = fut.result()
+                    except Exception as exc:  # a worker that died, or a task lost with it
+                        outcome = Outcome(t.name, t.scenario, dict(t.overrides), "failed", {},
+                                          f"lost on the cluster: {type(exc).__name__}: {exc}")
+                    results[i] = outcome
+                    if progress:
+                        progress(outcome, len(results), len(tasks))
+        finally:
+            if pending:  # interrupted: the cluster stops the runs nobody will collect
+                client.cancel(list(pending))
         return [results[i] for i in range(len(tasks))]
     finally:
         if own:

@@ -383,3 +383,35 @@ def test_ctrl_c_while_the_command_line_interface_is_imported_ends_without_a_trac
     monkeypatch.setattr(sys, "meta_path", [Interrupting()] + sys.meta_path)
     assert entry.main() == 130
     assert capsys.readouterr().err.strip() == "pmexo: interrupted"
+
+
+def test_a_stop_signal_during_a_dask_sweep_is_heard_at_once_and_cancels_what_is_pending(fmu_dir):
+    """The Dask batch looks at the stop signals every fifth of a second, not only when a run
+    comes back: after the first of three runs a SIGTERM ends the batch, and the cluster is left
+    with no task of it."""
+    distributed = pytest.importorskip("distributed")
+    from pmexo_fmu.folders import Interrupted, StopRequest
+    from pmexo_fmu.sweep import Task, run_batch
+
+    tasks = [Task(f"lam{v}", "gait", {"lam": float(v)}, stop_time=2.0 if v == 6 else 20.0) for v in (6, 7, 8)]
+    seen = []
+
+    def progress(outcome, done, total):
+        seen.append(outcome.name)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as c, \
+            distributed.Client(c) as client:
+        t0 = time.perf_counter()
+        with pytest.raises(Interrupted):
+            with StopRequest():
+                run_batch(tasks, fmu_dir=str(fmu_dir), progress=progress, client=client)
+        assert seen == ["lam6"]  # the two 20 s runs were not waited for
+        def left():  # the batch's runs the scheduler still holds (lam6's result stays with its future)
+            return client.run_on_scheduler(lambda dask_scheduler: sorted(
+                k.split("-")[1] for k in dask_scheduler.tasks if str(k).startswith("pmexo-")))
+
+        deadline = time.time() + 10
+        while time.time() < deadline and left() != ["lam6"]:
+            time.sleep(0.1)
+        assert left() == ["lam6"]  # the two others cancelled, not left running on the cluster
