@@ -22,6 +22,7 @@ import math
 import multiprocessing as mp
 import os
 import re
+import threading
 import time
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Callable, Sequence
@@ -242,6 +243,40 @@ def _run_local(tasks, jobs, fmu_dir, progress, runner=run_task) -> list[Outcome]
     return [results[i] for i in range(len(tasks))]
 
 
+CONNECT_TIMEOUT = 30.0
+"""Longest wait for a Dask scheduler to answer, s."""
+
+
+def _connect(Client, scheduler: str):
+    """A client of ``scheduler``, made in a thread that is waited for at most :data:`CONNECT_TIMEOUT`
+    while the stop signals are looked at every 0.2 s: a server that accepts the connection but
+    does not speak Dask's protocol (an HTTP server) holds distributed's handshake far beyond its
+    own timeout."""
+    made: dict = {}
+
+    def connect():
+        try:
+            made["client"] = Client(scheduler, timeout=CONNECT_TIMEOUT)
+        except BaseException as exc:  # reported in the caller's thread
+            made["error"] = exc
+
+    worker = threading.Thread(target=connect, name="pmexo-dask-connect", daemon=True)
+    worker.start()
+    deadline = time.monotonic() + CONNECT_TIMEOUT
+    while worker.is_alive() and time.monotonic() < deadline:
+        worker.join(0.2)
+        StopRequest.check()
+    hint = "(give --scheduler tcp://HOST:PORT of a running Dask scheduler)"
+    if worker.is_alive():
+        raise PmexoError(f"the Dask scheduler {scheduler!r} did not answer within {CONNECT_TIMEOUT:g} s {hint}")
+    exc = made.get("error")
+    if isinstance(exc, (OSError, TimeoutError, ValueError, TypeError)):
+        raise PmexoError(f"cannot reach the Dask scheduler {scheduler!r}: {type(exc).__name__}: {exc} {hint}") from None
+    if exc is not None:
+        raise exc
+    return made["client"]
+
+
 def _run_dask(tasks, scheduler, fmu_dir, progress, client=None, runner=run_task) -> list[Outcome]:
     try:  # dask.distributed is optional (the dask extra)
         from distributed import Client, wait
@@ -249,11 +284,7 @@ def _run_dask(tasks, scheduler, fmu_dir, progress, client=None, runner=run_task)
         raise PmexoError("a Dask scheduler needs dask.distributed: pip install 'pmexo-fmu[dask]'") from exc
     own = client is None
     if own:
-        try:
-            client = Client(scheduler, timeout=30)
-        except (OSError, TimeoutError, ValueError, TypeError) as exc:
-            raise PmexoError(f"cannot reach the Dask scheduler {scheduler!r}: {exc} "
-                             "(give --scheduler tcp://HOST:PORT of a running scheduler)") from None
+        client = _connect(Client, scheduler)
     try:
         bundle = {}
         for name in sorted(os.listdir(fmu_dir)) if os.path.isdir(fmu_dir) else ():

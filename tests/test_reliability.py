@@ -415,3 +415,26 @@ def test_a_stop_signal_during_a_dask_sweep_is_heard_at_once_and_cancels_what_is_
         while time.time() < deadline and left() != ["lam6"]:
             time.sleep(0.1)
         assert left() == ["lam6"]  # the two others cancelled, not left running on the cluster
+
+
+def test_a_scheduler_address_that_is_not_dask_is_refused_after_the_connect_timeout(monkeypatch, tmp_path):
+    """A server that accepts the connection and never speaks Dask's protocol (here: one that
+    says nothing) is named after CONNECT_TIMEOUT, not waited for as long as it stays open."""
+    import socket
+    import threading
+
+    import pmexo_fmu.sweep as sw
+    from pmexo_fmu.errors import PmexoError
+
+    pytest.importorskip("distributed")
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    held = []
+    threading.Thread(target=lambda: held.append(server.accept()), daemon=True).start()
+    monkeypatch.setattr(sw, "CONNECT_TIMEOUT", 1.0)
+    address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    tasks = [sw.Task("a", "gait", {}, stop_time=0.1, engine="monolithic")]
+    with pytest.raises(PmexoError, match=rf"the Dask scheduler '{address}' did not answer within 1 s"):
+        sw.run_batch(tasks, scheduler=address)
+    server.close()
