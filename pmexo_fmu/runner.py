@@ -10,6 +10,7 @@ from typing import Any
 from tqdm import tqdm
 
 from orchestration.errors import OrchestrationError
+from orchestration.fmi import unzipped
 from orchestration.master import MAX_TICKS, Execution, exchanged_outputs
 from orchestration.run import run_system
 from orchestration.ssp import read_ssp
@@ -153,7 +154,9 @@ def prepare_scenario(name: str, overrides: dict[str, Any] | None = None, stop_ti
             "controller": steps.controller, "base": steps.base})
         with StopRequest.immediate():  # building and checking, no FMU instantiated: a signal stops it at once
             ensure_fmus(fmu_dir, log=(lambda m: print(f"pmexo: {m}", file=sys.stderr)) if log else None)
-            Execution.check(scenario_system(setup, fmu_dir, steps), algorithm, max_ticks=max_ticks)  # before any file
+            system = scenario_system(setup, fmu_dir, steps)
+            Execution.check(system, algorithm, max_ticks=max_ticks)  # before any file
+            _extract(system)
 
     def simulate(on_row=None, progress=None):
         if engine == "monolithic":
@@ -215,6 +218,7 @@ def _ssp_setup(path, stop_time, algorithm, record_step, max_ticks, step, start_v
         "start_values": dict(start_values or {}), "signals": list(signals) if signals is not None else None,
     }
     Execution.check(system, algorithm, max_ticks=max_ticks)  # before the folder is touched
+    _extract(system)
     available = exchanged_outputs(system)
     if signals is None:
         signals = available
@@ -224,6 +228,13 @@ def _ssp_setup(path, stop_time, algorithm, record_step, max_ticks, step, start_v
             raise PmexoError(f"--output-variables: {', '.join(unknown)} not outputs of {system.name}; "
                              f"it has {', '.join(available[:12])}{' ...' if len(available) > 12 else ''}")
     return system, summary, signals
+
+
+def _extract(system) -> None:
+    """Extract the system's FMUs now, where a stop signal interrupts at once (the master finds them
+    extracted: once per process and file)."""
+    for c in system.components:
+        unzipped(c.fmu)
 
 
 def _apply_start_values(system, values: dict[str, Any]) -> None:

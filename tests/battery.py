@@ -353,7 +353,37 @@ def ssp_cases() -> list[Case]:
              ("knee.theta",), _ssp_from()),
         Case("ssp", "--output-variables unknown", run + ["--output-variables", "knee.nope"], "error",
              ("knee.nope",), _ssp_from()),
+        # the SSP 1.0 schemas, and each value against its FMU variable's type and range
+        Case("ssp", "a connector kind the schema lacks", run, "error", ("SystemStructureDescription.xsd", "kind"),
+             _ssp_from(rep('kind="output"', 'kind="sideways"'))),
+        Case("ssp", "an unknown element in a parameter set", run, "error",
+             ("SystemStructureParameterValues.xsd", "Bogus"), _ssp_from(rep("<ssv:Parameters>",
+                                                                            "<ssv:Parameters><ssv:Bogus/>"))),
+        Case("ssp", "an element the system may not hold", run, "error", ("Gadget",),
+             _ssp_from(rep("<ssd:Elements>", '<ssd:Elements><ssd:Gadget name="g"/>'))),
+        Case("ssp", "a real for an integer variable", run, "error", ("harmonics", "Integer"),
+             _ssp_from(rep('<ssv:Integer value="6" />', '<ssv:Real value="6.5" />'))),
+        Case("ssp", "a string for a real variable", run, "error", ("gait_frequency", "Real"),
+             _ssp_from(rep('<ssv:Real value="0.2" />', '<ssv:String value="0.2" />'))),
+        Case("ssp", "an integer above its max", run, "error", ("harmonics", "max 24"),
+             _ssp_from(rep('<ssv:Integer value="6" />', '<ssv:Integer value="25" />'))),
+        Case("ssp", "a negative inertia", run + ["--start-values", "knee.J", "-1"], "error", ("knee", "J", "min"),
+             _ssp_from()),
+        Case("ssp", "a knee start beyond its port's range", run + ["--start-values", "knee.theta_start", "4"],
+             "error", ("theta_start", "max"), _ssp_from()),
+        Case("ssp", "a 12 MB attribute", run, "error", ("limits",),
+             _ssp_from(rep('<ssd:System name="gait">', '<ssd:System name="gait" description="' + "x" * 12_000_000
+                           + '">'))),
+        # the plant's start state across the valve, pressure and knee FMUs (D26)
+        Case("ssp", "a 1 Pa supply as a start value", run + ["--start-values", "valve.P_s", "1"], "error",
+             ("valve.P_s", "muscle_pressure.P_E", "start state")),
+        Case("ssp", "a knee start beyond its stops", run + ["--start-values", "knee.theta_start", "2.5"], "error",
+             ("knee.theta", "end stops")),
+        Case("ssp", "a controller period its step does not divide", run + ["--start-values", "controller.period",
+                                                                           "0.0125"], "ok",
+             check=lambda ws, p: None if "does not divide the sampling period" in p.stderr else "silent"),
     ]
+    c[-3].setup = c[-2].setup = c[-1].setup = _ssp_from()
     return c
 
 
