@@ -160,6 +160,7 @@ def status_error(component: str, function: str, time: float | None, exc: BaseExc
         return exc
     if isinstance(exc, FMICallException):
         bad = [r.message for r in log[-20:] if r.status in ("warning", "discard", "error", "fatal")]
+        bad = list(dict.fromkeys(bad))  # each once: an FMU may log the same fault at every call that meets it
         msgs = bad[-5:] if bad else [r.message for r in log[-3:]]
         return CosimError(component, function, status_label(exc.status), time, msgs)
     return CosimError(component, function, "exception", time, [repr(exc)])

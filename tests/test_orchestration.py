@@ -257,6 +257,7 @@ def test_a_bad_parameter_inside_its_declared_range_discards_at_the_first_step(fm
                                          r".*J = 0\.0 is invalid: must be > 0") as info:
         ex.run()
     assert any("KneeLoad 'knee'" in m and "J = 0.0" in m for m in info.value.messages)
+    assert len(info.value.messages) == len(set(info.value.messages)) == 2  # each said once, though logged at each call
     assert all(inst._freed for inst in ex.instances.values())
 
 
