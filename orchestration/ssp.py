@@ -22,6 +22,7 @@ import math
 import os
 import shutil
 import stat
+import warnings
 import xml.etree.ElementTree as ET
 import zipfile
 import zlib
@@ -56,6 +57,10 @@ hundreds of components a few MB). Parsing and checking one this size takes about
 
 class SspError(OrchestrationError, ValueError):
     """An SSP file could not be read or written; says which file and why."""
+
+
+class SspWarning(UserWarning):
+    """An SSP file was read, with something its user should know (a check that could not be made)."""
 
 
 def _q(prefix: str, tag: str) -> str:
@@ -423,7 +428,13 @@ def _read_system(path: Path, folder: Path, ssd: Path, archive: bool, step: float
     for c in components:
         if c.step <= 0:
             c.step = base  # libcosim: no hint means every base step
-    _validate(ssd, root, "SystemStructureDescription.xsd", "the system description")  # what the checks above did not name
+    version = root.get("version", "1.0")
+    if version == "1.0":
+        _validate(ssd, root, "SystemStructureDescription.xsd", "the system description")  # what the checks above did not name
+    else:  # fmpy's SSP 1.1 schema does not load in libxml2 ("content model is not determinist")
+        where = f"{path}: member SystemStructure.ssd" if archive else str(ssd)
+        warnings.warn(f"{where}: SSP version {version!r}: not checked against a schema (only SSP 1.0's is "
+                      "available)", SspWarning, stacklevel=3)
     return System(name, components, connections, Experiment(start, stop, base))
 
 

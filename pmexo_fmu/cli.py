@@ -363,7 +363,9 @@ def main(argv: list[str] | None = None) -> int:
 
     def show(message, category, filename, lineno, file=None, line=None):
         build = sys.modules.get("pmexo_fmu.fmu_build")  # a BuildWarning comes only from there
-        if build is not None and issubclass(category, build.BuildWarning):
+        ssp = sys.modules.get("orchestration.ssp")  # an SspWarning only from there
+        if (build is not None and issubclass(category, build.BuildWarning)) or \
+                (ssp is not None and issubclass(category, ssp.SspWarning)):
             print(f"pmexo: warning: {message}", file=sys.stderr)
         else:
             default_show(message, category, filename, lineno, file, line)

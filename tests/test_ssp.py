@@ -352,3 +352,12 @@ def test_a_start_value_that_breaks_a_sampled_fmus_period_is_said_with_the_runs_w
     _, warnings = run_system(system, signals=["knee.theta"])
     assert [w for w in warnings if "does not divide the sampling period 0.0125 s" in w
             and w.startswith("SlidingModeController 'controller'")] == warnings and len(warnings) == 1
+
+
+def test_an_ssp_of_another_version_is_read_and_said_to_be_unchecked(gait, tmp_path):
+    src = export_ssp(gait, tmp_path / "gait.ssp")
+    v11 = _edited(src, tmp_path / "v11.ssp", b'version="1.0" name="gait"', b'version="1.1" name="gait"')
+    with pytest.warns(UserWarning, match=r"v11\.ssp: member SystemStructure\.ssd: SSP version '1\.1': "
+                                         r"not checked against a schema"):
+        back = read_ssp(v11)
+    assert [c.name for c in back.components] == [c.name for c in gait.components]
