@@ -205,7 +205,6 @@ def _ssp_setup(path, stop_time, algorithm, record_step, max_ticks, step, start_v
     """An SSP's system read and checked with its start values, its summary, and its recorded signals."""
     system = read_ssp(path, step)
     _apply_start_values(system, start_values or {})
-    check_plant_start(system, path)
     if record_step is None:
         record_step = max((c.step for c in system.components), default=system.experiment.base_step)
     if stop_time is not None:
@@ -218,6 +217,7 @@ def _ssp_setup(path, stop_time, algorithm, record_step, max_ticks, step, start_v
         "start_values": dict(start_values or {}), "signals": list(signals) if signals is not None else None,
     }
     Execution.check(system, algorithm, max_ticks=max_ticks)  # before the folder is touched
+    check_plant_start(system, path)  # with every value of its FMU variable's type and range
     _extract(system)
     available = exchanged_outputs(system)
     if signals is None:
