@@ -163,11 +163,15 @@ def export_ssp(system: System, path: str | os.PathLike) -> Path:
     ssd = system_to_ssd(system, sources)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".part")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", ssd)
-        for name, src in files.items():
-            z.write(src, f"resources/{name}")
-    os.replace(tmp, path)
+    try:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("SystemStructure.ssd", ssd)
+            for name, src in files.items():
+                z.write(src, f"resources/{name}")
+        os.replace(tmp, path)
+    except BaseException:  # an interrupt or a full disk: the archive is written whole or not at all
+        tmp.unlink(missing_ok=True)
+        raise
     return path
 
 

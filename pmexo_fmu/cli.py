@@ -399,7 +399,7 @@ def _main(args) -> int:
                 print(json.dumps(json_safe(args.result), indent=2))
             return code
     except Interrupted as exc:
-        out = getattr(args, "out", None)
+        out = getattr(args, "out", None) if args.command in _FOLDER_COMMANDS else None
         kept = out and any(os.path.isfile(os.path.join(out, f)) for f in ("summary.json", "study.json"))
         print(f"\npmexo: {exc}" + (f"; what was recorded is in {out}" if kept else
                                    "; nothing was written" if out else ""), file=sys.stderr)
@@ -487,6 +487,9 @@ def _run(args) -> int:
         for module in _MODULES.get(args.command, ()):  # any FMU: Ctrl-C stops the import at once
             importlib.import_module(module, __package__)
     try:
+        if args.command in _IMMEDIATE:  # no FMU is loaded: a stop signal ends them at once
+            with StopRequest.immediate():
+                return _COMMANDS[args.command](args)
         return _COMMANDS[args.command](args)
     except (SimulationError, CosimError) as exc:
         if args.debug:
@@ -675,6 +678,12 @@ _COMMANDS = {"build": _cmd_build, "validate": _validate, "scenarios": _cmd_scena
              "compare": _cmd_compare, "sweep": _cmd_sweep, "study": _cmd_study, "reproduce": _cmd_reproduce,
              "crosscheck": _cmd_crosscheck, "converge": _cmd_converge, "run": _cmd_run}
 """Each command's function: it prints, sets ``args.result`` (what ``--json`` prints) and returns the exit status."""
+
+_IMMEDIATE = ("build", "export-ssp")
+"""The commands that load no FMU (they build and pack them; each file is written whole or not at all)."""
+
+_FOLDER_COMMANDS = ("run", "sweep", "converge", "crosscheck", "reproduce", "study")
+"""The commands that write a run or study folder (``--out``): an interrupt says what it kept there."""
 
 _MODULES = {"build": (".fmu_build",), "validate": (".validate",), "export-ssp": (".cosim", ".fmu_build"),
             "compare": (".compare",), "sweep": (".sweep",), "study": (".studies",), "reproduce": (".reproduce",),

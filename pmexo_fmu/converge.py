@@ -29,7 +29,7 @@ from .cosim import StepSizes, run_cosim
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .monolithic import run_monolithic
-from .folders import StudyFolder
+from .folders import StopRequest, StudyFolder
 from .scenarios import build
 
 
@@ -106,8 +106,9 @@ def run_study(name: str, out_dir: str, overrides=None, stop_time: float = 10.0,
 def _measure(name, setup, out_dir, steps, tolerance, algorithm, fmu_dir, say, window) -> dict:
     stop_time = setup.stop_time
     say(f"reference: monolithic engine, solve_ivp DOP853 rtol 1e-10, {stop_time:g} s of {name}")
-    ref = run_monolithic(reference_setup(setup), integrator="solve_ivp", rtol=1e-10)  # the Python law, also
-    rk4 = run_monolithic(reference_setup(setup))  # with controller=c
+    stop = StopRequest.progress  # a stop signal heard at each controller sample of every run
+    ref = run_monolithic(reference_setup(setup), integrator="solve_ivp", rtol=1e-10, progress=stop)  # the Python
+    rk4 = run_monolithic(reference_setup(setup), progress=stop)  # law, also with controller=c
     rk4_diff = float(np.degrees(np.sqrt(np.mean((rk4["knee.theta"] - ref["knee.theta"]) ** 2))))
     say(f"  monolithic RK4 at 1 ms differs from it by {rk4_diff:.2e} deg RMS")
     fine = steps[0]
@@ -117,7 +118,7 @@ def _measure(name, setup, out_dir, steps, tolerance, algorithm, fmu_dir, say, wi
 
     def one(sweep, pn, me):
         st = StepSizes(pn, me)
-        p = _compare(ref, run_cosim(setup, fmu_dir, st, algorithm, build=False), sweep, st, window)
+        p = _compare(ref, run_cosim(setup, fmu_dir, st, algorithm, build=False, progress=stop), sweep, st, window)
         points.append(p)
         say(f"{sweep:12s} {p.pneumatics_ms:8.3g} {p.mechanics_ms:8.3g} {p.rms_diff_deg:13.3e} "
             f"{p.max_diff_deg:13.3e} {p.tracking_rel_diff:+10.2%} {p.rms_pressure_diff_kpa:10.3f} "

@@ -28,9 +28,13 @@ from .cosim import StepSizes, scenario_system
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .monolithic import run_monolithic
-from .folders import StudyFolder
+from .folders import StopRequest, StudyFolder
 from .scenarios import build
 from .loop import SIGNALS
+
+
+LIBCOSIM_SLICE = 200
+"""Base steps libcosim runs per call (0.2 s of a 1 ms system, a tenth of a second of wall time)."""
 
 
 def run_libcosim(ssp_path: str, signals: Sequence[str], stop_time: float) -> RunResult:
@@ -61,7 +65,11 @@ def run_libcosim(ssp_path: str, signals: Sequence[str], stop_time: float) -> Run
         obs.start_time_series(idx, names[var], CosimVariableType.REAL)
         refs.append((idx, names[var]))
     t0 = time.perf_counter()
-    ok = ex.simulate_until(int(round(stop_time * 1e9)))
+    ok, done = True, 0
+    while ok and done < n_steps:  # in slices of LIBCOSIM_SLICE steps: a stop signal is heard between two
+        done = min(n_steps, done + LIBCOSIM_SLICE)
+        ok = ex.simulate_until(int(round((system.experiment.start + done * system.experiment.base_step) * 1e9)))
+        StopRequest.check()
     wall = time.perf_counter() - t0
     if not ok:
         raise PmexoError(f"libcosim failed to simulate {ssp_path} to {stop_time} s")
@@ -118,10 +126,11 @@ def _crosscheck_into(name, setup, out_dir, fmu_dir, steps, figure, say) -> dict:
     lc = run_libcosim(str(ssp), signals, stop_time)
     say("this master, Jacobi and Gauss-Seidel, on the same file")
     system = read_ssp(ssp)  # read once: an Execution never changes the system it runs
-    jac, _ = run_system(system, "jacobi", signals)
-    gs, _ = run_system(system, "gauss-seidel", signals)
+    stop = StopRequest.progress  # a stop signal heard between two steps of every run
+    jac, _ = run_system(system, "jacobi", signals, progress=stop)
+    gs, _ = run_system(system, "gauss-seidel", signals, progress=stop)
     say("monolithic engine (RK4 1 ms)")
-    mono = run_monolithic(reference_setup(setup))  # the Python law, also with controller=c
+    mono = run_monolithic(reference_setup(setup), progress=stop)  # the Python law, also with controller=c
     base = system.experiment.base_step
     every = int(round(setup.controller.period / base))
     per_signal = {}

@@ -571,8 +571,12 @@ def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
                     "python_range": [".".join(map(str, v)) for v in PYTHON_RANGE],
                     "entry_module": entry_module(name, digest)}))
         tmp_dest = dest.with_suffix(".fmu.part")
-        tmp_dest.write_bytes(buf.getvalue())
-        os.replace(tmp_dest, dest)
+        try:
+            tmp_dest.write_bytes(buf.getvalue())
+            os.replace(tmp_dest, dest)
+        except BaseException:  # an interrupt or a full disk: no partial file left beside the FMUs
+            tmp_dest.unlink(missing_ok=True)
+            raise
     return dest
 
 

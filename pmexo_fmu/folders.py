@@ -434,6 +434,12 @@ class StopRequest:
         if StopRequest.requested is not None:
             raise Interrupted(StopRequest.requested)
 
+    @staticmethod
+    def progress(t: float) -> None:
+        """:meth:`check`, as an engine's ``progress(t)`` callback (called between FMI calls)."""
+        if StopRequest.requested is not None:
+            raise Interrupted(StopRequest.requested)
+
     def __exit__(self, exc_type, exc, tb) -> None:
         for sig, old in self._old.items():
             signal.signal(sig, old)

@@ -72,6 +72,8 @@ def python_support(fmu_path: str) -> str | None:
 
 def validate(fmu_path: str) -> list[str]:
     """fmpy's validation problems followed by the project's, for one FMU."""
+    if os.path.isdir(fmu_path):
+        return [f"{fmu_path}: a folder, not an FMU file (give its FMUs: {os.path.join(fmu_path, '*.fmu')})"]
     if not os.path.isfile(fmu_path):
         return [f"{fmu_path}: no such file"]
     try:

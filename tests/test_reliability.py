@@ -438,3 +438,73 @@ def test_a_scheduler_address_that_is_not_dask_is_refused_after_the_connect_timeo
     with pytest.raises(PmexoError, match=rf"the Dask scheduler '{address}' did not answer within 1 s"):
         sw.run_batch(tasks, scheduler=address)
     server.close()
+
+
+def _interrupted_at_the_first(monkeypatch, module, name):
+    """Wrap ``module.name`` to count its calls and send SIGTERM to this process in the first; return the counter."""
+    calls = []
+    real = getattr(module, name)
+
+    def wrapped(*a, **k):
+        calls.append(name)
+        if len(calls) == 1:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return real(*a, **k)
+
+    monkeypatch.setattr(module, name, wrapped)
+    return calls
+
+
+def test_a_convergence_study_stops_inside_its_first_run(fmu_dir, tmp_path, monkeypatch):
+    """Every run of the study hears a stop signal at its next controller sample: the study ends in
+    its first run (the monolithic reference), not after the whole study."""
+    import pmexo_fmu.converge as cv
+    from pmexo_fmu.folders import Interrupted, StopRequest
+
+    calls = _interrupted_at_the_first(monkeypatch, cv, "run_monolithic")
+    cosim = _interrupted_at_the_first(monkeypatch, cv, "run_cosim")
+    with pytest.raises(Interrupted):
+        with StopRequest():
+            cv.run_study("gait", str(tmp_path / "cv"), stop_time=2.0, steps=(1e-3, 2e-3), fmu_dir=str(fmu_dir))
+    assert calls == ["run_monolithic"] and cosim == []
+    assert json.loads((tmp_path / "cv" / "study.json").read_text())["status"] == "interrupted"
+
+
+def test_a_cross_check_stops_inside_libcosims_run(fmu_dir, tmp_path, monkeypatch):
+    """libcosim runs in slices, with the stop signals looked at between two: the cross-check ends
+    inside libcosim's run, before this master's runs."""
+    pytest.importorskip("libcosimpy")
+    import pmexo_fmu.crosscheck as cc
+    from pmexo_fmu.folders import Interrupted, StopRequest
+
+    ran = []
+    real_system = cc.run_system
+    monkeypatch.setattr(cc, "run_system", lambda *a, **k: (ran.append("master"), real_system(*a, **k))[1])
+    from libcosimpy.CosimExecution import CosimExecution
+
+    targets = []
+    real_until = CosimExecution.simulate_until
+
+    def until(self, t):
+        targets.append(t)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return real_until(self, t)
+
+    monkeypatch.setattr(CosimExecution, "simulate_until", until)
+    with pytest.raises(Interrupted):
+        with StopRequest():
+            cc.crosscheck("gait", str(tmp_path / "cc"), stop_time=2.0, fmu_dir=str(fmu_dir))
+    assert len(targets) == 1 and targets[0] < 2e9 and ran == []  # libcosim stopped within its 2 s run
+
+
+def test_a_build_stops_at_once_and_leaves_no_partial_file(tmp_path, monkeypatch):
+    """pmexo build loads no FMU: a stop signal ends it at once, with the FMUs built so far whole
+    and no partial file beside them."""
+    import pmexo_fmu.fmu_build as fb
+    from pmexo_fmu.cli import main
+
+    calls = _interrupted_at_the_first(monkeypatch, fb.os, "replace")  # the first FMU's file written, not renamed
+    out = tmp_path / "fmus"
+    assert main(["build", "--out", str(out), "-q"]) == 143
+    assert calls == ["replace"]  # the second FMU was never started
+    assert sorted(p.name for p in out.iterdir()) == []  # and the first's partial file is gone
