@@ -10,9 +10,9 @@ them (``tests/test_cli_options.py`` checks that they stay equal).
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import math
-import importlib
 import os
 import sys
 import warnings

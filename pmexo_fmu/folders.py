@@ -12,8 +12,9 @@ that a summary never describes other data than the results beside it.
 
 :class:`StopRequest` turns SIGINT, SIGTERM and SIGHUP into a flag that the run checks between
 FMI calls (:meth:`StopRequest.check`), so that an interrupt is never raised inside an
-FMU's own Python code (where pythonfmu would report it as ``fmi2Fatal``). A second
-SIGINT stops at once.
+FMU's own Python code (where pythonfmu would report it as ``fmi2Fatal``). Where no FMU is
+loaded (:meth:`StopRequest.immediate`: imports, builds, SSP extraction and checks) and at a
+second signal, it stops at once. A signal ignored when the command started stays ignored.
 """
 
 from __future__ import annotations
