@@ -1,0 +1,92 @@
+"""How fast each ``pmexo`` command stops on a signal: the time from the signal to its
+``pmexo: interrupted`` message, and to the end of its process.
+
+Run: ``python benchmarks/bench_stop.py`` (``--signal SIGTERM``, ``--delay SECONDS``). Each
+case starts a real ``pmexo`` process in a fresh folder, waits ``--delay`` s (the command is
+then importing, building, extracting or running, depending on the case), sends the signal
+and reads its stderr as it comes. The FMUs are built once, into the folder's ``fmus``, and an
+SSP exported from them; a large SSP (a 300 MB member of random bytes) is made for the
+extraction case. The time after the message is the interpreter's shutdown with what the
+command loaded. Not a test: nothing here gates CI.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import zipfile
+
+PMEXO = [sys.executable, "-m", "pmexo_fmu.cli"]
+
+
+def stop_times(argv: list[str], cwd: str, sig: int, delay: float) -> tuple[float | None, float, int]:
+    """(seconds from the signal to the message (None: no message), to the exit, exit status)."""
+    proc = subprocess.Popen(PMEXO + argv, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    sent: list[float] = []
+    said: list[float] = []
+
+    def read():
+        for line in proc.stderr:
+            if sent and not said and "interrupted" in line:
+                said.append(time.perf_counter() - sent[0])
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    time.sleep(delay)
+    sent.append(time.perf_counter())
+    proc.send_signal(sig)
+    proc.wait()
+    ended = time.perf_counter() - sent[0]
+    reader.join()
+    return (said[0] if said else None), ended, proc.returncode
+
+
+def _large_ssp(src: str, dest: str, megabytes: int) -> None:
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
+        for name in zin.namelist():
+            zout.writestr(name, zin.read(name))
+        with zout.open("resources/blob.bin", "w", force_zip64=True) as out:
+            block = os.urandom(1 << 20)
+            for i in range(megabytes):
+                out.write(block[i % 7:] + block[:i % 7])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--signal", default="SIGINT", choices=("SIGINT", "SIGTERM", "SIGHUP"))
+    ap.add_argument("--delay", type=float, default=3.0, help="seconds from the start to the signal")
+    args = ap.parse_args()
+    sig = getattr(signal, args.signal)
+    with tempfile.TemporaryDirectory(prefix="bench_stop_") as ws:
+        subprocess.run(PMEXO + ["build", "--out", "fmus", "-q"], cwd=ws, check=True)
+        subprocess.run(PMEXO + ["export-ssp", "gait", "--out", "gait.ssp", "--fmu-dir", "fmus", "-q"], cwd=ws,
+                       check=True)
+        _large_ssp(os.path.join(ws, "gait.ssp"), os.path.join(ws, "large.ssp"), 300)
+        f = ["--fmu-dir", "fmus"]
+        cases = {
+            "run gait (co-simulation)": ["run", "gait", "--out", "r1", *f],
+            "run gait --engine monolithic": ["run", "gait", "--engine", "monolithic", "--out", "r2"],
+            "run --ssp large.ssp (extracting)": ["run", "--ssp", "large.ssp", "--out", "r3"],
+            "sweep gait (2 local processes)": ["sweep", "gait", "--grid", "lam=6,7,8", "--jobs", "2", "--out", "r4", *f],
+            "converge gait": ["converge", "gait", "--stop-time", "10", "--out", "r5", *f],
+            "crosscheck gait (libcosim)": ["crosscheck", "gait", "--stop-time", "10", "--out", "r6", *f],
+            "reproduce --only fig3": ["reproduce", "--only", "fig3", "--out", "r7", *f],
+            "build (into a new folder)": ["build", "--out", "fmus2", "-q"],
+            "export-ssp (building its FMUs)": ["export-ssp", "gait", "--out", "x.ssp", "--fmu-dir", "fmus3", "-q"],
+        }
+        print(f"{args.signal} {args.delay:g} s after the start; seconds from the signal")
+        print(f"  {'command':36s} {'message':>8s} {'exit':>7s}  status")
+        for label, argv in cases.items():
+            said, ended, code = stop_times(argv, ws, sig, args.delay)
+            said_text = f"{said:8.3f}" if said is not None else "    none"
+            print(f"  {label:36s} {said_text} {ended:7.3f}  {code}")
+
+
+if __name__ == "__main__":
+    main()
