@@ -10,9 +10,9 @@ the default experiment. Read by namespace, so other tools' prefixes work too.
 
 Reading is defensive: XML is parsed by lxml with no network, no DTD loaded and no entity
 expanded (a document with a DTD is refused), within libxml2's limits (a text node or an
-attribute of at most 10 MB), and checked against the SSP 1.0 schemas; archive members must stay inside the archive (no absolute paths, ``..``, or links)
-and within a size budget, and the components of an archive must come from
-inside it.
+attribute of at most 10 MB), and checked against the SSP 1.0 schemas; archive members must
+stay inside the archive (no absolute paths, ``..``, or links) and within a size budget, and
+the components of an archive must come from inside it.
 """
 
 from __future__ import annotations
@@ -382,11 +382,12 @@ def read_ssp(path: str | os.PathLike, step: float | None = None) -> System:
         ssd = folder / "SystemStructure.ssd"
     else:
         folder, ssd = path.parent, path
-    if not archive:
-        return _read_system(path, folder, ssd, archive, step)
     try:
         return _read_system(path, folder, ssd, archive, step)
-    except SspError as exc:  # name the archive's member, not the folder it was extracted to
+    except SspError as exc:
+        if not archive:
+            raise
+        # name the archive's member, not the folder it was extracted to
         raise SspError(str(exc).replace(f"{folder}{os.sep}", f"{path}: member ")) from None
 
 
@@ -434,7 +435,8 @@ def _read_system(path: Path, folder: Path, ssd: Path, archive: bool, step: float
             c.step = base  # libcosim: no hint means every base step
     version = root.get("version", "1.0")
     if version == "1.0":
-        _validate(ssd, root, "SystemStructureDescription.xsd", "the system description")  # what the checks above did not name
+        # what the checks above did not name
+        _validate(ssd, root, "SystemStructureDescription.xsd", "the system description")
     else:  # fmpy's SSP 1.1 schema does not load in libxml2 ("content model is not determinist")
         where = f"{path}: member SystemStructure.ssd" if archive else str(ssd)
         warnings.warn(f"{where}: SSP version {version!r}: not checked against a schema (only SSP 1.0's is "

@@ -135,6 +135,22 @@ FMI_INTEGER = (-2 ** 31, 2 ** 31 - 1)
 """The range of an FMI 2.0 Integer (fmi2Integer, 32 bits)."""
 
 
+def parse_value(fmi_type: str, text: str) -> Any:
+    """A value of an FMI type from its text (a model description's start value, a command line's
+    value): a Real a float, an Integer or Enumeration an int, a Boolean ``true``/``false``/``1``/``0``
+    (any case), a String the text itself. Raises ValueError for a text that is not one."""
+    text = text.strip()
+    if fmi_type == "Real":
+        return float(text)
+    if fmi_type in ("Integer", "Enumeration"):
+        return int(text)
+    if fmi_type == "Boolean":
+        if text.lower() not in ("true", "false", "1", "0"):
+            raise ValueError(f"{text!r} is not a Boolean")
+        return text.lower() in ("true", "1")
+    return text
+
+
 def value_problem(v: VariableInfo, value) -> str | None:
     """Why ``value`` cannot be a start value of ``v`` (its FMI type, then its min and max), or None.
 
@@ -156,7 +172,7 @@ def value_problem(v: VariableInfo, value) -> str | None:
         return None
     if not ok:
         return f"{value!r} ({type(value).__name__}) is not a value of its type {v.type}"
-    if v.type != "Boolean" and v.type != "String":
+    if v.type in ("Real", "Integer", "Enumeration"):
         if v.min is not None and value < v.min:
             return f"{value!r} is below its min {v.min!r} (the model description's range)"
         if v.max is not None and value > v.max:

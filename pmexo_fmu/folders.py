@@ -438,8 +438,7 @@ class StopRequest:
     @staticmethod
     def progress(t: float) -> None:
         """:meth:`check`, as an engine's ``progress(t)`` callback (called between FMI calls)."""
-        if StopRequest.requested is not None:
-            raise Interrupted(StopRequest.requested)
+        StopRequest.check()
 
     def __exit__(self, exc_type, exc, tb) -> None:
         for sig, old in self._old.items():

@@ -16,6 +16,8 @@ from typing import Any
 
 from fmpy import read_model_description
 
+from orchestration.system import parse_value
+
 from .errors import ModelDomainError, PmexoError
 from .loop import stage
 from .model.bounds import check_plant_state
@@ -29,18 +31,6 @@ START = {"muscle_pressure": ("P_F_start", "P_E_start"), "knee": ("theta_start", 
 """Per role, the variables named when the start state is outside the bounds."""
 
 
-def _typed(v) -> Any:
-    if v.start is None:
-        return None
-    if v.type == "Real":
-        return float(v.start)
-    if v.type in ("Integer", "Enumeration"):
-        return int(v.start)
-    if v.type == "Boolean":
-        return v.start in ("true", "1")
-    return v.start
-
-
 def _roles(system) -> dict[str, tuple[Any, dict[str, Any]]] | None:
     """role -> (component, its values) when the system has exactly one component per role; else None."""
     found: dict[str, list] = {r: [] for r in ROLES}
@@ -48,13 +38,15 @@ def _roles(system) -> dict[str, tuple[Any, dict[str, Any]]] | None:
     for c in system.components:
         try:
             md = read_model_description(c.fmu)
-        except Exception:  # an unreadable FMU is the system check's to report
+            identifier = md.coSimulation.modelIdentifier if md.coSimulation is not None else None
+            role = next((r for r in ROLES if identifier in models[r]), None)
+            if role is None:
+                continue
+            values = {v.name: parse_value(v.type, v.start) for v in md.modelVariables
+                      if v.causality == "parameter" and v.start is not None}
+        except Exception:  # an FMU or start value that cannot be read is the system check's or the FMU's to report
             continue
-        for role in ROLES:
-            if md.coSimulation is not None and md.coSimulation.modelIdentifier in models[role]:
-                values = {v.name: _typed(v) for v in md.modelVariables if v.causality == "parameter"}
-                values.update(c.parameters)
-                found[role].append((c, values))
+        found[role].append((c, {**values, **c.parameters}))
     if any(len(v) != 1 for v in found.values()):
         return None
     return {r: v[0] for r, v in found.items()}

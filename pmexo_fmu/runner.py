@@ -14,7 +14,7 @@ from orchestration.fmi import unzipped
 from orchestration.master import MAX_TICKS, Execution, exchanged_outputs
 from orchestration.run import run_system
 from orchestration.ssp import read_ssp
-from orchestration.system import describe_fmu
+from orchestration.system import describe_fmu, parse_value
 
 from . import __version__
 from .cosim import StepSizes, run_cosim, scenario_system
@@ -250,19 +250,9 @@ def _apply_start_values(system, values: dict[str, Any]) -> None:
             raise PmexoError(f"start value {target}: {var!r} is not a parameter or input of {comp} ({c.fmu})")
         text = str(value).strip()
         try:
-            if info.type == "Real":
-                v: Any = float(text)
-            elif info.type in ("Integer", "Enumeration"):
-                v = int(text)
-            elif info.type == "Boolean":
-                if text.lower() not in ("true", "false", "1", "0"):
-                    raise ValueError
-                v = text.lower() in ("true", "1")
-            else:
-                v = text
+            c.parameters[var] = parse_value(info.type, text)
         except ValueError:
             raise PmexoError(f"start value {target}: {text!r} is not a {info.type}") from None
-        c.parameters[var] = v
 
 
 def _finish(folder: RunFolder, summary: dict, result, figure: bool, label: str, units=None) -> dict:
