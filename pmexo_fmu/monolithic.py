@@ -201,10 +201,10 @@ class _Engine:
         self.integral = 0.0  # the integral of e (integral surface, D23)
         self.held = (0.0, 0.0)
         self.sensor_state = None
-        self._theta_range = angle_range(setup.plant.load)
+        self._theta_lo, self._theta_hi = angle_range(setup.plant.load)
 
     def deriv(self, t, y, A_F, A_E, modes):
-        if not (self._theta_range[0] <= y[0] <= self._theta_range[1] and -DTHETA_MAX <= y[1] <= DTHETA_MAX):
+        if not (self._theta_lo <= y[0] <= self._theta_hi and -DTHETA_MAX <= y[1] <= DTHETA_MAX):
             # the knee's bounds (D26) on every state the integrator evaluates, before the pressure stage's
             # volume fit sees an angle beyond them: a knee driven through its stops is named as the cause
             _guard(check_knee, t, "knee", y[0], y[1], self.setup.plant.load)
