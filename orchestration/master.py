@@ -615,8 +615,8 @@ class Execution:
         for name, inst in self.instances.items():
             # what the FMU warned of (fmi2Warning: a step that does not divide its sampling period, an
             # input saturated), said with the run's warnings rather than left in its log
-            for r in getattr(inst, "log", ()):
-                if getattr(r, "status", "") == "warning" and getattr(r, "category", "") != "host":
+            for r in getattr(inst, "log", ()):  # a mock instance has no log
+                if r.status == "warning" and r.category != "host":
                     text = r.message if f"'{name}'" in r.message else f"{name}: {r.message}"
                     if text not in self.warnings:
                         self.warnings.append(text)

@@ -168,3 +168,19 @@ def pythons_on_machine() -> dict[str, str]:
         if v and v.startswith("3.") and v not in found:
             found[v] = exe
     return found
+
+
+def rewritten_ssp(src, dst, edit=None, extra=()):
+    """A copy of the SSP ``src`` with its SystemStructure.ssd passed through ``edit`` (text ->
+    text) and ``extra`` members (name, bytes) added."""
+    import zipfile
+
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == "SystemStructure.ssd" and edit:
+                data = edit(data.decode()).encode()
+            zout.writestr(info, data)
+        for name, data in extra:
+            zout.writestr(name, data)
+    return dst

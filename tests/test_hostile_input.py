@@ -11,6 +11,8 @@ import pytest
 from pmexo_fmu.cli import main
 from pmexo_fmu.errors import PmexoError
 
+from helpers import rewritten_ssp
+
 RUN = ["run", "gait", "--engine", "monolithic", "--stop-time", "0.2", "--no-figure", "-q"]
 
 
@@ -124,22 +126,6 @@ def gait_ssp(tmp_path_factory, fmu_dir):
     return path
 
 
-def _rewritten(src, dst, edit=None, extra=()):
-    """A copy of the SSP ``src`` with its SystemStructure.ssd passed through ``edit`` and
-    ``extra`` members (name, bytes) added."""
-    import zipfile
-
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
-        for info in zin.infolist():
-            data = zin.read(info)
-            if info.filename == "SystemStructure.ssd" and edit:
-                data = edit(data.decode()).encode()
-            zout.writestr(info, data)
-        for name, data in extra:
-            zout.writestr(name, data)
-    return dst
-
-
 def _ssp_refused(path, capsys, message):
     assert main(["run", "--ssp", str(path), "--stop-time", "0.02", "-q", "--no-figure", "--out",
                  str(path) + "-run"]) == 2
@@ -193,7 +179,7 @@ def test_an_ssp_beyond_the_limits_or_types_of_the_standards_is_refused(gait_ssp,
     else:
         edit = lambda t: t.replace('startTime="0.0"', 'startTime="5.0"', 1).replace('stopTime="30.0"',
                                                                                    'stopTime="2.0"', 1)
-    bad = _rewritten(gait_ssp, tmp_path / f"{case}.ssp", edit, extra)
+    bad = rewritten_ssp(gait_ssp, tmp_path / f"{case}.ssp", edit, extra)
     _ssp_refused(bad, capsys, message)
 
 

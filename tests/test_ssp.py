@@ -11,6 +11,8 @@ from pmexo_fmu.cosim import scenario_system
 from orchestration.ssp import SspError, export_ssp, read_ssp
 from pmexo_fmu.scenarios import build
 
+from helpers import rewritten_ssp
+
 SSD_HEAD = ('<?xml version="1.0"?>\n<ssd:SystemStructureDescription version="1.0" name="x" '
             'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription">')
 
@@ -266,15 +268,12 @@ def test_an_unknown_saturation_in_an_ssp_is_refused_with_the_three_readings(gait
 
 
 def _edited(src, dest, old: bytes, new: bytes):
-    """The same SSP with one edit of its SystemStructure.ssd."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w") as zout:
-        for name in zin.namelist():
-            data = zin.read(name)
-            if name == "SystemStructure.ssd":
-                assert old in data, old
-                data = data.replace(old, new, 1)
-            zout.writestr(name, data)
-    return dest
+    """The same SSP with the first ``old`` of its SystemStructure.ssd replaced by ``new``."""
+    def edit(text):
+        assert old.decode() in text, old
+        return text.replace(old.decode(), new.decode(), 1)
+
+    return rewritten_ssp(src, dest, edit)
 
 
 @pytest.mark.parametrize("old, new, match", [
