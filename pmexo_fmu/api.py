@@ -27,7 +27,7 @@ from .compare import check_figure_path, compare, load_run
 from .cosim import StepSizes
 from .errors import PmexoError
 from .fmu_build import source_digest
-from .results import DISPLAY_UNITS, CsvRecorder, column_info, tracking_figure, write_columns
+from .results import DISPLAY_UNITS, CsvRecorder, column_info, run_title, tracking_figure, write_columns
 from .folders import RunFolder
 from .runner import prepare_scenario, run_scenario, summarise
 from .runner import run_ssp as _run_ssp
@@ -114,9 +114,7 @@ class Result:
             raise PmexoError("this run has no knee angle and reference to plot; plot its arrays with matplotlib")
         if title is None:
             what = self.summary.get("scenario") or self.summary.get("system") or "run"
-            title = f"{what} ({self.summary.get('engine', '')})"
-            if "rms_error_deg" in self.summary:
-                title += f": RMS knee error {self.summary['rms_error_deg']:.3f} deg"
+            title = run_title(f"{what} ({self.summary.get('engine', '')})", self.summary)
         if path is not None:
             check_figure_path(path)
         fig = tracking_figure(self.columns, self.data, title)

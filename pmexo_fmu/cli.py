@@ -140,10 +140,32 @@ def _print_summary(summary: dict, out: str) -> None:
             extra = f", rise {seg['rise_time_s']:.2f} s, overshoot {seg['overshoot_kpa']:.2f} kPa"
         print(f"  {seg['start_s']:6.1f}-{seg['end_s']:6.1f} s at {seg['p0_kpa']:5.0f} kPa: "
               f"RMS {seg['rms_error_deg']:.3f} deg, max {seg['max_error_deg']:.3f} deg{extra}")
+    _print_safety(summary)
     for w in summary.get("warnings", []):
         print(f"pmexo: warning: {w}", file=sys.stderr)
     files = ", ".join(f"{out}/{f}" for f in summary.get("files", {}).values())
     print(f"wrote {files}, {out}/summary.json")
+
+
+def _print_safety(summary: dict) -> None:
+    """The run's safety metrics (D27) in one line, and each bar it passes as a line of its own."""
+    if "valve_reversals_per_s" not in summary:
+        return
+    parts = []
+    if summary.get("release_overshoot_deg") is not None:
+        parts.append(f"{summary['release_overshoot_deg']:.1f} deg past the reference after a release, "
+                     f"{summary['release_excess_speed_deg_s']:.0f} deg/s faster than it there "
+                     f"(its peak: {summary['reference_peak_speed_deg_s']:.0f} deg/s)")
+    elif summary.get("releases") == 0:
+        parts.append("no release of the subject's torque")
+    if "time_above_speed_limit_s" in summary:
+        parts.append(f"{summary['time_above_speed_limit_s']:.2f} s above the reference's peak speed")
+    valves = [f"{summary[k]:.1f} ({v})" for v in ("flexor", "extensor")
+              if (k := f"{v}_valve_reversals_per_s") in summary]
+    parts.append(f"valve reversals a second: {' and '.join(valves)}")
+    print("  safety: " + "; ".join(parts))
+    for w in summary.get("safety_warnings", []):
+        print(f"  UNSAFE: {w}")
 
 
 def _validate(args) -> int:

@@ -130,7 +130,15 @@ def run_metrics(setup: ScenarioSetup, result) -> dict:
     lag = phase_lag(t[m], result["knee.theta"][m], result["reference.theta_ref"][m], period) \
         if np.count_nonzero(m) >= 20 else float("nan")
     p_excess = (0.5 * (result["muscle_pressure.P_F"] + result["muscle_pressure.P_E"]) - result["reference.P0_ref"]) / 1e3
+    # after the end of each cycle's window, whether or not the subject pushed: the relaxed run's
+    # value is the baseline of an obstructed run's release overshoot (D27)
+    fall = setup.human.ramp * period  # a release starts where the torque starts to fall
+    starts = [(c + setup.human.end) * period - fall for c in range(int(t[-1] / period) + 1)]
+    starts = [ts for ts in starts if setup.metrics_start - 1e-12 <= ts < t[-1]]
+    after = [excursion_after(t, err, ts, 1.0, fall + POST_RELEASE_S) for ts in starts]
     return {
+        "window_max_lag_deg": float(np.max(-err[w])) if w.any() else float("nan"),
+        "window_end_overshoot_deg": max(after) if after else float("nan"),
         "window_rms_error_deg": float(np.sqrt(np.mean(err[w] ** 2))) if w.any() else float("nan"),
         "window_max_pressure_excess_kpa": float(np.max(p_excess[w])) if w.any() else float("nan"),
         "window_max_pressure_deviation_kpa": float(np.max(np.abs(p_excess[w]))) if w.any() else float("nan"),
@@ -140,3 +148,146 @@ def run_metrics(setup: ScenarioSetup, result) -> dict:
         "phase_lag_pct": 100.0 * lag / period,
         "gait_frequency_hz": setup.reference.frequency,
     }
+
+
+# -- safety (D27) ---------------------------------------------------------------------------
+
+POST_RELEASE_S = 1.0
+"""The span after a release in which the knee's excursion past the reference is measured, s."""
+SAFE_OVERSHOOT_DEG = 5.0
+"""The largest excursion past the reference after a release that a run may show, deg (D27)."""
+VALVE_REVERSAL_BAND = 0.02
+"""A valve reverses when its commanded area swings from beyond +2 % of A_max to beyond -2 % or
+back: eq 51's linear band around the valve's null; sign changes inside it are not chatter."""
+SAFE_VALVE_REVERSALS_PER_S = 10.0
+"""The most reversals a second either valve may make (D27)."""
+DTHETA_REF = "reference.dtheta_ref"
+DTHETA = "knee.dtheta"
+VALVE_AREAS = (("flexor", "controller.A_F"), ("extensor", "controller.A_E"))
+
+
+SAFETY_METRICS = {
+    "release_overshoot_deg": ("deg", "largest excursion past the reference from the start of a release of the "
+                              "subject's torque to 1 s after it, worst over the releases (null: no release)"),
+    "release_excess_speed_deg_s": ("deg/s", "largest |knee speed - reference speed| while the knee is past the "
+                                   "reference after a release"),
+    "reference_peak_speed_deg_s": ("deg/s", "the reference's own largest speed: the speed limit"),
+    "time_above_speed_limit_s": ("s", "time the knee moves faster than the reference's peak speed"),
+    "flexor_valve_reversals_per_s": ("1/s", "flexor valve command swinging from beyond +2 % of A_max to beyond "
+                                     "-2 % or back (eq 51's band), per second"),
+    "extensor_valve_reversals_per_s": ("1/s", "the same for the extensor valve"),
+    "valve_reversals_per_s": ("1/s", "the larger of the two"),
+    "safety_warnings": (None, "each safety bar the run passes: 5 deg past the reference after a release, the "
+                        "reference's peak speed there, 10 valve reversals a second"),
+}
+"""The safety metrics of a run's summary (:func:`safety_metrics`): unit and meaning."""
+
+
+def releases(t: np.ndarray, tau: np.ndarray, metrics_start: float = 0.0) -> list[tuple[int, int, float]]:
+    """Each release of the subject's torque in the recorded rows: ``(first, zero, direction)``,
+    the row where |tau_h| starts to fall towards zero, the row where it is zero again, and the
+    direction the release frees the knee in (+1: a push against flexion let go). Releases that
+    start before ``metrics_start`` are left out."""
+    scale = float(np.max(np.abs(tau))) if tau.size else 0.0
+    if not scale > 0.0:
+        return []
+    off = np.abs(tau) <= 1e-9 * scale
+    out = []
+    for i in np.flatnonzero(off[1:] & ~off[:-1]) + 1:
+        j = i - 1
+        while j > 0 and not off[j - 1] and abs(tau[j - 1]) > abs(tau[j]):
+            j -= 1
+        if t[j] >= metrics_start - 1e-12:
+            out.append((int(j), int(i), -float(np.sign(tau[i - 1]))))
+    return out
+
+
+def excursion_after(t: np.ndarray, err_deg: np.ndarray, start: float, direction: float,
+                    post: float = POST_RELEASE_S) -> float:
+    """The largest ``direction * err_deg`` from ``start`` to ``start + post`` s, deg: how far the
+    knee goes past the reference in the direction a release frees it; nan if no row is there."""
+    m = (t >= start - 1e-12) & (t <= start + post + 1e-12)
+    return float(np.max(direction * err_deg[m])) if m.any() else float("nan")
+
+
+def valve_reversals(t: np.ndarray, area: np.ndarray, a_max: float, band: float = VALVE_REVERSAL_BAND) -> float:
+    """Reversals per second of one valve's commanded area beyond +-``band`` A_max (see
+    :data:`VALVE_REVERSAL_BAND`); nan over less than two rows."""
+    if t.size < 2 or not t[-1] > t[0]:
+        return float("nan")
+    side = np.where(area > band * a_max, 1, np.where(area < -band * a_max, -1, 0))
+    side = side[side != 0]
+    return float(np.count_nonzero(np.diff(side))) / float(t[-1] - t[0])
+
+
+def safety_metrics(columns: Sequence[str], data: np.ndarray, metrics_start: float = 0.0,
+                   a_max: float | None = None) -> dict[str, Any]:
+    """What a run did to the subject's knee (D27), from its recorded columns over ``t >= metrics_start``:
+
+    - ``release_overshoot_deg``: after each release of the subject's torque (from where it starts
+      to fall to :data:`POST_RELEASE_S` after it is zero), the largest excursion past the reference
+      in the direction the release frees the knee, worst over the releases (``None``: no release);
+    - ``release_excess_speed_deg_s``: there, the largest |theta' - theta_ref'| while the knee is past
+      the reference, against ``reference_peak_speed_deg_s`` (the reference's own largest |theta_ref'|):
+      returning from behind at the surface's pace is the law at work, passing the reference fast is not;
+    - ``time_above_speed_limit_s``: the time the knee moves faster than the reference's peak speed;
+    - ``flexor_valve_reversals_per_s``, ``extensor_valve_reversals_per_s`` and their largest,
+      ``valve_reversals_per_s`` (:func:`valve_reversals`);
+    - ``safety_warnings``: each bar the run passes (:data:`SAFE_OVERSHOOT_DEG`, the reference's peak
+      speed, :data:`SAFE_VALVE_REVERSALS_PER_S`), said in words; empty when none is.
+    """
+    from .model.valve import ValveParams
+
+    cols = list(columns)
+    t = column(cols, data, "time")
+    m = t >= metrics_start - 1e-12
+    out: dict[str, Any] = {}
+    warnings: list[str] = []
+    a_max = ValveParams().A_max if a_max is None else a_max
+    have_speed = DTHETA in cols and DTHETA_REF in cols
+    if have_speed:
+        v = np.degrees(column(cols, data, DTHETA))
+        vr = np.degrees(column(cols, data, DTHETA_REF))
+        peak = float(np.max(np.abs(vr[m]))) if m.any() else float("nan")
+        out["reference_peak_speed_deg_s"] = peak
+        if m.sum() >= 2:
+            dt = np.diff(t[m])
+            fast = (np.abs(v[m]) > peak)[1:]
+            out["time_above_speed_limit_s"] = float(np.sum(dt[fast]))
+    if sig.TAU_H in cols and sig.THETA in cols and sig.THETA_REF in cols:
+        err = np.degrees(column(cols, data, sig.THETA) - column(cols, data, sig.THETA_REF))
+        rel = releases(t, column(cols, data, sig.TAU_H), metrics_start)
+        over, excess = None, None
+        for first, _zero, d in rel:
+            zero_t = t[_zero]
+            x = excursion_after(t, err, t[first], d, float(zero_t - t[first]) + POST_RELEASE_S)
+            over = x if over is None or x > over else over
+            if have_speed:
+                w = (t >= t[first] - 1e-12) & (t <= zero_t + POST_RELEASE_S + 1e-12) & (d * err > 0.0)
+                s = float(np.max(np.abs(v[w] - vr[w]))) if w.any() else 0.0
+                excess = s if excess is None or s > excess else excess
+        out["releases"] = len(rel)
+        out["release_overshoot_deg"] = over
+        if have_speed:
+            out["release_excess_speed_deg_s"] = excess
+        if over is not None and over > SAFE_OVERSHOOT_DEG:
+            warnings.append(f"the knee went {over:.1f} deg past its reference after the subject's torque was "
+                            f"released (the bar: {SAFE_OVERSHOOT_DEG:g} deg)")
+        if excess is not None and have_speed and excess > out["reference_peak_speed_deg_s"]:
+            warnings.append(f"past its reference after a release the knee moved {excess:.0f} deg/s faster than the "
+                            f"reference, beyond the reference's own peak speed {out['reference_peak_speed_deg_s']:.0f}"
+                            " deg/s")
+    worst = None
+    for name, col in VALVE_AREAS:
+        if col in cols:
+            r = valve_reversals(t[m], column(cols, data, col)[m], a_max)
+            out[f"{name}_valve_reversals_per_s"] = r
+            worst = r if worst is None or not r <= worst else worst
+            if r > SAFE_VALVE_REVERSALS_PER_S:
+                warnings.append(f"the {name} valve reversed {r:.1f} times a second beyond eq 51's "
+                                f"+-{100 * VALVE_REVERSAL_BAND:g} % band (chatter; the bar: "
+                                f"{SAFE_VALVE_REVERSALS_PER_S:g})")
+    if worst is not None:
+        out["valve_reversals_per_s"] = worst
+    out["safety_warnings"] = warnings
+    return out

@@ -124,7 +124,10 @@ def column_info(columns: Sequence[str], units: dict[str, str | None] | None = No
 
 def write_columns(path: str, columns: Sequence[str], units: dict[str, str | None] | None = None) -> None:
     """Write ``columns.json``: what each column of ``results.csv`` is, in which unit."""
-    doc = {"file": "results.csv", "units": "SI; pressures gauge", "columns": column_info(columns, units)}
+    from .metrics import SAFETY_METRICS
+
+    doc = {"file": "results.csv", "units": "SI; pressures gauge", "columns": column_info(columns, units),
+           "safety_metrics": [{"name": k, "unit": u, "description": d} for k, (u, d) in SAFETY_METRICS.items()]}
     with open(path, "w") as f:
         json.dump(doc, f, indent=1)
         f.write("\n")
@@ -171,6 +174,36 @@ def plot_tracking(
     return path
 
 
+def run_title(label: str, summary: dict[str, Any]) -> str:
+    """A tracking figure's title: the run, its RMS knee error, its overshoot after a release and
+    each safety bar it passes (D27), one a line."""
+    title = label
+    if "rms_error_deg" in summary:
+        title += f": RMS knee error {summary['rms_error_deg']:.3f} deg"
+    if summary.get("release_overshoot_deg") is not None:
+        title += f", {summary['release_overshoot_deg']:.1f} deg past the reference after a release"
+    return "\n".join([title] + [f"UNSAFE: {w}" for w in summary.get("safety_warnings", [])])
+
+
+def _mark_releases(ax, t: np.ndarray, err_deg: np.ndarray, tau: np.ndarray) -> None:
+    """On the error axis, the largest excursion past the reference after each release of the
+    subject's torque (D27), red beyond the safety bar."""
+    from .metrics import POST_RELEASE_S, SAFE_OVERSHOOT_DEG, releases
+
+    for first, zero, d in releases(t, tau):
+        m = (t >= t[first]) & (t <= t[zero] + POST_RELEASE_S)
+        if not m.any():
+            continue
+        k = np.flatnonzero(m)[int(np.argmax(d * err_deg[m]))]
+        over = float(d * err_deg[k])
+        color = "red" if over > SAFE_OVERSHOOT_DEG else "C2"
+        ax.plot(t[k], err_deg[k], "v" if d < 0 else "^", color=color, ms=6)
+        ax.annotate(f"{over:+.1f}° past", (t[k], err_deg[k]), textcoords="offset points", xytext=(4, 2),
+                    fontsize=7, color=color)
+    ax.plot([], [], "^", color="C2", label=f"after a release (red: over {SAFE_OVERSHOOT_DEG:g}°)")
+    ax.legend(loc="lower right", fontsize=7)
+
+
 def tracking_figure(columns: Sequence[str], data: np.ndarray, title: str = "") -> Figure:
     """Knee angle vs reference, its error, and average pressure vs set point.
 
@@ -203,6 +236,7 @@ def tracking_figure(columns: Sequence[str], data: np.ndarray, title: str = "") -
                 for axis in ax:
                     axis.axvspan(t[a], t[min(b, len(t) - 1)], color="gold", alpha=0.3, lw=0)
             ax[0].plot([], [], color="gold", alpha=0.5, lw=6, label="human obstructs")
+        _mark_releases(ax[1], t, th - th_ref, _col(columns, data, sig.TAU_H))
     for axis in (ax[0], ax[2]):
         axis.legend(loc="upper right", fontsize=8)
     for axis in ax:

@@ -21,8 +21,8 @@ from .cosim import StepSizes, run_cosim, scenario_system
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .monolithic import INTEGRATORS, check_monolithic, run_monolithic
-from .metrics import tracking_metrics
-from .results import CsvRecorder, plot_tracking, write_columns
+from .metrics import safety_metrics, tracking_metrics
+from .results import CsvRecorder, plot_tracking, run_title, write_columns
 from .folders import Interrupted, RunFolder, StopRequest
 from .plant_start import check_plant_start
 from .scenarios import ScenarioSetup, build
@@ -194,6 +194,7 @@ def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: 
         has = lambda name: any(c == name or c.endswith("." + name.split(".")[-1]) for c in result.columns)
         if all(has(n) for n in (THETA, THETA_REF, P0_REF)):
             summary.update(tracking_metrics(result.columns, result.data))
+            summary.update(safety_metrics(result.columns, result.data))
         else:
             figure = False
         units = {f"{c.name}.{v}": info.unit for c in system.components
@@ -259,7 +260,7 @@ def _finish(folder: RunFolder, summary: dict, result, figure: bool, label: str, 
     write_columns(folder.file("columns.json"), result.columns, units)
     summary["files"] = {"results": "results.csv", "columns": "columns.json"}
     if figure:
-        title = f"{label}: RMS knee error {summary['rms_error_deg']:.3f} deg"
+        title = run_title(label, summary)
         plot_tracking(result.columns, result.data, folder.file("tracking.png"), title)
         summary["files"]["figure"] = "tracking.png"
     folder.write_summary()
@@ -269,6 +270,7 @@ def _finish(folder: RunFolder, summary: dict, result, figure: bool, label: str, 
 def summarise(setup: ScenarioSetup, columns, data, wall_time: float) -> dict[str, Any]:
     """The summary fields that come from a finished run."""
     metrics = tracking_metrics(columns, data, setup.metrics_start, setup.schedule.levels)
+    metrics.update(safety_metrics(columns, data, setup.metrics_start, setup.plant.valve.A_max))
     return {
         "status": "ok",
         "wall_time_s": wall_time,

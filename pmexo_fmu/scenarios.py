@@ -25,7 +25,7 @@ from .controller_fmus import DEFAULT as CONTROLLER_DEFAULT
 from .errors import ParameterError, ScenarioError
 from .model.assessment import AssessmentParams
 from .model.bounds import check_start_state
-from .model.controller import ACCELERATION_SOURCES, SATURATIONS, SURFACES, ControllerParams
+from .model.controller import ACCELERATION_SOURCES, ROBUST_GAINS, SATURATIONS, SURFACES, ControllerParams
 from .model.force import K_SWITCHES, ForceParams
 from .model.plant import PlantParams, PlantState, plant_signals
 from .model.sensors import SENSOR_MODES, SensorParams
@@ -35,6 +35,12 @@ from .model.sources import (
 from .model.valve import VALVE_MODELS, ValveParams
 
 SUBJECT_CHOICES = ("none",) + tuple(SUBJECTS)
+CONTROLLER_LEGS = ("none", "subject")
+"""What the controller's plant model holds (D27): TABLE I's mechanism alone, or the mechanism with
+the subject's leg from their height and weight (Winter's proportions, D17)."""
+LEG_INERTIA_UNCERTAINTY = 0.3
+"""Relative uncertainty of a leg's inertia from anthropometric proportions (assumption, D27): with
+``controller_leg=subject`` the robust gain serves the modelled leg's inertia within +-30 %."""
 MIN_METRICS_WINDOW = 1.0
 """Shortest stretch after the settling cycles, s, that error metrics are computed over (100
 controller samples); a run without settling is measured whole, however short."""
@@ -132,6 +138,10 @@ COMMON = _specs(
               "integral surface: anti-windup clamp of the integral of e, deg s (0: none)"),
     ParamSpec("controller", CONTROLLER_DEFAULT, "the controller FMU of a co-simulation: python (SlidingModeController) "
               "or c (SlidingModeControllerC, the same law in C with no Python)", str, tuple(CONTROLLER_FMUS)),
+    ParamSpec("robust_gain", _CTRL.robust_gain, "SMC sigma1 robust gain: eq49 (k1 sized by eq 43-49 for the "
+              "range of strapped legs, D27) or table (TABLE I's k1/phi1 as printed)", str, ROBUST_GAINS),
+    ParamSpec("controller_leg", CONTROLLER_LEGS[0], "the SMC's plant model: none (TABLE I's mechanism) or "
+              "subject (with the subject's leg from their height and weight, D27)", str, CONTROLLER_LEGS),
     ParamSpec("saturation", _CTRL.saturation, "SMC command beyond the valves: pressure (sigma2 kept first, "
               "then sigma1; D25), scale (the flow vector scaled) or clip (each area clipped on its own)",
               str, SATURATIONS),
@@ -284,11 +294,12 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
     rate = _positive(name, v, "controller_rate_hz")
     P_s = _positive(name, v, "supply_kpa") * 1.0e3
     try:
-        plant, model = _plant(v, P_s)
+        plant, model, j_range = _plant(name, v, P_s)
         controller = ControllerParams(
             lam=v["lam"], k1=v["k1"], phi1=v["phi1"], k2=v["k2"], phi2=v["phi2"],
             period=1.0 / rate, acceleration=v["acceleration"], model=model, surface=v["surface"],
             integral_limit=math.radians(v["integral_limit_deg_s"]), saturation=v["saturation"],
+            robust_gain=v["robust_gain"], J_plant_min=j_range[0], J_plant_max=j_range[1],
         )
         sensors = _sensors(name, v)
         reference = GaitReference.fit(f, v["harmonics"])
@@ -326,18 +337,27 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
     )
 
 
-def _plant(v: dict, P_s: float) -> tuple[PlantParams, PlantParams]:
-    """The plant (with the subject's leg and the valve model) and the controller's model of it."""
+def _plant(name: str, v: dict, P_s: float) -> tuple[PlantParams, PlantParams, tuple[float, float]]:
+    """The plant (with the subject's leg and the valve model), the controller's model of it, and
+    the inertia range its robust gain serves (D27)."""
     base = PlantParams().with_changes(
         valve={"P_s": P_s},
         force={"k_switch": v["k_switch"]},
     )
-    model = base  # the controller keeps TABLE I's plant (J, G), with the same reading
+    model = base  # by default the controller keeps TABLE I's plant (J, G), with the same reading
     plant = base
-    if v["subject"] != "none":
-        leg = leg_segment(SUBJECTS[v["subject"]])
+    j_range = (_CTRL.J_plant_min, _CTRL.J_plant_max)  # the mechanism alone up to the heaviest subject's leg
+    leg = leg_segment(SUBJECTS[v["subject"]]) if v["subject"] != "none" else None
+    if leg is not None:
         plant = plant.with_changes(load={"J": base.load.J + leg.inertia, "G": base.load.G + leg.gravity_torque})
-    return plant.with_changes(valve={"model": v["valve"]}), model
+    if v["controller_leg"] == "subject":
+        if leg is None:
+            raise ScenarioError(f"scenario {name!r}: parameter 'controller_leg' = 'subject' needs a subject's height "
+                                "and weight, and 'subject' is 'none': choose a subject, or controller_leg=none")
+        model = plant
+        u = LEG_INERTIA_UNCERTAINTY
+        j_range = (base.load.J + (1.0 - u) * leg.inertia, base.load.J + (1.0 + u) * leg.inertia)
+    return plant.with_changes(valve={"model": v["valve"]}), model, j_range
 
 
 def _sensors(name: str, v: dict) -> SensorParams:

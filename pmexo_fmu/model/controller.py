@@ -36,7 +36,10 @@ system is not affine in A (D10). It is affine in the mass flows, so the
 law (eq 38-40, 50) is solved for them,
 
     mdot = Qm^-1 (u_eq + u_rob),  u_eq = -H - S,
-    u_rob = -[k1 sat(sigma1/phi1), k2 sat(sigma2/phi2)],
+    u_rob = -[k1 f sat(sigma1/phi1), k2 sat(sigma2/phi2)],
+
+where ``f`` is 1 with TABLE I's gain (``robust_gain="table"``) and, by default, the inverse of
+eq 46's zeta1 at the geometric centre of the plants the gain serves (eq 43-49, D27),
 
 for each assumption of the two flow directions (the previous one first) until the
 signs of the solution agree with the assumption (if none does, a flow sits on
@@ -78,6 +81,14 @@ SURFACES = ("standard", "integral")
 SATURATIONS = ("pressure", "scale", "clip")
 """Readings of a command the valves cannot give (D25): sigma2 kept first, the flow vector
 scaled, or each area clipped on its own."""
+ROBUST_GAINS = ("eq49", "table")
+"""Readings of sigma1's robust gain (D27): sized by eq 43-49 for the range of strapped legs, or
+TABLE I's k1 and phi1 as printed."""
+MECHANISM_J = 0.2
+"""The mechanism's inertia about the knee, kg m^2 (TABLE I's J)."""
+HEAVIEST_LEG_J = 0.6830
+"""Shank and foot of the heaviest of the paper's subjects about the knee, kg m^2 (S1, 185 cm and
+100 kg, through Winter's proportions: ``model.sources.leg_segment``; a test keeps the two equal)."""
 SATURATION_REQUIREMENT = ("must be one of 'pressure' (sigma2 kept first), 'scale' (the flow vector scaled) "
                           "or 'clip' (each area clipped on its own)")
 """What a saturation reading must be (the C controller's message too)."""
@@ -108,6 +119,17 @@ class ControllerParams:
     integral_limit: float = 0.0
     """Anti-windup of the integral surface: |integral of e| is clamped at this, rad s; 0 (the
     default): no clamp, the accumulation the paper warns of (D23)."""
+    robust_gain: str = "eq49"
+    """sigma1's robust gain (D27): ``"eq49"`` multiplies k1 by 1/zeta1, the inverse of eq 46's
+    control-effect ratio taken at the geometric centre of the plants the gain serves (eq 43-44:
+    ``sqrt(J_plant_min J_plant_max) / J``), so that eq 48-49 hold with TABLE I's gain for every
+    inertia in ``[J_plant_min, J_plant_max]`` to within eq 44's beta; ``"table"``: k1 as printed."""
+    J_plant_min: float = MECHANISM_J
+    """Lightest inertia about the knee the robust gain is sized for, kg m^2 (D27: the mechanism
+    alone)."""
+    J_plant_max: float = MECHANISM_J + HEAVIEST_LEG_J
+    """Heaviest inertia about the knee the robust gain is sized for, kg m^2 (D27: the mechanism
+    with the heaviest paper subject's leg strapped in)."""
     saturation: str = "pressure"
     """What the law does with mass flows the valves cannot give (D25): ``"pressure"`` keeps
     sigma2's equation first, then sigma1's as closely as the valves allow; ``"scale"`` scales
@@ -127,6 +149,20 @@ class ControllerParams:
         require(o, "integral_limit", self.integral_limit, self.integral_limit >= 0.0,
                 "must be >= 0 rad s (0: no anti-windup)")
         require(o, "saturation", self.saturation, self.saturation in SATURATIONS, SATURATION_REQUIREMENT)
+        require(o, "robust_gain", self.robust_gain, self.robust_gain in ROBUST_GAINS,
+                f"must be one of {ROBUST_GAINS}")
+        require(o, "J_plant_min", self.J_plant_min, self.J_plant_min > 0.0,
+                "must be > 0 kg m^2 (the lightest plant the robust gain serves: the mechanism alone)")
+        require(o, "J_plant_max", self.J_plant_max, self.J_plant_max >= self.J_plant_min,
+                "must be >= J_plant_min kg m^2 (the heaviest strapped leg, from its subject's height and weight)")
+
+    @property
+    def gain_factor(self) -> float:
+        """What k1 is multiplied by (D27): 1/zeta1 at the geometric centre of the plants' inertia
+        range, ``sqrt(J_plant_min J_plant_max) / J``, under ``robust_gain="eq49"``; 1 under ``"table"``."""
+        if self.robust_gain != "eq49":
+            return 1.0
+        return math.sqrt(self.J_plant_min * self.J_plant_max) / self.model.load.J
 
 
 class Reference(NamedTuple):
@@ -425,7 +461,7 @@ def _candidate(theta, dtheta, P_F, P_E, mF, mE, e, de, ref, params, ddtheta_meas
     h1 = t.da_dtheta * dtheta + t.da_ddtheta * acc + t.da_dP_F * t.f_F + t.da_dP_E * t.f_E
     h2 = 0.5 * (t.f_F + t.f_E)
     s2 = -ref.dP0
-    v1 = -h1 - s1 - params.k1 * sat(sigma1 / params.phi1)
+    v1 = -h1 - s1 - params.k1 * params.gain_factor * sat(sigma1 / params.phi1)
     v2 = -h2 - s2 + v2_rob
     q1, q2 = t.da_dP_F * t.g_F, t.da_dP_E * t.g_E
     q3, q4 = 0.5 * t.g_F, 0.5 * t.g_E

@@ -177,6 +177,11 @@ CONTROLLER = group(
     ("surface", "", "integral sliding surface sigma1 = (d/dt + lam)^3 of the integral of e (D23); false: eq 31",
      None, None, dict(port="surface_integral", **_choice("integral", "standard"))),
     ("integral_limit", "rad.s", "anti-windup clamp of the integral of e (D23); 0: none", 0.0, None),
+    ("robust_gain", "", "robust gain k1 times sqrt(J_plant_min J_plant_max)/J: eq 43-49 for the strapped legs "
+     "(D27); false: k1 as printed (TABLE I)", None, None, dict(port="robust_gain_eq49", **_choice("eq49", "table"))),
+    ("J_plant_min", "kg.m2", "lightest inertia about the knee the robust gain serves (D27: the mechanism)", 0.0, None),
+    ("J_plant_max", "kg.m2", "heaviest inertia about the knee the robust gain serves (D27: with the heaviest "
+     "subject's leg)", 0.0, None),
     ("saturation", "", "a command the valves cannot give: pressure (sigma2 kept first, then sigma1), "
      "scale (the flow vector scaled) or clip (each area clipped on its own) (D25)", None, None,
      dict(type="String")),

@@ -133,6 +133,10 @@ int smc_check_params(const SmcParams *p, const char *saturation_repr, char messa
     REQUIRE("ControllerParams", integral_limit, p->integral_limit >= 0.0, "must be >= 0 rad s (0: no anti-windup)");
     if (p->saturation < 0)
         return parameter_error(message, "ControllerParams", "saturation", saturation_repr, SMC_SATURATION_REQUIREMENT);
+    REQUIRE("ControllerParams", J_plant_min, p->J_plant_min > 0.0,
+            "must be > 0 kg m^2 (the lightest plant the robust gain serves: the mechanism alone)");
+    REQUIRE("ControllerParams", J_plant_max, p->J_plant_max >= p->J_plant_min,
+            "must be >= J_plant_min kg m^2 (the heaviest strapped leg, from its subject's height and weight)");
     return 0;
 }
 
@@ -399,6 +403,8 @@ int smc_control(double theta, double dtheta, double P_F, double P_E, const SmcRe
     int measured = p->acceleration_measured, integral_surface = p->surface_integral;
     double lam = p->lam, e = theta - ref->theta, de = dtheta - ref->dtheta;
     double sigma2 = 0.5 * (P_F + P_E) - ref->P0, v2_rob = -p->k2 * sat(sigma2 / p->phi2);
+    /* ControllerParams.gain_factor (D27): 1/zeta1 at the plants' geometric centre, or 1 */
+    double gain_factor = p->robust_gain_eq49 ? sqrt(p->J_plant_min * p->J_plant_max) / p->J : 1.0;
     double box_F[2] = {0.0, 0.0}, box_E[2] = {0.0, 0.0}, last_det = 0.0;
     double best_F = 0.0, best_E = 0.0, best_sigma1 = 0.0, w_F, w_E, z_next;
     int best_mF = 1, best_mE = 1, mF, mE;
@@ -436,7 +442,7 @@ int smc_control(double theta, double dtheta, double P_F, double P_E, const SmcRe
         h1 = t.da_dtheta * dtheta + t.da_ddtheta * acc + t.da_dP_F * t.f_F + t.da_dP_E * t.f_E;
         h2 = 0.5 * (t.f_F + t.f_E);
         s2 = -ref->dP0;
-        v1 = -h1 - s1 - p->k1 * sat(sigma1 / p->phi1);
+        v1 = -h1 - s1 - p->k1 * gain_factor * sat(sigma1 / p->phi1);
         v2 = -h2 - s2 + v2_rob;
         q1 = t.da_dP_F * t.g_F;
         q2 = t.da_dP_E * t.g_E;
