@@ -148,7 +148,7 @@ def _print_summary(summary: dict, out: str) -> None:
 
 
 def _print_safety(summary: dict) -> None:
-    """The run's safety metrics (D27) in one line, and each bar it passes as a line of its own."""
+    """The run's safety metrics (D27) in one line, and each bar it goes beyond as a line of its own."""
     if "valve_reversals_per_s" not in summary:
         return
     parts = []

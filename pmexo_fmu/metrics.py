@@ -177,7 +177,7 @@ SAFETY_METRICS = {
                                      "-2 % or back (eq 51's band), per second"),
     "extensor_valve_reversals_per_s": ("1/s", "the same for the extensor valve"),
     "valve_reversals_per_s": ("1/s", "the larger of the two"),
-    "safety_warnings": (None, "each safety bar the run passes: 5 deg past the reference after a release, the "
+    "safety_warnings": (None, "each safety bar the run goes beyond: 5 deg past the reference after a release, the "
                         "reference's peak speed there, 10 valve reversals a second"),
 }
 """The safety metrics of a run's summary (:func:`safety_metrics`): unit and meaning."""
@@ -233,7 +233,7 @@ def safety_metrics(columns: Sequence[str], data: np.ndarray, metrics_start: floa
     - ``time_above_speed_limit_s``: the time the knee moves faster than the reference's peak speed;
     - ``flexor_valve_reversals_per_s``, ``extensor_valve_reversals_per_s`` and their largest,
       ``valve_reversals_per_s`` (:func:`valve_reversals`);
-    - ``safety_warnings``: each bar the run passes (:data:`SAFE_OVERSHOOT_DEG`, the reference's peak
+    - ``safety_warnings``: each bar the run goes beyond (:data:`SAFE_OVERSHOOT_DEG`, the reference's peak
       speed, :data:`SAFE_VALVE_REVERSALS_PER_S`), said in words; empty when none is.
     """
     from .model.valve import ValveParams

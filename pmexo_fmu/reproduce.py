@@ -30,6 +30,7 @@ from matplotlib.figure import Figure
 
 from .errors import PmexoError
 from .model.plant import torque_authority
+from .metrics import SAFE_OVERSHOOT_DEG, SAFE_VALVE_REVERSALS_PER_S
 from .model.sources import SUBJECTS, HumanTorque
 from .results import save_figure
 from .folders import StudyFolder
@@ -43,6 +44,8 @@ FREQUENCIES = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
 FIG4_TORQUE = 30.0
 """Obstruction torque of Fig 4's runs, N m (an assumption, D20): beyond the torque 180 kPa
 can hold against (D18), so that the figure shows what the set point does to the compliance."""
+FIG4_TORQUES = (15.0, FIG4_TORQUE)
+"""The pushes Fig 4 is drawn at, N m: one 180 kPa can hold against and one it cannot (D18)."""
 MAP_TORQUES = (0.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 50.0)
 """Obstruction torques of the compliance map, N m (0: the relaxed run)."""
 READING_MAP_TORQUES = (0.0, 10.0, 30.0, 50.0)
@@ -59,6 +62,10 @@ READINGS = {
     "realistic": ({"sensors": "realistic"}, "realistic 1 kHz sensing (quantised angle, noisy pressures, "
                                              "filtered differences)"),
     "continuous": ({"k_switch": "continuous"}, "K(P) switched where its pieces meet (~1.818 bar)"),
+    "table": ({"robust_gain": "table"}, "TABLE I's robust gain k1/phi1 as printed, not sized for the strapped "
+                                         "legs (D27)"),
+    "leg": ({"controller_leg": "subject"}, "the controller's model with the subject's leg from their height and "
+                                            "weight (D27)"),
 }
 """Reading -> (scenario parameters, what it is)."""
 
@@ -108,7 +115,8 @@ def experiments(stop_time: float | None = None, readings: Sequence[str] = tuple(
                 for T in torques:
                     name = obstruct_name(pre, s, p, T)
                     if name.startswith(f"{pre}map-"):
-                        trace = reading in SATURATION_READINGS and T == FIG4_TORQUE  # their Fig 4
+                        trace = (reading in SATURATION_READINGS and T == FIG4_TORQUE) or \
+                            (reading == "default" and T in FIG4_TORQUES)  # the Fig 4 panels
                         tasks.append(Task(name, "compliance", {"subject": s, "p0_kpa": p, "human": "obstruct",
                                                                "obstruct_torque_nm": T, **ov}, stop_time, trace=trace))
         for f in FREQUENCIES:
@@ -181,8 +189,21 @@ def compliance_map(outcomes, pre="", subjects=FIG4_SUBJECTS, torques=MAP_TORQUES
                 out[p][T] = None if None in vals else float(agg(vals))
         return out
 
+    overshoot = {}
+    for p in (180, 270, 360):
+        overshoot[p] = {}
+        for T in torques:
+            vals = []
+            for s in subjects:
+                ob = _m(outcomes, obstruct_name(pre, s, p, T), "window_end_overshoot_deg")
+                rel = _m(outcomes, obstruct_name(pre, s, p, 0.0), "window_end_overshoot_deg")
+                vals.append(None if ob is None or rel is None else ob - rel)
+            overshoot[p][T] = None if None in vals else float(max(vals))
     return {"mean": mean, "by_subject": by_subject, "window_rms": over("window_rms_error_deg", np.mean),
             "backdrive": over("window_max_error_deg", np.mean),
+            "backdrive_max": over("window_max_lag_deg", np.max),
+            "lag": over("window_max_lag_deg", np.mean),
+            "release_overshoot": overshoot,
             "p0_excursion": over("window_max_pressure_deviation_kpa", np.max)}
 
 
@@ -259,6 +280,7 @@ CLAIMS = (
     "the RMS error and the phase lag grow with the gait frequency (Fig 5)",
     "the pressure steps are reached with a long rise and no overshoot (Fig 3)",
     "the tracking accuracy increased as the average pressure increased (Fig 3)",
+    "no sudden movement after the subject stops obstructing (the paper's reason to reject integral surfaces)",
 )
 
 
@@ -334,7 +356,41 @@ def trends(outcomes_list: Sequence[Outcome], reading: str = "default") -> list[d
     out.append(_trend(CLAIMS[4], _verdict(ok), {"rms_error_deg_by_segment_kpa": dict(per)},
                       "RMS error per set-point segment: " + (", ".join(f"{p:g} kPa {e:.2f} deg" for p, e in per)
                                                             or "no segments")))
+    out.append(sudden_movement(o, pre, subjects, torques, cmap))
     return out
+
+
+def sudden_movement(o: dict, pre: str, subjects, torques, cmap: dict) -> dict:
+    """The safety trend (D27) under one reading: after every release of the map's pushes, the knee
+    at most :data:`~pmexo_fmu.metrics.SAFE_OVERSHOOT_DEG` further past the reference than in the
+    relaxed run, no faster past it than the reference's peak speed, and no valve reversing more than
+    :data:`~pmexo_fmu.metrics.SAFE_VALVE_REVERSALS_PER_S` times a second in any run."""
+    pushed = [obstruct_name(pre, s, p, T) for s in subjects for p in PRESSURES for T in torques if T > 0.0]
+    runs = pushed + [obstruct_name(pre, s, p, 0.0) for s in subjects for p in PRESSURES]
+    got = [o[n] for n in runs if n in o and o[n].status == "ok"]
+    over = [v for p in PRESSURES for T, v in cmap["release_overshoot"][p].items() if T > 0.0 and v is not None]
+    fast = [(n, o[n].metrics.get("release_excess_speed_deg_s"), o[n].metrics.get("reference_peak_speed_deg_s"))
+            for n in pushed if n in o and o[n].status == "ok"]
+    fast = [(n, v, peak) for n, v, peak in fast if v is not None and peak is not None]
+    rev = [(x.name, x.metrics.get("valve_reversals_per_s")) for x in got]
+    rev = [(n, v) for n, v in rev if v is not None]
+    if not over or not fast or len(got) < len(runs):
+        return _trend(CLAIMS[5], "not enough runs", {}, "no complete set of pushed and relaxed runs")
+    worst_fast = max(fast, key=lambda r: r[1] / r[2])
+    worst_rev = max(rev, key=lambda r: r[1])
+    ok = (max(over) <= SAFE_OVERSHOOT_DEG and all(v <= peak for _, v, peak in fast)
+          and worst_rev[1] <= SAFE_VALVE_REVERSALS_PER_S)
+    text = (f"after a release at most {max(over):.1f} deg further past the reference than relaxed (bar "
+            f"{SAFE_OVERSHOOT_DEG:g}); past it at most {worst_fast[1]:.0f} deg/s faster than the reference "
+            f"({worst_fast[0]}; the reference's peak {worst_fast[2]:.0f} deg/s); valves reversing at most "
+            f"{worst_rev[1]:.1f} times a second ({worst_rev[0]}; bar {SAFE_VALVE_REVERSALS_PER_S:g})")
+    numbers = {"release_overshoot_beyond_relaxed_deg_by_kpa_nm": cmap["release_overshoot"],
+               "worst_release_speed": {"run": worst_fast[0], "excess_deg_s": worst_fast[1],
+                                       "reference_peak_deg_s": worst_fast[2]},
+               "worst_valve_reversals": {"run": worst_rev[0], "per_s": worst_rev[1]}}
+    return _trend(CLAIMS[5], _verdict(ok), numbers, text,
+                  "the robust gain does not meet eq 48-49 for the strapped leg (robust_gain=table: TABLE I's "
+                  "k1/phi1 with the mechanism's J, D27)")
 
 
 def reading_table(outcomes_list: Sequence[Outcome], readings: Sequence[str] = tuple(READINGS)) -> dict:
@@ -386,6 +442,10 @@ def figures(outcomes: Sequence[Outcome], out_dir: str) -> dict[str, list[str]]:
         if any(k.startswith(f"{pre}fig4-") for k in o):
             key = "fig4" if reading == "default" else f"fig4-{reading}"
             made[key] = fig4_figure(o, pre, reading, out_dir, key)
+            if reading == "default":
+                for T in FIG4_TORQUES:
+                    if T != FIG4_TORQUE and any(k.startswith("map-") and k.endswith(f"-{T:g}") for k in o):
+                        made[f"fig4-{T:g}nm"] = fig4_figure(o, pre, reading, out_dir, f"fig4-{T:g}nm", T)
     if any(k.startswith("fig5-") for k in o):
         fig = Figure(figsize=(11, 6), layout="tight")
         axes = fig.subplots(2, 3, sharex=True, sharey=True)
@@ -409,54 +469,79 @@ def figures(outcomes: Sequence[Outcome], out_dir: str) -> dict[str, list[str]]:
     return made
 
 
-def fig4_figure(o: dict, pre: str, reading: str, out_dir: str, stem: str) -> list[str]:
+def fig4_figure(o: dict, pre: str, reading: str, out_dir: str, stem: str, torque: float = FIG4_TORQUE) -> list[str]:
     """Fig 4 as the paper lays it out: rows 360/270/180 kPa, columns relaxed/obstructing at
-    :data:`FIG4_TORQUE`, the last gait cycle of S1-S5 overlaid, the obstruction window shaded;
-    each panel gives the window's RMS error and the average pressure's largest distance from
-    its set point in the window (mean and largest of the subjects)."""
-    fig = Figure(figsize=(10, 9), layout="tight")
+    ``torque``, the last gait cycle of S1-S5 overlaid. The pushed panels shade the obstruction
+    window and give the lag in it, the overshoot after the release beyond the relaxed run's and
+    the average pressure's largest excursion from its set point; the relaxed panels outline the
+    same window (no push there) with its RMS error and the pressure's excursion."""
+    fig = Figure(figsize=(10, 9.5), layout="tight")
     axes = fig.subplots(3, 2, sharex=True, sharey=True)
+    cycle = None
     for r, p in enumerate(PRESSURES):
         for c, h in enumerate(("relaxed", "obstruct")):
             ax = axes[r, c]
             ref_drawn = False
-            rms, dev = [], []
+            got = []
             for i, s in enumerate(FIG4_SUBJECTS):
-                x = o.get(obstruct_name(pre, s, p, 0.0 if h == "relaxed" else FIG4_TORQUE))
+                x = o.get(obstruct_name(pre, s, p, 0.0 if h == "relaxed" else torque))
                 if x is None:
                     continue
                 pct, th, ref = _last_cycle(x, 0.2)
+                t = trace_array(x, "time")
+                cycle = (int(round(t[-1] * 0.2)), t[-1] - 5.0, t[-1])
                 if not ref_drawn:
                     ax.plot(pct, ref, "k--", lw=1, label="reference")
                     ref_drawn = True
                 ax.plot(pct, th, color=f"C{i}", lw=1.1, label=s)
-                rms.append(x.metrics["window_rms_error_deg"])
-                dev.append(x.metrics["window_max_pressure_deviation_kpa"])
+                got.append((s, x))
             # the experiments keep the scenario's window (the metrics' window)
-            ax.axvspan(100 * _HUMAN.start, 100 * _HUMAN.end, color="gold", alpha=0.35 if h == "obstruct" else 0.15, lw=0)
-            label = f"{FIG4_TORQUE:g} N m push" if h == "obstruct" else "relaxed"
+            if h == "obstruct":
+                ax.axvspan(100 * _HUMAN.start, 100 * _HUMAN.end, color="gold", alpha=0.35, lw=0)
+            else:
+                ax.axvspan(100 * _HUMAN.start, 100 * _HUMAN.end, fill=False, hatch="//", edgecolor="0.6", lw=0.6)
+            label = f"{torque:g} N m push in the window" if h == "obstruct" else "relaxed (hatched: the window, no push)"
             ax.set_title(f"({'ACE'[r] if c == 0 else 'BDF'[r]}) {p} kPa, {label}", fontsize=9)
-            if rms:
-                ax.text(0.02, 0.42, f"window RMS {np.mean(rms):.1f} deg (mean)\n"
-                        f"average pressure within {max(dev):.0f} kPa of {p}", transform=ax.transAxes, fontsize=7.5,
-                        va="bottom", bbox=dict(facecolor="white", alpha=0.8, lw=0))
+            if got:
+                dev = max(x.metrics["window_max_pressure_deviation_kpa"] for _, x in got)
+                if h == "obstruct":
+                    lag = [x.metrics["window_max_lag_deg"] for _, x in got]
+                    extra = []
+                    for s, x in got:
+                        rel = o.get(obstruct_name(pre, s, p, 0.0))
+                        if rel is not None:
+                            extra.append(x.metrics["window_end_overshoot_deg"] - rel.metrics["window_end_overshoot_deg"])
+                    text = (f"lag in the window {np.mean(lag):.1f} deg (mean), {max(lag):.1f} (largest)\n"
+                            + (f"past the reference after the release: {max(extra):+.1f} deg beyond relaxed "
+                               f"(largest)\n" if extra else "")
+                            + f"average pressure: largest excursion {dev:.1f} kPa from {p}")
+                else:
+                    rms = [x.metrics["window_rms_error_deg"] for _, x in got]
+                    text = (f"window RMS {np.mean(rms):.1f} deg (mean)\n"
+                            f"average pressure: largest excursion {dev:.1f} kPa from {p}")
+                ax.text(0.02, 0.42, text, transform=ax.transAxes, fontsize=7.2, va="bottom",
+                        bbox=dict(facecolor="white", alpha=0.85, lw=0))
             ax.grid(alpha=0.3)
             if c == 0:
                 ax.set_ylabel("knee angle (deg)")
             if r == 2:
                 ax.set_xlabel("gait cycle (%)")
     axes[0, 0].legend(fontsize=7, loc="upper left")
-    fig.suptitle(f"Fig 4: subjects S1-S5, relaxed and obstructing (window shaded); saturation reading: "
-                 f"{'pressure (default)' if reading == 'default' else reading}", fontsize=10)
+    which = (f"; plotted: the last gait cycle ({cycle[0]} of {cycle[0]}, {cycle[1]:g}-{cycle[2]:g} s)"
+             if cycle else "")
+    fig.suptitle(f"Fig 4 at {torque:g} N m: subjects S1-S5, relaxed and obstructing; saturation reading: "
+                 f"{'pressure (default)' if reading == 'default' else reading}{which}", fontsize=10)
     return _save(fig, out_dir, stem)
 
 
 def map_figure(cmap: dict, authority: dict, out_dir: str, torques=MAP_TORQUES) -> list[str]:
-    """The compliance map: extra window RMS error against obstruction torque, per pressure
-    (mean of the subjects thick, each subject thin), with each pressure's torque authority."""
+    """The compliance map against obstruction torque, per pressure: the extra window RMS error
+    (mean of the subjects thick, each subject thin) with each pressure's torque authority; and
+    the largest back-drive in the window and the largest overshoot past the reference after the
+    release beyond the relaxed run's (both over the subjects), with the safety bar (D27)."""
 
-    fig = Figure(figsize=(8, 5), layout="tight")
-    ax = fig.subplots()
+    fig = Figure(figsize=(13, 5), layout="tight")
+    ax, ax2 = fig.subplots(1, 2)
     colors = {360: "C0", 270: "C1", 180: "C3"}
     for p in PRESSURES:
         for s, rows in cmap["by_subject"].items():
@@ -470,12 +555,26 @@ def map_figure(cmap: dict, authority: dict, out_dir: str, torques=MAP_TORQUES) -
                     label=f"{p} kPa, mean of S1-S5 (held-pressure authority {a:.1f} N m, dashed)")
         if 0 < a < max(torques):
             ax.axvline(a, color=colors[p], ls="--", lw=1)
+        back = [cmap["backdrive_max"][p][T] for T in torques]
+        over = [cmap["release_overshoot"][p][T] for T in torques]
+        if None not in back:
+            ax2.plot(torques, back, "o-", color=colors[p], lw=1.8, ms=4, label=f"{p} kPa: largest back-drive")
+        if None not in over:
+            ax2.plot(torques, over, "s:", color=colors[p], lw=1.5, ms=4,
+                     label=f"{p} kPa: largest overshoot after the release")
     ax.set_xlabel("obstruction torque (N m)")
     ax.set_ylabel("extra RMS error in the window (deg)")
-    ax.set_title("Compliance map: deviation under obstruction against its torque (thin: each subject)",
-                 fontsize=10)
+    ax.set_title("Deviation under obstruction against its torque (thin: each subject)", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
+    ax2.axhline(SAFE_OVERSHOOT_DEG, color="red", lw=1, ls="--", label=f"safety bar: {SAFE_OVERSHOOT_DEG:g} deg past")
+    ax2.set_xlabel("obstruction torque (N m)")
+    ax2.set_ylabel("deg (largest of S1-S5)")
+    ax2.set_title("Back-drive in the window, and past the reference after the release (beyond relaxed)",
+                  fontsize=10)
+    ax2.grid(alpha=0.3)
+    ax2.legend(fontsize=7, loc="upper left")
+    fig.suptitle("Compliance map", fontsize=11)
     paths = _save(fig, out_dir, "compliance_map")
     return paths
 

@@ -33,6 +33,7 @@ RUNS = {
     "obstruct-30Nm-pressure": ("compliance", OBSTRUCT, 5.0, {"saturation": "pressure"}),
     "obstruct-30Nm-scale": ("compliance", {**OBSTRUCT, "saturation": "scale"}, 5.0, {"saturation": "scale"}),
     "obstruct-30Nm-clip": ("compliance", {**OBSTRUCT, "saturation": "clip"}, 5.0, {"saturation": "clip"}),
+    "obstruct-30Nm-table-gain": ("compliance", {**OBSTRUCT, "robust_gain": "table"}, 5.0, {"robust_gain_eq49": False}),
     "integral-surface": ("compliance", {**OBSTRUCT, "p0_kpa": 270, "surface": "integral"}, 5.0,
                          {"surface_integral": True}),
     "integral-surface-clamped": ("compliance", {**OBSTRUCT, "p0_kpa": 270, "surface": "integral",
@@ -172,10 +173,12 @@ BAD = {
 PARAMETER_CHECKS = {  # each check the parameter classes make beyond the ports' ranges (configure refuses them)
     "gamma": 1.0, "R": 0.0, "T": 0.0, "P_atm": 0.0, "A_max": 0.0, "P_s": 0.0, "C_f": 0.0, "C_r": 1.0, "r": 0.0,
     "a3": 0.0, "J": 0.0, "stop_flexion": -1.0, "lam": 0.0, "k1": 0.0, "phi1": 0.0, "k2": 0.0, "phi2": 0.0,
-    "period": 0.0,
+    "period": 0.0, "J_plant_min": 0.0,
 }
 for _name, _value in PARAMETER_CHECKS.items():
     BAD[f"parameter {_name}"] = [("set", {_name: _value}), ("setup", None), ("init", None), ("step", (0.0, 0.01))]
+BAD["the robust gain's inertia range inverted"] = [
+    ("set", {"J_plant_min": 0.5, "J_plant_max": 0.3}), ("setup", None), ("init", None), ("step", (0.0, 0.01))]
 BAD["two bad parameters: the first class's check is said"] = [
     ("set", {"lam": 0.0, "gamma": 0.5, "J": 0.0}), ("setup", None), ("init", None), ("step", (0.0, 0.01))]
 

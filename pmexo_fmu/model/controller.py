@@ -73,6 +73,7 @@ from .common import PA_PER_BAR, require, require_finite
 from .force import damping, flow_mode, force_law, force_law_dP, stiffness
 from .load import gravity_torque
 from .plant import PlantParams
+from .sources import SUBJECTS, leg_segment
 from .pressure import contraction_rates, contractions, muscle_volume, volume_rate
 from .valve import flow_function, saturate_area, valve_voltage
 
@@ -86,9 +87,9 @@ ROBUST_GAINS = ("eq49", "table")
 TABLE I's k1 and phi1 as printed."""
 MECHANISM_J = 0.2
 """The mechanism's inertia about the knee, kg m^2 (TABLE I's J)."""
-HEAVIEST_LEG_J = 0.6830
+HEAVIEST_LEG_J = max(leg_segment(s).inertia for s in SUBJECTS.values())
 """Shank and foot of the heaviest of the paper's subjects about the knee, kg m^2 (S1, 185 cm and
-100 kg, through Winter's proportions: ``model.sources.leg_segment``; a test keeps the two equal)."""
+100 kg, through Winter's proportions, D17: 0.683)."""
 SATURATION_REQUIREMENT = ("must be one of 'pressure' (sigma2 kept first), 'scale' (the flow vector scaled) "
                           "or 'clip' (each area clipped on its own)")
 """What a saturation reading must be (the C controller's message too)."""

@@ -1,0 +1,127 @@
+"""The release of a push (D27): sigma1's robust gain sized by eq 43-49 for the strapped legs keeps
+the knee from springing past its reference, TABLE I's literal gain does not; and the safety
+metrics every run reports measure what happens after the release."""
+
+import math
+
+import numpy as np
+import pytest
+
+import pmexo_fmu as pm
+from pmexo_fmu.errors import ParameterError, PmexoError, ScenarioError
+from pmexo_fmu.metrics import SAFE_OVERSHOOT_DEG, safety_metrics
+from pmexo_fmu.model.controller import HEAVIEST_LEG_J, MECHANISM_J, ControllerParams
+from pmexo_fmu.model.sources import SUBJECTS, leg_segment
+from pmexo_fmu.monolithic import run_monolithic
+from pmexo_fmu.scenarios import build
+from pmexo_fmu.metrics import run_metrics
+
+PUSH = {"subject": "S4", "p0_kpa": 360, "obstruct_torque_nm": 30.0}
+
+
+def _run(**overrides):
+    setup = build("compliance", {**PUSH, **overrides})
+    r = run_monolithic(setup)
+    return setup, r, safety_metrics(r.columns, r.data, setup.metrics_start, setup.plant.valve.A_max)
+
+
+@pytest.fixture(scope="module")
+def relaxed():
+    setup, r, _ = _run(human="relaxed")
+    return run_metrics(setup, r)["window_end_overshoot_deg"]
+
+
+def test_table_i_gain_springs_past_the_reference_after_the_release(relaxed):
+    _, _, m = _run(human="obstruct", robust_gain="table")
+    assert m["releases"] == 2
+    assert m["release_overshoot_deg"] - relaxed > 15.0
+    assert m["release_excess_speed_deg_s"] > m["reference_peak_speed_deg_s"]
+    assert any("past its reference" in w for w in m["safety_warnings"])
+
+
+def test_the_default_gain_keeps_the_release_within_the_bar(relaxed):
+    setup, r, m = _run(human="obstruct")
+    assert setup.controller.robust_gain == "eq49"
+    assert m["release_overshoot_deg"] - relaxed <= SAFE_OVERSHOOT_DEG
+    assert m["release_excess_speed_deg_s"] <= m["reference_peak_speed_deg_s"]
+    assert m["valve_reversals_per_s"] <= 10.0
+    assert m["safety_warnings"] == []
+    # the push is still felt: the knee lags in the window (the compliance the paper reports)
+    assert run_metrics(setup, r)["window_max_lag_deg"] > 3.0
+
+
+def test_the_gain_factor_is_the_inverse_zeta_at_the_centre_of_the_range():
+    """eq 43-44: the estimate at the geometric centre of the plants the gain serves; zeta1 = J/J_plant."""
+    c = ControllerParams()
+    assert c.gain_factor == pytest.approx(math.sqrt(MECHANISM_J * (MECHANISM_J + HEAVIEST_LEG_J)) / MECHANISM_J)
+    assert c.gain_factor > 2.0  # a heavier plant needs more gain, never less
+    assert ControllerParams(robust_gain="table").gain_factor == 1.0
+    # the heaviest subject's leg, as the tables give it
+    assert HEAVIEST_LEG_J == leg_segment(SUBJECTS["S1"]).inertia
+
+
+def test_a_controller_modelling_the_leg_has_the_subjects_inertia_and_weight():
+    setup = build("compliance", {**PUSH, "controller_leg": "subject"})
+    leg = leg_segment(SUBJECTS["S4"])
+    assert setup.controller.model.load.J == pytest.approx(MECHANISM_J + leg.inertia)
+    assert setup.controller.model.load.J == setup.plant.load.J
+    assert setup.controller.model.load.G == setup.plant.load.G
+    assert setup.controller.J_plant_min < setup.controller.model.load.J < setup.controller.J_plant_max
+    _, _, m = _run(human="obstruct", controller_leg="subject", robust_gain="table")
+    assert m["release_overshoot_deg"] < SAFE_OVERSHOOT_DEG
+
+
+@pytest.mark.parametrize("overrides, names", [
+    ({"robust_gain": "eq50"}, "robust_gain"),
+    ({"controller_leg": "subject", "subject": "none"}, "controller_leg"),
+    ({"controller_leg": "leg"}, "controller_leg"),
+])
+def test_bad_readings_are_refused_by_name(overrides, names):
+    with pytest.raises(ScenarioError, match=names):
+        build("compliance", overrides)
+    with pytest.raises(PmexoError, match=names):
+        pm.run("compliance", engine="monolithic", set=overrides, stop_time=1.0)
+
+
+@pytest.mark.parametrize("kw, name", [({"J_plant_min": -0.1}, "J_plant_min"), ({"J_plant_max": math.nan}, "J_plant_max"),
+                                      ({"J_plant_min": 0.5, "J_plant_max": 0.3}, "J_plant_max"),
+                                      ({"k1": -1.0}, "k1"), ({"robust_gain": "EQ49"}, "robust_gain")])
+def test_bad_gain_parameters_are_refused_by_name(kw, name):
+    with pytest.raises(ParameterError, match=name):
+        ControllerParams(**kw)
+
+
+def _synthetic(before_deg: float, after_deg: float):
+    """Two seconds at 100 Hz: a push from 0.5 to 1.0 s released at 1.0 s; the error bumps by
+    ``before_deg`` inside the push and by ``after_deg`` 0.3 s after the release."""
+    t = np.arange(0.0, 2.5, 0.01)
+    tau = np.where((t >= 0.5) & (t < 1.0), -30.0, 0.0)
+    e = np.zeros_like(t)
+    e[np.argmin(abs(t - 0.8))] = math.radians(before_deg)
+    e[np.argmin(abs(t - 1.3))] = math.radians(after_deg)
+    ref = 0.5 + 0.0 * t
+    cols = ("time", "knee.theta", "knee.dtheta", "reference.theta_ref", "reference.dtheta_ref", "human.tau_h",
+            "controller.A_F", "controller.A_E")
+    a = 2.84e-5 * np.where(np.arange(t.size) % 2 == 0, 0.5, -0.5)  # a reversal every row on the flexor valve
+    data = np.column_stack([t, ref + e, 0.0 * t, ref, 0.0 * t + 1.0, tau, a, 0.01 * 2.84e-5 * np.sign(a)])
+    return cols, data
+
+
+def test_the_overshoot_is_measured_after_the_release_not_before():
+    m = safety_metrics(*_synthetic(3.0, 8.0))
+    assert m["releases"] == 1
+    assert m["release_overshoot_deg"] == pytest.approx(8.0)
+    m = safety_metrics(*_synthetic(9.0, 2.0))
+    assert m["release_overshoot_deg"] == pytest.approx(2.0)
+
+
+def test_valve_reversals_count_only_swings_across_the_band():
+    m = safety_metrics(*_synthetic(0.0, 0.0))
+    assert m["flexor_valve_reversals_per_s"] == pytest.approx((250 - 1) / 2.49)
+    assert m["extensor_valve_reversals_per_s"] == 0.0  # inside eq 51's +-2 % band: the valve's null
+    assert any("flexor valve reversed" in w for w in m["safety_warnings"])
+
+
+def test_a_run_with_no_push_reports_no_release():
+    m = safety_metrics(*_synthetic(0.0, 0.0)[:1], _synthetic(0.0, 0.0)[1] * np.array([1, 1, 1, 1, 1, 0, 1, 1]))
+    assert m["releases"] == 0 and m["release_overshoot_deg"] is None
