@@ -187,8 +187,12 @@ Sampled every `period` (100 Hz) with zero-order hold (eq 31-51; derivation in
   acceleration (`acceleration_measured` = false); σ₂ = (P_F + P_E)/2 − P0_ref
 - `surface_integral` = true (off by default, D23): σ₁ = ë + 3λė + 3λ²e + λ³z with z the integral
   of e (forward Euler at `period`, clamped at ±`integral_limit` if that is > 0; output `e_integral`)
-- mass flows ṁ = Q⁻¹(−H − S − [k₁ sat(σ₁/φ₁), k₂ sat(σ₂/φ₂)]), the flow directions resolved
+- mass flows ṁ = Q⁻¹(−H − S − [f·k₁ sat(σ₁/φ₁), k₂ sat(σ₂/φ₂)]), the flow directions resolved
   explicitly; areas A = ṁ/Λ saturated at ±A_max; voltages by eq 51, clipped to 0-10 V.
+- f = √(`J_plant_min`·`J_plant_max`)/`J` with `robust_gain_eq49` = true (the default, D27): k₁ sized
+  by eq 43-49 for every plant from the mechanism alone to the heaviest strapped leg (1/ζ₁ at the
+  range's geometric centre, 2.10 with the defaults); f = 1 with false (TABLE I's k₁/φ₁ as printed).
+  A range with `J_plant_min` ≤ 0 or `J_plant_max` < `J_plant_min` is refused.
 - a command the valves cannot give (beyond ±A_max through the flow function at the present
   pressures) is brought into their reach by `saturation` (D25): `pressure` (the default) meets
   σ₂'s equation first, so the average pressure stays on its set point, then σ₁'s as closely as

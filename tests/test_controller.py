@@ -134,7 +134,7 @@ def test_sliding_condition_on_the_nominal_model(phi1, k1, p0_offset, reading):
     assert s0[1] == pytest.approx(u.sigma2, rel=1e-12)
     ds1 = (sp[0] - sm[0]) / (2 * d)
     ds2 = (sp[1] - sm[1]) / (2 * d)
-    assert ds1 == pytest.approx(-k1 * sat(u.sigma1 / phi1), rel=1e-4, abs=1e-3)
+    assert ds1 == pytest.approx(-cp.gain_factor * k1 * sat(u.sigma1 / phi1), rel=1e-4, abs=1e-3)
     assert ds2 == pytest.approx(-cp.k2 * sat(u.sigma2 / cp.phi2), rel=1e-4, abs=1e-2)
     assert u.sigma1 * ds1 < 0
     if p0_offset:
@@ -269,11 +269,11 @@ def test_integral_surface_sliding_condition_on_the_nominal_model(phi1, k1, z0, r
     zm = z0 - d * (e0 + em) / 2
     ds1 = (_sigma1_integral(xp, t0 + d, zp, modes, ref_fn, cp)
            - _sigma1_integral(xm, t0 - d, zm, modes, ref_fn, cp)) / (2 * d)
-    assert ds1 == pytest.approx(-k1 * sat(u.sigma1 / phi1), rel=1e-4, abs=1e-3)
+    assert ds1 == pytest.approx(-cp.gain_factor * k1 * sat(u.sigma1 / phi1), rel=1e-4, abs=1e-3)
     assert u.sigma1 * ds1 < 0
     if phi1 == 1.0:
         assert abs(u.sigma1) > phi1  # outside the boundary layer: the sliding condition proper
-        assert ds1 == pytest.approx(-k1 * math.copysign(1.0, u.sigma1), rel=1e-4)
+        assert ds1 == pytest.approx(-cp.gain_factor * k1 * math.copysign(1.0, u.sigma1), rel=1e-4)
 
 
 def test_integral_surface_sigma1_by_hand_and_standard_surface_unchanged():
