@@ -27,7 +27,7 @@ def test_the_two_model_descriptions_agree_port_by_port(fmu_dir):
     (py, _), (c, files) = description(fmu_dir, PY), description(fmu_dir, C)
     py_vars, c_vars = list(py.find("ModelVariables")), list(c.find("ModelVariables"))
     assert [v.get("name") for v in c_vars] == [v.get("name") for v in py_vars]
-    assert len(c_vars) == len(fmu_class(PY).PORTS) == 65
+    assert len(c_vars) == len(fmu_class(PY).PORTS) == 68
     for a, b in zip(py_vars, c_vars):  # name, value reference, causality, variability, initial, type, unit, range, start
         assert _element(b) == _element(a), a.get("name")
     for section in ("UnitDefinitions", "LogCategories", "DefaultExperiment", "ModelStructure"):

@@ -66,7 +66,7 @@ def test_model_acceleration_yields_under_the_unmodelled_leg():
 
 
 def test_pressure_steps_rise_at_k2_without_overshoot():
-    s = build("gait", {"subject": "none", "k_switch": "continuous"})
+    s = build("gait", {"k_switch": "continuous"})  # Fig 3's subject strapped in, as the paper runs it
     r = run_monolithic(s)
     m = _metrics(s, r)
     seg = {round(x["p0_kpa"]): x for x in m["segments"]}
@@ -82,7 +82,7 @@ def test_pressure_steps_rise_at_k2_without_overshoot():
 
 
 def test_rk4_agrees_with_a_tight_solve_ivp():
-    s = build("gait", {"subject": "none", "k_switch": "continuous"}, stop_time=5.0)
+    s = build("gait", {"k_switch": "continuous"}, stop_time=5.0)  # Fig 3's subject, the default gain (D27)
     ref = run_monolithic(s, integrator="solve_ivp", rtol=1e-10)
     d1 = np.degrees(np.max(np.abs(run_monolithic(s, step=1e-3)["knee.theta"] - ref["knee.theta"])))
     d2 = np.degrees(np.max(np.abs(run_monolithic(s, step=2e-3)["knee.theta"] - ref["knee.theta"])))

@@ -43,8 +43,11 @@ def test_gauss_seidel_agrees_with_the_monolithic_engine(fmu_dir):
 
 
 def test_cosim_converges_to_the_monolithic_engine_at_first_order(fmu_dir):
-    """Before any discrete switch of the model, halving the steps halves the difference."""
-    setup = build("gait", {"k_switch": "continuous"}, stop_time=2.0)
+    """Before any discrete switch of the model, halving the steps halves the difference. With
+    TABLE I's robust gain: the eq 43-49 gain doubles the loop's response to the one discrete
+    difference of the two engines at the start (the sensed acceleration at t = 0, docs/cosimulation.md),
+    which then outweighs the step's error at every step."""
+    setup = build("gait", {"k_switch": "continuous", "robust_gain": "table"}, stop_time=2.0)
     ref = run_monolithic(setup, integrator="solve_ivp", rtol=1e-10)
     errs = []
     for h in (1e-3, 5e-4):
@@ -285,7 +288,8 @@ def test_ctrl_c_frees_every_instance_and_keeps_the_rows(fmu_dir, tmp_path, monke
 def test_the_convergence_study(fmu_dir, tmp_path):
     from pmexo_fmu.converge import run_study
 
-    rep = run_study("gait", str(tmp_path), {"k_switch": "continuous"}, stop_time=1.0, steps=(5e-4, 1e-3),
+    rep = run_study("gait", str(tmp_path), {"k_switch": "continuous", "robust_gain": "table"}, stop_time=1.0,
+                    steps=(5e-4, 1e-3),
                     tolerance=0.1, fmu_dir=str(fmu_dir))
     sweeps = rep["sweeps"]
     assert set(sweeps) == {"pneumatics", "mechanics", "together"}

@@ -74,12 +74,14 @@ def test_the_bounds_themselves():
 def test_a_push_that_compresses_a_closed_flexor_above_the_supply_runs(tmp_path):
     """An 80 N m push into extension squeezes the flexors, their valve shut, to 933 kPa on the 606 kPa
     supply (within 3.5 s): a state the physics allows (D26), which the bound must not refuse (a fixed margin
-    of 0.25 of the supply's absolute pressure, 783 kPa, did)."""
+    of 0.25 of the supply's absolute pressure, 783 kPa, did). With TABLE I's robust gain: the eq 43-49 gain
+    (D27) fills the flexors harder against the push, beyond the models' 1 MPa range, and the run stops there."""
     import csv
 
     out = tmp_path / "out"
     r = pmexo("run", "compliance", "--engine", "monolithic", "--set", "human=obstruct", "--set",
               "obstruct_torque_nm=80", "--set", "p0_kpa=360", "--set", "saturation=clip", "--set", "settle_cycles=0",
+              "--set", "robust_gain=table",
               "--stop-time", "3.5", "--out", str(out), "--no-figure", "-q", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     with open(out / "results.csv") as f:

@@ -66,15 +66,22 @@ def _fake(name, **metrics):
     return Outcome(name, "compliance", {}, "ok", metrics)
 
 
-def _fig4(rms, dev, relaxed_window=1.0):
+def _fig4(rms, dev, relaxed_window=1.0, overshoot=lambda p, T: 0.5, speed=lambda p, T: 10.0, reversals=2.0):
     """Outcomes of the default reading's Fig 4 and compliance-map runs: mean RMS by kPa,
-    and the extra window RMS error ``dev(p, T)`` of each obstruction torque."""
+    the extra window RMS error ``dev(p, T)`` of each obstruction torque, and the safety metrics:
+    ``overshoot(p, T)`` past the reference after the release beyond the relaxed run's (1 deg),
+    ``speed(p, T)`` the excess speed there (the reference's peak: 72 deg/s), valve ``reversals``."""
     out = []
     for s in FIG4_SUBJECTS:
         for p in PRESSURES:
             for T in MAP_TORQUES:
                 w = relaxed_window + (dev(p, T) if T else 0.0)
-                out.append(_fake(obstruct_name("", s, p, T), rms_error_deg=rms[p], window_rms_error_deg=w))
+                safety = {"window_end_overshoot_deg": 1.0 + (overshoot(p, T) if T else 0.0),
+                          "valve_reversals_per_s": reversals}
+                if T:
+                    safety.update(release_excess_speed_deg_s=speed(p, T), reference_peak_speed_deg_s=72.0)
+                out.append(_fake(obstruct_name("", s, p, T), rms_error_deg=rms[p], window_rms_error_deg=w,
+                                 **safety))
     return out
 
 
@@ -90,7 +97,7 @@ def test_trend_verdicts_are_computed_from_the_metrics():
     grows = lambda p, T: 0.1 * T * (1.0 + (360 - p) / 90)  # more deviation at lower pressure, any torque
     fig5 = [_fake(f"fig5-{f:g}", rms_error_deg=1 + f, phase_lag_pct=2 * f) for f in FREQUENCIES]
     t = trends(_fig4(up, grows) + fig5 + [_fig3(0.1, (1.8, 1.4, 1.2))])
-    assert [x["verdict"] for x in t] == ["reproduced"] * 5
+    assert [x["verdict"] for x in t] == ["reproduced"] * 6
     assert t[1]["numbers"]["ordering_holds_at_nm"] == list(MAP_TORQUES[1:])
 
     # the ordering only beyond 30 N m: "in part", with the range said
@@ -103,12 +110,27 @@ def test_trend_verdicts_are_computed_from_the_metrics():
     same = lambda p, T: 0.1 * T
     fig5[-1] = _fake("fig5-0.7", rms_error_deg=0.1, phase_lag_pct=0.1)
     t = trends(_fig4(flat, same) + fig5 + [_fig3(9.0, (1.0, 1.4, 1.2))])
-    assert [x["verdict"] for x in t] == ["not reproduced"] * 5
+    assert [x["verdict"] for x in t][:5] == ["not reproduced"] * 5
     assert t[0]["numbers"]["mean_rms_error_deg_by_kpa"] == {180: 1.0, 270: 2.0, 360: 3.0}
     # error grows with frequency, lag does not: in part
     fig5 = [_fake(f"fig5-{f:g}", rms_error_deg=1 + f, phase_lag_pct=1.0 - f) for f in FREQUENCIES]
     assert trends(fig5)[2]["verdict"] == "in part"
-    assert [x["verdict"] for x in trends([])] == ["not enough runs"] * 5
+    assert [x["verdict"] for x in trends([])] == ["not enough runs"] * 6
+
+
+@pytest.mark.parametrize("fault", ["overshoot", "speed", "reversals"])
+def test_the_sudden_movement_trend_fails_on_each_of_its_bars(fault):
+    up = {180: 3.0, 270: 2.0, 360: 1.0}
+    grows = lambda p, T: 0.1 * T * (1.0 + (360 - p) / 90)
+    kw = {"overshoot": dict(overshoot=lambda p, T: 20.0 if (p, T) == (360, 30.0) else 0.5),
+          "speed": dict(speed=lambda p, T: 150.0 if (p, T) == (270, 50.0) else 10.0),
+          "reversals": dict(reversals=12.0)}[fault]
+    t = trends(_fig4(up, grows, **kw))[5]
+    assert t["claim"].startswith("no sudden movement")
+    assert t["verdict"] == "not reproduced", t["summary"]
+    ok = trends(_fig4(up, grows))[5]
+    assert ok["verdict"] == "reproduced"
+    assert ok["numbers"]["release_overshoot_beyond_relaxed_deg_by_kpa_nm"][360][30.0] == pytest.approx(0.5)
 
 
 def test_a_reading_is_judged_on_its_own_runs():
