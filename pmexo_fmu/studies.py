@@ -63,8 +63,14 @@ def _surface_overrides(variant: str, lam: float = 8.0) -> dict[str, Any]:
 
 
 def _run_all(jobs_list: Sequence[tuple[str, dict]], engine: str, fmu_dir: str, jobs: int | None):
-    """The traces of every (scenario, overrides) run, on the batch runner of the sweeps (a run
-    that fails, or a worker that dies, is reported by name and the study stops)."""
+    """The traces of every (scenario, overrides) run (:func:`_run_all_measured`)."""
+    return _run_all_measured(jobs_list, engine, fmu_dir, jobs)[0]
+
+
+def _run_all_measured(jobs_list: Sequence[tuple[str, dict]], engine: str, fmu_dir: str, jobs: int | None):
+    """The traces and the metrics (tracking and safety, D27) of every (scenario, overrides) run, on
+    the batch runner of the sweeps (a run that fails, or a worker that dies, is reported by name and
+    the study stops)."""
     if engine not in ENGINES:
         raise PmexoError(f"unknown engine {engine!r}; choose one of {ENGINES}")
     tasks = [Task(f"{i}:{s}:{json.dumps(o, sort_keys=True)}", s, o, None, engine, series=True)
@@ -78,7 +84,7 @@ def _run_all(jobs_list: Sequence[tuple[str, dict]], engine: str, fmu_dir: str, j
     for o in outcomes:
         columns, data = o.series
         traces.append({c: data[:, i] for i, c in enumerate(columns) if c in TRACE or c in optional_columns()})
-    return traces
+    return traces, [o.metrics for o in outcomes]
 
 
 # -- integral surface ---------------------------------------------------------------------
@@ -340,14 +346,14 @@ def _assist_into(out_dir, engine, fmu_dir, jobs, tolerances, overrides, figure) 
     variants = [("fixed", {**base, "assessment": "off"})]
     variants += [(f"module (tolerance {tol:g} deg)", {**base, "assessment": "on", "aan_tolerance_deg": tol})
                  for tol in tolerances]
-    traces = _run_all([("assist", o) for _, o in variants], engine, fmu_dir, jobs)
+    traces, measured = _run_all_measured([("assist", o) for _, o in variants], engine, fmu_dir, jobs)
     setup = build("assist", base)
     f = setup.human.frequency
     v = setup.values
     phases = {"passive": (0, int(v["active_start_cycles"])),
               "active": (int(math.ceil(v["active_end_cycles"])), int(round(v["cycles"])))}
     rows, cycles = [], {}
-    for (label, o), tr in zip(variants, traces):
+    for (label, o), tr, mt in zip(variants, traces, measured):
         pc = per_cycle(tr, f)
         cycles[label] = pc
         row = {"run": label}
@@ -360,6 +366,8 @@ def _assist_into(out_dir, engine, fmu_dir, jobs, tolerances, overrides, figure) 
         sp = np.asarray(tr[p0_column(tr)])
         row["set_point_range_kpa"] = [float(sp.min() / 1e3), float(sp.max() / 1e3)]
         row["max_set_point_slope_kpa_s"] = float(np.max(np.abs(np.diff(sp))) / (tr["time"][1] - tr["time"][0]) / 1e3)
+        for k in ("valve_reversals_per_s", "time_above_speed_limit_s", "release_overshoot_deg", "safety_warnings"):
+            row[k] = mt.get(k)  # what the run did to the subject's knee (D27)
         rows.append(row)
     report = {"engine": engine, "parameters": v, "phases_cycles": phases, "runs": rows, "cycles": cycles}
     files = assist_figure(variants, traces, cycles, setup, out_dir) if figure else []
@@ -411,7 +419,9 @@ def assist_markdown(report: dict) -> str:
             ("active_rms_error_deg", "active: RMS error deg", ".2f"),
             ("whole_mean_pressure_kpa", "whole run: mean P kPa", ".0f"),
             ("whole_rms_error_deg", "whole run: RMS error deg", ".2f"),
-            ("max_set_point_slope_kpa_s", "max set-point slope kPa/s", ".1f")]
+            ("max_set_point_slope_kpa_s", "max set-point slope kPa/s", ".1f"),
+            ("valve_reversals_per_s", "valve reversals /s", ".1f"),
+            ("time_above_speed_limit_s", "s above the reference's peak speed", ".2f")]
     lines = [
         "# Gait assessment against the fixed set point",
         "",
@@ -425,6 +435,10 @@ def assist_markdown(report: dict) -> str:
         f"{v['aan_rate_kpa_s']:g} kPa/s; its tolerance at its default and one either side.",
         "",
     ] + _table(report["runs"], keys)
+    unsafe = [f"{r['run']}: {w}" for r in report["runs"] for w in (r.get("safety_warnings") or [])]
+    lines += ["", "Safety (D27): " + ("; ".join(unsafe) if unsafe else "no run goes beyond a safety bar (5 deg past "
+                                       "the reference after a release, its peak speed there, 10 valve reversals a "
+                                       "second).")]
     for f in report.get("figures", []):
         if f.endswith(".png"):
             lines += ["", f"![gait assessment]({os.path.basename(f)})"]

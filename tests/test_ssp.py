@@ -287,6 +287,10 @@ def _edited(src, dest, old: bytes, new: bytes):
     # the subject's inertia (S3's) made negative: below the KneeLoad's declared min
     (b'<ssv:Real value="0.7942425393292667" />', b'<ssv:Real value="-0.79" />',
      r"component 'knee': 'J' = -0\.79 is below its min 0\.0"),
+
+    # the heaviest leg the controller's robust gain serves (D27) made negative
+    (b'<ssv:Real value="0.8825244036637248" />', b'<ssv:Real value="-0.5" />',
+     r"component 'controller': 'J_plant_max' = -0\.5 is below its min 0\.0"),
 ])
 def test_a_parameter_is_checked_against_its_fmu_variables_type_and_range_before_the_run(
         gait, tmp_path, old, new, match):
