@@ -1,6 +1,8 @@
 """The master's algorithms against mock slaves (no FMU), as libcosim tests its own:
 what each component sees, at which instant, and in which order the calls come."""
 
+import math
+
 import pytest
 from helpers import MockModel, mock_backend
 
@@ -142,3 +144,57 @@ def test_a_manipulator_must_name_an_input():
 
     with pytest.raises(Exception, match="bad manipulator: c.y is not an input of the system"):
         run("gauss-seidel", manipulators=[Bad()])
+
+
+class Strict(MockModel):
+    """A clock that refuses a jump in time (each step must start where its last one ended, as an
+    FMU's does) and records the instants it steps from."""
+
+    variables = {"y": ("output", "Real", 0.0, [])}
+
+    def __init__(self):
+        super().__init__()
+        self.starts = []
+
+    def step(self, t, h):
+        if abs(t - self.time) > 1e-9:
+            raise AssertionError(f"a jump in time: stepped from {t} after ending at {self.time}")
+        self.starts.append(round(t, 12))
+        super().step(t, h)
+        self.v["y"] = t + h
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("steps", [(1, 2, 3), (2, 3), (1, 5, 7), (3, 4)])
+def test_components_at_rates_that_do_not_nest_each_step_at_their_own_multiples(algorithm, steps):
+    """Steps of 2 and 3 base steps (and primes): the master's plan repeats every lcm of them, and
+    each component steps exactly at the multiples of its own step, never jumping in time."""
+    calls = []
+    instantiate, describe = mock_backend({"strict": Strict}, calls)
+    base = 0.001
+    comps = [Component(f"c{n}", "strict", n * base) for n in steps]
+    stop = 2 * math.lcm(*steps) * base  # two periods of the plan
+    system = System("rates", comps, [], Experiment(0.0, round(stop, 12), base))
+    ex = Execution(system, algorithm, instantiate=instantiate, describe=describe)
+    ex.run()
+    for n in steps:
+        starts = [d[0] for f, c, d in calls if f == "step" and c == f"c{n}"]
+        want = [round(k * n * base, 12) for k in range(2 * math.lcm(*steps) // n)]
+        assert starts == want, (n, starts)
+
+
+@pytest.mark.parametrize("factor, offset", [(3.0, 0.0), (1.0, 0.5), (-2.0, 0.25)])
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_a_connection_applies_its_factor_and_offset(algorithm, factor, offset):
+    calls = []
+    instantiate, describe = mock_backend(MODELS, calls)
+    system = System("fo", [Component("c", "clock", 0.01), Component("g", "gain", 0.01)],
+                    [Connection("c.y", "g.u", factor, offset)], Experiment(0.0, 0.05, 0.01))
+    rec = Rec()
+    ex = Execution(system, algorithm, observers=[rec], instantiate=instantiate, describe=describe)
+    ex.run()
+    cy, gy = ex.index["c.y"], ex.index["g.y"]
+    lag = 0 if algorithm == "gauss-seidel" else 1  # Jacobi: one step of the source late (above)
+    rows = [v for _, v in rec.rows]
+    for k in range(lag + 1, len(rows)):
+        assert rows[k][gy] == pytest.approx(2.0 * (factor * rows[k - lag][cy] + offset)), k
