@@ -258,3 +258,32 @@ def test_a_reset_c_instance_starts_again_from_its_start_values(fmu_dir):
             inst.slave.reset()  # the flow directions, the integral of e and the parameters as instantiated
             assert not inst.get(["surface_integral"])["surface_integral"]
     assert runs[0] == runs[1] and np.ptp(runs[0]) > 0
+
+
+def _random_inputs(n=400, seed=7):
+    """Controller inputs no run records: random states across the pressures' range, tracking errors
+    up to ~20 deg, set points from 100 to 500 kPa, so that the allocation (D25) meets every bound of
+    both valves' flow boxes, filling and exhausting."""
+    rng = np.random.default_rng(seed)
+    u = np.zeros(n, dtype=[("time", float)] + [(k, float) for k in INPUTS])
+    u["time"] = 0.01 * np.arange(n)
+    u["theta"] = rng.uniform(0.05, 1.1, n)
+    u["dtheta"] = rng.uniform(-3.0, 3.0, n)
+    u["P_F"], u["P_E"] = rng.uniform(5e3, 590e3, n), rng.uniform(5e3, 590e3, n)
+    u["theta_ref"] = u["theta"] + rng.normal(0.0, 0.3, n)
+    u["dtheta_ref"], u["ddtheta_ref"], u["dddtheta_ref"] = (rng.normal(0.0, s, n) for s in (2.0, 20.0, 200.0))
+    u["P0_ref"], u["dP0_ref"] = rng.uniform(100e3, 500e3, n), rng.normal(0.0, 2e4, n)
+    u["ddtheta"] = rng.normal(0.0, 100.0, n)
+    return u
+
+
+@pytest.mark.parametrize("saturation", ["pressure", "scale"])
+def test_the_c_allocation_equals_the_pythons_at_every_bound_of_the_valves(fmu_dir, saturation):
+    u = _random_inputs()
+    start = {"saturation": saturation}
+    py, c = (drive(fmu_dir, m, u, 4.0, start) for m in (PY, C))
+    assert_equal_at_every_sample(c, py, rtol=1e-12)
+    for name in ("A_F", "A_E"):  # each valve full open both ways, and held inside its box elsewhere
+        a = np.asarray(c[name])
+        assert np.any(np.isclose(a, 2.84e-5, rtol=1e-12)) and np.any(np.isclose(a, -2.84e-5, rtol=1e-12)), name
+        assert np.count_nonzero(np.abs(a) < 0.99 * 2.84e-5) > 20, name
