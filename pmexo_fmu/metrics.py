@@ -91,7 +91,8 @@ def step_response(t: np.ndarray, y: np.ndarray, y0: float, y1: float) -> dict[st
 def window_mask(t: np.ndarray, setup: ScenarioSetup) -> np.ndarray:
     """Samples inside the human-torque window of each cycle (whether or not the human pushes)."""
     phase = (t * setup.human.frequency) % 1.0
-    return (phase >= setup.human.start) & (phase <= setup.human.end)
+    # within rounding of its ends: 3.6 s x 0.2 Hz is 0.7200000000000001, the window's last sample
+    return (phase >= setup.human.start - 1e-9) & (phase <= setup.human.end + 1e-9)
 
 
 def phase_lag(t: np.ndarray, y: np.ndarray, ref: np.ndarray, period: float, max_fraction: float = 0.2) -> float:

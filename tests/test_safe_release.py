@@ -125,3 +125,30 @@ def test_valve_reversals_count_only_swings_across_the_band():
 def test_a_run_with_no_push_reports_no_release():
     m = safety_metrics(*_synthetic(0.0, 0.0)[:1], _synthetic(0.0, 0.0)[1] * np.array([1, 1, 1, 1, 1, 0, 1, 1]))
     assert m["releases"] == 0 and m["release_overshoot_deg"] is None
+
+
+def test_the_window_metrics_read_exactly_the_window_s_samples():
+    """A trace whose error is +2 deg on the obstruction window's samples (60-72 % of each cycle) and
+    -1 deg elsewhere: the window's metrics see only the +2, wherever the window starts, and the
+    release's baseline starts where the torque starts to fall."""
+    from types import SimpleNamespace
+
+    from pmexo_fmu.metrics import window_mask
+
+    setup = build("compliance", {"human": "obstruct"})
+    t = np.round(np.arange(0.0, setup.stop_time + 1e-9, setup.controller.period), 12)
+    inside = window_mask(t, setup)
+    phase = np.round((t * setup.human.frequency) % 1.0, 9)
+    assert np.array_equal(inside, (phase >= 0.60) & (phase <= 0.72))
+    assert inside.sum() == 3 * 61  # 0.6 s of each 5 s cycle at 100 Hz, both ends included
+    err = np.where(inside, math.radians(2.0), math.radians(-1.0))
+    ref = 0.3 + 0.0 * t
+    result = {"time": t, "knee.theta": ref + err, "reference.theta_ref": ref,
+              "muscle_pressure.P_F": 360e3 + 0.0 * t, "muscle_pressure.P_E": 360e3 + 0.0 * t,
+              "reference.P0_ref": 360e3 + 0.0 * t}
+    m = run_metrics(setup, SimpleNamespace(__getitem__=None) if False else result)
+    assert m["window_mean_error_deg"] == pytest.approx(2.0)
+    assert m["window_rms_error_deg"] == pytest.approx(2.0)
+    assert m["window_max_lag_deg"] == pytest.approx(-2.0)  # never behind: the error is +2 throughout
+    # from the start of the torque's fall (0.72 - 0.02 of the cycle), inside the window: +2
+    assert m["window_end_overshoot_deg"] == pytest.approx(2.0)
