@@ -21,6 +21,8 @@ class RunResult:
     data: np.ndarray
     wall_time: float
     """Wall-clock time of the simulation loop, s."""
+    warnings: tuple[str, ...] = ()
+    """What the master and the FMUs warned of during the run (:func:`run_system` returns the same)."""
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.data[:, self.columns.index(name)]

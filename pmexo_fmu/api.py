@@ -230,7 +230,7 @@ def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float
     setup, summary, simulate = prepare_scenario(scenario, dict(set or {}), stop_time, engine, integrator, step,
                                                 steps, algorithm, fmu_dir)
     result = simulate()
-    summary.update(summarise(setup, result.columns, result.data, result.wall_time))
+    summary.update(summarise(setup, result.columns, result.data, result.wall_time, result.warnings))
     return _result(result.columns, result.data, summary)
 
 

@@ -10,7 +10,7 @@ exported SSP reproduces the scenario in another master.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 from orchestration.master import MAX_TICKS, TimeEvent
@@ -94,6 +94,6 @@ def run_cosim(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSizes = St
     if build:
         ensure_fmus(fmu_dir)
     system = scenario_system(setup, fmu_dir, steps)
-    result, _ = run_system(system, algorithm, list(columns_for(setup)[1:]), setup.controller.period, on_row, progress, events,
-                           max_ticks)
-    return result
+    result, warnings = run_system(system, algorithm, list(columns_for(setup)[1:]), setup.controller.period, on_row,
+                                  progress, events, max_ticks)
+    return replace(result, warnings=tuple(warnings))  # kept: the run's summary says them

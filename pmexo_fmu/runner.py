@@ -121,7 +121,7 @@ def run_scenario(
                                                 algorithm, fmu_dir, max_ticks, log=progress)
     with RunFolder(out_dir, summary, overwrite) as folder:
         result = _recorded(folder, columns_for(setup), Progress(setup.stop_time, progress, name), simulate)
-        summary.update(summarise(setup, result.columns, result.data, result.wall_time))
+        summary.update(summarise(setup, result.columns, result.data, result.wall_time, result.warnings))
         return _finish(folder, summary, result, figure, f"{name} ({engine})")
 
 
@@ -267,12 +267,14 @@ def _finish(folder: RunFolder, summary: dict, result, figure: bool, label: str, 
     return summary
 
 
-def summarise(setup: ScenarioSetup, columns, data, wall_time: float) -> dict[str, Any]:
-    """The summary fields that come from a finished run."""
+def summarise(setup: ScenarioSetup, columns, data, wall_time: float, warnings=()) -> dict[str, Any]:
+    """The summary fields that come from a finished run; ``warnings``: what the master and the
+    FMUs warned of (an FMU's saturation or sampling warning, an input nothing drives)."""
     metrics = tracking_metrics(columns, data, setup.metrics_start, setup.schedule.levels)
     metrics.update(safety_metrics(columns, data, setup.metrics_start, setup.plant.valve.A_max))
     return {
         "status": "ok",
+        **({"warnings": list(warnings)} if warnings else {}),
         "wall_time_s": wall_time,
         "real_time_factor": setup.stop_time / wall_time if wall_time > 0 else float("inf"),
         "rows": int(data.shape[0]),

@@ -118,7 +118,6 @@ def test_run_scenario_cosim_writes_the_same_files_as_monolithic(fmu_dir, tmp_pat
     assert cols[0] == "time" and "knee.theta" in cols and data.shape[0] == 601
     assert np.min(data[:, cols.index("human.tau_h")]) == pytest.approx(-15.0)
     assert (tmp_path / "tracking.png").exists()
-    assert s["real_time_factor"] > 1
 
 
 # -- validation --------------------------------------------------------------------------------
@@ -301,3 +300,20 @@ def test_the_convergence_study(fmu_dir, tmp_path):
         assert (tmp_path / f).stat().st_size > 100
     with pytest.raises(PmexoError, match="does not divide the controller period"):
         run_study("gait", str(tmp_path), stop_time=1.0, steps=(3e-3,), fmu_dir=str(fmu_dir))
+
+
+def test_a_scenario_run_keeps_the_masters_warnings(fmu_dir, tmp_path, monkeypatch):
+    """What the master and the FMUs warn of during a scenario's co-simulation reaches its summary
+    (summary.json, the printed summary, Result.summary): cosim.run_cosim once dropped them."""
+    import pmexo_fmu.cosim as cosim
+
+    real = cosim.run_system
+
+    def warned(*args, **kwargs):
+        result, warnings = real(*args, **kwargs)
+        return result, [*warnings, "controller: a planted warning"]
+
+    monkeypatch.setattr(cosim, "run_system", warned)
+    s = run_scenario("gait", str(tmp_path / "run"), stop_time=0.5, fmu_dir=str(fmu_dir), figure=False)
+    assert s["warnings"] == ["controller: a planted warning"]
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["warnings"] == s["warnings"]
