@@ -130,7 +130,9 @@ def run_metrics(setup: ScenarioSetup, result) -> dict:
     period = 1.0 / setup.reference.frequency
     lag = phase_lag(t[m], result["knee.theta"][m], result["reference.theta_ref"][m], period) \
         if np.count_nonzero(m) >= 20 else float("nan")
-    p_excess = (0.5 * (result["muscle_pressure.P_F"] + result["muscle_pressure.P_E"]) - result["reference.P0_ref"]) / 1e3
+    # the set point the controller received: the GaitAssessment module's where it sets it (D24)
+    p0 = result[sig.p0_column(result.columns)] if hasattr(result, "columns") else result[sig.P0_REF]
+    p_excess = (0.5 * (result["muscle_pressure.P_F"] + result["muscle_pressure.P_E"]) - p0) / 1e3
     # after the end of each cycle's window, whether or not the subject pushed: the relaxed run's
     # value is the baseline of an obstructed run's release overshoot (D27)
     fall = setup.human.ramp * period  # a release starts where the torque starts to fall

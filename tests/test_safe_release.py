@@ -152,3 +152,22 @@ def test_the_window_metrics_read_exactly_the_window_s_samples():
     assert m["window_max_lag_deg"] == pytest.approx(-2.0)  # never behind: the error is +2 throughout
     # from the start of the torque's fall (0.72 - 0.02 of the cycle), inside the window: +2
     assert m["window_end_overshoot_deg"] == pytest.approx(2.0)
+
+
+def test_the_window_pressure_metrics_use_the_set_point_the_controller_received():
+    """With the GaitAssessment module on (D24), the controller's set point is the module's, not the
+    reference's: the average pressure is measured against that."""
+    from orchestration.run import RunResult
+    from pmexo_fmu.loop import columns_for
+
+    setup = build("assist", {"assessment": "on", "human": "obstruct"})
+    cols = columns_for(setup)
+    t = np.round(np.arange(0.0, 20.0 + 1e-9, 0.01), 12)
+    data = np.zeros((t.size, len(cols)))
+    data[:, 0] = t
+    c = {n: i for i, n in enumerate(cols)}
+    data[:, c["muscle_pressure.P_F"]] = data[:, c["muscle_pressure.P_E"]] = 250e3
+    data[:, c["reference.P0_ref"]] = 180e3  # what the schedule says
+    data[:, c["assessment.P0_ref"]] = 245e3  # what the controller received
+    m = run_metrics(setup, RunResult(cols, data, 0.0))
+    assert m["window_max_pressure_deviation_kpa"] == pytest.approx(5.0)
