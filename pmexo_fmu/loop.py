@@ -345,11 +345,8 @@ SIGNALS = signal_table([s for s in LOOP if not s.optional])
 """Recorded signal -> (unit, meaning) of the stages every scenario has."""
 ALL_SIGNALS = signal_table(LOOP)
 """Recorded signal -> (unit, meaning) of every stage, the optional ones included."""
-COLUMNS = ("time",) + tuple(SIGNALS)
 COMPONENTS = {s.instance: s.model for s in LOOP if not s.optional}
 """Instance name -> FMU model name of each component every scenario has."""
-STEP_GROUPS = {s.instance: s.step_group for s in LOOP}
-"""Instance name -> the group whose communication step it takes (:class:`pmexo_fmu.cosim.StepSizes`)."""
 
 
 def columns_for(setup) -> tuple[str, ...]:

@@ -173,10 +173,6 @@ class PressureSchedule:
                 raise ParameterError("PressureSchedule", "levels", item.strip(), "must be TIME_S:PRESSURE") from None
         return tuple(levels)
 
-    def to_text(self, pressure_unit: float = 1.0) -> str:
-        """Inverse of :meth:`parse_levels`."""
-        return self.levels_text(self.levels, pressure_unit)
-
     @staticmethod
     def levels_text(levels, pressure_unit: float = 1.0) -> str:
         """``((0.0, 200e3), (10.0, 320e3))`` -> ``"0.0:200000.0,10.0:320000.0"`` (the inverse of
