@@ -10,6 +10,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import loop as sig
+from .model.valve import ValveParams
 from .scenarios import ScenarioSetup
 
 
@@ -239,8 +240,6 @@ def safety_metrics(columns: Sequence[str], data: np.ndarray, metrics_start: floa
     - ``safety_warnings``: each bar the run goes beyond (:data:`SAFE_OVERSHOOT_DEG`, the reference's peak
       speed, :data:`SAFE_VALVE_REVERSALS_PER_S`), said in words; empty when none is.
     """
-    from .model.valve import ValveParams
-
     cols = list(columns)
     t = column(cols, data, "time")
     m = t >= metrics_start - 1e-12

@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 
 from . import loop as sig
 from .errors import PmexoError
+from .metrics import POST_RELEASE_S, SAFE_OVERSHOOT_DEG, SAFETY_METRICS, releases
 from .metrics import column as _col
 from .units import DISPLAY_UNITS
 
@@ -124,8 +125,6 @@ def column_info(columns: Sequence[str], units: dict[str, str | None] | None = No
 
 def write_columns(path: str, columns: Sequence[str], units: dict[str, str | None] | None = None) -> None:
     """Write ``columns.json``: what each column of ``results.csv`` is, in which unit."""
-    from .metrics import SAFETY_METRICS
-
     doc = {"file": "results.csv", "units": "SI; pressures gauge", "columns": column_info(columns, units),
            "safety_metrics": [{"name": k, "unit": u, "description": d} for k, (u, d) in SAFETY_METRICS.items()]}
     with open(path, "w") as f:
@@ -188,8 +187,6 @@ def run_title(label: str, summary: dict[str, Any]) -> str:
 def _mark_releases(ax, t: np.ndarray, err_deg: np.ndarray, tau: np.ndarray) -> None:
     """On the error axis, the largest excursion past the reference after each release of the
     subject's torque (D27), red beyond the safety bar."""
-    from .metrics import POST_RELEASE_S, SAFE_OVERSHOOT_DEG, releases
-
     for first, zero, d in releases(t, tau):
         m = (t >= t[first]) & (t <= t[zero] + POST_RELEASE_S)
         if not m.any():
