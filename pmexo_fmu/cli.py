@@ -134,7 +134,13 @@ def _print_summary(summary: dict, out: str) -> None:
         print(f"  knee angle error{since}: RMS {summary['rms_error_deg']:.3f} deg, max {summary['max_error_deg']:.3f} deg"
               + (f"; average pressure error RMS {summary['rms_pressure_error_kpa']:.2f} kPa"
                  if "rms_pressure_error_kpa" in summary else ""))
+    if summary.get("too_short"):
+        print("  knee angle error: none, the run recorded too little to measure (fewer than two rows)")
     for seg in summary.get("segments", []):
+        if seg.get("too_short"):
+            print(f"  {seg['start_s']:6.1f}-{seg['end_s']:6.1f} s at {seg['p0_kpa']:5.0f} kPa: too short to measure "
+                  "(less than a controller period recorded)")
+            continue
         extra = ""
         if "rise_time_s" in seg:
             extra = f", rise {seg['rise_time_s']:.2f} s, overshoot {seg['overshoot_kpa']:.2f} kPa"
@@ -590,7 +596,9 @@ def _cmd_sweep(args) -> int:
           + (f", {out}/runs/" if args.keep_series else ""))
     for x in outcomes:
         m = x.metrics
-        if x.status == "ok":
+        if x.status == "ok" and m.get("too_short"):
+            print(f"  {x.name:40s} too short to measure (fewer than two rows)")
+        elif x.status == "ok":
             print(f"  {x.name:40s} RMS {m['rms_error_deg']:.3f} deg, max {m['max_error_deg']:.3f} deg, "
                   f"pressure RMS {m['rms_pressure_error_kpa']:.2f} kPa")
         else:

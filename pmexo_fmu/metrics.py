@@ -36,7 +36,7 @@ def _maxabs(x: np.ndarray) -> float:
 
 def tracking_metrics(
     columns: Sequence[str], data: np.ndarray, metrics_start: float = 0.0,
-    levels: Sequence[tuple[float, float]] = (),
+    levels: Sequence[tuple[float, float]] = (), min_span: float = 0.0,
 ) -> dict[str, Any]:
     """Tracking metrics of a run from its recorded columns.
 
@@ -44,6 +44,11 @@ def tracking_metrics(
     ``(P_F + P_E)/2 - P0_ref`` over ``t >= metrics_start``; per set-point level
     (``levels``: (time s, gauge Pa) of the schedule) the same over the level's
     span, with the pressure step's 10-90 % rise time and overshoot.
+
+    Metrics are defined on what was recorded: a level recorded over less than ``min_span`` s (a
+    controller period) or in fewer than two rows is ``"too_short"`` and has none, and its rows are
+    left out of the whole run's (a run that ends on a set-point step does not count the step's
+    first instant as an error); a run of fewer than two measured rows has none either.
     """
     t = column(columns, data, "time")
     err_deg = np.degrees(column(columns, data, sig.THETA) - column(columns, data, sig.THETA_REF))
@@ -51,27 +56,32 @@ def tracking_metrics(
     p_ref = column(columns, data, sig.p0_column(columns))
     perr_kpa = (p_avg - p_ref) / 1e3
     m = t >= metrics_start - 1e-12
-    out: dict[str, Any] = {
-        "metrics_start_s": float(metrics_start),
-        "rms_error_deg": _rms(err_deg[m]),
-        "max_error_deg": _maxabs(err_deg[m]),
-        "rms_pressure_error_kpa": _rms(perr_kpa[m]),
-        "max_pressure_error_kpa": _maxabs(perr_kpa[m]),
-    }
     segments = []
     for i, (t_i, p_i) in enumerate(levels):
         t_end = levels[i + 1][0] if i + 1 < len(levels) else math.inf
         s = (t >= max(t_i, metrics_start) - 1e-12) & (t < t_end - 1e-12)
         if not s.any():
             continue
-        seg: dict[str, Any] = {
-            "start_s": float(max(t_i, metrics_start)), "end_s": float(min(t_end, t[-1])), "p0_kpa": p_i / 1e3,
-            "rms_error_deg": _rms(err_deg[s]), "max_error_deg": _maxabs(err_deg[s]),
-            "rms_pressure_error_kpa": _rms(perr_kpa[s]),
-        }
+        seg: dict[str, Any] = {"start_s": float(max(t_i, metrics_start)), "end_s": float(min(t_end, t[-1])),
+                               "p0_kpa": p_i / 1e3}
+        ts = t[s]
+        if ts.size < 2 or ts[-1] - ts[0] < min_span - 1e-12:
+            seg["too_short"] = True
+            if i > 0:
+                m &= ~s  # a step at the run's end: its first instant is no tracking error
+            segments.append(seg)
+            continue
+        seg.update(rms_error_deg=_rms(err_deg[s]), max_error_deg=_maxabs(err_deg[s]),
+                   rms_pressure_error_kpa=_rms(perr_kpa[s]))
         if i > 0:
             seg.update(step_response(t[s], p_avg[s], levels[i - 1][1], p_i))
         segments.append(seg)
+    out: dict[str, Any] = {"metrics_start_s": float(metrics_start)}
+    if np.count_nonzero(m) < 2:
+        out["too_short"] = True
+    else:
+        out.update(rms_error_deg=_rms(err_deg[m]), max_error_deg=_maxabs(err_deg[m]),
+                   rms_pressure_error_kpa=_rms(perr_kpa[m]), max_pressure_error_kpa=_maxabs(perr_kpa[m]))
     if segments:
         out["segments"] = segments
     return out

@@ -709,6 +709,9 @@ def _figure_sections(report: dict, o: dict[str, Outcome]) -> list[str]:
                       "| segment | set point | RMS error (deg) | max error (deg) | rise 10-90 % (s) | overshoot (kPa) |",
                       "|---|---|---|---|---|---|"]
             for s in m.get("segments", []):
+                if s.get("too_short"):
+                    lines.append(f"| {s['start_s']:g}-{s['end_s']:g} s | {s['p0_kpa']:g} kPa | too short | | | |")
+                    continue
                 lines.append(f"| {s['start_s']:g}-{s['end_s']:g} s | {s['p0_kpa']:g} kPa | {s['rms_error_deg']:.2f} | "
                              f"{s['max_error_deg']:.2f} | {s.get('rise_time_s', float('nan')):.2f} | "
                              f"{s.get('overshoot_kpa', float('nan')):.2f} |")

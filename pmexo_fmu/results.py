@@ -187,7 +187,10 @@ def run_title(label: str, summary: dict[str, Any]) -> str:
 def _mark_releases(ax, t: np.ndarray, err_deg: np.ndarray, tau: np.ndarray) -> None:
     """On the error axis, the largest excursion past the reference after each release of the
     subject's torque (D27), red beyond the safety bar."""
-    for first, zero, d in releases(t, tau):
+    found = releases(t, tau)
+    if not found:
+        return
+    for first, zero, d in found:
         m = (t >= t[first]) & (t <= t[zero] + POST_RELEASE_S)
         if not m.any():
             continue
@@ -207,6 +210,10 @@ def tracking_figure(columns: Sequence[str], data: np.ndarray, title: str = "") -
     Intervals where the human torque is non-zero are shaded.
     """
 
+    p0 = _col(columns, data, sig.p0_column(columns))
+    dp = np.abs(np.diff(p0))
+    if dp.size and dp[-1] > 0.0 and (dp.size == 1 or dp[-1] > np.max(dp[:-1])):
+        data = data[:-1]  # a set-point step at the last sample starts a level the run did not record: not drawn
     t = _col(columns, data, "time")
     th = np.degrees(_col(columns, data, sig.THETA))
     th_ref = np.degrees(_col(columns, data, sig.THETA_REF))

@@ -270,7 +270,7 @@ def _finish(folder: RunFolder, summary: dict, result, figure: bool, label: str, 
 def summarise(setup: ScenarioSetup, columns, data, wall_time: float, warnings=()) -> dict[str, Any]:
     """The summary fields that come from a finished run; ``warnings``: what the master and the
     FMUs warned of (an FMU's saturation or sampling warning, an input nothing drives)."""
-    metrics = tracking_metrics(columns, data, setup.metrics_start, setup.schedule.levels)
+    metrics = tracking_metrics(columns, data, setup.metrics_start, setup.schedule.levels, setup.controller.period)
     metrics.update(safety_metrics(columns, data, setup.metrics_start, setup.plant.valve.A_max))
     return {
         "status": "ok",

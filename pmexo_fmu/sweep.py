@@ -152,7 +152,8 @@ def run_task(task: Task, fmu_dir: str | None = None, fmu_bundle: dict[str, bytes
             result = run_monolithic(setup)
         else:
             result = run_cosim(setup, fmu_dir or "fmus", build=fmu_bundle is None)
-        metrics = tracking_metrics(result.columns, result.data, setup.metrics_start, setup.schedule.levels)
+        metrics = tracking_metrics(result.columns, result.data, setup.metrics_start, setup.schedule.levels,
+                                   setup.controller.period)
         metrics.update(run_metrics(setup, result))
         metrics.update(safety_metrics(result.columns, result.data, setup.metrics_start, setup.plant.valve.A_max))
         metrics["real_time_factor"] = setup.stop_time / result.wall_time if result.wall_time else None

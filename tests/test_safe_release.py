@@ -171,3 +171,19 @@ def test_the_window_pressure_metrics_use_the_set_point_the_controller_received()
     data[:, c["assessment.P0_ref"]] = 245e3  # what the controller received
     m = run_metrics(setup, RunResult(cols, data, 0.0))
     assert m["window_max_pressure_deviation_kpa"] == pytest.approx(5.0)
+
+
+def test_a_run_that_ends_on_a_set_point_step_measures_no_zero_length_segment():
+    """gait cut at 10 s ends on the 200 -> 320 kPa step: the 320 kPa level is too short to measure
+    (no RMS, max or rise), and its one instant, the step itself, is no pressure error of the run."""
+    from pmexo_fmu.metrics import tracking_metrics
+
+    setup = build("gait", stop_time=10.0)
+    r = run_monolithic(setup)
+    m = tracking_metrics(r.columns, r.data, setup.metrics_start, setup.schedule.levels, setup.controller.period)
+    first, last = m["segments"]
+    assert last == {"start_s": 10.0, "end_s": 10.0, "p0_kpa": 320.0, "too_short": True}
+    assert first["rms_error_deg"] == pytest.approx(m["rms_error_deg"])
+    assert m["max_pressure_error_kpa"] < 10.0  # the 120 kPa step at the last instant is not counted
+    one = tracking_metrics(r.columns, r.data[:1], 0.0, setup.schedule.levels, setup.controller.period)
+    assert one["too_short"] and "rms_error_deg" not in one
