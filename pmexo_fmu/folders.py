@@ -290,6 +290,7 @@ class StudyFolder:
         self.record = {"command": command, "configuration": json.loads(json.dumps(json_safe(configuration)))}
         self.overwrite = overwrite
         self._fd: int | None = None
+        self._batch = (0, 0)  # (runs, failed) of the batch, set when it ends: study.json's status
 
     def _own(self, name: str) -> bool:
         return name in (STUDY_RECORD, STUDY_RECORD + ".tmp") or any(fnmatch.fnmatchcase(name, pat) for pat in STUDY_FILES[self.command])
@@ -358,9 +359,17 @@ class StudyFolder:
         self.record.update(fields)
         _write_json(os.path.join(self.path, STUDY_RECORD), self.record)
 
+    def batch_ended(self, runs: int, failed: int) -> None:
+        """The batch's outcome, for ``study.json`` when the study ends: ``failed`` (with the count)
+        if any of its ``runs`` failed, else ``ok``."""
+        self._batch = (runs, failed)
+
     def __exit__(self, exc_type, exc, tb) -> None:
         try:
-            if exc is None:
+            runs, failed = self._batch
+            if exc is None and failed:
+                self.write(status="failed", error=f"{failed} of {runs} runs failed (the table names each)")
+            elif exc is None:
                 self.write(status="ok")
             elif isinstance(exc, KeyboardInterrupt):
                 self.write(status="interrupted", signal=getattr(exc, "signal_name", "SIGINT"))

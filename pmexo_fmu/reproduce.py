@@ -601,9 +601,10 @@ def reproduce(out_dir: str, jobs: int | None = None, scheduler: str | None = Non
             raise PmexoError(f"--only {','.join(only)} selects no run; run names start with "
                              "fig3, fig4, map, fig5 or a reading's prefix (model:, deadband:, ...)")
     configuration = {"only": list(only) if only else None, "stop_time_s": stop_time, "readings": list(readings)}
-    with StudyFolder(out_dir, "pmexo reproduce", configuration, overwrite):
+    with StudyFolder(out_dir, "pmexo reproduce", configuration, overwrite) as folder:
         t0 = time.perf_counter()
         outcomes = run_batch(tasks, jobs, scheduler, fmu_dir, progress)
+        folder.batch_ended(len(outcomes), sum(o.status != "ok" for o in outcomes))
         wall = time.perf_counter() - t0
         write_table(outcomes, out_dir, "runs")
         figs = figures(outcomes, out_dir)

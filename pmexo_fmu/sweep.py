@@ -436,8 +436,10 @@ def sweep(scenario: str, grid: dict[str, Sequence[Any]], out_dir: str, base: dic
         tasks.append(Task(label, scenario, overrides, stop_time, engine, series=keep_series))
     configuration = {"scenario": scenario, "grid": {k: list(v) for k, v in grid.items()}, "set": dict(base or {}),
                      "stop_time_s": stop_time, "engine": engine}
-    with StudyFolder(out_dir, "pmexo sweep", configuration, overwrite):
-        return _sweep_into(out_dir, tasks, jobs, scheduler, fmu_dir, progress)
+    with StudyFolder(out_dir, "pmexo sweep", configuration, overwrite) as folder:
+        outcomes = _sweep_into(out_dir, tasks, jobs, scheduler, fmu_dir, progress)
+        folder.batch_ended(len(outcomes), sum(o.status != "ok" for o in outcomes))
+        return outcomes
 
 
 def _sweep_into(out_dir, tasks, jobs, scheduler, fmu_dir, progress) -> list[Outcome]:

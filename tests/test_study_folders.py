@@ -98,3 +98,16 @@ def test_the_record_says_how_the_study_ended(tmp_path, monkeypatch):
         sweep_module.sweep("gait", {"lam": [8]}, str(failed), stop_time=0.3, engine="monolithic")
     record = _record(failed)
     assert record["status"] == "failed" and record["error"] == "the scheduler went away"
+
+
+def test_a_batch_whose_runs_failed_is_recorded_as_failed(tmp_path):
+    """study.json's status is the batch's: a sweep in which a run fails says failed, with the count."""
+    folder = tmp_path / "sweep"
+    outcomes = sweep_module.sweep("gait", {"supply_kpa": [606, 300]}, str(folder), stop_time=0.3,
+                                  engine="monolithic", jobs=1)
+    assert [o.status for o in outcomes] == ["ok", "failed"]  # 300 kPa cannot give the start pressures
+    record = _record(folder)
+    assert record["status"] == "failed" and record["error"].startswith("1 of 2 runs failed")
+    ok = tmp_path / "ok"
+    sweep_module.sweep("gait", {"lam": [8]}, str(ok), stop_time=0.3, engine="monolithic", jobs=1)
+    assert _record(ok)["status"] == "ok"
