@@ -60,15 +60,52 @@ def _compare(ref, res, sweep, st: StepSizes, window=None) -> Point:
                  res.wall_time)
 
 
-def observed_orders(points: list[Point], key: str) -> list[float]:
-    """log(e2/e1)/log(h2/h1) between consecutive steps of a sweep."""
+def observed_orders(points: list[Point], key: str) -> tuple[list[float], str | None]:
+    """log(e2/e1)/log(h2/h1) between consecutive steps of a sweep, and ``None``; or no order and
+    why, where the difference does not decrease monotonically as the step shrinks (an order is the
+    slope of a convergence, and there is none to measure)."""
     pts = sorted(points, key=lambda p: getattr(p, key))
+    errs = [p.rms_diff_deg for p in pts]
+    worse = [(getattr(a, key), getattr(b, key)) for a, b in zip(pts, pts[1:]) if not a.rms_diff_deg < b.rms_diff_deg]
+    if worse:
+        fine, coarse = worse[0]
+        return [], (f"the difference does not shrink with the step ({fine:g} ms is no closer than {coarse:g} ms): "
+                    "no order of convergence to measure")
     out = []
     for a, b in zip(pts, pts[1:]):
         ha, hb = getattr(a, key), getattr(b, key)
         if a.rms_diff_deg > 0 and b.rms_diff_deg > 0 and hb != ha:
             out.append(math.log(b.rms_diff_deg / a.rms_diff_deg) / math.log(hb / ha))
-    return out
+    return out, None
+
+
+def largest_step_within(points: list[Point], key: str, tolerance: float) -> float | None:
+    """The largest step of a sweep whose difference is within ``tolerance`` and every finer step's
+    too (a step that passes while a finer one fails is luck of the sampling phase, not accuracy)."""
+    best = None
+    for p in sorted(points, key=lambda p: getattr(p, key)):
+        if p.rms_diff_deg > tolerance:
+            break
+        best = getattr(p, key)
+    return best
+
+
+def step_cost(p: Point) -> float:
+    """Steps a simulated second of the two plant groups, 1/ms: what a setting costs (deterministic,
+    where a wall time is not)."""
+    return 1.0 / p.pneumatics_ms + 1.0 / p.mechanics_ms
+
+
+def recommend(points: list[Point], tolerance: float, default: tuple[float, float]) -> Point | None:
+    """The cheapest setting measured within ``tolerance`` (:func:`step_cost`, then the smaller
+    difference), never one both dearer and less accurate than the ``default`` (pneumatics ms,
+    mechanics ms); None if no setting is within the tolerance."""
+    within = [p for p in points if p.rms_diff_deg <= tolerance]
+    d = [p for p in points if (p.pneumatics_ms, p.mechanics_ms) == default]
+    if d:
+        ref = min(d, key=lambda p: p.rms_diff_deg)
+        within = [p for p in within if not (step_cost(p) >= step_cost(ref) and p.rms_diff_deg > ref.rms_diff_deg)]
+    return min(within, key=lambda p: (step_cost(p), p.rms_diff_deg)) if within else None
 
 
 def within_text(best_ms: float | None, tolerance: float) -> str:
@@ -138,29 +175,32 @@ def _measure(name, setup, out_dir, steps, tolerance, algorithm, fmu_dir, say, wi
     best = {}
     for sweep, key in (("pneumatics", "pneumatics_ms"), ("mechanics", "mechanics_ms"), ("together", "pneumatics_ms")):
         pts = [p for p in points if p.sweep == sweep]
-        ok = [getattr(p, key) for p in pts if p.rms_diff_deg <= tolerance]
-        orders = observed_orders(pts, key)
-        best[sweep] = max(ok) if ok else None
-        finest = sorted(pts, key=lambda p: getattr(p, key))[:2]
-        floor = len(finest) == 2 and finest[1].rms_diff_deg < 1.3 * finest[0].rms_diff_deg
-        report["sweeps"][sweep] = {"observed_orders": orders, "largest_step_ms_within_tolerance": best[sweep],
-                                   "floor": floor}
-        say(f"{sweep}: observed order {', '.join(f'{o:.2f}' for o in orders)}; {within_text(best[sweep], tolerance)}")
-        if floor:
-            say("  the two finest steps differ by less than 30 %: the difference no longer shrinks with the "
-                "step. A discrete switch of the model (a flow direction flipping the damping law, a valve "
-                "closing) fell differently in the two engines; restrict --window to the time before it to "
-                "see the order of the coupling")
-    if best["pneumatics"] and best["mechanics"]:
-        rec = one("recommended", best["pneumatics"] / 1e3, best["mechanics"] / 1e3)
-        report["recommended"] = {"pneumatics_ms": best["pneumatics"], "mechanics_ms": best["mechanics"],
-                                 "rms_diff_deg": rec.rms_diff_deg, "within_tolerance": rec.rms_diff_deg <= tolerance,
-                                 "wall_time_s": rec.wall_time_s}
-        report["points"].append(asdict(rec))
-        say(f"recommended: pneumatics {best['pneumatics']:g} ms, mechanics {best['mechanics']:g} ms: "
-            f"{rec.rms_diff_deg:.3e} deg RMS ({'within' if rec.rms_diff_deg <= tolerance else 'NOT within'} "
-            f"tolerance): pmexo run {name} --pneumatics-step {best['pneumatics'] / 1e3:g} "
-            f"--mechanics-step {best['mechanics'] / 1e3:g}")
+        orders, why = observed_orders(pts, key)
+        best[sweep] = largest_step_within(pts, key, tolerance)
+        report["sweeps"][sweep] = {"observed_orders": orders, "no_order_because": why,
+                                   "largest_step_ms_within_tolerance": best[sweep]}
+        say(f"{sweep}: " + (f"observed order {', '.join(f'{o:.2f}' for o in orders)}" if why is None else why)
+            + f"; {within_text(best[sweep], tolerance)}")
+    if best["pneumatics"] and best["mechanics"] and \
+            not any((p.pneumatics_ms, p.mechanics_ms) == (best["pneumatics"], best["mechanics"]) for p in points):
+        one("combined", best["pneumatics"] / 1e3, best["mechanics"] / 1e3)  # the two sweeps' largest together
+    d = StepSizes()
+    default = (d.pneumatics * 1e3, d.mechanics * 1e3)
+    rec = recommend(points, tolerance, default)
+    report["default_ms"] = {"pneumatics": default[0], "mechanics": default[1]}
+    report["points"] = [asdict(p) for p in points]
+    if rec is None:
+        say(f"no setting measured is within {tolerance:g} deg RMS: nothing to recommend (try finer --steps)")
+    else:
+        report["recommended"] = {"pneumatics_ms": rec.pneumatics_ms, "mechanics_ms": rec.mechanics_ms,
+                                 "rms_diff_deg": rec.rms_diff_deg, "within_tolerance": True,
+                                 "wall_time_s": rec.wall_time_s, "is_default": (rec.pneumatics_ms, rec.mechanics_ms)
+                                 == default}
+        say(f"recommended: pneumatics {rec.pneumatics_ms:g} ms, mechanics {rec.mechanics_ms:g} ms: "
+            f"{rec.rms_diff_deg:.3e} deg RMS, the cheapest setting measured within {tolerance:g} deg"
+            + (" (the default)" if report["recommended"]["is_default"] else
+               f": pmexo run {name} --pneumatics-step {rec.pneumatics_ms / 1e3:g} --mechanics-step "
+               f"{rec.mechanics_ms / 1e3:g}"))
     with open(os.path.join(out_dir, "converge.json"), "w") as fh:
         json.dump(report, fh, indent=2)
     with open(os.path.join(out_dir, "converge.csv"), "w") as fh:
