@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -80,9 +81,12 @@ class ParamSpec:
             )
         if self.kind in (float, int):
             # a bool, a text or a list is not a number here, and a fraction is not an integer:
-            # never coerced (True would run as 1.0, 6.5 harmonics as 6)
-            integral = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or (self.kind is int and not integral):
+            # never coerced (True would run as 1.0, 6.5 harmonics as 6); a numpy scalar is a number
+            # (numbers.Real: np.float32(8.0), np.int64(6)), a numpy bool is not
+            is_bool = isinstance(value, bool) or type(value).__name__ in ("bool_", "bool")
+            real = isinstance(value, numbers.Real) and not is_bool
+            integral = real and (isinstance(value, numbers.Integral) or float(value).is_integer())
+            if not real or (self.kind is int and not integral):
                 raise ScenarioError(
                     f"scenario {scenario!r}: parameter {self.name!r} expects {self.kind.__name__}, got {value!r}"
                 )

@@ -155,3 +155,16 @@ def test_the_arguments_the_engine_takes_act():
     c = pm.run("gait", stop_time=0.1, engine="monolithic", integrator="solve_ivp")
     assert b.summary["step_s"] == 0.0005 and not np.array_equal(a.data, b.data)
     assert c.summary["integrator"] == "solve_ivp" and not np.array_equal(a.data, c.data)
+
+
+def test_numpy_scalars_are_numbers_and_numpy_bools_are_not():
+    import numpy as np
+
+    from pmexo_fmu.errors import ScenarioError
+    from pmexo_fmu.scenarios import build
+
+    s = build("gait", {"lam": np.float32(8.0), "harmonics": np.int64(6), "p0_ramp_s": np.float64(0.0)})
+    assert s.controller.lam == 8.0 and type(s.values["lam"]) is float and type(s.values["harmonics"]) is int
+    for bad in ({"lam": np.bool_(True)}, {"harmonics": np.float64(6.5)}):
+        with pytest.raises(ScenarioError, match="expects"):
+            build("gait", bad)
