@@ -16,7 +16,9 @@ not the current folder) unless ``fmu_dir`` is given. See docs/api.md.
 
 from __future__ import annotations
 
+import functools
 import os
+import re
 import tempfile
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
@@ -34,6 +36,37 @@ from .runner import run_ssp as _run_ssp
 from .scenarios import SCENARIOS, scenario_info
 
 __all__ = ["Result", "run", "run_ssp", "scenarios", "default_fmu_dir", "load", "compare"]
+
+
+_API_WORDS = ((re.compile(r"--out (\S+?)([),;]|$)"), r"out=\1\2"), (re.compile(r"\(--out\)"), "(out=)"),
+              (re.compile(r"--out\b"), "out="), (re.compile(r"--overwrite\b"), "overwrite=True"),
+              (re.compile(r"--engine (\w+)"), r"engine='\1'"))
+"""The command line's flags in a shared message, and the API's arguments that mean the same."""
+
+
+def _api_words(text: str) -> str:
+    for pattern, words in _API_WORDS:
+        text = pattern.sub(words, text)
+    return text
+
+
+def _speaks_python(fn):
+    """An API function whose refusals name its own arguments (``out=``, ``overwrite=True``,
+    ``engine='cosim'``), not the command line's flags that the shared messages name."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except PmexoError as exc:
+            text = _api_words(str(exc))
+            if text == str(exc):
+                raise
+            try:
+                new = type(exc)(text)  # the same class, that callers may catch
+            except TypeError:  # one whose constructor takes more than a message
+                new = PmexoError(text)
+            raise new from None
+    return wrapper
 
 
 def default_fmu_dir() -> str:
@@ -125,6 +158,7 @@ class Result:
                 raise PmexoError(f"cannot write the figure {path!r}: {exc.strerror or exc}") from None
         return fig
 
+    @_speaks_python
     def save(self, folder: str, figure: bool = True, overwrite: bool = False) -> str:
         """Write ``results.csv``, ``columns.json``, ``summary.json`` (and ``tracking.png``)
         into ``folder``, as ``pmexo run`` writes them (an earlier run's files removed first; a
@@ -196,6 +230,7 @@ def _check_types(**arguments) -> None:
             raise PmexoError(f"{name}= takes {kind}, not {value!r} ({type(value).__name__})")
 
 
+@_speaks_python
 def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float | None = None,
         engine: str = "cosim", steps: StepSizes | None = None, algorithm: str | None = None,
         integrator: str | None = None, step: float | None = None, fmu_dir: str | None = None,
@@ -234,6 +269,7 @@ def run(scenario: str, set: Mapping[str, Any] | None = None, *, stop_time: float
     return _result(result.columns, result.data, summary)
 
 
+@_speaks_python
 def run_ssp(path: str, *, stop_time: float | None = None, algorithm: str = "gauss-seidel",
             output_interval: float | None = None, step: float | None = None,
             start_values: Mapping[str, Any] | None = None, signals: Sequence[str] | None = None,
@@ -259,6 +295,7 @@ def run_ssp(path: str, *, stop_time: float | None = None, algorithm: str = "gaus
         return load(tmp, summary)
 
 
+@_speaks_python
 def load(folder: str, summary: dict | None = None) -> Result:
     """Read a run folder written by ``pmexo run`` (or :meth:`Result.save`) back as a :class:`Result`."""
     r = load_run(folder)

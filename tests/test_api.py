@@ -168,3 +168,15 @@ def test_numpy_scalars_are_numbers_and_numpy_bools_are_not():
     for bad in ({"lam": np.bool_(True)}, {"harmonics": np.float64(6.5)}):
         with pytest.raises(ScenarioError, match="expects"):
             build("gait", bad)
+
+
+def test_api_refusals_name_the_apis_arguments_not_the_command_lines_flags(tmp_path):
+    from pmexo_fmu.errors import PmexoError, ScenarioError
+
+    pm.run("gait", stop_time=0.2, engine="monolithic", out=str(tmp_path / "r"))
+    with pytest.raises(PmexoError) as info:
+        pm.run("gait", stop_time=0.3, engine="monolithic", out=str(tmp_path / "r"))
+    assert "overwrite=True" in str(info.value) and "out=" in str(info.value) and "--" not in str(info.value)
+    with pytest.raises(ScenarioError) as info:
+        pm.run("gait", set={"controller": "c"}, stop_time=0.2, engine="monolithic")
+    assert "engine='cosim'" in str(info.value) and "--engine" not in str(info.value)
