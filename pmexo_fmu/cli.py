@@ -22,7 +22,7 @@ from orchestration.errors import CosimError, OrchestrationError, SimulationError
 from . import __version__
 from .errors import PmexoError
 from .folders import Interrupted, StopRequest, json_safe
-from .scenarios import SCENARIOS
+from .scenarios import SCENARIOS, build
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 """orchestration.master.ALGORITHMS"""
@@ -511,6 +511,11 @@ def _run(args) -> int:
     out = getattr(args, "out", None)
     if out is not None and not out.strip():
         raise PmexoError(f"--out {out!r} names no folder or file: give a path, or leave --out out for the default")
+    if args.command in ("run", "converge", "crosscheck") and getattr(args, "scenario", None) and \
+            not getattr(args, "ssp", None):
+        # the scenario and its values checked by the standard library alone: a bad name or value is
+        # refused at once, before the engines' modules load
+        build(args.scenario, _parse_sets(args.set), args.stop_time)
     with StopRequest.immediate():  # the command's modules (scipy, matplotlib, fmpy: a second or two), before
         for module in _MODULES.get(args.command, ()):  # any FMU: Ctrl-C stops the import at once
             importlib.import_module(module, __package__)

@@ -181,3 +181,17 @@ def test_compare_runs(tmp_path, capsys, fmu_dir):
     assert "compare.png" not in os.listdir(tmp_path / "cosim")
     assert main(["compare", str(tmp_path / "cosim")]) == 2
     assert "at least two runs" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [["run", "nosuch"], ["run", "gait", "--set", "lam=abc"],
+                                  ["run", "gait", "--set", "robust_gain=x"], ["converge", "gait", "--set", "lamm=1"],
+                                  ["crosscheck", "compliance", "--set", "controller_leg=subject", "--set",
+                                   "subject=none"]])
+def test_a_bad_scenario_or_value_is_refused_before_the_engines_load(argv):
+    """The refusal comes from the standard library alone: no numpy, scipy, matplotlib or fmpy is
+    imported for it (they take a second or two; benchmarks/bench_startup.py measures it)."""
+    code = ("import sys\nfrom pmexo_fmu.cli import main\nrc = main(%r)\n"
+            "print(rc, sorted(m for m in ('fmpy', 'scipy', 'matplotlib', 'numpy') if m in sys.modules))" % argv)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.stdout.split("\n")[-2] == "2 []", (r.stdout, r.stderr)
+    assert "pmexo: error:" in r.stderr
