@@ -361,34 +361,46 @@ def trends(outcomes_list: Sequence[Outcome], reading: str = "default") -> list[d
 
 
 def sudden_movement(o: dict, pre: str, subjects, torques, cmap: dict) -> dict:
-    """The safety trend (D27) under one reading: after every release of the map's pushes, the knee
-    at most :data:`~pmexo_fmu.metrics.SAFE_OVERSHOOT_DEG` further past the reference than in the
-    relaxed run, no faster past it than the reference's peak speed, and no valve reversing more than
-    :data:`~pmexo_fmu.metrics.SAFE_VALVE_REVERSALS_PER_S` times a second in any run."""
-    pushed = [obstruct_name(pre, s, p, T) for s in subjects for p in PRESSURES for T in torques if T > 0.0]
-    runs = pushed + [obstruct_name(pre, s, p, 0.0) for s in subjects for p in PRESSURES]
-    got = [o[n] for n in runs if n in o and o[n].status == "ok"]
-    over = [v for p in PRESSURES for T, v in cmap["release_overshoot"][p].items() if T > 0.0 and v is not None]
-    fast = [(n, o[n].metrics.get("release_excess_speed_deg_s"), o[n].metrics.get("reference_peak_speed_deg_s"))
-            for n in pushed if n in o and o[n].status == "ok"]
-    fast = [(n, v, peak) for n, v, peak in fast if v is not None and peak is not None]
-    rev = [(x.name, x.metrics.get("valve_reversals_per_s")) for x in got]
-    rev = [(n, v) for n, v in rev if v is not None]
-    if not over or not fast or len(got) < len(runs):
+    """The safety trend (D27) under one reading, judged at each pushed torque of the map: after the
+    release, every subject at every pressure at most :data:`~pmexo_fmu.metrics.SAFE_OVERSHOOT_DEG`
+    further past the reference than in the relaxed run and no faster past it than the reference's
+    peak speed, and no valve reversing more than :data:`~pmexo_fmu.metrics.SAFE_VALVE_REVERSALS_PER_S`
+    times a second in those runs or the relaxed ones. Reproduced where it holds at every torque, in
+    part where at some (the torques said)."""
+    pushed_t = [T for T in torques if T > 0.0]
+    relaxed = [o.get(obstruct_name(pre, s, p, 0.0)) for s in subjects for p in PRESSURES]
+    if not pushed_t or any(x is None or x.status != "ok" for x in relaxed):
         return _trend(CLAIMS[5], "not enough runs", {}, "no complete set of pushed and relaxed runs")
-    worst_fast = max(fast, key=lambda r: r[1] / r[2])
-    worst_rev = max(rev, key=lambda r: r[1])
-    ok = (max(over) <= SAFE_OVERSHOOT_DEG and all(v <= peak for _, v, peak in fast)
-          and worst_rev[1] <= SAFE_VALVE_REVERSALS_PER_S)
-    text = (f"after a release at most {max(over):.1f} deg further past the reference than relaxed (bar "
-            f"{SAFE_OVERSHOOT_DEG:g}); past it at most {worst_fast[1]:.0f} deg/s faster than the reference "
-            f"({worst_fast[0]}; the reference's peak {worst_fast[2]:.0f} deg/s); valves reversing at most "
-            f"{worst_rev[1]:.1f} times a second ({worst_rev[0]}; bar {SAFE_VALVE_REVERSALS_PER_S:g})")
-    numbers = {"release_overshoot_beyond_relaxed_deg_by_kpa_nm": cmap["release_overshoot"],
-               "worst_release_speed": {"run": worst_fast[0], "excess_deg_s": worst_fast[1],
-                                       "reference_peak_deg_s": worst_fast[2]},
-               "worst_valve_reversals": {"run": worst_rev[0], "per_s": worst_rev[1]}}
-    return _trend(CLAIMS[5], _verdict(ok), numbers, text,
+    holds, judged, worst = [], [], {}
+    for T in pushed_t:
+        runs = [o.get(obstruct_name(pre, s, p, T)) for s in subjects for p in PRESSURES]
+        over = [cmap["release_overshoot"][p][T] for p in PRESSURES]
+        if any(x is None or x.status != "ok" for x in runs) or None in over:
+            continue
+        judged.append(T)
+        fast = [(x.name, x.metrics.get("release_excess_speed_deg_s") or 0.0,
+                 x.metrics.get("reference_peak_speed_deg_s") or math.inf) for x in runs]
+        rev = [(x.name, x.metrics.get("valve_reversals_per_s") or 0.0) for x in runs + relaxed]
+        f = max(fast, key=lambda r: r[1] / r[2])
+        r = max(rev, key=lambda r: r[1])
+        worst[T] = {"overshoot_beyond_relaxed_deg": max(over), "fastest": {"run": f[0], "excess_deg_s": f[1],
+                    "reference_peak_deg_s": f[2]}, "most_reversals": {"run": r[0], "per_s": r[1]}}
+        if max(over) <= SAFE_OVERSHOOT_DEG and f[1] <= f[2] and r[1] <= SAFE_VALVE_REVERSALS_PER_S:
+            holds.append(T)
+    if not judged:
+        return _trend(CLAIMS[5], "not enough runs", {}, "no complete set of pushed and relaxed runs")
+    verdict = "reproduced" if holds == judged else ("in part" if holds else "not reproduced")
+    over = max(w["overshoot_beyond_relaxed_deg"] for w in worst.values())
+    fast = max((w["fastest"] for w in worst.values()), key=lambda f: f["excess_deg_s"] / f["reference_peak_deg_s"])
+    rev = max((w["most_reversals"] for w in worst.values()), key=lambda r: r["per_s"])
+    text = (f"holds at {_ranges(holds, judged)} of {_ranges(judged, judged)}: after a release at most {over:.1f} deg "
+            f"further past the reference than relaxed (bar {SAFE_OVERSHOOT_DEG:g}); past it at most "
+            f"{fast['excess_deg_s']:.0f} deg/s faster than the reference ({fast['run']}; the reference's peak "
+            f"{fast['reference_peak_deg_s']:.0f} deg/s); valves reversing at most {rev['per_s']:.1f} times a second "
+            f"({rev['run']}; bar {SAFE_VALVE_REVERSALS_PER_S:g})")
+    numbers = {"release_overshoot_beyond_relaxed_deg_by_kpa_nm": cmap["release_overshoot"], "holds_at_nm": holds,
+               "judged_at_nm": judged, "worst_by_nm": worst}
+    return _trend(CLAIMS[5], verdict, numbers, text,
                   "the robust gain does not meet eq 48-49 for the strapped leg (robust_gain=table: TABLE I's "
                   "k1/phi1 with the mechanism's J, D27)")
 
@@ -874,4 +886,10 @@ MECHANISM_TEXT = (
     "The robust gain k2 = 50 kPa/s sets the slope of the rise; a valve that passes no flow in its dead band "
     "lets the pressure loop overshoot.",
     "The per-segment errors of Fig 3's run (one subject, one cycle pattern) are listed above.",
+    "After a release the knee is driven by the pressure difference the push built up; the law brakes it "
+    "through sigma1's robust term, whose effect in the plant is zeta1 times what the law asks (eq 45-46): "
+    "with TABLE I's gain and the mechanism's J that is slower than the surface itself and the knee springs "
+    "past the reference; with the gain sized by eq 43-49 (D27) the excursion stays small, and what remains at "
+    "the hardest pushes is the knee returning from far behind at the surface's own pace (lambda), which can "
+    "pass the reference at about the reference's peak speed"
 )

@@ -118,8 +118,8 @@ def test_trend_verdicts_are_computed_from_the_metrics():
     assert [x["verdict"] for x in trends([])] == ["not enough runs"] * 6
 
 
-@pytest.mark.parametrize("fault", ["overshoot", "speed", "reversals"])
-def test_the_sudden_movement_trend_fails_on_each_of_its_bars(fault):
+@pytest.mark.parametrize("fault, torque", [("overshoot", 30.0), ("speed", 50.0), ("reversals", None)])
+def test_the_sudden_movement_trend_fails_on_each_of_its_bars(fault, torque):
     up = {180: 3.0, 270: 2.0, 360: 1.0}
     grows = lambda p, T: 0.1 * T * (1.0 + (360 - p) / 90)
     kw = {"overshoot": dict(overshoot=lambda p, T: 20.0 if (p, T) == (360, 30.0) else 0.5),
@@ -127,10 +127,22 @@ def test_the_sudden_movement_trend_fails_on_each_of_its_bars(fault):
           "reversals": dict(reversals=12.0)}[fault]
     t = trends(_fig4(up, grows, **kw))[5]
     assert t["claim"].startswith("no sudden movement")
-    assert t["verdict"] == "not reproduced", t["summary"]
+    if torque is None:  # every run chatters: at no torque
+        assert t["verdict"] == "not reproduced", t["summary"]
+    else:  # one torque fails: in part, that torque left out of where it holds
+        assert t["verdict"] == "in part", t["summary"]
+        assert t["numbers"]["holds_at_nm"] == [T for T in MAP_TORQUES[1:] if T != torque]
     ok = trends(_fig4(up, grows))[5]
     assert ok["verdict"] == "reproduced"
     assert ok["numbers"]["release_overshoot_beyond_relaxed_deg_by_kpa_nm"][360][30.0] == pytest.approx(0.5)
+
+
+def test_every_trend_has_its_mechanism_text_for_the_report():
+    from pmexo_fmu.reproduce import CLAIMS, MECHANISM_TEXT, _mechanisms
+
+    assert len(MECHANISM_TEXT) == len(CLAIMS)
+    report = {"trends": [{"claim": c, "verdict": "not reproduced"} for c in CLAIMS], "trends_by_reading": {}}
+    assert len([x for x in _mechanisms(report) if x.startswith("- *")]) == len(CLAIMS)
 
 
 def test_a_reading_is_judged_on_its_own_runs():
