@@ -620,7 +620,8 @@ def _cmd_study(args) -> int:
     fn = integral_study if args.name == "integral" else assist_study
     if args.jobs is not None and args.jobs < 1:
         raise PmexoError(f"--jobs {args.jobs} must be >= 1")
-    rep = fn(out, args.engine, args.fmu_dir, args.jobs, overwrite=args.overwrite)
+    rep = fn(out, args.engine, args.fmu_dir, args.jobs, overwrite=args.overwrite,
+             progress=_batch_progress if not args.quiet and not args.json else None)
     if args.name == "integral":
         print(f"paper's claim: {rep['verdict']['paper_claim']}")
     print(f"wrote {out}/{args.name}.md, {args.name}.json, {args.name}.png")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from typing import Any
 
 from tqdm import tqdm
@@ -34,20 +35,29 @@ USER_ERRORS = (PmexoError, OrchestrationError)
 
 
 class Progress:
-    """A progress bar on stderr (tqdm) when stderr is a terminal; silent otherwise."""
+    """A progress bar on stderr (tqdm) when stderr is a terminal; off a terminal (a log, a CI job)
+    a line on stderr every :data:`LINE_EVERY_S` seconds of wall time."""
+
+    LINE_EVERY_S = 5.0
 
     def __init__(self, stop_time: float, enabled: bool = True, label: str = ""):
         self.bar = None
         self.last = 0.0
+        self.stop_time, self.label, self.lines = stop_time, label, False
         if enabled and sys.stderr.isatty():
             self.bar = tqdm(total=round(stop_time, 6), unit="s", desc=label, leave=False,
                             bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+        elif enabled:
+            self.lines, self.next_line = True, time.monotonic() + self.LINE_EVERY_S
 
     def __call__(self, t: float) -> None:
         StopRequest.check()  # between FMI calls: an interrupt never lands inside an FMU
         if self.bar is not None and t > self.last:
             self.bar.update(t - self.last)
             self.last = t
+        elif self.lines and time.monotonic() >= self.next_line:
+            print(f"pmexo: {self.label}: {t:g} of {self.stop_time:g} s simulated", file=sys.stderr, flush=True)
+            self.next_line = time.monotonic() + self.LINE_EVERY_S
 
     def close(self) -> None:
         if self.bar is not None:

@@ -62,12 +62,13 @@ def _surface_overrides(variant: str, lam: float = 8.0) -> dict[str, Any]:
     raise PmexoError(f"unknown surface variant {variant!r}; choose one of {SURFACES_STUDIED}")
 
 
-def _run_all(jobs_list: Sequence[tuple[str, dict]], engine: str, fmu_dir: str, jobs: int | None):
+def _run_all(jobs_list: Sequence[tuple[str, dict]], engine: str, fmu_dir: str, jobs: int | None, progress=None):
     """The traces of every (scenario, overrides) run (:func:`_run_all_measured`)."""
-    return _run_all_measured(jobs_list, engine, fmu_dir, jobs)[0]
+    return _run_all_measured(jobs_list, engine, fmu_dir, jobs, progress)[0]
 
 
-def _run_all_measured(jobs_list: Sequence[tuple[str, dict]], engine: str, fmu_dir: str, jobs: int | None):
+def _run_all_measured(jobs_list: Sequence[tuple[str, dict]], engine: str, fmu_dir: str, jobs: int | None,
+                      progress=None):
     """The traces and the metrics (tracking and safety, D27) of every (scenario, overrides) run, on
     the batch runner of the sweeps (a run that fails, or a worker that dies, is reported by name and
     the study stops)."""
@@ -75,7 +76,7 @@ def _run_all_measured(jobs_list: Sequence[tuple[str, dict]], engine: str, fmu_di
         raise PmexoError(f"unknown engine {engine!r}; choose one of {ENGINES}")
     tasks = [Task(f"{i}:{s}:{json.dumps(o, sort_keys=True)}", s, o, None, engine, series=True)
              for i, (s, o) in enumerate(jobs_list)]
-    outcomes = run_batch(tasks, jobs, None, fmu_dir)
+    outcomes = run_batch(tasks, jobs, None, fmu_dir, progress)
     failed = [o for o in outcomes if o.status != "ok"]
     if failed:
         raise PmexoError(f"{len(failed)} of {len(outcomes)} study runs failed; the first, "
@@ -149,17 +150,18 @@ def release_metrics(tr: dict[str, Sequence[float]], frequency: float, window_end
 
 def integral_study(out_dir: str, engine: str = "cosim", fmu_dir: str = "fmus", jobs: int | None = None,
                    pressures: Sequence[float] = PRESSURES_KPA, torques: Sequence[float] = OBSTRUCT_TORQUES_NM,
-                   subject: str = "S1", cycles: int = 3, figure: bool = True, overwrite: bool = False) -> dict:
+                   subject: str = "S1", cycles: int = 3, figure: bool = True, overwrite: bool = False,
+                   progress=None) -> dict:
     """The integral-surface safety study (module docstring); writes integral.json/.md/.png into
     ``out_dir``, a :class:`~pmexo_fmu.folders.StudyFolder` (a study of another configuration there
-    is replaced only with ``overwrite``)."""
+    is replaced only with ``overwrite``); ``progress(outcome, done, total)`` hears of each run as it ends."""
     configuration = {"engine": engine, "pressures_kpa": list(pressures), "torques_nm": list(torques),
                      "subject": subject, "cycles": cycles}
     with StudyFolder(out_dir, "pmexo study integral", configuration, overwrite):
-        return _integral_into(out_dir, engine, fmu_dir, jobs, pressures, torques, subject, cycles, figure)
+        return _integral_into(out_dir, engine, fmu_dir, jobs, pressures, torques, subject, cycles, figure, progress)
 
 
-def _integral_into(out_dir, engine, fmu_dir, jobs, pressures, torques, subject, cycles, figure) -> dict:
+def _integral_into(out_dir, engine, fmu_dir, jobs, pressures, torques, subject, cycles, figure, progress=None) -> dict:
     base = {"subject": subject, "human": "obstruct", "cycles": cycles}
     conds = [(p, tq, s) for p in pressures for tq in torques for s in SURFACES_STUDIED]
     relaxed = [(p, s) for p in pressures for s in SURFACES_STUDIED]
@@ -167,7 +169,7 @@ def _integral_into(out_dir, engine, fmu_dir, jobs, pressures, torques, subject, 
                  for p, tq, s in conds]
     jobs_list += [("compliance", {**base, "human": "relaxed", "p0_kpa": p, **_surface_overrides(s)})
                   for p, s in relaxed]
-    traces = _run_all(jobs_list, engine, fmu_dir, jobs)
+    traces = _run_all(jobs_list, engine, fmu_dir, jobs, progress)
     setup = build("compliance", base)
     f, we = setup.human.frequency, setup.human.end
     a_max = setup.plant.valve.A_max
@@ -332,21 +334,21 @@ def per_cycle(tr: dict[str, Sequence[float]], frequency: float) -> list[dict[str
 
 def assist_study(out_dir: str, engine: str = "cosim", fmu_dir: str = "fmus", jobs: int | None = None,
                  tolerances: Sequence[float] = ASSIST_TOLERANCES_DEG, overrides: dict | None = None,
-                 figure: bool = True, overwrite: bool = False) -> dict:
+                 figure: bool = True, overwrite: bool = False, progress=None) -> dict:
     """The training run with the GaitAssessment module against the fixed set point; writes
     assist.json/.md/.png into ``out_dir``, a :class:`~pmexo_fmu.folders.StudyFolder` (a study of
     another configuration there is replaced only with ``overwrite``)."""
     configuration = {"engine": engine, "tolerances_deg": list(tolerances), "set": dict(overrides or {})}
     with StudyFolder(out_dir, "pmexo study assist", configuration, overwrite):
-        return _assist_into(out_dir, engine, fmu_dir, jobs, tolerances, overrides, figure)
+        return _assist_into(out_dir, engine, fmu_dir, jobs, tolerances, overrides, figure, progress)
 
 
-def _assist_into(out_dir, engine, fmu_dir, jobs, tolerances, overrides, figure) -> dict:
+def _assist_into(out_dir, engine, fmu_dir, jobs, tolerances, overrides, figure, progress=None) -> dict:
     base = dict(overrides or {})
     variants = [("fixed", {**base, "assessment": "off"})]
     variants += [(f"module (tolerance {tol:g} deg)", {**base, "assessment": "on", "aan_tolerance_deg": tol})
                  for tol in tolerances]
-    traces, measured = _run_all_measured([("assist", o) for _, o in variants], engine, fmu_dir, jobs)
+    traces, measured = _run_all_measured([("assist", o) for _, o in variants], engine, fmu_dir, jobs, progress)
     setup = build("assist", base)
     f = setup.human.frequency
     v = setup.values

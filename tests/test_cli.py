@@ -195,3 +195,16 @@ def test_a_bad_scenario_or_value_is_refused_before_the_engines_load(argv):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.stdout.split("\n")[-2] == "2 []", (r.stdout, r.stderr)
     assert "pmexo: error:" in r.stderr
+
+
+def test_progress_off_a_terminal_is_a_line_every_few_seconds(capsys, monkeypatch):
+    from pmexo_fmu.runner import Progress
+
+    monkeypatch.setattr(Progress, "LINE_EVERY_S", 0.0)
+    p = Progress(30.0, True, "gait")
+    p(12.5)
+    p.close()
+    assert capsys.readouterr().err == "pmexo: gait: 12.5 of 30 s simulated\n"
+    q = Progress(30.0, False, "gait")  # -q, --json: nothing
+    q(12.5)
+    assert capsys.readouterr().err == ""
