@@ -26,6 +26,7 @@ from matplotlib.figure import Figure
 from .errors import PmexoError
 from .results import save_figure
 from .folders import StudyFolder, json_safe
+from .metrics import valve_reversals
 from .scenarios import build
 from .loop import optional_columns, p0_column
 from .sweep import Task, run_batch
@@ -102,7 +103,8 @@ def release_metrics(tr: dict[str, Sequence[float]], frequency: float, window_end
       100 Hz by differences;
     - ``overshoot_deg``: the largest theta - theta_ref there (the obstruction holds the knee
       below the reference in flexion: a positive value is a knee driven past the reference);
-    - ``valve_reversals_per_s``: sign changes of the two valve commands per second there, and
+    - ``valve_reversals_per_s``: swings of the two valve commands across eq 51's +-2 % band per
+      second there (:func:`~pmexo_fmu.metrics.valve_reversals`), and
       ``valve_travel_per_s``: their total variation per second, in full strokes A_max;
     - ``integral_at_release_deg_s``: the integral of e the controller carries at the release,
       and ``max_lag_deg``: the largest -(theta - theta_ref) during the obstruction.
@@ -127,7 +129,8 @@ def release_metrics(tr: dict[str, Sequence[float]], frequency: float, window_end
             continue
         idx = np.flatnonzero(m)
         obstructing = (tau < 0.0) & (t >= c * period) & (t <= t_rel + 1e-9)
-        sign_changes = sum(int(np.sum(np.diff(np.sign(A[i, idx])[np.sign(A[i, idx]) != 0]) != 0)) for i in range(2))
+        # swings across eq 51's +-2 % band, as every run's safety metrics count them (D27), both valves
+        sign_changes = sum(valve_reversals(t[idx], A[i, idx], a_max) * float(t[idx[-1]] - t[idx[0]]) for i in range(2))
         travel = float(np.sum(np.abs(np.diff(A[:, idx], axis=1)))) / a_max
         span = float(t[idx[-1]] - t[idx[0]])
         vals = {
@@ -287,7 +290,7 @@ def integral_markdown(report: dict) -> str:
         f"subject obstructs the flexion from {report['window'][0]:.0%} to {report['window'][1]:.0%} of each cycle "
         f"(ramps of {report['ramp']:.0%}) and lets go at its end. Metrics over the {report['post_release_s']:g} s "
         "after each release (cycles 2 and 3, the worse of the two). The anti-windup variant clamps the integral "
-        f"at {report['anti_windup_limit_deg_s']:.3f} deg s. Gains are TABLE I's for every surface.",
+        f"at {report['anti_windup_limit_deg_s']:.3f} deg s. Every surface has the default robust gain (eq 43-49, D27).",
         "",
         f"**The paper's claim (sudden movement or high-frequency oscillation after a release): {v['paper_claim']}.**",
         "",
