@@ -184,6 +184,9 @@ def _validate(args) -> int:
         paths = [p for p in paths if p.endswith(".fmu")]
         if not paths:
             raise PmexoError("no FMUs given and none in fmus/; run 'pmexo build' first")
+    missing = [p for p in paths if not os.path.exists(p)]
+    if missing:  # bad input (exit 2), not an FMU with problems (exit 1 and up)
+        raise PmexoError(f"no such FMU file: {', '.join(missing)}")
     total = 0
     args.result = {}
     for path in paths:
@@ -386,6 +389,11 @@ _PARSERS = (_parser_run, _parser_scenarios, _parser_build, _parser_validate, _pa
 
 
 def main(argv: list[str] | None = None) -> int:
+    words = sys.argv[1:] if argv is None else list(argv)
+    if "--version" in words and len(words) > 1:  # argparse would print it and exit 0 over the rest
+        print(f"pmexo: error: --version takes no other argument (got {' '.join(w for w in words if w != '--version')})",
+              file=sys.stderr)
+        return 2
     args = parser().parse_args(argv)
     default_show = warnings.showwarning
 

@@ -9,6 +9,7 @@ by linear interpolation; signals are compared in their display unit (deg, kPa).
 
 from __future__ import annotations
 
+import difflib
 import json
 import os
 from dataclasses import dataclass, field
@@ -115,7 +116,10 @@ def _plot_signals(runs, signals: Sequence[str] | None) -> list[str]:
     for s in plot:
         missing = [r.label for r in runs if s not in r.columns]
         if missing:
-            raise PmexoError(f"signal {s!r} is not recorded in {', '.join(missing)}")
+            near = difflib.get_close_matches(s, [c for c in runs[0].columns[1:] if all(c in r.columns for r in runs)],
+                                             n=1)
+            raise PmexoError(f"signal {s!r} is not recorded in {', '.join(missing)}"
+                             + (f" (did you mean {near[0]!r}?)" if near else ""))
     if not plot:
         common = [c for c in runs[0].columns[1:] if all(c in r.columns for r in runs)]
         if not common:

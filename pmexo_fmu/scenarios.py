@@ -76,8 +76,12 @@ class ParamSpec:
         if self.kind is str and not isinstance(value, str):
             raise ScenarioError(f"scenario {scenario!r}: parameter {self.name!r} expects text, got {value!r}")
         if self.choices and value not in self.choices:
+            text = [str(c) for c in self.choices]
+            near = [c for c in text if isinstance(value, str) and c.lower() == value.lower()] or \
+                difflib.get_close_matches(str(value), text, n=1)
             raise ScenarioError(
                 f"scenario {scenario!r}: parameter {self.name!r} = {value!r} is not one of {list(self.choices)}"
+                + (f" (did you mean {near[0]!r}?)" if near else "")
             )
         if self.kind in (float, int):
             # a bool, a text or a list is not a number here, and a fraction is not an integer:

@@ -208,3 +208,14 @@ def test_progress_off_a_terminal_is_a_line_every_few_seconds(capsys, monkeypatch
     q = Progress(30.0, False, "gait")  # -q, --json: nothing
     q(12.5)
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("argv, code, words", [
+    (["--version", "extra"], 2, "--version takes no other argument"),
+    (["validate", "nothere.fmu"], 2, "no such FMU file: nothere.fmu"),
+    (["run", "gait", "--set", "controller=C"], 2, "did you mean 'c'?"),
+    (["run", "gait", "--set", "robust_gain=eq4"], 2, "did you mean 'eq49'?"),
+])
+def test_bad_input_exits_2_and_says_what_was_meant(argv, code, words, capsys):
+    assert main(argv) == code
+    assert words in capsys.readouterr().err
