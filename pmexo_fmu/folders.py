@@ -169,33 +169,49 @@ def _refuse_links(path: str, names=None) -> None:
 
 
 def _lock(path: str) -> int:
-    """Hold ``path`` exclusively (its lock file, locked): the open descriptor."""
+    """Hold ``path`` exclusively (its lock file, locked): the open descriptor. The lock file lives
+    only while its run or study does (:func:`_unlock` removes it); a lock taken on a file that its
+    holder removed meanwhile is dropped and taken again on the new one."""
     _refuse_links(path)
-    try:  # never through a link: a lock planted as one would truncate the file it names
-        fd = os.open(os.path.join(path, LOCK), os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
-    except OSError as exc:
-        if exc.errno == errno.ELOOP:
-            _refuse_links(path, [LOCK])
-        raise PmexoError(f"cannot write into {path!r}: {exc.strerror or exc}") from None
-    if not stat.S_ISREG(os.fstat(fd).st_mode):
-        os.close(fd)
-        raise PmexoError(f"{os.path.join(path, LOCK)!r} is not a regular file: remove it, or give this run "
-                         "another --out")
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError as exc:
-        os.close(fd)
-        if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-            raise PmexoError(f"{path!r} is being written by another run: give this one another --out") from None
-        raise
-    os.ftruncate(fd, 0)
-    os.write(fd, f"{os.getpid()}\n".encode())
-    return fd
+    lock = os.path.join(path, LOCK)
+    for _ in range(100):
+        try:  # never through a link: a lock planted as one would truncate the file it names
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                _refuse_links(path, [LOCK])
+            raise PmexoError(f"cannot write into {path!r}: {exc.strerror or exc}") from None
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise PmexoError(f"{lock!r} is not a regular file: remove it, or give this run another --out")
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise PmexoError(f"{path!r} is being written by another run: give this one another --out") from None
+            raise
+        try:
+            same = os.stat(lock, follow_symlinks=False).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+            return fd
+        os.close(fd)  # its holder removed it as it finished: take the new one
+    raise PmexoError(f"cannot lock {path!r}: its lock file keeps being replaced")
 
 
-def _unlock(fd: int | None) -> None:
-    """Release a lock :func:`_lock` took (closing its descriptor); None, for the holder to keep."""
+def _unlock(fd: int | None, path: str | None = None) -> None:
+    """Release a lock :func:`_lock` took on ``path``: its file removed while still held, then its
+    descriptor closed (no lock file is left in a finished folder); None, for the holder to keep."""
     if fd is not None:
+        if path is not None:
+            try:
+                os.unlink(os.path.join(path, LOCK))
+            except OSError:
+                pass  # a folder that cannot be written any more keeps it: the next lock takes it over
         os.close(fd)
     return None
 
@@ -267,7 +283,7 @@ class RunFolder:
     def _release(self) -> None:
         # The lock file stays: unlinking it before the lock is released would let a run that
         # opened it and one that creates a new one hold the folder at the same time.
-        self._fd = _unlock(self._fd)
+        self._fd = _unlock(self._fd, self.path)
 
 
 class StudyFolder:
@@ -381,7 +397,7 @@ class StudyFolder:
             self._release()
 
     def _release(self) -> None:
-        self._fd = _unlock(self._fd)
+        self._fd = _unlock(self._fd, self.path)
 
 
 class Interrupted(KeyboardInterrupt):

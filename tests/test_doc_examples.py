@@ -120,7 +120,7 @@ PYTHON = {
     ("README.md", 1): ([], "assert r['theta'][0] == 0.5"),
     ("docs/api.md", 0): ([], "from matplotlib.figure import Figure\n"
                              "assert isinstance(fig, Figure) and os.path.getsize('gait.png') > 10_000\n"
-                             "assert sorted(os.listdir('results/gait-10s')) == ['.pmexo.lock', 'columns.json', "
+                             "assert sorted(os.listdir('results/gait-10s')) == ['columns.json', "
                              "'results.csv', 'summary.json', 'tracking.png']\n"
                              "assert isinstance(_values[-1], dict) and _values[-1]['gait']['parameters']"
                              "['p0_ramp_s']['unit'] == 's'\n"

@@ -55,7 +55,7 @@ def test_a_run_folder_holds_only_its_own_runs_files(tmp_path):
     assert (folder / "tracking.png").exists()
     (folder / "compare.png").write_bytes(b"an earlier version's figure of an earlier run")
     assert main(RUN + ["--out", str(folder), "--no-figure"]) == 0
-    assert sorted(os.listdir(folder)) == [".pmexo.lock", "columns.json", "results.csv", "summary.json"]
+    assert sorted(os.listdir(folder)) == ["columns.json", "results.csv", "summary.json"]  # no lock left once the run ends
 
 
 def test_the_api_refuses_the_same_way(tmp_path):

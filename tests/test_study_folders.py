@@ -41,7 +41,7 @@ def test_a_study_folder_holds_only_its_own_studys_files(tmp_path):
     assert main(SWEEP + ["--grid", "lam=8", "--keep-series", "--out", str(folder)]) == 0
     assert os.listdir(folder / "runs") == ["lam=8"]
     assert main(SWEEP + ["--grid", "lam=10", "--out", str(folder), "--overwrite"]) == 0
-    assert sorted(os.listdir(folder)) == [".pmexo.lock", "study.json", "sweep.csv", "sweep.json"]
+    assert sorted(os.listdir(folder)) == ["study.json", "sweep.csv", "sweep.json"]  # no lock left once the study ends
 
 
 def test_studies_and_runs_never_share_a_folder(tmp_path, capsys):
