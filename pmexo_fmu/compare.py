@@ -175,11 +175,26 @@ def compare_figure(paths: Sequence[str], signals: Sequence[str] | None = None,
 
 def default_figure_path(baseline: str) -> str:
     """Where ``pmexo compare`` saves its figure unless told: ``compare-NAME.png`` beside
-    the baseline's folder (never inside a run folder, which holds only its run's files)."""
+    the baseline's folder (never inside a run folder, which holds only its run's files), or for
+    a run inside a study's folder (a sweep's ``runs/NAME``) ``compare-STUDY-NAME.png`` beside the
+    study's folder (never inside it: the study's next run would remove it)."""
     folder = baseline if os.path.isdir(baseline) else os.path.dirname(baseline) or "."
     folder = os.path.normpath(folder)
     name = os.path.basename(folder) if folder not in (".", os.sep) else "run"
-    return os.path.join(os.path.dirname(folder), f"compare-{name}.png")
+    parent = os.path.dirname(folder)
+    # a run of a study (a sweep's runs/NAME): beside the study's folder, which the study owns and
+    # replaces whole when it runs again
+    d, study = parent, None
+    for _ in range(4):
+        if os.path.isfile(os.path.join(d or ".", "study.json")):
+            study = d
+        if not d or os.path.dirname(d) == d:
+            break
+        d = os.path.dirname(d)
+    if study is not None:
+        study = os.path.normpath(study)
+        return os.path.join(os.path.dirname(study), f"compare-{os.path.basename(study)}-{name}.png")
+    return os.path.join(parent, f"compare-{name}.png")
 
 
 def _plot(runs: Sequence[Run], signals: Sequence[str]) -> Figure:

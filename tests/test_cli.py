@@ -219,3 +219,14 @@ def test_progress_off_a_terminal_is_a_line_every_few_seconds(capsys, monkeypatch
 def test_bad_input_exits_2_and_says_what_was_meant(argv, code, words, capsys):
     assert main(argv) == code
     assert words in capsys.readouterr().err
+
+
+def test_compares_default_figure_never_lands_inside_a_study_folder(tmp_path):
+    from pmexo_fmu.compare import default_figure_path
+
+    sweep = tmp_path / "results" / "sweep-gait"
+    (sweep / "runs" / "lam8").mkdir(parents=True)
+    (sweep / "study.json").write_text("{}")
+    assert default_figure_path(str(sweep / "runs" / "lam8")) == str(tmp_path / "results" / "compare-sweep-gait-lam8.png")
+    (tmp_path / "results" / "gait").mkdir()
+    assert default_figure_path(str(tmp_path / "results" / "gait")) == str(tmp_path / "results" / "compare-gait.png")
