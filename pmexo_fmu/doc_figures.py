@@ -1,0 +1,123 @@
+"""The measured numbers the README states, from real runs: ``docs/figures.json``.
+
+The README states numbers that runs measure (the RMS error of ``pmexo run gait``, the trends of
+``pmexo reproduce``, the two studies). Each is written in the README after a marker that names
+it, ``<!-- fig:KEY -->0.9``, and this command writes every KEY's value from the result folders
+of those commands; ``tests/test_doc_figures.py`` fails when a marked number and the file differ
+beyond the number's own rounding, when a marker names a key the file does not hold, or when the
+README states a measured number (a decimal with a unit) that no marker names.
+
+    pmexo reproduce --jobs 2
+    pmexo study integral --jobs 2
+    pmexo study assist --jobs 2
+    python -m pmexo_fmu.doc_figures      # reads results/reproduce, results/study-integral, results/study-assist
+
+Nothing here is typed by hand: a key is a formula over the folders' JSON files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import sys
+from statistics import mean
+from typing import Any
+
+from . import __version__
+from .errors import PmexoError
+
+FIGURES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs", "figures.json")
+MARKER = re.compile(r"<!-- fig:(\w+) -->([−-]?\d+(?:\.\d+)?)")
+"""A marked number in a doc: the key, then the number as printed."""
+SUBJECTS = ("S1", "S2", "S3", "S4", "S5")
+PRESSURES = (180, 270, 360)
+
+
+def _load(folder: str, name: str) -> Any:
+    path = os.path.join(folder, name)
+    try:
+        with open(path) as fh:
+            return json.load(fh)
+    except (OSError, ValueError) as exc:
+        raise PmexoError(f"cannot read {path}: {exc} (run the command that writes it first)") from None
+
+
+def figures(reproduce_dir: str, integral_dir: str, assist_dir: str) -> dict[str, float]:
+    """Every key's value, from the three result folders."""
+    runs = {r["name"]: r for r in _load(reproduce_dir, "runs.json")}
+    report = _load(reproduce_dir, "reproduce.json")
+
+    def m(name: str, key: str) -> float:
+        r = runs.get(name)
+        if r is None or r["status"] != "ok":
+            raise PmexoError(f"{reproduce_dir}: run {name!r} is missing or failed")
+        return r["metrics"][key]
+
+    out: dict[str, float] = {}
+    fig3 = runs["fig3"]["metrics"]
+    out["gait_rms_deg"] = fig3["rms_error_deg"]
+    seg = fig3["segments"]
+    out["fig3_rise_320_s"], out["fig3_rise_360_s"] = seg[1]["rise_time_s"], seg[2]["rise_time_s"]
+    out["fig3_overshoot_kpa"] = max(seg[1]["overshoot_kpa"], seg[2]["overshoot_kpa"])
+    for s, p in zip(seg, (200, 320, 360)):
+        out[f"fig3_rms_{p}_deg"] = s["rms_error_deg"]
+    out["fig5_rms_0_2_deg"] = m("fig5-0.2", "rms_error_deg")
+    out["fig5_rms_0_7_deg"] = m("fig5-0.7", "rms_error_deg")
+    out["fig5_max_lag_pct"] = max(m(f"fig5-{f:g}", "phase_lag_pct") for f in (0.2, 0.3, 0.4, 0.5, 0.6, 0.7))
+    for p in PRESSURES:
+        out[f"relaxed_rms_{p}_deg"] = mean(m(f"fig4-{s}-{p}-relaxed", "rms_error_deg") for s in SUBJECTS)
+        out[f"window_rms_30nm_{p}_deg"] = mean(m(f"fig4-{s}-{p}-obstruct", "window_rms_error_deg") for s in SUBJECTS)
+    out["p0_deviation_30nm_kpa"] = max(m(f"fig4-{s}-{p}-obstruct", "window_max_pressure_deviation_kpa")
+                                       for s in SUBJECTS for p in PRESSURES)
+    out["clip_p0_deviation_30nm_kpa"] = max(m(f"clip:map-{s}-{p}-30", "window_max_pressure_deviation_kpa")
+                                            for s in SUBJECTS for p in PRESSURES)
+    for reading, pre in (("default", ""), ("table", "table_")):
+        trend = report["trends_by_reading"][reading][5]["numbers"]
+        worst = trend["worst_by_nm"].values()
+        out[f"{pre}release_overshoot_beyond_relaxed_deg"] = max(w["overshoot_beyond_relaxed_deg"] for w in worst)
+        fast = max((w["fastest"] for w in worst), key=lambda f: f["excess_deg_s"] / f["reference_peak_deg_s"])
+        out[f"{pre}release_excess_speed_deg_s"] = fast["excess_deg_s"]
+        if reading == "default":
+            out["reference_peak_speed_deg_s"] = fast["reference_peak_deg_s"]
+            out["valve_reversals_per_s"] = max(w["most_reversals"]["per_s"] for w in worst)
+    integral = {(r["p0_kpa"], r["torque_nm"], r["surface"]): r for r in _load(integral_dir, "integral.json")["obstructed"]}
+    out["integral_overshoot_270_30_deg"] = integral[(270, 30.0, "integral")]["overshoot_deg"]
+    out["standard_overshoot_270_30_deg"] = integral[(270, 30.0, "standard")]["overshoot_deg"]
+    assist = {r["run"]: r for r in _load(assist_dir, "assist.json")["runs"]}
+    module = assist["module (tolerance 1 deg)"]
+    out["assist_active_pressure_kpa"] = module["active_mean_pressure_kpa"]
+    out["assist_active_extra_rms_deg"] = module["active_rms_error_deg"] - assist["fixed"]["active_rms_error_deg"]
+    return {k: float(v) for k, v in out.items()}
+
+
+def write(values: dict[str, float], path: str = FIGURES) -> None:
+    doc = {"_about": "measured numbers the README states, written by python -m pmexo_fmu.doc_figures from the result "
+                     "folders of pmexo reproduce, pmexo study integral and pmexo study assist; "
+                     "tests/test_doc_figures.py checks the README against them", "_version": __version__,
+           **dict(sorted(values.items()))}
+    with open(path, "w") as fh:
+        json.dump(doc, fh, indent=1)
+        fh.write("\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m pmexo_fmu.doc_figures", description=__doc__.split("\n")[0])
+    ap.add_argument("--reproduce", default=os.path.join("results", "reproduce"), help="pmexo reproduce's folder")
+    ap.add_argument("--integral", default=os.path.join("results", "study-integral"), help="pmexo study integral's")
+    ap.add_argument("--assist", default=os.path.join("results", "study-assist"), help="pmexo study assist's")
+    ap.add_argument("--out", default=FIGURES, help="the file to write (default: docs/figures.json)")
+    args = ap.parse_args(argv)
+    try:
+        values = figures(args.reproduce, args.integral, args.assist)
+    except PmexoError as exc:
+        print(f"pmexo: error: {exc}", file=sys.stderr)
+        return 2
+    write(values, args.out)
+    print(f"wrote {args.out}: {len(values)} numbers")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
