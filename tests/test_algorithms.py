@@ -198,3 +198,58 @@ def test_a_connection_applies_its_factor_and_offset(algorithm, factor, offset):
     rows = [v for _, v in rec.rows]
     for k in range(lag + 1, len(rows)):
         assert rows[k][gy] == pytest.approx(2.0 * (factor * rows[k - lag][cy] + offset)), k
+
+
+class Counter(MockModel):
+    """n counts its steps (an Integer state), up toggles every step (a Boolean state)."""
+
+    variables = {"n": ("output", "Integer", 0, []), "up": ("output", "Boolean", 0, [])}
+
+    def step(self, t, h):
+        super().step(t, h)
+        self.v["n"] += 1
+        self.v["up"] = 1 - self.v["up"]
+
+
+class Gate(MockModel):
+    """y = k + 100 b from an Integer and a Boolean input, at the same instant (declared)."""
+
+    variables = {"k": ("input", "Integer", 0, None), "b": ("input", "Boolean", 0, None),
+                 "y": ("output", "Real", 0.0, ["k", "b"])}
+
+    def refresh(self):
+        assert isinstance(self.v["k"], int) and self.v["b"] in (0, 1), (self.v["k"], self.v["b"])
+        self.v["y"] = float(self.v["k"] + 100 * self.v["b"])
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_integer_and_boolean_connections_carry_whole_values(algorithm):
+    calls = []
+    instantiate, describe = mock_backend({"counter": Counter, "gate": Gate}, calls)
+    system = System("ib", [Component("c", "counter", 0.01), Component("g", "gate", 0.01)],
+                    [Connection("c.n", "g.k"), Connection("c.up", "g.b")], Experiment(0.0, 0.05, 0.01))
+    rec = Rec()
+    ex = Execution(system, algorithm, observers=[rec], instantiate=instantiate, describe=describe)
+    ex.run()
+    y = [v[ex.index["g.y"]] for _, v in rec.rows]
+    lag = 0 if algorithm == "gauss-seidel" else 1
+    want = [0.0] * lag + [float(k + 100 * (k % 2)) for k in range(6 - lag)]
+    assert y == want
+
+
+def test_time_events_override_bias_and_reset_an_input_at_their_instants():
+    from orchestration.master import TimeEvent
+
+    calls = []
+    instantiate, describe = mock_backend(MODELS, calls)
+    system = System("ev", [Component("c", "clock", 0.01), Component("g", "gain", 0.01)],
+                    [Connection("c.y", "g.u")], Experiment(0.0, 0.06, 0.01))
+    rec = Rec()
+    events = [TimeEvent(0.02, "g.u", "override", 5.0), TimeEvent(0.03, "g.u", "reset"),
+              TimeEvent(0.04, "g.u", "bias", 1.0)]
+    ex = Execution(system, "gauss-seidel", observers=[rec], events=events, instantiate=instantiate, describe=describe)
+    ex.run()
+    y = {t: v[ex.index["g.y"]] for t, v in rec.rows}
+    assert y[0.01] == pytest.approx(0.02) and y[0.02] == 10.0  # overridden from its instant on
+    assert y[0.03] == pytest.approx(0.06)  # back to the connection's value
+    assert y[0.04] == pytest.approx(2 * (0.04 + 1.0)) and y[0.06] == pytest.approx(2 * (0.06 + 1.0))  # biased

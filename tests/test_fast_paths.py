@@ -52,7 +52,12 @@ def _run(fmu_dir, out: Path, switch: str | None, *args) -> bytes:
 
 @pytest.mark.parametrize("args", [("gait", "--stop-time", "1.5"),
                                   ("compliance", "--set", "human=obstruct", "--set", "cycles=2",
-                                   "--set", "sensors=realistic")], ids=["gait", "obstruct-realistic"])
+                                   "--set", "sensors=realistic"),
+                                  ("gait", "--stop-time", "1.0", "--set", "controller=c"),
+                                  ("gait", "--stop-time", "1.0", "--algorithm", "jacobi"),
+                                  ("gait", "--stop-time", "1.0", "--pneumatics-step", "0.0005", "--mechanics-step",
+                                   "0.002")],
+                         ids=["gait", "obstruct-realistic", "c-controller", "jacobi", "steps-0.5-2ms"])
 def test_the_closed_loop_records_the_same_bits_with_every_fast_path_off(args, fmu_dir, tmp_path):
     fast = _run(fmu_dir, tmp_path / "fast", None, *args)
     assert fast.count(b"\n") > 100  # a run, recorded
@@ -201,10 +206,13 @@ def test_an_exception_in_a_directly_forwarded_function_is_fmi2fatal_with_its_mes
 # -- fmpy: the versions whose internals the master reads --------------------------------------------
 
 def test_pyproject_pins_fmpy_to_the_versions_checked_and_this_one_is_among_them():
-    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
-    assert "fmpy>=0.3.26,<0.3.33" in deps  # 0.3.26: the first with FMU2Slave._functions; 0.3.32: the newest checked
-    major, minor, patch = (int(x) for x in fmpy.__version__.split(".")[:3])
-    assert (0, 3, 26) <= (major, minor, patch) <= (0, 3, 32)
+    from packaging.requirements import Requirement
+
+    deps = [Requirement(d) for d in tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]]
+    (pin,) = [d.specifier for d in deps if d.name == "fmpy"]
+    # 0.3.26: the first with FMU2Slave._functions; 0.3.32: the newest whose internals were checked
+    assert all(v in pin for v in ("0.3.26", "0.3.29", "0.3.32")) and not any(v in pin for v in ("0.3.25", "0.3.33"))
+    assert fmpy.__version__ in pin
 
 
 @pytest.mark.parametrize("name", sorted(FMPY_INTERNALS))
