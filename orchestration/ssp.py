@@ -425,11 +425,13 @@ def _read_system(path: Path, folder: Path, ssd: Path, archive: bool, step: float
         base = float(step)
     elif fixed is not None:
         base = _float(fixed, "baseStepSize", f"{ssd}: FixedStepAlgorithm")
+        if not base > 0.0:
+            raise SspError(f"{ssd}: FixedStepAlgorithm baseStepSize={fixed.get('baseStepSize')!r} must be a step > 0 s")
     elif steps:
         base = step_gcd(steps)
     else:
         raise SspError(f"{ssd}: no base step: the file has no osp:FixedStepAlgorithm and no step size hints, and "
-                       "its FMUs give no default step; give one (pmexo run --ssp FILE --step SECONDS)")
+                       "its FMUs give no default step; give one (read_ssp's step, in seconds)")
     for c in components:
         if c.step <= 0:
             c.step = base  # libcosim: no hint means every base step
@@ -459,6 +461,8 @@ def _read_component(el, ssd: Path, folder: Path, base_folder: Path, archive: boo
         raise SspError(f"{where}: source {source!r} points outside the archive")
     hint = _osp_named(el, "StepSizeHint")
     hinted = _float(hint, "value", where) if hint is not None else None
+    if hinted is not None and not hinted > 0.0:
+        raise SspError(f"{where}: osp:StepSizeHint value={hint.get('value')!r} must be a step > 0 s")
     params = {}
     for pb in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
         if pb.get("source"):

@@ -40,7 +40,8 @@ __all__ = ["Result", "run", "run_ssp", "scenarios", "default_fmu_dir", "load", "
 
 _API_WORDS = ((re.compile(r"--out (\S+?)([),;]|$)"), r"out=\1\2"), (re.compile(r"\(--out\)"), "(out=)"),
               (re.compile(r"--out\b"), "out="), (re.compile(r"--overwrite\b"), "overwrite=True"),
-              (re.compile(r"--engine (\w+)"), r"engine='\1'"))
+              (re.compile(r"--engine (\w+)"), r"engine='\1'"),
+              (re.compile(r"--step SECONDS on the command line"), "step=SECONDS"))
 """The command line's flags in a shared message, and the API's arguments that mean the same."""
 
 

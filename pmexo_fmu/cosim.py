@@ -9,6 +9,8 @@ exported SSP reproduces the scenario in another master.
 
 from __future__ import annotations
 
+import math
+
 import os
 from dataclasses import dataclass, replace
 from typing import Sequence
@@ -37,6 +39,14 @@ class StepSizes:
     """The master's tick; None: the greatest common divisor of the others."""
     sensors: float | None = None
     """Sensors; None: the sensing period (1 kHz)."""
+
+    def __post_init__(self):
+        for name in ("pneumatics", "mechanics", "controller", "base", "sensors"):
+            v = getattr(self, name)
+            if v is None and name not in ("pneumatics", "mechanics"):
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0.0):
+                raise PmexoError(f"StepSizes({name}={v!r}): a step must be a finite number of seconds > 0")
 
     def resolved(self, period: float, sensor_period: float = 1.0e-3) -> "StepSizes":
         ctrl = self.controller if self.controller is not None else period

@@ -14,7 +14,7 @@ from orchestration.errors import OrchestrationError
 from orchestration.fmi import unzipped
 from orchestration.master import MAX_TICKS, Execution, exchanged_outputs
 from orchestration.run import run_system
-from orchestration.ssp import read_ssp
+from orchestration.ssp import SspError, read_ssp
 from orchestration.system import describe_fmu, parse_value
 
 from . import __version__
@@ -214,7 +214,12 @@ def run_ssp(path: str, out_dir: str, stop_time: float | None = None, algorithm: 
 
 def _ssp_setup(path, stop_time, algorithm, record_step, max_ticks, step, start_values, signals):
     """An SSP's system read and checked with its start values, its summary, and its recorded signals."""
-    system = read_ssp(path, step)
+    try:
+        system = read_ssp(path, step)
+    except SspError as exc:
+        if "no base step" not in str(exc):
+            raise
+        raise PmexoError(f"{exc}: --step SECONDS on the command line") from None  # the API says step=
     _apply_start_values(system, start_values or {})
     if record_step is None:
         record_step = max((c.step for c in system.components), default=system.experiment.base_step)

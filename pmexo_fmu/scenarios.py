@@ -267,6 +267,12 @@ def parse_schedule(text: str, scenario: str = "gait") -> tuple[tuple[float, floa
 
 def resolve(name: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """A scenario's parameter values: defaults, then ``overrides`` (text or values)."""
+    if not isinstance(name, str):
+        raise ScenarioError(f"a scenario is named by text ({', '.join(SCENARIOS)}), not {name!r}")
+    bad = [k for k in (overrides or {}) if not isinstance(k, str)]
+    if bad:
+        raise ScenarioError(f"scenario {name!r}: a parameter is named by text ('pmexo scenarios {name}' lists them), "
+                            f"not {bad[0]!r}")
     if name not in SCENARIOS:
         raise ScenarioError(f"unknown scenario {name!r}; {closest(name, SCENARIOS)}")
     sc = SCENARIOS[name]
@@ -480,8 +486,10 @@ def equilibrium_state(plant: PlantParams, reference: GaitReference, P0: float, n
     f_lo, f_hi = residual(lo), residual(hi)
     if f_lo > 0.0 or f_hi < 0.0:
         raise ScenarioError(
-            f"scenario {name!r}: the reference start ({math.degrees(r.theta):.2f} deg) cannot be held "
-            f"at {P0 / 1e3:g} kPa average pressure (torque balance not bracketed)"
+            f"scenario {name!r}: the reference start ({math.degrees(r.theta):.2f} deg, accelerating at "
+            f"{r.ddtheta:.3g} rad/s^2 at gait_frequency_hz = {reference.frequency:g} Hz) cannot be held at "
+            f"{P0 / 1e3:g} kPa average pressure (no split of the pressures balances its torque): lower the "
+            "parameter 'gait_frequency_hz' or change the set point"
         )
     for _ in range(80):
         mid = 0.5 * (lo + hi)

@@ -6,6 +6,8 @@ import subprocess
 import sys
 
 import numpy as np
+import re
+
 import pytest
 
 import pmexo_fmu as pm
@@ -180,3 +182,27 @@ def test_api_refusals_name_the_apis_arguments_not_the_command_lines_flags(tmp_pa
     with pytest.raises(ScenarioError) as info:
         pm.run("gait", set={"controller": "c"}, stop_time=0.2, engine="monolithic")
     assert "engine='cosim'" in str(info.value) and "--engine" not in str(info.value)
+
+
+@pytest.mark.parametrize("scenario, kw, words", [
+    (None, {}, "a scenario is named by text"),
+    ("gait", {"set": {b"lam": 8}}, "a parameter is named by text"),
+    ("gait", {"set": {"gait_frequency_hz": 2.0}}, "parameter 'gait_frequency_hz'"),
+    ("gait", {"steps": "nan"}, "steps="),
+])
+def test_odd_arguments_are_refused_by_name(scenario, kw, words):
+    from pmexo_fmu.errors import PmexoError
+
+    with pytest.raises(PmexoError, match=re.escape(words)):
+        pm.run(scenario, stop_time=0.1, **kw)
+
+
+def test_a_step_size_that_is_not_a_finite_positive_number_is_refused():
+    import math
+
+    from pmexo_fmu.cosim import StepSizes
+    from pmexo_fmu.errors import PmexoError
+
+    for bad in (dict(pneumatics=math.nan), dict(mechanics=-1e-3), dict(base=0.0), dict(sensors=math.inf)):
+        with pytest.raises(PmexoError, match=rf"StepSizes\({next(iter(bad))}="):
+            StepSizes(**bad)

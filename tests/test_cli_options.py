@@ -143,6 +143,7 @@ def world(tmp_path_factory, fmu_dir):
                              "--out", name, "-q"] + (["--set", "lam=15"] if name == "b" else [])) == 0
     finally:
         os.chdir(cwd)
+    (root / "x.fmu").write_bytes(b"")  # a file for validate (a missing one is refused before the options act)
     return root
 
 

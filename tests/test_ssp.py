@@ -1,5 +1,6 @@
 """SSP export and import: round trip, the form libcosim reads, and hostile files refused."""
 
+import re
 import stat
 import zipfile
 
@@ -364,3 +365,12 @@ def test_an_ssp_of_another_version_is_read_and_said_to_be_unchecked(gait, tmp_pa
                                          r"not checked against a schema"):
         back = read_ssp(v11)
     assert [c.name for c in back.components] == [c.name for c in gait.components]
+
+
+@pytest.mark.parametrize("value", ["-0.01", "0", "0.0"])
+def test_a_step_size_hint_that_is_no_step_is_refused_by_name(gait, tmp_path, value):
+    src = export_ssp(gait, tmp_path / "gait.ssp")
+    bad = _edited(src, tmp_path / "bad.ssp", b'<osp:StepSizeHint value="0.001"',
+                  f'<osp:StepSizeHint value="{value}"'.encode())
+    with pytest.raises(SspError, match=rf"component '\w+'.*osp:StepSizeHint value='{re.escape(value)}' must be a step > 0 s"):
+        read_ssp(bad)
