@@ -205,12 +205,18 @@ def test_a_plain_ssp_runs_on_its_fmus_default_steps_or_on_step(gait, tmp_path, p
     a, _ = run_system(gait, signals=["knee.theta"])
     b, _ = run_system(plain, signals=["knee.theta"])
     assert np.array_equal(a.data, b.data)
-    # FMUs that give no default step: refused, naming the flag; with it, they run
+    # FMUs that give no default step: refused, naming the reader's own argument (the application names its flag:
+    # pmexo run --ssp adds --step, tests/test_cli.py); with it, they run
     bare = System("bare", [Component("a", probe_fmu, 2e-3), Component("b", probe_fmu, 5e-3)],
                   [Connection("a.y", "b.u")], Experiment(0.0, 0.1, 1e-3))
     stripped = _strip_osp(export_ssp(bare, tmp_path / "bare.ssp"), tmp_path / "bare-plain.ssp")
-    with pytest.raises(SspError, match=r"--step SECONDS"):
+    with pytest.raises(SspError, match=r"give one \(read_ssp's step, in seconds\)$"):
         read_ssp(stripped)
+    from pmexo_fmu.errors import PmexoError
+    from pmexo_fmu.runner import run_ssp as run_ssp_folder
+
+    with pytest.raises(PmexoError, match=r"--step SECONDS on the command line$"):
+        run_ssp_folder(str(stripped), str(tmp_path / "out"))
     s = read_ssp(stripped, step=1e-3)
     assert [c.step for c in s.components] == [1e-3, 1e-3] and s.experiment.base_step == 1e-3
     run_system(s)
