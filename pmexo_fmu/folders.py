@@ -10,7 +10,8 @@ files that are not a run's, or a run of another configuration (unless ``overwrit
 :func:`check_folder`), removes the files an earlier run left there before anything is written, and writes ``summary.json`` with ``"status": "running"`` first, so
 that a summary never describes other data than the results beside it.
 
-:class:`StopRequest` turns SIGINT, SIGTERM and SIGHUP into a flag that the run checks between
+:class:`StopRequest` turns SIGINT, SIGTERM, SIGHUP and the other terminating signals (:data:`STOP_SIGNALS`)
+into a flag that the run checks between
 FMI calls (:meth:`StopRequest.check`), so that an interrupt is never raised inside an
 FMU's own Python code (where pythonfmu would report it as ``fmi2Fatal``). Where no FMU is
 loaded (:meth:`StopRequest.immediate`: imports, builds, SSP extraction and checks) and at a
@@ -412,8 +413,13 @@ class Interrupted(KeyboardInterrupt):
         return 128 + int(getattr(signal, self.signal_name, signal.SIGINT))
 
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-"""The signals that stop a run cleanly: Ctrl-C, a kill, and the terminal going away."""
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGUSR1, signal.SIGUSR2, signal.SIGALRM,
+                signal.SIGVTALRM, signal.SIGPROF, signal.SIGXCPU)
+"""The signals that stop a run cleanly: Ctrl-C, a kill, the terminal going away, and every other
+signal whose default is to end the process (a user signal, a timer, the CPU-time limit): each ends
+the run as Ctrl-C does, with its summary saying so. Not handled: SIGKILL (it cannot be), SIGQUIT
+(a core dump, asked for), SIGSEGV and the other faults (the process is already broken), SIGPIPE
+(ignored by Python: a closed reader is a BrokenPipeError)."""
 
 
 class StopRequest:

@@ -6,7 +6,7 @@ import pytest
 # in a shell without job control ignores SIGINT, nohup ignores SIGHUP): pmexo keeps a signal it
 # was started with ignored, and the tests that stop a run with one need it delivered.
 for _sig, _default in ((signal.SIGINT, signal.default_int_handler), (signal.SIGTERM, signal.SIG_DFL),
-                       (signal.SIGHUP, signal.SIG_DFL)):
+                       (signal.SIGHUP, signal.SIG_DFL), (signal.SIGUSR1, signal.SIG_DFL)):
     if signal.getsignal(_sig) is signal.SIG_IGN:
         signal.signal(_sig, _default)
 

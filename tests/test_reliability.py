@@ -67,7 +67,8 @@ def test_two_runs_into_one_folder_the_second_is_refused(fmu_dir, tmp_path):
                  "--overwrite").returncode == 0
 
 
-@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130), (signal.SIGHUP, 129)])
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130), (signal.SIGHUP, 129),
+                                       (signal.SIGUSR1, 138)])
 def test_a_signal_stops_the_run_and_the_folder_says_so(fmu_dir, tmp_path, sig, code):
     out = tmp_path / "run"
     # an earlier, complete run in the same folder, with other parameters
