@@ -10,8 +10,9 @@
 
 Nothing is written unless asked (``out=``, :meth:`Result.save`, a path to
 :meth:`Result.plot` or ``compare(..., figure=PATH)``). The FMUs a
-co-simulation needs are built once into :func:`default_fmu_dir` (a per-user cache,
-not the current folder) unless ``fmu_dir`` is given. See docs/api.md.
+co-simulation needs are built once into :func:`default_fmu_dir` (the rule the command line
+follows too: ``$PMEXO_FMU_DIR``, an ``fmus`` folder here, the checkout's ``fmus/`` inside it, else a
+per-user cache) unless ``fmu_dir`` is given. See docs/api.md.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import numpy as np
 from .compare import check_figure_path, compare, load_run
 from .cosim import StepSizes
 from .errors import PmexoError
-from .fmu_build import source_digest
+from .fmu_build import default_fmu_dir
 from .results import DISPLAY_UNITS, CsvRecorder, column_info, run_title, tracking_figure, write_columns
 from .folders import RunFolder
 from .runner import prepare_scenario, run_scenario, summarise
@@ -68,17 +69,6 @@ def _speaks_python(fn):
                 new = PmexoError(text)
             raise new from None
     return wrapper
-
-
-def default_fmu_dir() -> str:
-    """Where the API builds and finds the FMUs: ``$PMEXO_FMU_DIR`` if set, else
-    ``$XDG_CACHE_HOME/pmexo-fmu/fmus-<source digest>`` (``~/.cache`` by default),
-    one folder per version of the model, so FMUs of other sources are never mixed."""
-    env = os.environ.get("PMEXO_FMU_DIR")
-    if env:
-        return env
-    cache = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(cache, "pmexo-fmu", f"fmus-{source_digest()}")
 
 
 @dataclass

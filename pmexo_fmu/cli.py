@@ -97,8 +97,10 @@ def _add_cosim_args(p, algorithm: bool = True) -> None:
 
 
 def _add_fmu_dir(p) -> None:
-    p.add_argument("--fmu-dir",  # None: not given (fmus)
-                   help="where the FMUs are; built there if missing or built from other sources (fmus)")
+    p.add_argument("--fmu-dir",  # None: not given (fmu_build.default_fmu_dir)
+                   help="where the FMUs are; built there if missing or built from other sources (default: "
+                        "$PMEXO_FMU_DIR, ./fmus if there is one, the checkout's fmus/ inside it, else a per-user "
+                        "cache: docs/cli.md)")
 
 
 def _add_batch_args(p) -> None:
@@ -179,11 +181,13 @@ def _validate(args) -> int:
 
     paths = args.fmus
     if not paths:
-        folder = "fmus"
+        from .fmu_build import default_fmu_dir
+
+        folder = default_fmu_dir()
         paths = sorted(os.path.join(folder, f) for f in os.listdir(folder)) if os.path.isdir(folder) else []
         paths = [p for p in paths if p.endswith(".fmu")]
         if not paths:
-            raise PmexoError("no FMUs given and none in fmus/; run 'pmexo build' first")
+            raise PmexoError(f"no FMUs given and none in {folder}; run 'pmexo build' first")
     missing = [p for p in paths if not os.path.exists(p)]
     if missing:  # bad input (exit 2), not an FMU with problems (exit 1 and up)
         raise PmexoError(f"no such FMU file: {', '.join(missing)}")
@@ -280,13 +284,13 @@ def _parser_scenarios(add) -> None:
 
 def _parser_build(add) -> None:
     bd = add("build", help="build the FMUs (FMI 2.0 co-simulation) into a directory")
-    bd.add_argument("--out", default="fmus", help="output directory (default: fmus)")
+    bd.add_argument("--out", help="output directory (default: where the runs look for them, as --fmu-dir)")
     bd.add_argument("names", nargs="*", help="FMUs to build (default: all)")
 
 
 def _parser_validate(add) -> None:
     va = add("validate", help="validate FMUs: fmpy's checks plus units, dependencies, ranges")
-    va.add_argument("fmus", nargs="*", help="FMU files (default: every .fmu in fmus/)")
+    va.add_argument("fmus", nargs="*", help="FMU files (default: every .fmu where the runs look for them)")
 
 
 def _parser_export_ssp(add) -> None:
@@ -506,8 +510,6 @@ def _refuse_unused(args) -> None:
             raise PmexoError(f"{', '.join(options)} {'does' if len(options) == 1 else 'do'} not apply to "
                              f"'pmexo {what}': {'it sets' if len(options) == 1 else 'they set'} {why}")
     # the defaults of the options left out (None above: not given)
-    if getattr(args, "fmu_dir", "") is None:
-        args.fmu_dir = "fmus"
     if getattr(args, "algorithm", "") is None:
         args.algorithm = "gauss-seidel"
     if getattr(args, "max_ticks", "") is None:
@@ -527,6 +529,8 @@ def _run(args) -> int:
     with StopRequest.immediate():  # the command's modules (scipy, matplotlib, fmpy: a second or two), before
         for module in _MODULES.get(args.command, ()):  # any FMU: Ctrl-C stops the import at once
             importlib.import_module(module, __package__)
+        if getattr(args, "fmu_dir", "") is None:  # not given: the one rule of the CLI and the API
+            args.fmu_dir = importlib.import_module(".fmu_build", __package__).default_fmu_dir()
     try:
         if args.command in _IMMEDIATE:  # no FMU is loaded: a stop signal ends them at once
             with StopRequest.immediate():
@@ -543,9 +547,10 @@ def _run(args) -> int:
 
 
 def _cmd_build(args) -> int:
-    from .fmu_build import build_fmus
+    from .fmu_build import build_fmus, default_fmu_dir
 
-    paths = build_fmus(args.out, args.names or None, log=None if args.json or args.quiet else print)
+    paths = build_fmus(args.out or default_fmu_dir(), args.names or None,
+                       log=None if args.json or args.quiet else print)
     for path in paths:
         print(f"built {path}")
     args.result = {"fmus": [str(p) for p in paths]}

@@ -477,6 +477,35 @@ def built_digest(fmu_path: str | os.PathLike) -> str | None:
         return None
 
 
+def checkout_dir() -> Path | None:
+    """The source checkout this package runs from (an editable install), or None (a wheel)."""
+    root = PACKAGE_DIR.parent
+    try:
+        text = (root / "pyproject.toml").read_text()
+    except OSError:
+        return None
+    return root if re.search(r'^name = "pmexo-fmu"', text, re.M) else None
+
+
+def default_fmu_dir() -> str:
+    """Where the FMUs are built and found unless a command or call says (one rule for the CLI and
+    the API): ``$PMEXO_FMU_DIR`` if set; else an ``fmus`` folder of FMUs in the current directory if
+    there is one; else the checkout's ``fmus/`` when the current directory is inside the checkout this package
+    runs from; else ``$XDG_CACHE_HOME/pmexo-fmu/fmus-<source digest>`` (``~/.cache`` by default), one
+    folder per version of the model, so that FMUs of other sources are never mixed. Nothing is made
+    in the current directory unasked."""
+    env = os.environ.get("PMEXO_FMU_DIR")
+    if env:
+        return env
+    if os.path.isdir("fmus") and any(n.endswith(".fmu") for n in os.listdir("fmus")):
+        return "fmus"  # a folder of FMUs here (not any folder of that name: docs/fmus holds pages)
+    root = checkout_dir()
+    if root is not None and Path.cwd().resolve().is_relative_to(root.resolve()):
+        return str(root / "fmus")
+    cache = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(cache, "pmexo-fmu", f"fmus-{source_digest()}")
+
+
 def ensure_fmus(fmu_dir: str | os.PathLike = "fmus", names=None, log=None) -> list[Path]:
     """Build the FMUs that are missing from ``fmu_dir`` or were built from other sources."""
     if os.path.exists(fmu_dir) and not os.path.isdir(fmu_dir):

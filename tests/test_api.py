@@ -59,6 +59,7 @@ def test_the_fmu_folder_is_a_cache_unless_given(monkeypatch, tmp_path):
     assert pm.default_fmu_dir() == str(tmp_path / "mine")
     monkeypatch.delenv("PMEXO_FMU_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)  # outside the checkout (inside it: its fmus/, tests/test_cli.py)
     d = pm.default_fmu_dir()
     assert d.startswith(str(tmp_path / "cache" / "pmexo-fmu" / "fmus-"))
 

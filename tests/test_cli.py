@@ -230,3 +230,25 @@ def test_compares_default_figure_never_lands_inside_a_study_folder(tmp_path):
     assert default_figure_path(str(sweep / "runs" / "lam8")) == str(tmp_path / "results" / "compare-sweep-gait-lam8.png")
     (tmp_path / "results" / "gait").mkdir()
     assert default_figure_path(str(tmp_path / "results" / "gait")) == str(tmp_path / "results" / "compare-gait.png")
+
+
+def test_one_fmu_location_rule_for_the_cli_and_the_api(tmp_path, monkeypatch):
+    from pmexo_fmu import api, fmu_build
+
+    monkeypatch.delenv("PMEXO_FMU_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)
+    cache = fmu_build.default_fmu_dir()
+    assert cache.startswith(str(tmp_path / "cache" / "pmexo-fmu" / "fmus-")) and api.default_fmu_dir is \
+        fmu_build.default_fmu_dir  # outside the checkout: the user cache, never ./fmus made unasked
+    (tmp_path / "fmus").mkdir()
+    assert fmu_build.default_fmu_dir() == cache  # an fmus folder with no FMUs (docs/fmus holds pages) is not one
+    (tmp_path / "fmus" / "A.fmu").write_bytes(b"")
+    assert fmu_build.default_fmu_dir() == "fmus"  # a folder of FMUs here is
+    monkeypatch.setenv("PMEXO_FMU_DIR", str(tmp_path / "mine"))
+    assert fmu_build.default_fmu_dir() == str(tmp_path / "mine")
+    root = fmu_build.checkout_dir()
+    if root is not None:  # an editable install: inside the checkout, its fmus/, from any of its folders
+        monkeypatch.delenv("PMEXO_FMU_DIR")
+        monkeypatch.chdir(root / "docs")
+        assert fmu_build.default_fmu_dir() == str(root / "fmus")

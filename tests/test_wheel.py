@@ -66,6 +66,7 @@ def test_the_installed_wheel_runs_a_scenario_and_its_fmus_run_in_fmpy(wheel_env,
     _, env_dir = wheel_env
     py, pmexo = env_dir / "bin" / "python", env_dir / "bin" / "pmexo"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PMEXO_FMU_DIR")}
+    env["XDG_CACHE_HOME"] = str(tmp_path / "cache")  # outside a checkout the FMUs go to the user cache
     where = subprocess.run([str(py), "-c", "import pmexo_fmu; print(pmexo_fmu.__file__)"], cwd=tmp_path,
                            capture_output=True, text=True, env=env)
     assert where.returncode == 0, where.stderr
@@ -75,8 +76,11 @@ def test_the_installed_wheel_runs_a_scenario_and_its_fmus_run_in_fmpy(wheel_env,
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads((tmp_path / "gait" / "summary.json").read_text())
     assert summary["status"] == "ok" and summary["rms_error_deg"] < 2.0
+    assert not (tmp_path / "fmus").exists()  # nothing made in the current folder unasked
+    (fmus,) = (tmp_path / "cache" / "pmexo-fmu").glob("fmus-*")
     host = ("from fmpy import simulate_fmu\n"
-            "r = simulate_fmu('fmus/KneeLoad.fmu', stop_time=0.1, step_size=1e-3, start_values={'theta_start': 0.5})\n"
+            f"r = simulate_fmu({str(fmus / 'KneeLoad.fmu')!r}, stop_time=0.1, step_size=1e-3, "
+            "start_values={'theta_start': 0.5})\n"
             "print(r['theta'][-1])\n")
     r = subprocess.run([str(py), "-c", host], cwd=tmp_path, capture_output=True, text=True, env=env, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
