@@ -303,5 +303,5 @@ def test_cli_build_and_validate(tmp_path, capsys):
     assert f"KneeLoad.fmu: ok (runs on Python 3.8 to 3.13, built with {built})" in out
     assert main(["build", "--out", str(tmp_path), "Pump"]) == 2
     assert "unknown FMU 'Pump'" in capsys.readouterr().err
-    assert main(["validate", str(tmp_path / "missing.fmu")]) == 1
-    assert "no such file" in capsys.readouterr().out
+    assert main(["validate", str(tmp_path / "missing.fmu")]) == 2  # bad input, not an FMU with problems
+    assert "no such FMU file" in capsys.readouterr().err
