@@ -55,7 +55,7 @@ def figures(reproduce_dir: str, integral_dir: str, assist_dir: str) -> dict[str,
             raise PmexoError(f"{reproduce_dir}: run {name!r} is missing or failed")
         return r["metrics"][key]
 
-    out: dict[str, float] = {}
+    out: dict[str, float] = {"reproduce_runs": report["runs"], "reproduce_wall_min": report["wall_time_s"] / 60.0}
     fig3 = runs["fig3"]["metrics"]
     out["gait_rms_deg"] = fig3["rms_error_deg"]
     seg = fig3["segments"]
