@@ -1,4 +1,5 @@
-"""Start-up time of the ``pmexo`` command: ``--version``, ``--help`` and every ``COMMAND --help``.
+"""Start-up time of the ``pmexo`` command: ``--version``, ``--help``, every ``COMMAND --help``, and
+the refusal of a bad scenario name or value (each an exit 2 with its message).
 
 Run: ``python benchmarks/bench_startup.py`` (``--source DIR`` times another checkout of the
 package, e.g. an older version unpacked with ``git archive``). Each case runs in a fresh
@@ -20,9 +21,20 @@ COMMANDS = ("run", "scenarios", "build", "validate", "export-ssp", "converge", "
             "reproduce", "compare", "study")
 
 
-def seconds(argv: list[str], env: dict, cwd: str) -> float:
+REFUSALS = {"run nosuch": ["run", "nosuch"], "run gait --set lam=abc": ["run", "gait", "--set", "lam=abc"],
+            "run gait --set lamm=1": ["run", "gait", "--set", "lamm=1"],
+            "run gait --set controller=C": ["run", "gait", "--set", "controller=C"],
+            "converge gait --set k1=-1": ["converge", "gait", "--set", "k1=-1"],
+            "crosscheck nosuch": ["crosscheck", "nosuch"], "sweep gait --grid lamm=1": ["sweep", "gait", "--grid", "lamm=1"],
+            "sweep nosuch --grid lam=8": ["sweep", "nosuch", "--grid", "lam=8"]}
+"""Bad input each command refuses (exit 2)."""
+
+
+def seconds(argv: list[str], env: dict, cwd: str, code: int = 0) -> float:
     t0 = time.perf_counter()
-    subprocess.run(argv, env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
+    r = subprocess.run(argv, env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    if r.returncode != code:
+        raise SystemExit(f"{' '.join(argv)}: exit {r.returncode}, not {code}")
     return time.perf_counter() - t0
 
 
@@ -37,10 +49,13 @@ def main() -> None:
     cli = [sys.executable, "-m", "pmexo_fmu.cli"]
     cases = {"pmexo --version": cli + ["--version"], "pmexo --help": cli + ["--help"]}
     cases.update({f"pmexo {c} --help": cli + [c, "--help"] for c in COMMANDS})
+    refusals = {f"pmexo {name} (refused)": cli + argv for name, argv in REFUSALS.items()}
     cases["python -c 'import fmpy' (for scale)"] = [sys.executable, "-c", "import fmpy"]
     cases["python -c pass (the interpreter alone)"] = [sys.executable, "-c", "pass"]
     with tempfile.TemporaryDirectory() as cwd:  # not the checkout: python -m would import from it
         best = {name: min(seconds(argv, env, cwd) for _ in range(args.repeat)) for name, argv in cases.items()}
+        best.update({name: min(seconds(argv, env, cwd, 2) for _ in range(args.repeat))
+                     for name, argv in refusals.items()})
     print(f"pmexo start-up, best of {args.repeat}, wall s ({args.source or 'installed package'})")
     for name, s in best.items():
         print(f"  {name:44s} {s:6.3f} s")

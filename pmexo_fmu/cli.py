@@ -22,7 +22,7 @@ from orchestration.errors import CosimError, OrchestrationError, SimulationError
 from . import __version__
 from .errors import PmexoError
 from .folders import Interrupted, StopRequest, json_safe
-from .scenarios import SCENARIOS, build
+from .scenarios import SCENARIOS, build, resolve
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 """orchestration.master.ALGORITHMS"""
@@ -526,6 +526,14 @@ def _run(args) -> int:
         # the scenario and its values checked by the standard library alone: a bad name or value is
         # refused at once, before the engines' modules load
         build(args.scenario, _parse_sets(args.set), args.stop_time)
+    elif args.command == "sweep":  # each value alone: a combination is checked per run
+        for key, value in _parse_sets(args.set).items():
+            resolve(args.scenario, {key: value})
+        for item in args.grid or []:
+            key, _, values = item.partition("=")
+            for value in values.split(","):
+                if key.strip() and value.strip():
+                    resolve(args.scenario, {key.strip(): value.strip()})
     with StopRequest.immediate():  # the command's modules (scipy, matplotlib, fmpy: a second or two), before
         for module in _MODULES.get(args.command, ()):  # any FMU: Ctrl-C stops the import at once
             importlib.import_module(module, __package__)

@@ -186,7 +186,9 @@ def test_compare_runs(tmp_path, capsys, fmu_dir):
 @pytest.mark.parametrize("argv", [["run", "nosuch"], ["run", "gait", "--set", "lam=abc"],
                                   ["run", "gait", "--set", "robust_gain=x"], ["converge", "gait", "--set", "lamm=1"],
                                   ["crosscheck", "compliance", "--set", "controller_leg=subject", "--set",
-                                   "subject=none"]])
+                                   "subject=none"],
+                                  ["sweep", "gait", "--grid", "lamm=1"], ["sweep", "gait", "--grid", "lam=8,abc"],
+                                  ["sweep", "nosuch", "--grid", "lam=8"]])
 def test_a_bad_scenario_or_value_is_refused_before_the_engines_load(argv):
     """The refusal comes from the standard library alone: no numpy, scipy, matplotlib or fmpy is
     imported for it (they take a second or two; benchmarks/bench_startup.py measures it)."""
