@@ -152,9 +152,8 @@ try:
 except Exception as exc:
     print(type(exc).__name__, exc)
 """
-    t0 = time.perf_counter()
+    # refused before any plan: the process could not hold them in its 1 GiB (the timeout only guards a hang)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert time.perf_counter() - t0 < 30
     assert "SystemDefinitionError" in r.stdout and f"more than {MAX_PLANS} plans" in r.stdout, r.stderr
 
 
@@ -279,15 +278,15 @@ def test_a_full_disk_keeps_whole_rows_and_says_so(tmp_path):
         subprocess.run(["umount", str(disk)], capture_output=True)
 
 
-def test_a_recording_too_large_for_memory_is_refused_before_it_starts(probe_fmu):
+def test_a_recording_too_large_for_memory_is_refused_before_it_starts(probe_fmu, monkeypatch):
     from orchestration.errors import OrchestrationError
     from orchestration.run import run_system
 
     s = System("long", [Component("a", probe_fmu, 1e-3)], [], Experiment(0.0, 5e4, 1e-3))
-    t0 = time.perf_counter()
-    with pytest.raises(OrchestrationError, match="GiB in memory is more than the limit of 1 GiB"):
-        run_system(s)
-    assert time.perf_counter() - t0 < 5
+    with monkeypatch.context() as m:  # before it starts: no FMU is instantiated, no tick run
+        m.setattr(Execution, "_instantiate", lambda self: pytest.fail("instantiated before the refusal"))
+        with pytest.raises(OrchestrationError, match="GiB in memory is more than the limit of 1 GiB"):
+            run_system(s)
     run_system(System("short", [Component("a", probe_fmu, 1e-3)], [], Experiment(0.0, 0.01, 1e-3)))
 
 
