@@ -71,7 +71,7 @@ from typing import NamedTuple
 from ..errors import ModelDomainError, ParameterError
 from .common import PA_PER_BAR, require, require_finite
 from .force import damping, flow_mode, force_law, force_law_dP, stiffness
-from .load import gravity_torque
+from .load import LoadParams, gravity_torque
 from .plant import PlantParams
 from .sources import SUBJECTS, leg_segment
 from .pressure import contraction_rates, contractions, muscle_volume, volume_rate
@@ -85,8 +85,8 @@ scaled, or each area clipped on its own."""
 ROBUST_GAINS = ("eq49", "table")
 """Readings of sigma1's robust gain (D27): sized by eq 43-49 for the range of strapped legs, or
 TABLE I's k1 and phi1 as printed."""
-MECHANISM_J = 0.2
-"""The mechanism's inertia about the knee, kg m^2 (TABLE I's J)."""
+MECHANISM_J = LoadParams().J
+"""The mechanism's inertia about the knee, kg m^2 (TABLE I's J, LoadParams' default)."""
 HEAVIEST_LEG_J = max(leg_segment(s).inertia for s in SUBJECTS.values())
 """Shank and foot of the heaviest of the paper's subjects about the knee, kg m^2 (S1, 185 cm and
 100 kg, through Winter's proportions, D17: 0.683)."""
@@ -398,13 +398,14 @@ def smc_control(
     box_F = box_E = None
     if allocated:
         box_F, box_E = flow_box(P_F, m), flow_box(P_E, m)
+    k1 = params.k1 * params.gain_factor  # once a sample, as the C law does
     candidates = [previous_modes]
     for c in ((True, True), (True, False), (False, True), (False, False)):
         if c != previous_modes:
             candidates.append(c)
     best, best_key, last_det = None, None, None
     for mF, mE in candidates:
-        c = _candidate(theta, dtheta, P_F, P_E, mF, mE, e, de, ref, params, ddtheta_measured if measured else None,
+        c = _candidate(theta, dtheta, P_F, P_E, mF, mE, e, de, ref, params, k1, ddtheta_measured if measured else None,
                        integral, v2_rob, (box_F, box_E) if allocated else None)
         if isinstance(c, float):
             last_det = c
@@ -444,11 +445,12 @@ def smc_control(
     )
 
 
-def _candidate(theta, dtheta, P_F, P_E, mF, mE, e, de, ref, params, ddtheta_measured, integral, v2_rob, boxes):
+def _candidate(theta, dtheta, P_F, P_E, mF, mE, e, de, ref, params, k1, ddtheta_measured, integral, v2_rob, boxes):
     """The command of :func:`smc_control` under one flow-direction assumption (``mF``, ``mE``):
     the mass flows, sigma1 and the allocation's rank (``()`` without allocation, ``(0,)`` a
     command the valves give, else what it gives up; D25); or, if the assumption gives the model
-    no authority, the determinant of Q (a float). ``boxes``: the flow boxes, None with ``clip``."""
+    no authority, the determinant of Q (a float). ``k1``: sigma1's robust gain with its factor (D27);
+    ``boxes``: the flow boxes, None with ``clip``."""
     m, lam = params.model, params.lam
     t = model_terms(theta, dtheta, P_F, P_E, mF, mE, m)
     acc = ddtheta_measured if ddtheta_measured is not None else t.a
@@ -462,7 +464,7 @@ def _candidate(theta, dtheta, P_F, P_E, mF, mE, e, de, ref, params, ddtheta_meas
     h1 = t.da_dtheta * dtheta + t.da_ddtheta * acc + t.da_dP_F * t.f_F + t.da_dP_E * t.f_E
     h2 = 0.5 * (t.f_F + t.f_E)
     s2 = -ref.dP0
-    v1 = -h1 - s1 - params.k1 * params.gain_factor * sat(sigma1 / params.phi1)
+    v1 = -h1 - s1 - k1 * sat(sigma1 / params.phi1)
     v2 = -h2 - s2 + v2_rob
     q1, q2 = t.da_dP_F * t.g_F, t.da_dP_E * t.g_E
     q3, q4 = 0.5 * t.g_F, 0.5 * t.g_E
