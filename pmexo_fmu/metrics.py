@@ -182,17 +182,20 @@ VALVE_AREAS = (("flexor", "controller.A_F"), ("extensor", "controller.A_E"))
 
 SAFETY_METRICS = {
     "release_overshoot_deg": ("deg", "largest excursion past the reference from the start of a release of the "
-                              "subject's torque to 1 s after it, worst over the releases (null: no release)"),
+                              f"subject's torque to {POST_RELEASE_S:g} s after it, worst over the releases (null: no "
+                              "release)"),
     "release_excess_speed_deg_s": ("deg/s", "largest |knee speed - reference speed| while the knee is past the "
                                    "reference after a release"),
     "reference_peak_speed_deg_s": ("deg/s", "the reference's own largest speed: the speed limit"),
     "time_above_speed_limit_s": ("s", "time the knee moves faster than the reference's peak speed"),
-    "flexor_valve_reversals_per_s": ("1/s", "flexor valve command swinging from beyond +2 % of A_max to beyond "
-                                     "-2 % or back (eq 51's band), per second"),
+    "flexor_valve_reversals_per_s": ("1/s", f"flexor valve command swinging from beyond +{100 * VALVE_REVERSAL_BAND:g} "
+                                     f"% of A_max to beyond -{100 * VALVE_REVERSAL_BAND:g} % or back (eq 51's band), "
+                                     "per second"),
     "extensor_valve_reversals_per_s": ("1/s", "the same for the extensor valve"),
     "valve_reversals_per_s": ("1/s", "the larger of the two"),
-    "safety_warnings": (None, "each safety bar the run goes beyond: 5 deg past the reference after a release, the "
-                        "reference's peak speed there, 10 valve reversals a second"),
+    "safety_warnings": (None, f"each safety bar the run goes beyond: {SAFE_OVERSHOOT_DEG:g} deg past the reference "
+                        f"after a release, the reference's peak speed there, {SAFE_VALVE_REVERSALS_PER_S:g} valve "
+                        "reversals a second"),
 }
 """The safety metrics of a run's summary (:func:`safety_metrics`): unit and meaning."""
 
@@ -214,6 +217,13 @@ def releases(t: np.ndarray, tau: np.ndarray, metrics_start: float = 0.0) -> list
         if t[j] >= metrics_start - 1e-12:
             out.append((int(j), int(i), -float(np.sign(tau[i - 1]))))
     return out
+
+
+def release_windows(t: np.ndarray, tau: np.ndarray, metrics_start: float = 0.0) -> list[tuple[np.ndarray, float]]:
+    """For each release (:func:`releases`), the rows its safety is measured over, from where the
+    torque starts to fall to :data:`POST_RELEASE_S` after it is zero, and its direction."""
+    return [((t >= t[first] - 1e-12) & (t <= t[zero] + POST_RELEASE_S + 1e-12), d)
+            for first, zero, d in releases(t, tau, metrics_start)]
 
 
 def excursion_after(t: np.ndarray, err_deg: np.ndarray, start: float, direction: float,
@@ -268,38 +278,31 @@ def safety_metrics(columns: Sequence[str], data: np.ndarray, metrics_start: floa
             out["time_above_speed_limit_s"] = float(np.sum(dt[fast]))
     if sig.TAU_H in cols and sig.THETA in cols and sig.THETA_REF in cols:
         err = np.degrees(column(cols, data, sig.THETA) - column(cols, data, sig.THETA_REF))
-        rel = releases(t, column(cols, data, sig.TAU_H), metrics_start)
-        over, excess = None, None
-        for first, _zero, d in rel:
-            zero_t = t[_zero]
-            x = excursion_after(t, err, t[first], d, float(zero_t - t[first]) + POST_RELEASE_S)
-            over = x if over is None or x > over else over
-            if have_speed:
-                w = (t >= t[first] - 1e-12) & (t <= zero_t + POST_RELEASE_S + 1e-12) & (d * err > 0.0)
-                s = float(np.max(np.abs(v[w] - vr[w]))) if w.any() else 0.0
-                excess = s if excess is None or s > excess else excess
-        out["releases"] = len(rel)
+        spans = release_windows(t, column(cols, data, sig.TAU_H), metrics_start)
+        over = max((float(np.max(d * err[span])) for span, d in spans), default=None)
+        out["releases"] = len(spans)
         out["release_overshoot_deg"] = over
-        if have_speed:
-            out["release_excess_speed_deg_s"] = excess
         if over is not None and over > SAFE_OVERSHOOT_DEG:
             warnings.append(f"the knee went {over:.1f} deg past its reference after the subject's torque was "
                             f"released (the bar: {SAFE_OVERSHOOT_DEG:g} deg)")
-        if excess is not None and have_speed and excess > out["reference_peak_speed_deg_s"]:
-            warnings.append(f"past its reference after a release the knee moved {excess:.0f} deg/s faster than the "
-                            f"reference, beyond the reference's own peak speed {out['reference_peak_speed_deg_s']:.0f}"
-                            " deg/s")
-    worst = None
+        if have_speed:  # the speed relative to the reference while the knee is past it
+            past = [span & (d * err > 0.0) for span, d in spans]
+            excess = max((float(np.max(np.abs(v[w] - vr[w]))) if w.any() else 0.0 for w in past), default=None)
+            out["release_excess_speed_deg_s"] = excess
+            if excess is not None and excess > peak:
+                warnings.append(f"past its reference after a release the knee moved {excess:.0f} deg/s faster than "
+                                f"the reference, beyond the reference's own peak speed {peak:.0f} deg/s")
+    rates = []
     for name, col in VALVE_AREAS:
         if col in cols:
             r = valve_reversals(t[m], column(cols, data, col)[m], a_max)
             out[f"{name}_valve_reversals_per_s"] = r
-            worst = r if worst is None or not r <= worst else worst
+            rates.append(r)
             if r > SAFE_VALVE_REVERSALS_PER_S:
                 warnings.append(f"the {name} valve reversed {r:.1f} times a second beyond eq 51's "
                                 f"+-{100 * VALVE_REVERSAL_BAND:g} % band (chatter; the bar: "
                                 f"{SAFE_VALVE_REVERSALS_PER_S:g})")
-    if worst is not None:
-        out["valve_reversals_per_s"] = worst
+    if rates:
+        out["valve_reversals_per_s"] = float(np.max(rates))  # nan if either is
     out["safety_warnings"] = warnings
     return out

@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 
 from . import loop as sig
 from .errors import PmexoError
-from .metrics import POST_RELEASE_S, SAFE_OVERSHOOT_DEG, SAFETY_METRICS, releases
+from .metrics import SAFE_OVERSHOOT_DEG, SAFETY_METRICS, release_windows
 from .metrics import column as _col
 from .units import DISPLAY_UNITS
 
@@ -187,14 +187,11 @@ def run_title(label: str, summary: dict[str, Any]) -> str:
 def _mark_releases(ax, t: np.ndarray, err_deg: np.ndarray, tau: np.ndarray) -> None:
     """On the error axis, the largest excursion past the reference after each release of the
     subject's torque (D27), red beyond the safety bar."""
-    found = releases(t, tau)
-    if not found:
+    spans = release_windows(t, tau)  # the rows safety_metrics measures each release over
+    if not spans:
         return
-    for first, zero, d in found:
-        m = (t >= t[first]) & (t <= t[zero] + POST_RELEASE_S)
-        if not m.any():
-            continue
-        k = np.flatnonzero(m)[int(np.argmax(d * err_deg[m]))]
+    for span, d in spans:
+        k = np.flatnonzero(span)[int(np.argmax(d * err_deg[span]))]
         over = float(d * err_deg[k])
         color = "red" if over > SAFE_OVERSHOOT_DEG else "C2"
         ax.plot(t[k], err_deg[k], "v" if d < 0 else "^", color=color, ms=6)
