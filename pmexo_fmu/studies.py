@@ -64,12 +64,6 @@ def _surface_overrides(variant: str, lam: float = 8.0) -> dict[str, Any]:
 
 
 def _run_all(jobs_list: Sequence[tuple[str, dict]], engine: str, fmu_dir: str, jobs: int | None, progress=None):
-    """The traces of every (scenario, overrides) run (:func:`_run_all_measured`)."""
-    return _run_all_measured(jobs_list, engine, fmu_dir, jobs, progress)[0]
-
-
-def _run_all_measured(jobs_list: Sequence[tuple[str, dict]], engine: str, fmu_dir: str, jobs: int | None,
-                      progress=None):
     """The traces and the metrics (tracking and safety, D27) of every (scenario, overrides) run, on
     the batch runner of the sweeps (a run that fails, or a worker that dies, is reported by name and
     the study stops)."""
@@ -130,7 +124,7 @@ def release_metrics(tr: dict[str, Sequence[float]], frequency: float, window_end
         idx = np.flatnonzero(m)
         obstructing = (tau < 0.0) & (t >= c * period) & (t <= t_rel + 1e-9)
         # swings across eq 51's +-2 % band, as every run's safety metrics count them (D27), both valves
-        sign_changes = sum(valve_reversals(t[idx], A[i, idx], a_max) * float(t[idx[-1]] - t[idx[0]]) for i in range(2))
+        reversals = sum(valve_reversals(t[idx], A[i, idx], a_max) for i in range(2))
         travel = float(np.sum(np.abs(np.diff(A[:, idx], axis=1)))) / a_max
         span = float(t[idx[-1]] - t[idx[0]])
         vals = {
@@ -138,7 +132,7 @@ def release_metrics(tr: dict[str, Sequence[float]], frequency: float, window_end
             "peak_velocity_excess_deg_s": float(np.max(np.abs(v[idx])) - np.max(np.abs(vr[idx]))),
             "peak_jerk_deg_s3": float(np.max(jerk[idx[:-1]])),
             "overshoot_deg": float(np.max(e[idx])),
-            "valve_reversals_per_s": sign_changes / span,
+            "valve_reversals_per_s": reversals,
             "valve_travel_per_s": travel / span,
             "integral_at_release_deg_s": float(z[idx[0]]),
             "max_lag_deg": float(np.max(-e[obstructing])) if obstructing.any() else 0.0,
@@ -172,7 +166,7 @@ def _integral_into(out_dir, engine, fmu_dir, jobs, pressures, torques, subject, 
                  for p, tq, s in conds]
     jobs_list += [("compliance", {**base, "human": "relaxed", "p0_kpa": p, **_surface_overrides(s)})
                   for p, s in relaxed]
-    traces = _run_all(jobs_list, engine, fmu_dir, jobs, progress)
+    traces, _ = _run_all(jobs_list, engine, fmu_dir, jobs, progress)
     setup = build("compliance", base)
     f, we = setup.human.frequency, setup.human.end
     a_max = setup.plant.valve.A_max
@@ -351,7 +345,7 @@ def _assist_into(out_dir, engine, fmu_dir, jobs, tolerances, overrides, figure, 
     variants = [("fixed", {**base, "assessment": "off"})]
     variants += [(f"module (tolerance {tol:g} deg)", {**base, "assessment": "on", "aan_tolerance_deg": tol})
                  for tol in tolerances]
-    traces, measured = _run_all_measured([("assist", o) for _, o in variants], engine, fmu_dir, jobs, progress)
+    traces, measured = _run_all([("assist", o) for _, o in variants], engine, fmu_dir, jobs, progress)
     setup = build("assist", base)
     f = setup.human.frequency
     v = setup.values
