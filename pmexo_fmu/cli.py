@@ -22,7 +22,7 @@ from orchestration.errors import CosimError, OrchestrationError, SimulationError
 from . import __version__
 from .errors import PmexoError
 from .folders import Interrupted, StopRequest, json_safe
-from .scenarios import SCENARIOS, build, resolve
+from .scenarios import SCENARIOS, build, parse_grid, resolve
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 """orchestration.master.ALGORITHMS"""
@@ -529,11 +529,9 @@ def _run(args) -> int:
     elif args.command == "sweep":  # each value alone: a combination is checked per run
         for key, value in _parse_sets(args.set).items():
             resolve(args.scenario, {key: value})
-        for item in args.grid or []:
-            key, _, values = item.partition("=")
-            for value in values.split(","):
-                if key.strip() and value.strip():
-                    resolve(args.scenario, {key.strip(): value.strip()})
+        for key, values in parse_grid(args.grid or []).items():
+            for value in values:
+                resolve(args.scenario, {key: value})
     with StopRequest.immediate():  # the command's modules (scipy, matplotlib, fmpy: a second or two), before
         for module in _MODULES.get(args.command, ()):  # any FMU: Ctrl-C stops the import at once
             importlib.import_module(module, __package__)
@@ -608,7 +606,7 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from .sweep import parse_grid, sweep
+    from .sweep import sweep
 
     batch_progress = _batch_progress if not args.quiet and not args.json else None
     out = args.out or os.path.join("results", f"sweep-{args.scenario}")

@@ -65,7 +65,6 @@ def observed_orders(points: list[Point], key: str) -> tuple[list[float], str | N
     why, where the difference does not decrease monotonically as the step shrinks (an order is the
     slope of a convergence, and there is none to measure)."""
     pts = sorted(points, key=lambda p: getattr(p, key))
-    errs = [p.rms_diff_deg for p in pts]
     worse = [(getattr(a, key), getattr(b, key)) for a, b in zip(pts, pts[1:]) if not a.rms_diff_deg < b.rms_diff_deg]
     if worse:
         fine, coarse = worse[0]

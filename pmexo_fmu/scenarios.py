@@ -19,7 +19,7 @@ import difflib
 import math
 import numbers
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Sequence
 
 from .controller_fmus import CONTROLLER_FMUS
 from .controller_fmus import DEFAULT as CONTROLLER_DEFAULT
@@ -285,6 +285,20 @@ def resolve(name: str, overrides: dict[str, Any] | None = None) -> dict[str, Any
         spec = specs[key]
         values[key] = spec.parse(value, name) if isinstance(value, str) else spec.check(value, name)
     return values
+
+
+def parse_grid(items: Sequence[str]) -> dict[str, list[str]]:
+    """``["p0_kpa=180,270", "subject=S1,S2"]`` -> {"p0_kpa": ["180", "270"], ...}."""
+    grid: dict[str, list[str]] = {}
+    for item in items:
+        key, sep, values = item.partition("=")
+        vals = [v.strip() for v in values.split(",")]
+        if not sep or not key.strip() or not all(vals):
+            raise ScenarioError(f"--grid expects KEY=V1,V2,..., got {item!r}")
+        if key.strip() in grid:
+            raise ScenarioError(f"--grid {key.strip()!r} is given twice")
+        grid[key.strip()] = vals
+    return grid
 
 
 def _positive(name: str, values: dict, key: str, strict: bool = True) -> float:

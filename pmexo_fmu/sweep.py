@@ -103,20 +103,6 @@ def expand_grid(grid: dict[str, Sequence[Any]]) -> list[dict[str, Any]]:
     return [dict(zip(keys, values)) for values in itertools.product(*(grid[k] for k in keys))]
 
 
-def parse_grid(items: Sequence[str]) -> dict[str, list[str]]:
-    """``["p0_kpa=180,270", "subject=S1,S2"]`` -> {"p0_kpa": ["180", "270"], ...}."""
-    grid: dict[str, list[str]] = {}
-    for item in items:
-        key, sep, values = item.partition("=")
-        vals = [v.strip() for v in values.split(",")]
-        if not sep or not key.strip() or not all(vals):
-            raise PmexoError(f"--grid expects KEY=V1,V2,..., got {item!r}")
-        if key.strip() in grid:
-            raise PmexoError(f"--grid {key.strip()!r} is given twice")
-        grid[key.strip()] = vals
-    return grid
-
-
 # -- one run (in a worker) ----------------------------------------------------------------
 
 _MATERIALIZED: dict[str, str] = {}

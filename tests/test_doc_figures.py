@@ -6,7 +6,6 @@ import json
 import re
 from pathlib import Path
 
-import pytest
 
 from pmexo_fmu.doc_figures import FIGURES, MARKER
 

@@ -131,8 +131,6 @@ def test_the_window_metrics_read_exactly_the_window_s_samples():
     """A trace whose error is +2 deg on the obstruction window's samples (60-72 % of each cycle) and
     -1 deg elsewhere: the window's metrics see only the +2, wherever the window starts, and the
     release's baseline starts where the torque starts to fall."""
-    from types import SimpleNamespace
-
     from pmexo_fmu.metrics import window_mask
 
     setup = build("compliance", {"human": "obstruct"})
@@ -146,7 +144,7 @@ def test_the_window_metrics_read_exactly_the_window_s_samples():
     result = {"time": t, "knee.theta": ref + err, "reference.theta_ref": ref,
               "muscle_pressure.P_F": 360e3 + 0.0 * t, "muscle_pressure.P_E": 360e3 + 0.0 * t,
               "reference.P0_ref": 360e3 + 0.0 * t}
-    m = run_metrics(setup, SimpleNamespace(__getitem__=None) if False else result)
+    m = run_metrics(setup, result)
     assert m["window_mean_error_deg"] == pytest.approx(2.0)
     assert m["window_rms_error_deg"] == pytest.approx(2.0)
     assert m["window_max_lag_deg"] == pytest.approx(-2.0)  # never behind: the error is +2 throughout

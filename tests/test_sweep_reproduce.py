@@ -10,7 +10,8 @@ from pmexo_fmu.reproduce import (
     FIG4_SUBJECTS, FREQUENCIES, MAP_TORQUES, PRESSURES, READINGS, authority_table, experiments, obstruct_name,
     reproduce, trends,
 )
-from pmexo_fmu.sweep import Outcome, Task, expand_grid, parse_grid, run_batch, sweep
+from pmexo_fmu.scenarios import parse_grid
+from pmexo_fmu.sweep import Outcome, Task, expand_grid, run_batch, sweep
 from pmexo_fmu.errors import PmexoError, ScenarioError
 from pmexo_fmu.model.sources import SUBJECTS, leg_segment
 from pmexo_fmu.scenarios import build
