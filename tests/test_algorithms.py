@@ -224,17 +224,23 @@ class Gate(MockModel):
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_integer_and_boolean_connections_carry_whole_values(algorithm):
+    """An Integer and a Boolean connection deliver their sources' values; a Real written to an
+    Integer input (an override of 2.6) arrives rounded to the nearest integer, 3, not truncated.
+    (A factor or offset on an Integer connection is refused by the system check.)"""
+    from orchestration.master import TimeEvent
+
     calls = []
     instantiate, describe = mock_backend({"counter": Counter, "gate": Gate}, calls)
     system = System("ib", [Component("c", "counter", 0.01), Component("g", "gate", 0.01)],
-                    [Connection("c.n", "g.k"), Connection("c.up", "g.b")], Experiment(0.0, 0.05, 0.01))
+                    [Connection("c.n", "g.k"), Connection("c.up", "g.b")], Experiment(0.0, 0.06, 0.01))
     rec = Rec()
-    ex = Execution(system, algorithm, observers=[rec], instantiate=instantiate, describe=describe)
+    ex = Execution(system, algorithm, observers=[rec], events=[TimeEvent(0.05, "g.k", "override", 2.6)],
+                   instantiate=instantiate, describe=describe)
     ex.run()
     y = [v[ex.index["g.y"]] for _, v in rec.rows]
-    lag = 0 if algorithm == "gauss-seidel" else 1
-    want = [0.0] * lag + [float(k + 100 * (k % 2)) for k in range(6 - lag)]
-    assert y == want
+    k = [0, 1, 2, 3, 4, 3, 3]  # the counter's n, overridden from 0.05 s on
+    same_instant = [float(n + 100 * (i % 2)) for i, n in enumerate(k)]  # the flag toggles every step
+    assert y == (same_instant if algorithm == "gauss-seidel" else [0.0] + same_instant[:-1])  # Jacobi: a step late
 
 
 def test_time_events_override_bias_and_reset_an_input_at_their_instants():
