@@ -59,6 +59,11 @@ class SspError(OrchestrationError, ValueError):
     """An SSP file could not be read or written; says which file and why."""
 
 
+class SspNoStep(SspError):
+    """An SSP system that gives no step (no FixedStepAlgorithm, no hints, no FMU default): the
+    caller must give one (:func:`read_ssp`'s ``step``)."""
+
+
 class SspWarning(UserWarning):
     """An SSP file was read, with something its user should know (a check that could not be made)."""
 
@@ -388,7 +393,7 @@ def read_ssp(path: str | os.PathLike, step: float | None = None) -> System:
         if not archive:
             raise
         # name the archive's member, not the folder it was extracted to
-        raise SspError(str(exc).replace(f"{folder}{os.sep}", f"{path}: member ")) from None
+        raise type(exc)(str(exc).replace(f"{folder}{os.sep}", f"{path}: member ")) from None
 
 
 def _read_system(path: Path, folder: Path, ssd: Path, archive: bool, step: float | None) -> System:
@@ -430,7 +435,7 @@ def _read_system(path: Path, folder: Path, ssd: Path, archive: bool, step: float
     elif steps:
         base = step_gcd(steps)
     else:
-        raise SspError(f"{ssd}: no base step: the file has no osp:FixedStepAlgorithm and no step size hints, and "
+        raise SspNoStep(f"{ssd}: no base step: the file has no osp:FixedStepAlgorithm and no step size hints, and "
                        "its FMUs give no default step; give one (read_ssp's step, in seconds)")
     for c in components:
         if c.step <= 0:

@@ -306,3 +306,11 @@ def safety_metrics(columns: Sequence[str], data: np.ndarray, metrics_start: floa
         out["valve_reversals_per_s"] = float(np.max(rates))  # nan if either is
     out["safety_warnings"] = warnings
     return out
+
+
+def scenario_metrics(setup: ScenarioSetup, columns: Sequence[str], data: np.ndarray) -> dict[str, Any]:
+    """What every run of a scenario reports, whichever command ran it: its tracking metrics (per
+    set-point level, a controller period the shortest span measured) and its safety (D27)."""
+    out = tracking_metrics(columns, data, setup.metrics_start, setup.schedule.levels, setup.controller.period)
+    out.update(safety_metrics(columns, data, setup.metrics_start, setup.plant.valve.A_max))
+    return out

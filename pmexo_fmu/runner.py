@@ -14,7 +14,7 @@ from orchestration.errors import OrchestrationError
 from orchestration.fmi import unzipped
 from orchestration.master import MAX_TICKS, Execution, exchanged_outputs
 from orchestration.run import run_system
-from orchestration.ssp import SspError, read_ssp
+from orchestration.ssp import SspNoStep, read_ssp
 from orchestration.system import describe_fmu, parse_value
 
 from . import __version__
@@ -22,7 +22,7 @@ from .cosim import StepSizes, run_cosim, scenario_system
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
 from .monolithic import INTEGRATORS, check_monolithic, run_monolithic
-from .metrics import safety_metrics, tracking_metrics
+from .metrics import safety_metrics, scenario_metrics, tracking_metrics
 from .results import CsvRecorder, plot_tracking, run_title, write_columns
 from .folders import Interrupted, RunFolder, StopRequest
 from .plant_start import check_plant_start
@@ -216,9 +216,7 @@ def _ssp_setup(path, stop_time, algorithm, record_step, max_ticks, step, start_v
     """An SSP's system read and checked with its start values, its summary, and its recorded signals."""
     try:
         system = read_ssp(path, step)
-    except SspError as exc:
-        if "no base step" not in str(exc):
-            raise
+    except SspNoStep as exc:
         raise PmexoError(f"{exc}: --step SECONDS on the command line") from None  # the API says step=
     _apply_start_values(system, start_values or {})
     if record_step is None:
@@ -285,8 +283,7 @@ def _finish(folder: RunFolder, summary: dict, result, figure: bool, label: str, 
 def summarise(setup: ScenarioSetup, columns, data, wall_time: float, warnings=()) -> dict[str, Any]:
     """The summary fields that come from a finished run; ``warnings``: what the master and the
     FMUs warned of (an FMU's saturation or sampling warning, an input nothing drives)."""
-    metrics = tracking_metrics(columns, data, setup.metrics_start, setup.schedule.levels, setup.controller.period)
-    metrics.update(safety_metrics(columns, data, setup.metrics_start, setup.plant.valve.A_max))
+    metrics = scenario_metrics(setup, columns, data)
     return {
         "status": "ok",
         **({"warnings": list(warnings)} if warnings else {}),

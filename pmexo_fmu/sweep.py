@@ -34,9 +34,8 @@ from orchestration.fmi import private_tempdir, remove_private_tempdirs
 from .cosim import run_cosim
 from .errors import PmexoError
 from .fmu_build import ensure_fmus
-from .metrics import run_metrics, safety_metrics
+from .metrics import run_metrics, scenario_metrics
 from .monolithic import run_monolithic
-from .metrics import tracking_metrics
 from .results import CsvRecorder, write_columns
 from .folders import StopRequest, StudyFolder, json_safe
 from .scenarios import MIN_METRICS_WINDOW, build, resolve
@@ -138,10 +137,8 @@ def run_task(task: Task, fmu_dir: str | None = None, fmu_bundle: dict[str, bytes
             result = run_monolithic(setup)
         else:
             result = run_cosim(setup, fmu_dir or "fmus", build=fmu_bundle is None)
-        metrics = tracking_metrics(result.columns, result.data, setup.metrics_start, setup.schedule.levels,
-                                   setup.controller.period)
+        metrics = scenario_metrics(setup, result.columns, result.data)  # what a single run's summary says
         metrics.update(run_metrics(setup, result))
-        metrics.update(safety_metrics(result.columns, result.data, setup.metrics_start, setup.plant.valve.A_max))
         metrics["real_time_factor"] = setup.stop_time / result.wall_time if result.wall_time else None
         trace = None
         if task.trace:
