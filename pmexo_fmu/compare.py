@@ -9,7 +9,6 @@ by linear interpolation; signals are compared in their display unit (deg, kPa).
 
 from __future__ import annotations
 
-import difflib
 import json
 import os
 from dataclasses import dataclass, field
@@ -20,6 +19,7 @@ from matplotlib.figure import Figure
 
 from .errors import PmexoError
 from .results import DISPLAY_UNITS, column_info, read_results
+from .scenarios import closest
 
 DEFAULT_SIGNALS = ("knee.theta", "muscle_pressure.P_F", "muscle_pressure.P_E")
 
@@ -116,10 +116,9 @@ def _plot_signals(runs, signals: Sequence[str] | None) -> list[str]:
     for s in plot:
         missing = [r.label for r in runs if s not in r.columns]
         if missing:
-            near = difflib.get_close_matches(s, [c for c in runs[0].columns[1:] if all(c in r.columns for r in runs)],
-                                             n=1)
+            hint = closest(s, [c for c in runs[0].columns[1:] if all(c in r.columns for r in runs)])
             raise PmexoError(f"signal {s!r} is not recorded in {', '.join(missing)}"
-                             + (f" (did you mean {near[0]!r}?)" if near else ""))
+                             + (f" ({hint})" if hint.startswith("did you mean") else ""))
     if not plot:
         common = [c for c in runs[0].columns[1:] if all(c in r.columns for r in runs)]
         if not common:
@@ -184,13 +183,8 @@ def default_figure_path(baseline: str) -> str:
     parent = os.path.dirname(folder)
     # a run of a study (a sweep's runs/NAME): beside the study's folder, which the study owns and
     # replaces whole when it runs again
-    d, study = parent, None
-    for _ in range(4):
-        if os.path.isfile(os.path.join(d or ".", "study.json")):
-            study = d
-        if not d or os.path.dirname(d) == d:
-            break
-        d = os.path.dirname(d)
+    study = next((d for d in (os.path.dirname(parent), parent)  # STUDY/runs/NAME, or STUDY/NAME
+                  if os.path.isfile(os.path.join(d or ".", "study.json"))), None)
     if study is not None:
         study = os.path.normpath(study)
         return os.path.join(os.path.dirname(study), f"compare-{os.path.basename(study)}-{name}.png")

@@ -76,19 +76,16 @@ class ParamSpec:
         if self.kind is str and not isinstance(value, str):
             raise ScenarioError(f"scenario {scenario!r}: parameter {self.name!r} expects text, got {value!r}")
         if self.choices and value not in self.choices:
-            text = [str(c) for c in self.choices]
-            near = [c for c in text if isinstance(value, str) and c.lower() == value.lower()] or \
-                difflib.get_close_matches(str(value), text, n=1)
+            hint = closest(str(value), [str(c) for c in self.choices])
             raise ScenarioError(
                 f"scenario {scenario!r}: parameter {self.name!r} = {value!r} is not one of {list(self.choices)}"
-                + (f" (did you mean {near[0]!r}?)" if near else "")
+                + (f" ({hint})" if hint.startswith("did you mean") else "")
             )
         if self.kind in (float, int):
             # a bool, a text or a list is not a number here, and a fraction is not an integer:
             # never coerced (True would run as 1.0, 6.5 harmonics as 6); a numpy scalar is a number
-            # (numbers.Real: np.float32(8.0), np.int64(6)), a numpy bool is not
-            is_bool = isinstance(value, bool) or type(value).__name__ in ("bool_", "bool")
-            real = isinstance(value, numbers.Real) and not is_bool
+            # (numbers.Real: np.float32(8.0), np.int64(6)), a bool or a numpy bool is not
+            real = isinstance(value, numbers.Real) and not isinstance(value, bool)  # np.bool_ is not numbers.Real
             integral = real and (isinstance(value, numbers.Integral) or float(value).is_integer())
             if not real or (self.kind is int and not integral):
                 raise ScenarioError(
@@ -530,8 +527,9 @@ def closest(name: str, names) -> str:
     """``did you mean 'x'?`` with the closest of ``names`` (difflib), else the choices."""
     names = list(names)
     tail = name.rpartition(".")[2]  # controller.lambda -> lambda
+    same = [n for n in names if n.lower() == tail.lower()]  # C -> c
     starts = sorted((n for n in names if tail and n.startswith(tail)), key=len)  # p0 -> p0_kpa
-    match = starts[:1] or difflib.get_close_matches(tail, names, n=1, cutoff=0.6)
+    match = same[:1] or starts[:1] or difflib.get_close_matches(tail, names, n=1, cutoff=0.6)
     if match:
         return f"did you mean {match[0]!r}?"
     names = sorted(names)
