@@ -158,6 +158,14 @@ def accuracy_by_pressure(outcomes, pre="", subjects=FIG4_SUBJECTS):
             for p in (180, 270, 360)}
 
 
+def overshoot_beyond_relaxed(outcomes, pre: str, subject: str, p: int, torque: float) -> float | None:
+    """How much further past the reference the knee goes after the release of ``torque`` than the
+    relaxed run at the same instants, deg (D27); None where a run is missing."""
+    ob = _m(outcomes, obstruct_name(pre, subject, p, torque), "window_end_overshoot_deg")
+    rel = _m(outcomes, obstruct_name(pre, subject, p, 0.0), "window_end_overshoot_deg")
+    return None if ob is None or rel is None else ob - rel
+
+
 def compliance_map(outcomes, pre="", subjects=FIG4_SUBJECTS, torques=MAP_TORQUES):
     """Fig 4 as the paper judges it, by kPa and torque (0: the relaxed run), under one reading:
 
@@ -193,16 +201,11 @@ def compliance_map(outcomes, pre="", subjects=FIG4_SUBJECTS, torques=MAP_TORQUES
     for p in (180, 270, 360):
         overshoot[p] = {}
         for T in torques:
-            vals = []
-            for s in subjects:
-                ob = _m(outcomes, obstruct_name(pre, s, p, T), "window_end_overshoot_deg")
-                rel = _m(outcomes, obstruct_name(pre, s, p, 0.0), "window_end_overshoot_deg")
-                vals.append(None if ob is None or rel is None else ob - rel)
+            vals = [overshoot_beyond_relaxed(outcomes, pre, s, p, T) for s in subjects]
             overshoot[p][T] = None if None in vals else float(max(vals))
     return {"mean": mean, "by_subject": by_subject, "window_rms": over("window_rms_error_deg", np.mean),
             "backdrive": over("window_max_error_deg", np.mean),
             "backdrive_max": over("window_max_lag_deg", np.max),
-            "lag": over("window_max_lag_deg", np.mean),
             "release_overshoot": overshoot,
             "p0_excursion": over("window_max_pressure_deviation_kpa", np.max)}
 
@@ -489,7 +492,7 @@ def fig4_figure(o: dict, pre: str, reading: str, out_dir: str, stem: str, torque
     same window (no push there) with its RMS error and the pressure's excursion."""
     fig = Figure(figsize=(10, 9.5), layout="tight")
     axes = fig.subplots(3, 2, sharex=True, sharey=True)
-    cycle = None
+    cycle, drawn = None, set()
     for r, p in enumerate(PRESSURES):
         for c, h in enumerate(("relaxed", "obstruct")):
             ax = axes[r, c]
@@ -507,6 +510,7 @@ def fig4_figure(o: dict, pre: str, reading: str, out_dir: str, stem: str, torque
                     ref_drawn = True
                 ax.plot(pct, th, color=f"C{i}", lw=1.1, label=s)
                 got.append((s, x))
+                drawn.add(s)
             # the experiments keep the scenario's window (the metrics' window)
             if h == "obstruct":
                 ax.axvspan(100 * _HUMAN.start, 100 * _HUMAN.end, color="gold", alpha=0.35, lw=0)
@@ -518,30 +522,29 @@ def fig4_figure(o: dict, pre: str, reading: str, out_dir: str, stem: str, torque
                 dev = max(x.metrics["window_max_pressure_deviation_kpa"] for _, x in got)
                 if h == "obstruct":
                     lag = [x.metrics["window_max_lag_deg"] for _, x in got]
-                    extra = []
-                    for s, x in got:
-                        rel = o.get(obstruct_name(pre, s, p, 0.0))
-                        if rel is not None:
-                            extra.append(x.metrics["window_end_overshoot_deg"] - rel.metrics["window_end_overshoot_deg"])
-                    text = (f"lag in the window {np.mean(lag):.1f} deg (mean), {max(lag):.1f} (largest)\n"
-                            + (f"past the reference after the release: {max(extra):+.1f} deg beyond relaxed "
-                               f"(largest)\n" if extra else "")
-                            + f"average pressure: largest excursion {dev:.1f} kPa from {p}")
+                    extra = [v for v in (overshoot_beyond_relaxed(o, pre, s, p, torque) for s, _ in got) if v is not None]
+                    text = (f"lag in the window: {np.mean(lag):.1f} deg mean,\n  {max(lag):.1f} largest\n"
+                            + (f"after the release: {max(extra):+.1f} deg past\n  beyond relaxed (largest)\n"
+                               if extra else "")
+                            + f"average pressure: at most\n  {dev:.1f} kPa off {p}")
                 else:
                     rms = [x.metrics["window_rms_error_deg"] for _, x in got]
                     text = (f"window RMS {np.mean(rms):.1f} deg (mean)\n"
-                            f"average pressure: largest excursion {dev:.1f} kPa from {p}")
-                ax.text(0.02, 0.42, text, transform=ax.transAxes, fontsize=7.2, va="bottom",
+                            f"average pressure: at most\n  {dev:.1f} kPa off {p}")
+                # above the stance (below 20 deg before 55 % of the cycle), clear of every curve
+                ax.text(0.02, 0.52, text, transform=ax.transAxes, fontsize=7.2, va="bottom",
                         bbox=dict(facecolor="white", alpha=0.85, lw=0))
             ax.grid(alpha=0.3)
             if c == 0:
                 ax.set_ylabel("knee angle (deg)")
             if r == 2:
                 ax.set_xlabel("gait cycle (%)")
-    axes[0, 0].legend(fontsize=7, loc="upper left")
+    axes[0, 0].legend(fontsize=7, loc="lower left", bbox_to_anchor=(0.0, 0.32), ncol=2)
     which = (f"; plotted: the last gait cycle ({cycle[0]} of {cycle[0]}, {cycle[1]:g}-{cycle[2]:g} s)"
              if cycle else "")
-    fig.suptitle(f"Fig 4 at {torque:g} N m: subjects S1-S5, relaxed and obstructing; saturation reading: "
+    who = "-".join((min(drawn), max(drawn))) if len(drawn) > 1 else "".join(drawn)
+    fig.suptitle(f"Fig 4 at {torque:g} N m: subject{'s' if len(drawn) > 1 else ''} {who}, relaxed and obstructing; "
+                 "saturation reading: "
                  f"{'pressure (default)' if reading == 'default' else reading}{which}", fontsize=10)
     return _save(fig, out_dir, stem)
 
