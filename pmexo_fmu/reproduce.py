@@ -532,14 +532,14 @@ def fig4_figure(o: dict, pre: str, reading: str, out_dir: str, stem: str, torque
                     text = (f"window RMS {np.mean(rms):.1f} deg (mean)\n"
                             f"average pressure: at most\n  {dev:.1f} kPa off {p}")
                 # above the stance (below 20 deg before 55 % of the cycle), clear of every curve
-                ax.text(0.02, 0.52, text, transform=ax.transAxes, fontsize=7.2, va="bottom",
+                ax.text(0.02, 0.52 if h == "obstruct" else 0.62, text, transform=ax.transAxes, fontsize=7.2, va="bottom",
                         bbox=dict(facecolor="white", alpha=0.85, lw=0))
             ax.grid(alpha=0.3)
             if c == 0:
                 ax.set_ylabel("knee angle (deg)")
             if r == 2:
                 ax.set_xlabel("gait cycle (%)")
-    axes[0, 0].legend(fontsize=7, loc="lower left", bbox_to_anchor=(0.0, 0.32), ncol=2)
+    axes[0, 0].legend(fontsize=7, loc="lower left", bbox_to_anchor=(0.0, 0.36), ncol=2)  # under the text
     which = (f"; plotted: the last gait cycle ({cycle[0]} of {cycle[0]}, {cycle[1]:g}-{cycle[2]:g} s)"
              if cycle else "")
     who = "-".join((min(drawn), max(drawn))) if len(drawn) > 1 else "".join(drawn)
