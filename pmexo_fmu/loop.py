@@ -24,12 +24,18 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from .assembly import Dynamics
 from .controller_fmus import CONTROLLER_FMUS, controller_fmu
 from .errors import PmexoError
 from .slaves import fmu_class
 from .slaves import params as P
 from .slaves.base import Port
 from .model.assessment import assess
+from .model.bounds import DTHETA_MAX, angle_range, check_knee, check_pressures
+from .model.force import flow_mode, joint_torque, muscle_forces
+from .model.load import knee_acceleration, stop_torque
+from .model.pressure import pressure_rates
+from .model.valve import effective_area, valve_mass_flow
 
 PHASES = ("sense", "supervise", "act")
 """When the monolithic engine records a stage within a controller sample: ``sense`` (the
@@ -61,8 +67,9 @@ class Stage:
     """(scenario setup, resolved step sizes) -> its parameter values, in the order they are set."""
     signals: dict[str, str]
     """Recorded output -> meaning (its unit is the FMU port's)."""
-    record: Callable[[Any], dict[str, float]]
-    """The monolithic engine's values of ``signals`` at a sample (see :class:`pmexo_fmu.monolithic.Sample`)."""
+    record: Callable[[Any], dict[str, float]] | None
+    """The monolithic engine's values of ``signals`` at a sample (see :class:`pmexo_fmu.monolithic.Sample`);
+    None for a plant row (``dynamics``), whose values are the assembled plant's."""
     wiring: dict[str, str] = field(default_factory=dict)
     """Input ``component.variable`` -> the output that drives it, where that is not the one output
     of the same name. A row may name another component's input: the wiring holds while it is present."""
@@ -78,6 +85,13 @@ class Stage:
     page: Page | None = None
     choose: Callable[[Any], str] | None = None
     """Scenario setup -> which of ``models`` the scenario asks for; None: the first."""
+    dynamics: Dynamics | None = None
+    """A plant row's model, from which the monolithic engine assembles the plant's ODE
+    (:mod:`pmexo_fmu.assembly`): its states, inputs and outputs by port name and pure functions."""
+    signal: Callable[[Any], Callable[[float], dict[str, float]]] | None = None
+    """A source's outputs as a function of time (scenario setup -> t -> outputs by port name), for
+    the plant's inputs it drives between samples; a plant input driven by a row without one is held
+    from the last sample (the controller's command)."""
 
     @property
     def model(self) -> str:
@@ -109,6 +123,60 @@ def _assess_law(state, inputs, params):
     return _assessed(*assess(state, inputs["theta"], inputs["theta_ref"], params))
 
 
+# The plant rows' models (eq 2-11, D5-D8, D20, D26), over the same functions as their FMUs.
+
+def _valve(x, u, p, d):
+    gas, valve = p
+    A_F, A_E = effective_area(u[0], valve), effective_area(u[1], valve)
+    return valve_mass_flow(A_F, u[2], gas, valve), valve_mass_flow(A_E, u[3], gas, valve), A_F, A_E
+
+
+VALVE = Dynamics(("A_F", "A_E", "P_F", "P_E"), ("mdot_F", "mdot_E", "A_F_eff", "A_E_eff"),
+                 lambda s: (s.plant.gas, s.plant.valve), _valve)
+
+MUSCLE_PRESSURE = Dynamics(
+    ("mdot_F", "mdot_E", "theta", "dtheta"), ("dP_F", "dP_E"), lambda s: s.plant,
+    lambda x, u, p, d: pressure_rates(x[0], x[1], u[0], u[1], u[2], u[3], p.geometry, p.gas),
+    states=("P_F", "P_E"), start=lambda s: (s.initial_state.P_F, s.initial_state.P_E),
+    derivative=("dP_F", "dP_E"), atol=(1e-4, 1e-4),
+    # at least vacuum, at most the supply compressed to the side's volume (D26)
+    bounds=lambda inst, x, u, p, t: check_pressures(inst, x[0], x[1], u[2], p, t))
+
+
+def _force(x, u, p, d):
+    geo, fp = p
+    L_F, L_E = muscle_forces(u[0], u[1], u[2], u[3], flow_mode(u[4], d[0]), flow_mode(u[5], d[1]), geo, fp)
+    return L_F, L_E, joint_torque(L_F, L_E, geo)
+
+
+MUSCLE_FORCE = Dynamics(
+    ("P_F", "P_E", "theta", "dtheta", "mdot_F", "mdot_E"), ("F_F", "F_E", "tau"),
+    lambda s: (s.plant.geometry, s.plant.force), _force,
+    # the hysteresis modes (D5): inflating or not by the sign of each side's flow, kept while it is zero
+    discrete=lambda s: s.initial_modes, update=lambda x, u, p, d: (flow_mode(u[4], d[0]), flow_mode(u[5], d[1])))
+
+
+def _knee(x, u, p, d):
+    acc = knee_acceleration(x[0], x[1], u[0], u[1], p[0])
+    return acc, acc, stop_torque(x[0], x[1], p[0])
+
+
+def _knee_guard(inst, x, p):
+    # the knee's bounds (D26) on every state evaluated, before the pressure stage's volume fit sees an
+    # angle beyond them: a knee driven through its stops is named as the cause
+    lo, hi = p[1]
+    if not (lo <= x[0] <= hi and -DTHETA_MAX <= x[1] <= DTHETA_MAX):
+        check_knee(inst, x[0], x[1], p[0])
+
+
+KNEE = Dynamics(
+    ("tau", "tau_h"), ("ddtheta", "ddtheta_meas", "tau_stop"),
+    lambda s: (s.plant.load, angle_range(s.plant.load)), _knee, states=("theta", "dtheta"),
+    start=lambda s: (s.initial_state.theta, s.initial_state.dtheta),
+    derivative=("dtheta", "ddtheta"), atol=(1e-12, 1e-10),
+    guard=_knee_guard, bounds=lambda inst, x, u, p, t: check_knee(inst, x[0], x[1], p[0], t))
+
+
 LOOP: list[Stage] = [
     Stage(
         "reference", ("GaitReference",), "controller",
@@ -128,7 +196,7 @@ LOOP: list[Stage] = [
     Stage(
         "human", ("HumanTorque",), "mechanics", lambda s, st: P.HUMAN.values(s.human),
         {"tau_h": "torque of the human on the knee, positive flexing"},
-        lambda q: {"tau_h": q.tau_h},
+        lambda q: {"tau_h": q.tau_h}, signal=lambda s: lambda t: {"tau_h": s.human(t)},
         phase="sense", page=Page("""\
 - relaxed: τ_h = 0
 - `obstruct`: τ_h = −`magnitude`·w(phase), w = 1 inside [`window_start`, `window_end`] of
@@ -213,7 +281,7 @@ orders the exchange by the declared dependencies applies the command without del
         "valve", ("ValveFlow",), "pneumatics",
         lambda s, st: {**P.GAS.values(s.plant.gas), **P.VALVE_FLOW.values(s.plant.valve)},
         {"mdot_F": "mass flow into the flexors", "mdot_E": "mass flow into the extensors"},
-        lambda q: {"mdot_F": q.s.mdot_F, "mdot_E": q.s.mdot_E},
+        None, dynamics=VALVE,
         page=Page("""\
 Per side, with the area saturated at ±A_max (eq 10-11, D8):
 
@@ -233,7 +301,7 @@ Per side, with the area saturated at ±A_max (eq 10-11, D8):
                        "P_F_start": s.initial_state.P_F, "P_E_start": s.initial_state.P_E,
                        "max_step": min(st.pneumatics, 1e-3)},
         {"P_F": "flexor pressure, gauge", "P_E": "extensor pressure, gauge"},
-        lambda q: {"P_F": q.x[2], "P_E": q.x[3]},
+        None, dynamics=MUSCLE_PRESSURE,
         page=Page("""\
 States P_F, P_E (gauge), inputs held over each step (eq 2, 8, 9):
 
@@ -249,7 +317,7 @@ Integrated with RK4 substeps of at most `max_step`.""", dict(
         lambda s, st: {**P.GEOMETRY.values(s.plant.geometry), **P.FORCE.values(s.plant.force)},
         {"F_F": "cable force of one flexor muscle", "F_E": "cable force of one extensor muscle",
          "tau": "net muscle torque, positive flexing"},
-        lambda q: {"F_F": q.s.L_F, "F_E": q.s.L_E, "tau": q.s.tau},
+        None, dynamics=MUSCLE_FORCE,
         page=Page("""\
 Per muscle, P in gauge bar (eq 4-6, D2-D5):
 
@@ -268,7 +336,7 @@ Per muscle, P in gauge bar (eq 4-6, D2-D5):
                        "dtheta_start": s.initial_state.dtheta, "max_step": min(st.mechanics, 1e-3)},
         {"theta": "knee flexion angle", "dtheta": "knee angular velocity", "ddtheta": "knee angular acceleration",
          "tau_stop": "torque of the joint's end stops, positive flexing"},
-        lambda q: {"theta": q.x[0], "dtheta": q.x[1], "ddtheta": q.s.ddtheta, "tau_stop": q.s.tau_stop},
+        None, dynamics=KNEE,
         page=Page("""\
 States θ, θ̇, torques held over each step (eq 3, D6):
 

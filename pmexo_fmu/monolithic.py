@@ -27,15 +27,16 @@ from orchestration.run import RunResult
 
 from .controller_fmus import refuse_in_monolithic
 from .errors import ModelDomainError, ScenarioError
-from .model.bounds import DTHETA_MAX, angle_range, check_knee, check_plant_state
+from .assembly import AssembledPlant
 from .model.controller import Reference, smc_control
-from .model.plant import PlantState, plant_signals
+from .model.integrate import NON_FINITE, solve_rk4
 from .model.sensors import sense
 from .scenarios import ScenarioSetup
-from .loop import PHASES, columns_for, connections, stages_for
+from .loop import COLUMN_ORDER, PHASES, columns_for, connections, stages_for
 
 INTEGRATORS = ("rk4", "solve_ivp")
-_STATE_COMPONENT = (("knee", "theta"), ("knee", "dtheta"), ("muscle_pressure", "P_F"), ("muscle_pressure", "P_E"))
+SENSED = ("theta", "dtheta", "ddtheta", "P_F", "P_E")
+"""The sensors' inputs, in the order :func:`pmexo_fmu.model.sensors.sense` takes them."""
 
 
 def _ticks(duration: float, unit: float, what: str, unit_name: str) -> int:
@@ -76,13 +77,13 @@ def check_monolithic(setup: ScenarioSetup, integrator: str = "rk4", step: float 
 @dataclass
 class Sample:
     """What the monolithic engine knows at a controller sample, for the stages' ``record``
-    (:class:`pmexo_fmu.loop.Stage`): ``sense`` stages read ``t``, ``x``, ``r``, ``P0``, ``dP0``,
-    ``tau_h`` and ``m``; ``supervise`` stages ``supervised`` (their law's outputs by instance); ``act``
-    stages also ``u`` (the command), ``s`` (the plant's signals under it), ``integral`` (the integral of
-    e the command used) and ``values`` (the columns recorded so far)."""
+    (:class:`pmexo_fmu.loop.Stage`): ``sense`` stages read ``t``, ``r``, ``P0``, ``dP0``, ``tau_h``
+    and ``m`` (the sensors' reading); ``supervise`` stages ``supervised`` (their law's outputs by
+    instance); ``act`` stages also ``u`` (the command), ``integral`` (the integral of e the command
+    used) and ``values`` (the columns recorded so far). The plant rows' values are the assembled
+    plant's under the command (``plant``, by column)."""
 
     t: float
-    x: tuple
     r: Any
     P0: float
     dP0: float
@@ -91,29 +92,38 @@ class Sample:
     values: dict[str, float] = field(default_factory=dict)
     supervised: dict[str, dict[str, float]] = field(default_factory=dict)
     u: Any = None
-    s: Any = None
+    plant: dict[str, float] = field(default_factory=dict)
     integral: float = 0.0
 
 
 class _Loop:
-    """The stages of one run and how the engine feeds them: the recorded columns, the supervising
-    laws (their inputs from the loop's wiring) and the outputs that drive the controller's set point."""
+    """The stages of one run and how the engine feeds them: the recorded columns, the plant
+    assembled from its rows, the supervising laws (their inputs from the loop's wiring), the
+    sensors' inputs and the outputs that drive the controller's set point."""
 
     def __init__(self, setup: ScenarioSetup):
         stages = stages_for(setup)
         self.columns = columns_for(setup)
         self.by_phase = {ph: [s for s in stages if s.phase == ph] for ph in PHASES}
         wires = connections(stages)
+        self.plant = AssembledPlant(stages, wires, setup, COLUMN_ORDER)
         self.inputs = {s.instance: [(src, dst.partition(".")[2]) for src, dst in wires
                                     if dst.startswith(s.instance + ".")] for s in self.by_phase["supervise"]}
         drivers = dict((dst, src) for src, dst in wires)
         self.set_point = (drivers["controller.P0_ref"], drivers["controller.dP0_ref"])
+        self.sensed = tuple(drivers[f"sensors.{v}"] for v in SENSED)
         self.params = {s.instance: s.law_params(setup) for s in self.by_phase["supervise"]}
         self.states: dict[str, Any] = {s.instance: None for s in self.by_phase["supervise"]}
-
     def record(self, q: Sample, phase: str) -> None:
+        """Record the stages of ``phase``; in ``act``, the plant rows' only with ``q.plant`` known."""
         for s in self.by_phase[phase]:
-            for var, value in s.record(q).items():
+            if s.record is not None:
+                values = s.record(q)
+            elif q.plant:  # a plant row: the assembled plant's values
+                values = {var: q.plant[f"{s.instance}.{var}"] for var in s.signals}
+            else:
+                continue
+            for var, value in values.items():
                 if var in s.signals:
                     q.values[f"{s.instance}.{var}"] = value
 
@@ -187,53 +197,36 @@ def _guard(fn, t, *args):
 
 
 class _Engine:
-    """The state of a monolithic run between samples: the plant state and modes, the controller's
-    modes and integral, the sensors' state and the command held."""
+    """The state of a monolithic run between samples: the plant state (its rows' discrete states
+    are the assembled plant's), the controller's modes and integral, the sensors' state and the
+    command held."""
 
     def __init__(self, setup: ScenarioSetup, n_sense: int, n_sub: int, integrator: str, rtol, atol):
         self.setup, self.loop = setup, _Loop(setup)
+        self.plant = self.loop.plant
+        self.sensed = self.plant.reader(self.loop.sensed)  # the sensors' inputs
         self.n_sense, self.n_sub, self.integrator, self.rtol, self.atol = n_sense, n_sub, integrator, rtol, atol
         self.interval = setup.controller.period / n_sense
-        self.h = self.interval / n_sub if n_sub else 0.0  # the RK4 step
         self.measured = setup.controller.acceleration == "measured"
-        self.x = tuple(setup.initial_state)
-        self.plant_modes = self.ctrl_modes = setup.initial_modes
+        self.x = self.plant.y0
+        self.ctrl_modes = setup.initial_modes
         self.integral = 0.0  # the integral of e (integral surface, D23)
-        self.held = (0.0, 0.0)
+        self.plant.hold({col: 0.0 for col in self.plant.held_columns})
         self.sensor_state = None
-        self._theta_lo, self._theta_hi = angle_range(setup.plant.load)
-
-    def deriv(self, t, y, A_F, A_E, modes):
-        if not (self._theta_lo <= y[0] <= self._theta_hi and -DTHETA_MAX <= y[1] <= DTHETA_MAX):
-            # the knee's bounds (D26) on every state the integrator evaluates, before the pressure stage's
-            # volume fit sees an angle beyond them: a knee driven through its stops is named as the cause
-            _guard(check_knee, t, "knee", y[0], y[1], self.setup.plant.load)
-        tau_h = self.setup.human(t)
-        if not math.isfinite(tau_h):
-            raise SimulationError("human", "tau_h", t, tau_h, "input is not finite")
-        s = plant_signals(PlantState(*y), A_F, A_E, tau_h, modes, self.setup.plant)
-        return y[1], s.ddtheta, s.dP_F, s.dP_E, s
 
     def _sense(self, t, state):
-        # The sensors see the state and the acceleration under the command held until t.
-        x, setup = self.x, self.setup
-        acc = plant_signals(PlantState(*x), self.held[0], self.held[1], setup.human(t), self.plant_modes,
-                            setup.plant).ddtheta
-        return sense(state, x[0], x[1], acc, x[2], x[3], setup.sensors)
+        # The sensors see the plant under the command held until t (the acceleration it gives).
+        return sense(state, *self.sensed(t, self.x), self.setup.sensors)
 
-    def sample(self, t: float) -> tuple[list[float], tuple[float, float]]:
+    def sample(self, t: float) -> tuple[list[float], dict[str, float]]:
         """The row recorded at the sample ``t`` and the command held after it."""
-        setup, x = self.setup, self.x
-        for i, value in enumerate(x):
-            if not math.isfinite(value):
-                comp, var = _STATE_COMPONENT[i]
-                raise SimulationError(comp, var, t, value, "state is not finite")
-        _guard(check_plant_state, t, x, setup.plant)  # the plant's physical bounds (D26)
+        setup = self.setup
+        _guard(self.plant.check, t, self.x, t)  # finite, then the plant's physical bounds (D26)
         r = setup.reference(t)
         P0, dP0 = setup.schedule(t)
         tau_h = setup.human(t)
         m, self.sensor_state = _guard(self._sense, t, t, self.sensor_state)
-        q = Sample(t, x, r, P0, dP0, tau_h, m, {"time": t})
+        q = Sample(t, r, P0, dP0, tau_h, m, {"time": t})
         self.loop.record(q, "sense")
         self.loop.supervise(q, _guard)
         p0_src, dp0_src = self.loop.set_point
@@ -243,58 +236,45 @@ class _Engine:
         self.ctrl_modes = (u.inflating_F, u.inflating_E)
         q.integral, self.integral = self.integral, u.integral
         q.u = u
-        q.s = _guard(plant_signals, t, PlantState(*x), u.A_F, u.A_E, tau_h, self.plant_modes, setup.plant)
-        self.loop.record(q, "act")
-        return self.loop.row(q, t == 0.0), (u.A_F, u.A_E)
+        self.loop.record(q, "act")  # the controller's row: its command drives the plant
+        held = {col: q.values[col] for col in self.plant.held_columns}
+        previous = self.plant.held
+        self.plant.hold(held)
+        q.plant = _guard(self.plant.values, t, t, self.x)
+        self.plant.hold(previous)  # the sensors sample under the previous command until the plant advances
+        self.loop.record(q, "act")  # and the plant's rows under it
+        return self.loop.row(q, t == 0.0), held
 
-    def advance(self, t: float, held: tuple[float, float]) -> None:
+    def advance(self, t: float, held: dict[str, float]) -> None:
         """Integrate the plant over one controller period under the command ``held``, sampling the
         sensors at their own period."""
-        self.held = held
+        plant = self.plant
+        plant.hold(held)
+        f, commit = plant.derivative, plant.commit
         for j in range(self.n_sense):
             tj = t + j * self.interval
             if self.integrator == "rk4":
-                self.x, self.plant_modes = _guard(_rk4_interval, tj, self.deriv, tj, self.x, held[0], held[1],
-                                                  self.plant_modes, self.h, self.n_sub)
+                out = _guard(solve_rk4, tj, f, tj, self.x, self.interval, self.n_sub, plant.state_names, commit)
             else:
-                self.x, self.plant_modes = _guard(_ivp_interval, tj, self.deriv, tj, tj + self.interval, self.x,
-                                                  held[0], held[1], self.plant_modes, self.rtol, self.atol)
+                out = _guard(_ivp_interval, tj, f, tj, tj + self.interval, self.x, self.rtol,
+                             plant.atol if self.atol is None else self.atol)
+                if out.success:
+                    _guard(commit, tj, tj + self.interval, out.y)
+            if not out.success:
+                if out.variable:  # a state turned non-finite
+                    comp, _, var = out.variable.partition(".")
+                    raise SimulationError(comp, var, tj, out.value, NON_FINITE)
+                raise SimulationError("plant", "state", tj, out.value, out.message)
+            self.x = tuple(out.y)
             if j < self.n_sense - 1:
                 _, self.sensor_state = _guard(self._sense, tj + self.interval, tj + self.interval, self.sensor_state)
 
 
-def _rk4_interval(deriv, t, x, A_F, A_E, modes, h, n):
-    """``n`` classical RK4 steps of size ``h`` from ``t``; modes updated after each step."""
-    th, dth, pf, pe = x
-    for j in range(n):
-        tj = t + j * h
-        k1 = deriv(tj, (th, dth, pf, pe), A_F, A_E, modes)
-        y2 = (th + 0.5 * h * k1[0], dth + 0.5 * h * k1[1], pf + 0.5 * h * k1[2], pe + 0.5 * h * k1[3])
-        k2 = deriv(tj + 0.5 * h, y2, A_F, A_E, modes)
-        y3 = (th + 0.5 * h * k2[0], dth + 0.5 * h * k2[1], pf + 0.5 * h * k2[2], pe + 0.5 * h * k2[3])
-        k3 = deriv(tj + 0.5 * h, y3, A_F, A_E, modes)
-        y4 = (th + h * k3[0], dth + h * k3[1], pf + h * k3[2], pe + h * k3[3])
-        k4 = deriv(tj + h, y4, A_F, A_E, modes)
-        c = h / 6.0
-        th += c * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-        dth += c * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-        pf += c * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-        pe += c * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
-        s = deriv(t + (j + 1) * h, (th, dth, pf, pe), A_F, A_E, modes)[4]
-        modes = (s.inflating_F, s.inflating_E)
-    return (th, dth, pf, pe), modes
-
-
-def _ivp_interval(deriv, t0, t1, x, A_F, A_E, modes, rtol, atol):
-    """One hold interval with DOP853; the modes are those of the interval's flows."""
-    if atol is None:
-        atol = [1e-12, 1e-10, 1e-4, 1e-4]
-    sol = solve_ivp(
-        lambda t, y: deriv(t, y, A_F, A_E, modes)[:4],
-        (t0, t1), list(x), method="DOP853", rtol=rtol, atol=atol,
-    )
-    if not sol.success:
-        raise ModelDomainError("state", list(x), f"solve_ivp failed: {sol.message}", "plant")
-    y = tuple(float(v) for v in sol.y[:, -1])
-    s = deriv(t1, y, A_F, A_E, modes)[4]
-    return y, (s.inflating_F, s.inflating_E)
+def _ivp_interval(f, t0, t1, x, rtol, atol):
+    """One hold interval with DOP853 (the discrete states held over it)."""
+    sol = solve_ivp(f, (t0, t1), list(x), method="DOP853", rtol=rtol, atol=list(atol))
+    if sol.success:
+        sol.y = tuple(float(v) for v in sol.y[:, -1])
+    else:
+        sol.variable, sol.value, sol.message = None, list(x), f"solve_ivp failed: {sol.message}"
+    return sol

@@ -1,6 +1,8 @@
 """A new stage added to the loop the documented way (docs/architecture.md, "A stage FMU"):
-a pass-through FMU between MuscleForce and KneeLoad, in a copy of the package, run by both
-engines. The edits are counted: the goal of the loop table is three places."""
+a stateful FMU (a first-order lag on the muscle pressures, as a transducer's) between the
+pressure stage and the sensors, in a copy of the package, run by both engines: the
+co-simulation steps its FMU, the monolithic engine integrates its states with the rest of
+the plant from its row. The edits are counted: the goal of the loop table is three places."""
 
 import json
 import os
@@ -13,33 +15,38 @@ import pytest
 
 from pmexo_fmu.fmu_build import PACKAGE_DIR
 
-SOURCE = os.path.join(os.path.dirname(__file__), "fmu_sources", "pmexo_test_relay.py")
+SOURCE = os.path.join(os.path.dirname(__file__), "fmu_sources", "pmexo_test_lag.py")
 ROW = '''    Stage(
-        "relay", ("TorqueRelay",), "mechanics", lambda s, st: {},
-        {"tau_out": "the muscle torque passed on to the knee"},
-        lambda q: {"tau_out": q.values["muscle_force.tau"]},
-        wiring={"knee.tau": "relay.tau_out"},
-        page=Page("- τ_out = τ", dict(inputs={"tau": lambda t: np.sin(t)}, outputs=["tau_out"], stop=1.0,
-                                       step=1e-3, start={}))),
+        "pressure_lag", ("PressureLag",), "pneumatics",
+        lambda s, st: {"T": 5e-3, "P_F_lag_start": s.initial_state.P_F, "P_E_lag_start": s.initial_state.P_E,
+                       "max_step": min(st.pneumatics, 1e-3)},
+        {"P_F_lag": "flexor pressure through the transducer's lag", "P_E_lag": "extensor pressure through it"},
+        None, wiring={"sensors.P_F": "pressure_lag.P_F_lag", "sensors.P_E": "pressure_lag.P_E_lag"},
+        dynamics=Dynamics(("P_F", "P_E"), ("dP_F_lag", "dP_E_lag"), lambda s: 5e-3,
+                          lambda x, u, p, d: fmu_class("PressureLag").rates(u[0], u[1], x[0], x[1], p),
+                          states=("P_F_lag", "P_E_lag"),
+                          start=lambda s: (s.initial_state.P_F, s.initial_state.P_E),
+                          derivative=("dP_F_lag", "dP_E_lag"))),
 '''
 
 
 def _add_stage(package):
     """The documented edits, each one place; returns their list."""
     places = []
-    # 1. the slave class: a module of pmexo_fmu/slaves
-    shutil.copy(SOURCE, package / "slaves" / "relay.py")
-    places.append("slaves/relay.py: the TorqueRelay class")
+    # 1. the slave class (its ports, states and physics): a module of pmexo_fmu/slaves
+    shutil.copy(SOURCE, package / "slaves" / "pressure_lag.py")
+    places.append("slaves/pressure_lag.py: the PressureLag class")
     # 2. its registration by model name
     init = package / "slaves" / "__init__.py"
     text = init.read_text()
     assert text.count('    "KneeLoad": "stages",\n') == 1
-    init.write_text(text.replace('    "KneeLoad": "stages",\n', '    "KneeLoad": "stages",\n    "TorqueRelay": "relay",\n'))
+    init.write_text(text.replace('    "KneeLoad": "stages",\n',
+                                 '    "KneeLoad": "stages",\n    "PressureLag": "pressure_lag",\n'))
     places.append("slaves/__init__.py: FMU_CLASSES")
-    # 3. its row in the loop table, between MuscleForce and KneeLoad
+    # 3. its row in the loop table, after MusclePressure: where it sits, its parameters, its model
     table = package / "loop.py"
     text = table.read_text()
-    anchor = '    Stage(\n        "knee", ("KneeLoad",)'
+    anchor = '    Stage(\n        "muscle_force", ("MuscleForce",)'
     assert text.count(anchor) == 1
     table.write_text(text.replace(anchor, ROW + anchor))
     places.append("loop.py: its row of LOOP")
@@ -55,7 +62,7 @@ from pmexo_fmu.scenarios import build
 from pmexo_fmu.fmu_build import ensure_fmus
 fmu_dir = sys.argv[1]
 ensure_fmus(fmu_dir)
-setup = build("gait", {"sensors": "realistic", "human": "obstruct"}, stop_time=1.0)
+setup = build("gait", {"human": "obstruct"}, stop_time=2.0)
 system = scenario_system(setup, fmu_dir)
 out = {"components": [c.name for c in system.components],
        "wires": sorted(f"{c.source}->{c.target}" for c in system.connections)}
@@ -88,22 +95,45 @@ def test_adding_a_stage_takes_three_places(runs):
     assert len(places) == 3, places
 
 
-def test_the_stage_sits_between_muscle_force_and_the_knee(runs):
+def test_the_stage_sits_between_the_pressures_and_the_sensors(runs):
     _, plain, added = runs
     comps = added["components"]
-    assert comps.index("muscle_force") < comps.index("relay") < comps.index("knee")
-    assert "muscle_force.tau->relay.tau" in added["wires"] and "relay.tau_out->knee.tau" in added["wires"]
-    assert "muscle_force.tau->knee.tau" in plain["wires"] and "muscle_force.tau->knee.tau" not in added["wires"]
+    assert comps.index("muscle_pressure") < comps.index("pressure_lag") < comps.index("muscle_force")
+    for side in ("P_F", "P_E"):
+        assert f"muscle_pressure.{side}->pressure_lag.{side}" in added["wires"]
+        assert f"pressure_lag.{side}_lag->sensors.{side}" in added["wires"]
+        assert f"muscle_pressure.{side}->sensors.{side}" in plain["wires"]
+        assert f"muscle_pressure.{side}->sensors.{side}" not in added["wires"]
+        # the plant's other stages still see the pressures themselves
+        assert f"muscle_pressure.{side}->muscle_force.{side}" in added["wires"]
+
+
+def _series(run, column):
+    return np.asarray(run["data"])[:, run["columns"].index(column)]
 
 
 @pytest.mark.parametrize("engine", ["cosim", "monolithic"])
-def test_both_engines_run_the_loop_with_it_and_record_it(runs, engine):
+def test_both_engines_integrate_its_states_in_the_loop(runs, engine):
     _, plain, added = runs
     p, a = plain[engine], added[engine]
-    assert a["columns"] == p["columns"] + ["relay.tau_out"]
-    pd, ad = np.asarray(p["data"]), np.asarray(a["data"])
-    assert ad.shape == (pd.shape[0], pd.shape[1] + 1) and pd.shape[0] == 101
-    # a pass-through changes nothing of the loop, bit for bit, and passes the torque on
-    assert np.array_equal(ad[:, :-1], pd)
-    tau = a["columns"].index("muscle_force.tau")
-    assert np.array_equal(ad[:, -1], ad[:, tau]) and np.max(np.abs(ad[:, tau])) > 1.0
+    assert a["columns"] == p["columns"] + ["pressure_lag.P_F_lag", "pressure_lag.P_E_lag"]
+    assert np.asarray(a["data"]).shape == (201, len(a["columns"]))
+    for side in ("P_F", "P_E"):
+        P, lag = _series(a, f"muscle_pressure.{side}"), _series(a, f"pressure_lag.{side}_lag")
+        # the controller receives the lagged pressure (ideal sensors pass it on) ...
+        assert np.array_equal(_series(a, f"sensors.{side}_meas"), lag)
+        # ... which trails the pressure: a 5 ms lag of a pressure that moves by 10^5-10^6 Pa/s
+        assert 200.0 < np.max(np.abs(P - lag)) < 5e3
+    # and the loop closed through it moves differently from the plain loop's
+    d = np.degrees(_series(a, "knee.theta") - _series(p, "knee.theta"))
+    assert np.max(np.abs(d)) > 1e-3
+
+
+def test_the_engines_agree_on_the_loop_with_it(runs):
+    _, _, added = runs
+    c, m = added["cosim"], added["monolithic"]
+    rms = float(np.degrees(np.sqrt(np.mean((_series(c, "knee.theta") - _series(m, "knee.theta")) ** 2))))
+    assert rms < 0.1, rms
+    for side in ("P_F", "P_E"):
+        col = f"pressure_lag.{side}_lag"
+        assert np.max(np.abs(_series(c, col) - _series(m, col))) < 2e3

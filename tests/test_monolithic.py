@@ -135,17 +135,21 @@ def test_a_non_finite_signal_stops_the_run_and_keeps_what_was_recorded(tmp_path,
 
 
 def test_a_state_that_turns_non_finite_is_named(monkeypatch):
-    import pmexo_fmu.monolithic as mono
+    import pmexo_fmu.loop as loop
 
-    real = mono._rk4_interval
+    real, calls = loop.pressure_rates, []
 
-    def bad(deriv, t, *a):
-        x, modes = real(deriv, t, *a)
-        return ((x[0], x[1], x[2], math.inf) if t >= 0.995 else x), modes
+    def bad(*a):  # the pressure stage's law turns the extensor's rate infinite after its 4000th evaluation
+        calls.append(1)
+        dP_F, dP_E = real(*a)
+        return dP_F, (math.inf if len(calls) > 4000 else dP_E)
 
-    monkeypatch.setattr(mono, "_rk4_interval", bad)
-    with pytest.raises(SimulationError, match=r"muscle_pressure\.P_E = inf at t = 1\.01 s: state is not finite"):
+    monkeypatch.setattr(loop, "pressure_rates", bad)
+    with pytest.raises(SimulationError, match=r"muscle_pressure\.P_E = inf at t = 0\.\d+ s: became non-finite during "
+                                              r"the step") as info:
         run_monolithic(build("gait", stop_time=5.0))
+    # named at the start of the interval whose RK4 stage met it: 4000 evaluations are about 0.8 s of 1 ms steps
+    assert 0.5 < info.value.time < 1.0 and (info.value.component, info.value.variable) == ("muscle_pressure", "P_E")
 
 
 def test_a_pressure_outside_the_model_is_named(monkeypatch):

@@ -118,11 +118,17 @@ def check_plant_state(x, p, t: float | None = None) -> None:
     named as the co-simulation names it (``knee.theta``, ``muscle_pressure.P_F``, ...)."""
     theta, dtheta, P_F, P_E = x
     check_knee("knee", theta, dtheta, p.load, t)
+    check_pressures("muscle_pressure", P_F, P_E, theta, p, t)
+
+
+def check_pressures(component: str, P_F: float, P_E: float, theta: float, p, t: float | None = None) -> None:
+    """Both muscle pressures (gauge Pa) at knee angle ``theta``, each at most its side's
+    :func:`compression_ceiling` (``p``: :class:`~pmexo_fmu.model.plant.PlantParams`)."""
     geo = p.geometry
     V_max = largest_volumes(geo, p.load)
     for side, (name, P) in enumerate((("P_F", P_F), ("P_E", P_E))):
         V = muscle_volume(contractions(theta, geo)[side], geo)
-        check_pressure("muscle_pressure", name, P, p.gas, compression_ceiling(V, V_max[side], p.gas, p.valve), t,
+        check_pressure(component, name, P, p.gas, compression_ceiling(V, V_max[side], p.gas, p.valve), t,
                        p.valve.P_s)
 
 
