@@ -46,7 +46,7 @@ from orchestration.run import run_system
 from pmexo_fmu.cosim import run_cosim
 from pmexo_fmu.cosim import scenario_system
 from orchestration.system import Connection, System
-from pmexo_fmu.fmu_build import build_fmus
+from pmexo_fmu.fmu_set import build_fmus
 from orchestration.fmi import unzipped
 from pmexo_fmu.monolithic import run_monolithic
 from pmexo_fmu.scenarios import build

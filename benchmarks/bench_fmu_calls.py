@@ -39,7 +39,7 @@ from pythonfmu.builder import FmuBuilder
 
 from orchestration.fmi import unzipped
 from pmexo_fmu.c_controller import MODEL_NAME as C_CONTROLLER
-from pmexo_fmu.fmu_build import build_fmus
+from pmexo_fmu.fmu_set import build_fmus
 from pmexo_fmu.slaves import FMU_CLASSES, fmu_class
 
 TRIVIAL = """

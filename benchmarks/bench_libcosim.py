@@ -17,7 +17,7 @@ from pmexo_fmu.crosscheck import run_libcosim
 from orchestration.run import run_system
 from pmexo_fmu.cosim import scenario_system
 from orchestration.ssp import export_ssp, read_ssp
-from pmexo_fmu.fmu_build import build_fmus
+from pmexo_fmu.fmu_set import build_fmus
 from pmexo_fmu.scenarios import build
 
 

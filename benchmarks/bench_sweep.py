@@ -12,7 +12,7 @@ from __future__ import annotations
 import tempfile
 import time
 
-from pmexo_fmu.fmu_build import build_fmus
+from pmexo_fmu.fmu_set import build_fmus
 from pmexo_fmu.sweep import sweep
 
 GRID = {"p0_kpa": [180, 240, 300, 360], "human": ["relaxed", "obstruct"]}

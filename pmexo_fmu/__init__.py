@@ -16,7 +16,7 @@ import types as _types
 __version__ = "0.1.0"
 
 _API = {"run": "api", "run_ssp": "api", "load": "api", "scenarios": "api", "Result": "api",
-        "default_fmu_dir": "api", "compare": "api", "build_fmus": "fmu_build"}
+        "default_fmu_dir": "api", "compare": "api", "build_fmus": "fmu_set"}
 
 
 def __getattr__(name):

@@ -553,7 +553,8 @@ def _run(args) -> int:
 
 
 def _cmd_build(args) -> int:
-    from .fmu_build import build_fmus, default_fmu_dir
+    from .fmu_build import default_fmu_dir
+    from .fmu_set import build_fmus
 
     paths = build_fmus(args.out or default_fmu_dir(), args.names or None,
                        log=None if args.json or args.quiet else print)
@@ -579,7 +580,7 @@ def _cmd_export_ssp(args) -> int:
     from orchestration.system import check_system
 
     from .cosim import scenario_system
-    from .fmu_build import ensure_fmus
+    from .fmu_set import ensure_fmus
     from .scenarios import build
 
     setup = build(args.scenario, _parse_sets(args.set), args.stop_time)

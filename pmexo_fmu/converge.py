@@ -27,7 +27,7 @@ from matplotlib.ticker import NullFormatter
 from .controller_fmus import reference_setup
 from .cosim import StepSizes, run_cosim
 from .errors import PmexoError
-from .fmu_build import ensure_fmus
+from .fmu_set import ensure_fmus
 from .monolithic import run_monolithic
 from .folders import StopRequest, StudyFolder
 from .scenarios import build

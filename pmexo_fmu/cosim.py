@@ -20,7 +20,7 @@ from orchestration.run import RunResult, run_system
 from orchestration.system import Component, Connection, Experiment, System, step_gcd
 
 from .errors import PmexoError
-from .fmu_build import ensure_fmus
+from .fmu_set import ensure_fmus
 from .scenarios import ScenarioSetup
 from .loop import LOOP, columns_for, connections, stages_for, wiring_exceptions
 

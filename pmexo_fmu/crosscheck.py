@@ -26,7 +26,7 @@ from orchestration.ssp import export_ssp, read_ssp
 from .controller_fmus import reference_setup
 from .cosim import StepSizes, scenario_system
 from .errors import PmexoError
-from .fmu_build import ensure_fmus
+from .fmu_set import ensure_fmus
 from .monolithic import run_monolithic
 from .folders import StopRequest, StudyFolder
 from .scenarios import build

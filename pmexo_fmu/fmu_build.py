@@ -322,7 +322,7 @@ def entry_script(name: str, digest: str) -> str:
     return re.sub("|".join(fields), lambda m: fields[m.group(0)], _SCRIPT)
 
 
-def _stage_package(dest: Path) -> Path:
+def stage_package(dest: Path) -> Path:
     pkg = dest / "pmexo_fmu"
     pkg.mkdir(parents=True)
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
@@ -399,7 +399,7 @@ _NO_LOADER = ("the FMUs carry pythonfmu's Linux library alone ({why}): they run 
               "(fmpy, libcosimpy), but a C host must preload libpython (docs/using-fmus.md)")
 
 
-def _loader_or_warn(dest: Path) -> Path | None:
+def loader_or_warn(dest: Path) -> Path | None:
     try:
         return compile_loader(dest)
     except BuildError as exc:
@@ -506,23 +506,6 @@ def default_fmu_dir() -> str:
     return os.path.join(cache, "pmexo-fmu", f"fmus-{source_digest()}")
 
 
-def ensure_fmus(fmu_dir: str | os.PathLike = "fmus", names=None, log=None) -> list[Path]:
-    """Build the FMUs that are missing from ``fmu_dir`` or were built from other sources."""
-    if os.path.exists(fmu_dir) and not os.path.isdir(fmu_dir):
-        raise BuildError(f"the FMU folder {os.fspath(fmu_dir)!r} is a file: give --fmu-dir a folder")
-    names = list(names or (*FMU_CLASSES, *NATIVE_FMUS))
-    digest = source_digest()
-    stale = [n for n in names if n in FMU_CLASSES and built_digest(Path(fmu_dir) / f"{n}.fmu") != digest]
-    if any(n in NATIVE_FMUS for n in names):
-        if built_digest(Path(fmu_dir) / f"{c_controller.MODEL_NAME}.fmu") != c_controller.c_digest():
-            stale.append(c_controller.MODEL_NAME)
-    if stale:
-        if log:
-            log(f"building {', '.join(stale)} into {fmu_dir}")
-        build_fmus(fmu_dir, stale)
-    return [Path(fmu_dir) / f"{n}.fmu" for n in names]
-
-
 def _snake(name: str) -> str:
     return re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower()
 
@@ -561,9 +544,9 @@ def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
     dest = out_dir / f"{name}.fmu"
     with tempfile.TemporaryDirectory(prefix="pmexo_build_") as tmp:
         tmp = Path(tmp)
-        pkg = staged or _stage_package(tmp / "pkg")
+        pkg = staged or stage_package(tmp / "pkg")
         if loader is True:
-            loader = _loader_or_warn(tmp / "loader.so")
+            loader = loader_or_warn(tmp / "loader.so")
         linux_lib = f"binaries/linux64/{name}.so"
         # Beside the package, as in the FMU's resources: the entry module imports the
         # package from its own folder (pythonfmu imports it while it builds).
@@ -607,31 +590,3 @@ def build_fmu(name: str, out_dir: str | os.PathLike, staged: Path | None = None,
             tmp_dest.unlink(missing_ok=True)
             raise
     return dest
-
-
-NATIVE_FMUS = ("SlidingModeControllerC",)
-"""The FMUs in C, with no Python (:mod:`pmexo_fmu.c_controller`), built beside the pythonfmu ones."""
-
-
-def build_fmus(out_dir: str | os.PathLike = "fmus", names=None, log=None) -> list[Path]:
-    """Build every FMU (or ``names``) into ``out_dir``; ``log`` hears what compiled the C FMU's binaries."""
-    names = list(names or (*FMU_CLASSES, *NATIVE_FMUS))
-    for n in names:
-        if n not in FMU_CLASSES and n not in NATIVE_FMUS:
-            raise BuildError(f"unknown FMU {n!r}; the pmexo FMUs are {sorted((*FMU_CLASSES, *NATIVE_FMUS))}")
-    python = [n for n in names if n in FMU_CLASSES]
-    built = {}
-    if python:
-        with tempfile.TemporaryDirectory(prefix="pmexo_stage_") as tmp:
-            staged = _stage_package(Path(tmp) / "pkg")
-            loader = _loader_or_warn(Path(tmp) / "loader.so")
-            digest = source_digest()
-            built = {n: build_fmu(n, out_dir, staged, loader, digest) for n in python}
-    if any(n in NATIVE_FMUS for n in names):
-        built[c_controller.MODEL_NAME] = c_controller.build_c_fmu(out_dir, log)
-    return [built[n] for n in names]
-
-
-# The C FMU's build uses this module's helpers (the completed model description, the compiler,
-# the digest): imported last, as a module, so that either module may be imported first.
-from . import c_controller  # noqa: E402

@@ -17,7 +17,7 @@ import tempfile
 import numpy as np
 from fmpy import simulate_fmu
 
-from .fmu_build import NATIVE_FMUS, build_fmus
+from .fmu_set import NATIVE_FMUS, build_fmus
 from .slaves import FMU_CLASSES, fmu_class
 from .loop import LOOP, Page, Stage
 

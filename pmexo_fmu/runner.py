@@ -20,7 +20,7 @@ from orchestration.system import describe_fmu, parse_value
 from . import __version__
 from .cosim import StepSizes, run_cosim, scenario_system
 from .errors import PmexoError
-from .fmu_build import ensure_fmus
+from .fmu_set import ensure_fmus
 from .monolithic import INTEGRATORS, check_monolithic, run_monolithic
 from .metrics import safety_metrics, scenario_metrics, tracking_metrics
 from .results import CsvRecorder, plot_tracking, run_title, write_columns

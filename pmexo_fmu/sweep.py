@@ -33,7 +33,7 @@ from orchestration.fmi import private_tempdir, remove_private_tempdirs
 
 from .cosim import run_cosim
 from .errors import PmexoError
-from .fmu_build import ensure_fmus
+from .fmu_set import ensure_fmus
 from .metrics import run_metrics, scenario_metrics
 from .monolithic import run_monolithic
 from .results import CsvRecorder, write_columns

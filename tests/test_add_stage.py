@@ -59,7 +59,7 @@ import numpy as np
 from pmexo_fmu.cosim import run_cosim, scenario_system
 from pmexo_fmu.monolithic import run_monolithic
 from pmexo_fmu.scenarios import build
-from pmexo_fmu.fmu_build import ensure_fmus
+from pmexo_fmu.fmu_set import ensure_fmus
 fmu_dir = sys.argv[1]
 ensure_fmus(fmu_dir)
 setup = build("gait", {"human": "obstruct"}, stop_time=2.0)

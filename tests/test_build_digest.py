@@ -12,8 +12,9 @@ import sys
 
 import pytest
 
-from pmexo_fmu import fmu_build
-from pmexo_fmu.fmu_build import PACKAGE_DIR, PYTHONFMU_DIR, built_digest, ensure_fmus, source_digest
+from pmexo_fmu import fmu_build, fmu_set
+from pmexo_fmu.fmu_build import PACKAGE_DIR, PYTHONFMU_DIR, built_digest, source_digest
+from pmexo_fmu.fmu_set import ensure_fmus
 
 _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc")
 
@@ -70,7 +71,7 @@ def test_ensure_fmus_rebuilds_what_a_change_of_the_build_code_made_stale(package
     path, old, new = EDITS["a unit factor of the build"]
     _edit(package_copy / path, old, new)
     changed = source_digest(package_copy)
-    monkeypatch.setattr(fmu_build, "source_digest", lambda: changed)
+    monkeypatch.setattr(fmu_set, "source_digest", lambda: changed)
     ensure_fmus(out, ["HumanTorque"])
     assert built_digest(fmu) == changed and fmu.read_bytes() != first  # rebuilt
 

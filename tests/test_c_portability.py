@@ -14,7 +14,8 @@ from pathlib import Path
 import pytest
 
 from pmexo_fmu import c_controller, fmu_build
-from pmexo_fmu.fmu_build import BuildWarning, build_fmus
+from pmexo_fmu.fmu_build import BuildWarning
+from pmexo_fmu.fmu_set import build_fmus
 from pmexo_fmu.validate import python_support, validate
 
 from test_c_controller import C, PY, OBSTRUCT, assert_equal_at_every_sample, drive, recorded_inputs

@@ -218,7 +218,7 @@ def recorded(monkeypatch):
     import pmexo_fmu.compare
     import pmexo_fmu.converge
     import pmexo_fmu.crosscheck
-    import pmexo_fmu.fmu_build
+    import pmexo_fmu.fmu_set
     import pmexo_fmu.reproduce
     import pmexo_fmu.sweep
     import pmexo_fmu.validate
@@ -231,7 +231,7 @@ def recorded(monkeypatch):
         return path
 
     monkeypatch.setattr(orchestration.ssp, "export_ssp", export)
-    monkeypatch.setattr(pmexo_fmu.fmu_build, "build_fmus", recorder(["KneeLoad.fmu"]))
+    monkeypatch.setattr(pmexo_fmu.fmu_set, "build_fmus", recorder(["KneeLoad.fmu"]))
     monkeypatch.setattr(pmexo_fmu.validate, "validate", recorder([]))
     monkeypatch.setattr(pmexo_fmu.converge, "run_study", recorder({}))
     monkeypatch.setattr(pmexo_fmu.crosscheck, "crosscheck", recorder({}))

@@ -41,16 +41,8 @@ def _graph(top_level_only=True):
     return graph
 
 
-LAST = {("pmexo_fmu.fmu_build", "pmexo_fmu.c_controller")}
-"""Imports at the end of a module, after everything the imported module uses of it (the C FMU's
-build takes fmu_build's helpers): the one cycle the layers allow, said in docs/architecture.md."""
-
-
 def test_the_module_level_imports_have_no_cycle():
     graph = _graph()
-    for a, b in LAST:
-        assert b in graph[a], f"{a} no longer imports {b}: drop it from LAST"
-        graph[a].discard(b)
     state: dict[str, int] = {}
 
     def visit(m, trail):
@@ -72,3 +64,15 @@ def test_the_master_imports_nothing_of_the_application_and_knows_no_knee():
     for path in (ROOT / "orchestration").rglob("*.py"):
         assert not any(t.startswith("pmexo_fmu") for t in _imports(path, _module(path), False)), path
         assert "knee" not in path.read_text().lower(), path
+
+
+def test_the_architecture_page_lists_the_imports_the_code_has():
+    from pmexo_fmu import doc_architecture
+
+    block = doc_architecture.BLOCK.search(doc_architecture.DOC.read_text())
+    assert block, "docs/architecture.md has no <!-- imports --> block"
+    assert block.group(2) == doc_architecture.table(), "run python -m pmexo_fmu.doc_architecture"
+    # the table is the code's: a module's row names what it imports
+    rows = {line.split(" | ")[1]: line for line in block.group(2).splitlines()[2:]}
+    assert "`fmu_build`" in rows["`c_controller`"] and "`c_controller`" not in rows["`fmu_build`"]
+    assert "`assembly`" in rows["`monolithic`"]

@@ -10,7 +10,7 @@ import pytest
 from pmexo_fmu import loop
 from pmexo_fmu.cosim import scenario_system
 from pmexo_fmu.errors import PmexoError
-from pmexo_fmu.fmu_build import NATIVE_FMUS
+from pmexo_fmu.fmu_set import NATIVE_FMUS
 from pmexo_fmu.slaves import FMU_CLASSES, fmu_class
 from pmexo_fmu.slaves.stages import DTHETA_LIMIT, THETA_LIMIT
 from pmexo_fmu.scenarios import build

@@ -93,7 +93,7 @@ def test_a_push_that_compresses_a_closed_flexor_above_the_supply_runs(tmp_path):
 
 @pytest.fixture(scope="module")
 def plant_fmus(tmp_path_factory):
-    from pmexo_fmu.fmu_build import build_fmus
+    from pmexo_fmu.fmu_set import build_fmus
 
     out = tmp_path_factory.mktemp("plant_fmus")
     build_fmus(out, ["KneeLoad", "MusclePressure"])
