@@ -650,7 +650,8 @@ def _cmd_study(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from .reproduce import READINGS, reproduce
+    from .paper import READINGS
+    from .reproduce import reproduce
 
     out = args.out
     batch_progress = _batch_progress if not args.quiet and not args.json else None

@@ -26,7 +26,7 @@ def test_converge_says_when_no_step_is_within_the_tolerance():
 
 
 def test_a_shortened_reproduce_still_measures_every_run():
-    from pmexo_fmu.reproduce import experiments
+    from pmexo_fmu.paper import experiments
     from pmexo_fmu.scenarios import build
 
     tasks = experiments(5.0)  # the help's quick look

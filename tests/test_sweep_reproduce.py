@@ -6,10 +6,10 @@ import math
 import pytest
 from helpers import run_or_die
 
-from pmexo_fmu.reproduce import (
-    FIG4_SUBJECTS, FREQUENCIES, MAP_TORQUES, PRESSURES, READINGS, authority_table, experiments, obstruct_name,
-    reproduce, trends,
+from pmexo_fmu.paper import (
+    FIG4_SUBJECTS, FREQUENCIES, MAP_TORQUES, PRESSURES, READINGS, authority_table, experiments, obstruct_name, trends,
 )
+from pmexo_fmu.reproduce import reproduce
 from pmexo_fmu.scenarios import parse_grid
 from pmexo_fmu.sweep import Outcome, Task, expand_grid, run_batch, sweep
 from pmexo_fmu.errors import PmexoError, ScenarioError
@@ -139,7 +139,8 @@ def test_the_sudden_movement_trend_fails_on_each_of_its_bars(fault, torque):
 
 
 def test_every_trend_has_its_mechanism_text_for_the_report():
-    from pmexo_fmu.reproduce import CLAIMS, MECHANISM_TEXT, _mechanisms
+    from pmexo_fmu.paper import CLAIMS
+    from pmexo_fmu.paper_report import MECHANISM_TEXT, _mechanisms
 
     assert len(MECHANISM_TEXT) == len(CLAIMS)
     report = {"trends": [{"claim": c, "verdict": "not reproduced"} for c in CLAIMS], "trends_by_reading": {}}
@@ -236,7 +237,8 @@ def test_fig4_is_judged_as_the_paper_judges_it_under_each_saturation_reading():
     relaxed run, the back-drive (mean of the largest deviations) and the average pressure's
     largest distance from its set point (largest of the subjects); the report's Fig 4 table has
     a row per reading and pressure with those numbers."""
-    from pmexo_fmu.reproduce import _fig4_section, compliance_map, map_layout
+    from pmexo_fmu.paper import compliance_map, map_layout
+    from pmexo_fmu.paper_report import _fig4_section
 
     def runs(pre, scale):
         subjects, torques = map_layout(pre.rstrip(":") or "default")
