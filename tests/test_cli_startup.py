@@ -30,8 +30,8 @@ def test_version_and_help_import_nothing_heavy(argv):
 def test_the_parsers_choices_are_the_modules_values():
     from orchestration.master import ALGORITHMS, MAX_TICKS
 
-    from pmexo_fmu import cli, monolithic, runner, sweep
+    from pmexo_fmu import cli, cli_parser, monolithic, runner, sweep
 
-    assert cli.ALGORITHMS == tuple(ALGORITHMS) and cli.MAX_TICKS == MAX_TICKS
-    assert cli.ENGINES == runner.ENGINES and cli.INTEGRATORS == monolithic.INTEGRATORS
-    assert cli.USER_ERRORS == runner.USER_ERRORS and cli.MAX_RUNS == sweep.MAX_RUNS
+    assert cli_parser.ALGORITHMS == tuple(ALGORITHMS) and cli_parser.MAX_TICKS == MAX_TICKS
+    assert cli_parser.ENGINES == runner.ENGINES and cli_parser.INTEGRATORS == monolithic.INTEGRATORS
+    assert cli.USER_ERRORS == runner.USER_ERRORS and cli_parser.MAX_RUNS == sweep.MAX_RUNS
