@@ -259,3 +259,31 @@ def test_time_events_override_bias_and_reset_an_input_at_their_instants():
     assert y[0.01] == pytest.approx(0.02) and y[0.02] == 10.0  # overridden from its instant on
     assert y[0.03] == pytest.approx(0.06)  # back to the connection's value
     assert y[0.04] == pytest.approx(2 * (0.04 + 1.0)) and y[0.06] == pytest.approx(2 * (0.06 + 1.0))  # biased
+
+
+class Held(Sum):
+    """A Sum that records the input it holds over each of its steps."""
+
+    seen: list = []
+
+    def step(self, t, h):
+        Held.seen.append((round(t, 12), round(self.v["u"], 12)))
+        super().step(t, h)
+
+
+@pytest.mark.parametrize("algorithm, held", [
+    # libcosim's rule: a connection transfers when the lcm of its two decimations (6) divides the
+    # step counter, so the 3 ms consumer holds the 2 ms clock's start value until t = 6 ms
+    ("jacobi", [(0.0, 0.0), (0.003, 0.0), (0.006, 0.006), (0.009, 0.006)]),
+    # dependency order: the consumer samples the clock's output held since its last step (t = 2, 6, 8 ms)
+    ("gauss-seidel", [(0.0, 0.0), (0.003, 0.002), (0.006, 0.006), (0.009, 0.008)]),
+])
+def test_a_consumer_at_a_rate_that_does_not_nest_holds_what_each_algorithm_transfers(algorithm, held):
+    """A 2 ms clock drives a 3 ms consumer: what the consumer holds over each of its steps."""
+    calls = []
+    instantiate, describe = mock_backend({"clock": Clock, "held": Held}, calls)
+    Held.seen = []
+    system = System("nest", [Component("c", "clock", 0.002), Component("s", "held", 0.003)],
+                    [Connection("c.y", "s.u")], Experiment(0.0, 0.012, 0.001))
+    Execution(system, algorithm, instantiate=instantiate, describe=describe).run()
+    assert Held.seen == held

@@ -287,3 +287,29 @@ def test_the_c_allocation_equals_the_pythons_at_every_bound_of_the_valves(fmu_di
         a = np.asarray(c[name])
         assert np.any(np.isclose(a, 2.84e-5, rtol=1e-12)) and np.any(np.isclose(a, -2.84e-5, rtol=1e-12)), name
         assert np.count_nonzero(np.abs(a) < 0.99 * 2.84e-5) > 20, name
+
+
+def _corner_inputs(n=60):
+    """Controller inputs whose pressure command lies beyond both valves at once: the muscles near the
+    supply with the set point far below them and falling (both valves must exhaust at their limit),
+    then near the atmosphere with the set point far above and rising (both must fill at theirs)."""
+    u = _random_inputs(n, seed=11)
+    half = n // 2
+    u["theta_ref"], u["dtheta_ref"], u["ddtheta_ref"], u["dddtheta_ref"] = u["theta"], 0.0, 0.0, 0.0
+    u["dtheta"], u["ddtheta"] = 0.0, 0.0
+    u["P_F"][:half], u["P_E"][:half], u["P0_ref"][:half], u["dP0_ref"][:half] = 560e3, 540e3, 100e3, -5e7
+    u["P_F"][half:], u["P_E"][half:], u["P0_ref"][half:], u["dP0_ref"][half:] = 20e3, 30e3, 500e3, 5e7
+    return u
+
+
+def test_the_c_allocation_equals_the_pythons_where_the_command_misses_both_valves(fmu_dir):
+    """The pressure reading's corners (D25): with sigma2's line outside the flow box, both valves
+    full open the same way, exhausting below the box and filling above it."""
+    u = _corner_inputs()
+    py, c = (drive(fmu_dir, m, u, 0.6, {"saturation": "pressure"}) for m in (PY, C))
+    assert_equal_at_every_sample(c, py, rtol=1e-12)
+    half = len(u) // 2
+    for name in ("A_F", "A_E"):
+        a = np.asarray(c[name])
+        assert np.allclose(a[:half], -2.84e-5, rtol=1e-12), (name, a[:half])
+        assert np.allclose(a[half:], 2.84e-5, rtol=1e-12), (name, a[half:])
