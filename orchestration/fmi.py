@@ -93,6 +93,10 @@ def check_members(path, members, error=OrchestrationError, most=MAX_FMU_MEMBERS,
         raise error(f"{path}: {len(members)} members, more than {most}; refused")
     total = 0
     for m in members:
+        name = m.filename.replace("\\", "/")
+        if name.startswith("/") or (len(name) > 1 and name[1] == ":") or ".." in name.split("/"):
+            raise error(f"{path}: member {m.filename!r} has a path outside the archive's folder (absolute, or "
+                        "through '..'); refused")
         if m.file_size > 2 ** 20 and m.file_size > ratio * max(m.compress_size, 1):
             raise error(f"{path}: member {m.filename!r} expands {m.file_size // max(m.compress_size, 1)} times "
                         f"(more than {ratio}); refused")
@@ -124,7 +128,15 @@ def unzipped(fmu_path: str) -> str:
         if not _ROOT:
             _ROOT.append(private_tempdir())
             atexit.register(_cleanup)
-        _UNZIPPED[key] = extract(path, unzipdir=tempfile.mkdtemp(dir=_ROOT[0]))
+        folder = _ROOT[0]
+        try:
+            folder = tempfile.mkdtemp(dir=_ROOT[0])
+            _UNZIPPED[key] = extract(path, unzipdir=folder)
+        except OSError as exc:  # a full disk, a file too large for the file system, a folder not writable
+            if folder != _ROOT[0]:
+                shutil.rmtree(folder, ignore_errors=True)
+            raise OrchestrationError(f"{path}: cannot extract it into {folder}: {exc.strerror or exc}"
+                                     + (f" ({exc.filename})" if exc.filename else "")) from None
     return _UNZIPPED[key]
 
 
@@ -229,6 +241,7 @@ class FmuInstance:
         self._error = False
         self._freed = False
         self._instantiated = False
+        self._initialized = False  # past fmi2ExitInitializationMode: fmi2Terminate is allowed (FMI 2.0)
         try:
             self.slave = FMU2Slave(
                 guid=self.md.guid, unzipDirectory=unzipped(fmu_path),
@@ -244,7 +257,9 @@ class FmuInstance:
             self.slave.freeLibrary()
             self._freed = True
             _LIVE.pop(instance_name, None)
-            raise OrchestrationError(f"{instance_name}: could not instantiate {fmu_path}: {exc}") from exc
+            said = [r.message for r in self.log if r.status in ("warning", "discard", "error", "fatal")][-3:]
+            raise OrchestrationError(f"{instance_name}: could not instantiate {fmu_path}: {exc}"
+                                     + (f"; the FMU said: {' | '.join(said)}" if said else "")) from exc
         self._instantiated = True
 
     def _make_callbacks(self):
@@ -290,6 +305,7 @@ class FmuInstance:
 
     def exit_initialization(self, time: float | None = None) -> None:
         self._call("fmi2ExitInitializationMode", self.slave.exitInitializationMode, time=time)
+        self._initialized = True
 
     def set(self, values: dict, time: float | None = None) -> None:
         """Set variables by name; the type is taken from the model description."""
@@ -337,8 +353,8 @@ class FmuInstance:
         if not self._instantiated or self._fatal:
             return  # FMI 2.0: after fmi2Fatal no further call is allowed
         calls = [("fmi2FreeInstance", self.slave.freeInstance)]
-        if not self._error:  # FMI 2.0: after fmi2Error only fmi2Reset or fmi2FreeInstance
-            calls.insert(0, ("fmi2Terminate", self.slave.terminate))
+        if self._initialized and not self._error:  # FMI 2.0: after fmi2Error only fmi2Reset or fmi2FreeInstance,
+            calls.insert(0, ("fmi2Terminate", self.slave.terminate))  # and fmi2Terminate ends an initialized one
         for function, call in calls:
             try:
                 call()

@@ -243,3 +243,59 @@ def test_the_fmu_pages_tool_answers_help_and_writes_nothing(tmp_path, monkeypatc
         fmu_docs.main(["--help"])
     assert info.value.code == 0 and "usage: python -m pmexo_fmu.fmu_docs" in capsys.readouterr().out
     assert os.listdir(tmp_path) == []  # no folder named --help
+
+
+def _fmu_with_member(tmp_path, member):
+    import zipfile as zf
+    bad = tmp_path / "bad.fmu"
+    with zf.ZipFile(bad, "w") as z:
+        z.writestr("modelDescription.xml", "<fmiModelDescription/>")
+        z.writestr(member, "x")
+    return bad
+
+
+@pytest.mark.parametrize("member", ["/etc/evil", "resources/../../evil", "C:/evil"])
+def test_an_fmu_member_outside_the_archive_is_refused_by_name_before_extraction(tmp_path, member):
+    from orchestration.errors import OrchestrationError
+    from orchestration.fmi import check_archive
+
+    bad = _fmu_with_member(tmp_path, member)
+    with pytest.raises(OrchestrationError, match=r"member .* has a path outside the archive's folder"):
+        check_archive(str(bad))
+
+
+def test_an_fmu_that_cannot_be_extracted_names_the_fmu_and_the_folder(tmp_path, monkeypatch):
+    import errno
+
+    import orchestration.fmi as fmi
+    from orchestration.errors import OrchestrationError
+
+    fmu = _fmu_with_member(tmp_path, "resources/a.txt")
+
+    def full(path, unzipdir=None):
+        raise OSError(errno.EFBIG, "File too large", os.path.join(unzipdir, "resources", "a.txt"))
+
+    monkeypatch.setattr(fmi, "extract", full)
+    with pytest.raises(OrchestrationError, match=r"bad\.fmu: cannot extract it into .*: File too large \(.*a\.txt\)"):
+        fmi.unzipped(str(fmu))
+
+
+def test_an_instantiation_the_fmu_refuses_says_the_fmus_reason(fmu_dir, tmp_path):
+    """A GUID that is not the FMU's: fmpy says only that instantiation failed; the error carries
+    what the FMU logged."""
+    import zipfile as zf
+
+    from orchestration.errors import OrchestrationError
+    from orchestration.fmi import FmuInstance
+
+    src = fmu_dir / "SlidingModeControllerC.fmu"
+    bad = tmp_path / "SlidingModeControllerC.fmu"
+    with zf.ZipFile(src) as zin, zf.ZipFile(bad, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = re.sub(rb'guid="[^"]*"', b'guid="{00000000-0000-0000-0000-000000000000}"', data)
+            zout.writestr(item, data)
+    with pytest.raises(OrchestrationError, match=r"could not instantiate .*; the FMU said: .*fmi2Instantiate with GUID "
+                                                 r"\{00000000-0000-0000-0000-000000000000\}, but this FMU's is"):
+        FmuInstance(str(bad), "guid")
