@@ -256,7 +256,10 @@ def test_a_reset_c_instance_starts_again_from_its_start_values(fmu_dir):
                 inst.step(float(row["time"]), 0.01)
             runs.append(got)
             inst.slave.reset()  # the flow directions, the integral of e and the parameters as instantiated
+            inst.setup(0.0)
+            inst.enter_initialization()  # values are read from initialization on (FMI 2.0)
             assert not inst.get(["surface_integral"])["surface_integral"]
+            inst.slave.reset()
     assert runs[0] == runs[1] and np.ptp(runs[0]) > 0
 
 

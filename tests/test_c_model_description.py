@@ -46,10 +46,13 @@ def test_the_two_model_descriptions_agree_port_by_port(fmu_dir):
 
 def test_the_c_fmu_starts_from_the_declared_start_values(fmu_dir, c_binary):
     """The generated header's table, read back through FMI: every input's and parameter's
-    value before initialization is the model description's start, by its value reference
-    (an output read computes the sample)."""
+    value in initialization mode (where FMI 2.0 first lets values be read), before anything is
+    set, is the model description's start, by its value reference (an output read computes the
+    sample)."""
     root, _ = description(fmu_dir, C)
     with FmuInstance(str(fmu_dir / f"{C}.fmu"), "probe") as inst:
+        inst.setup(0.0)
+        inst.enter_initialization()
         for sv in root.find("ModelVariables"):
             if sv.get("causality") == "output":
                 continue

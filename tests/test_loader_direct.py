@@ -72,8 +72,9 @@ class Opened:
     def messages(self):
         return [(r.status, r.message.replace(f"'{self.name}'", "'NAME'")) for r in self.log]
 
-    def close(self):
-        self.slave.terminate()
+    def close(self, initialized: bool = True):
+        if initialized:  # fmi2Terminate ends an initialized instance (FMI 2.0): one only instantiated is just freed
+            self.slave.terminate()
         self.slave.freeInstance()
         _LIVE.pop(self.name, None)
 
@@ -204,7 +205,7 @@ def test_a_slave_that_is_not_the_only_one_constructed_is_not_taken(fmu_dir, monk
         assert first.direct()
         base = sys.modules[type(_slave_named("force-first")).__module__.rsplit(".", 1)[0] + ".base"]
     finally:
-        first.close()
+        first.close(initialized=False)
     once = base._hand_to_loader
     monkeypatch.setattr(base, "_hand_to_loader", lambda slave: (once(slave), once(slave)))
     twice, plain = Opened(fmu, "force-twice", True), Opened(fmu, "force-plain", False)

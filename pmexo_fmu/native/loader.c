@@ -172,9 +172,79 @@ typedef struct {
     int terminated;
     int direct_allowed;                  /* PMEXO_FAST_PATHS keeps the direct step calls */
     int resources_fd;                    /* the resources folder held open for pythonfmu, or -1 */
+    void *next_live;                     /* the registry of live instances (below) */
 } Instance;
 
 #define REAL(c) (((Instance *)(c))->real)
+
+/* -- the live instances: a call on an instance fmi2FreeInstance has freed (or a second
+ * fmi2FreeInstance) is an error message through that instance's logger, never a crash. The
+ * registry is searched before a handle is used, so a freed one is never read; the last
+ * N_FREED freed handles keep their logger and name for the message. -- */
+static pthread_mutex_t live_lock = PTHREAD_MUTEX_INITIALIZER;
+static Instance *live_head;
+#define N_FREED 32
+static struct {
+    const void *handle;
+    const void *functions;
+    char name[64];
+} freed_handles[N_FREED];
+static int next_freed;
+
+static int is_live(const void *c) {
+    int found = 0;
+    if (!c) return 0;
+    pthread_mutex_lock(&live_lock);
+    for (Instance *p = live_head; p && !found; p = p->next_live) found = p == c;
+    pthread_mutex_unlock(&live_lock);
+    return found;
+}
+
+static void register_live(Instance *in) {
+    pthread_mutex_lock(&live_lock);
+    for (int i = 0; i < N_FREED; i++) /* the allocator gave a freed handle's memory to this one */
+        if (freed_handles[i].handle == in) freed_handles[i].handle = NULL;
+    in->next_live = live_head;
+    live_head = in;
+    pthread_mutex_unlock(&live_lock);
+}
+
+static void unregister_live(Instance *in) {
+    pthread_mutex_lock(&live_lock);
+    for (Instance **p = &live_head; *p; p = (Instance **)&(*p)->next_live)
+        if (*p == in) {
+            *p = in->next_live;
+            break;
+        }
+    freed_handles[next_freed].handle = in;
+    freed_handles[next_freed].functions = in->functions;
+    snprintf(freed_handles[next_freed].name, sizeof freed_handles[next_freed].name, "%s", in->name ? in->name : "");
+    next_freed = (next_freed + 1) % N_FREED;
+    pthread_mutex_unlock(&live_lock);
+}
+
+static void log_error(const fmi2CallbackFunctions *functions, const char *name, const char *fmt, ...);
+
+/* The handle `c` of `function`'s call if it is a live instance; else NULL, with a message
+ * when it is one fmi2FreeInstance freed. */
+static Instance *live(fmi2Component c, const char *function) {
+    const fmi2CallbackFunctions *functions = NULL;
+    char name[64] = "";
+    int known = 0;
+    if (is_live(c)) return (Instance *)c;
+    if (!c) return NULL;
+    pthread_mutex_lock(&live_lock);
+    for (int i = 0; i < N_FREED && !known; i++)
+        if (freed_handles[i].handle == c) {
+            known = 1;
+            functions = freed_handles[i].functions;
+            snprintf(name, sizeof name, "%s", freed_handles[i].name);
+        }
+    pthread_mutex_unlock(&live_lock);
+    if (known)
+        log_error(functions, name, "%s on an instance that fmi2FreeInstance has freed (call ignored)", function);
+    return NULL;
+}
 
 /* Set by pmexo_fmi_register while this thread instantiates or resets an instance. */
 static __thread int registering, registrations;
@@ -214,8 +284,6 @@ static fmi2Status at_least(fmi2Status status) {
       (c, vr, n, v))                                                                                               \
     X(fmi2Status, fmi2SetInteger,                                                                                  \
       (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]), (c, vr, n, v))            \
-    X(fmi2Status, fmi2SetBoolean,                                                                                  \
-      (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]), (c, vr, n, v))            \
     X(fmi2Status, fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]), \
       (c, vr, n, v))                                                                                               \
     X(fmi2Status, fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (c, k, v))              \
@@ -256,7 +324,9 @@ static fmi2Status at_least(fmi2Status status) {
       (c, vr, n, v))                                                                                              \
     X(fmi2Status, fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean discard), (c, t, h, discard)) \
     X(fmi2Status, fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (c, k, v))           \
-    X(fmi2Status, fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (c, k, v))
+    X(fmi2Status, fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (c, k, v))  \
+    X(fmi2Status, fmi2SetBoolean,                                                                                 \
+      (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]), (c, vr, n, v))
 
 #define FMI2_FUNCTIONS(X) FMI2_PLAIN_FUNCTIONS(X) FMI2_OWN_FUNCTIONS(X)
 
@@ -273,7 +343,7 @@ static fmi2FreeInstance_fn real_fmi2FreeInstance;
  * Every function names its instance `c`: the forwarders pass pythonfmu's own on. */
 #define FORWARD(ret, name, params, args) \
     static ret forward_##name params { \
-        if (!real_##name || !c) return fmi2Error; \
+        if (!real_##name || !live(c, #name)) return fmi2Error; \
         c = REAL(c); \
         call_status = 0; \
         return at_least(real_##name args); \
@@ -282,6 +352,20 @@ FMI2_FUNCTIONS(FORWARD)
 #define EXPORTED(ret, name, params, args) \
     EXPORT ret name params { return forward_##name args; }
 FMI2_PLAIN_FUNCTIONS(EXPORTED)
+
+/* fmi2SetBoolean: an fmi2Boolean is fmi2True (1) or fmi2False (0); pythonfmu's library would
+ * take any other integer as true. */
+EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) {
+    Instance *in = live(c, "fmi2SetBoolean");
+    if (!in) return fmi2Error;
+    for (size_t i = 0; i < n; i++)
+        if (v[i] != 0 && v[i] != 1) {
+            log_error(in->functions, in->name, "fmi2SetBoolean with value reference %u: %d is neither fmi2True (1) "
+                      "nor fmi2False (0) (call ignored)", vr[i], v[i]);
+            return fmi2Error;
+        }
+    return forward_fmi2SetBoolean(c, vr, n, v);
+}
 
 /* An error of an instance, through the host's logger (whether or not logging is on: FMI
  * reports errors to the logger always). */
@@ -299,8 +383,9 @@ static void log_error(const fmi2CallbackFunctions *functions, const char *name, 
 
 #define UNCLAIMED(fn, params, capability) \
     EXPORT fmi2Status fn params { \
-        if (c) \
-            log_error(((Instance *)c)->functions, ((Instance *)c)->name, \
+        Instance *in = live(c, #fn); \
+        if (in) \
+            log_error(in->functions, in->name, \
                       #fn " is not supported: the model description has " capability " false (or 0)"); \
         return fmi2Error; \
     }
@@ -550,7 +635,7 @@ EXPORT void pmexo_fmi_register(PyObject *slave) {
 
 /* 1 when this instance's step calls go straight to its slave's methods, else 0 (for
  * diagnostics: whether a host gets the direct calls). */
-EXPORT int pmexo_fmi_direct(fmi2Component c) { return c && ((Instance *)c)->slave != NULL; }
+EXPORT int pmexo_fmi_direct(fmi2Component c) { return is_live(c) && ((Instance *)c)->slave != NULL; }
 
 static void drop_slave(Instance *in) { /* with the GIL held */
     PyObject **refs[] = {&in->slave, &in->set_real, &in->get_real, &in->do_step, &in->log_queue};
@@ -635,8 +720,9 @@ static PyObject *reference_list(const fmi2ValueReference vr[], size_t n) {
 }
 
 EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
-    Instance *in = (Instance *)c;
-    if (!in || !in->slave) return forward_fmi2SetReal(c, vr, n, v);
+    Instance *in = live(c, "fmi2SetReal");
+    if (!in) return fmi2Error;
+    if (!in->slave) return forward_fmi2SetReal(c, vr, n, v);
     int g = py.GILState_Ensure();
     PyObject *refs = reference_list(vr, n), *values = refs ? py.List_New((ptrdiff_t)n) : NULL, *r = NULL;
     for (size_t i = 0; values && i < n; i++) {
@@ -658,8 +744,9 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], si
 }
 
 EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
-    Instance *in = (Instance *)c;
-    if (!in || !in->slave) return forward_fmi2GetReal(c, vr, n, v);
+    Instance *in = live(c, "fmi2GetReal");
+    if (!in) return fmi2Error;
+    if (!in->slave) return forward_fmi2GetReal(c, vr, n, v);
     int g = py.GILState_Ensure();
     call_status = 0;
     PyObject *refs = reference_list(vr, n), *r = refs ? py.CallFunctionObjArgs(in->get_real, refs, NULL) : NULL;
@@ -680,9 +767,10 @@ EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], si
 }
 
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean discard) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2DoStep");
     fmi2Status status;
-    if (!in || !in->slave) {
+    if (!in) return fmi2Error;
+    if (!in->slave) {
         status = forward_fmi2DoStep(c, t, h, discard);
     }
     else {
@@ -708,7 +796,8 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
 }
 
 EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
-    if (c && k == fmi2LastSuccessfulTime && v) {
+    if (!live(c, "fmi2GetRealStatus")) return fmi2Error;
+    if (k == fmi2LastSuccessfulTime && v) {
         *v = ((Instance *)c)->last_successful_time;
         return fmi2OK;
     }
@@ -716,7 +805,8 @@ EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi
 }
 
 EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
-    if (c && k == fmi2Terminated && v) {
+    if (!live(c, "fmi2GetBooleanStatus")) return fmi2Error;
+    if (k == fmi2Terminated && v) {
         *v = ((Instance *)c)->terminated;
         return fmi2OK;
     }
@@ -725,11 +815,12 @@ EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, 
 
 EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
     fmi2Status status = forward_fmi2SetDebugLogging(c, on, n, cat);
-    if (c && status <= 1) ((Instance *)c)->logging = on != 0;
+    if (status <= 1 && is_live(c)) ((Instance *)c)->logging = on != 0;
     return status;
 }
 
 EXPORT fmi2Status fmi2Reset(fmi2Component c) {
+    if (!live(c, "fmi2Reset")) return fmi2Error;
     /* pythonfmu's reset constructs a new slave: the new one registers in its place */
     registering = c ? ((Instance *)c)->direct_allowed : 0;
     registrations = 0;
@@ -896,6 +987,18 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi
                                      fmi2Boolean visible, fmi2Boolean loggingOn) {
     char why[16384] = "", taken[PATH_MAX + 160] = "", location[PATH_MAX + 32];
     int other = 0, fd = -1;
+    /* FMI 2.0: the callback functions and their logger are given, the instance name is not empty */
+    if (!functions || !functions->logger) {
+        log_error(NULL, instanceName, "fmi2Instantiate without %s: this FMU reports every refusal through "
+                  "the host's logger (instance not made)", functions ? "a logger" : "callback functions");
+        return NULL;
+    }
+    if (!instanceName || !instanceName[strspn(instanceName, " \t\r\n")]) {
+        refuse(functions, "", instanceName ? "fmi2Instantiate with an empty instance name: FMI 2.0 asks for a "
+               "non-empty one, which names the instance in every message (instance not made)" :
+               "fmi2Instantiate with no instance name (NULL): FMI 2.0 asks for a non-empty one (instance not made)");
+        return NULL;
+    }
     if (check_instantiation(type, guid, resources, location, sizeof location, &fd, why, sizeof why)) {
         refuse(functions, instanceName, why);
         return NULL;
@@ -942,12 +1045,14 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi
     in->logging = loggingOn != 0;
     in->last_successful_time = 0.0 / 0.0; /* NaN until a step succeeds, as pythonfmu has it */
     if (py_state > 0) adopt_slave(in);
+    register_live(in);
     return in;
 }
 
 EXPORT void fmi2FreeInstance(fmi2Component c) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2FreeInstance");
     if (!in) return;
+    unregister_live(in);
     if (in->slave && py.IsInitialized()) {
         int g = py.GILState_Ensure();
         drop_slave(in);

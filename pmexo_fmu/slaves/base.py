@@ -128,6 +128,15 @@ class PmexoSlave(ExchangePlans, FmiState, PortRegistry, Fmi2Slave):
 
     # -- helpers for subclasses --------------------------------------------------------
 
+    def to_xml(self, *args, **kwargs):
+        """pythonfmu's model description, whose start values it reads through ``get_*`` on a slave
+        no host has initialized: the one place those reads are not a misuse."""
+        mode, self._mode = self._mode, "describing"
+        try:
+            return super().to_xml(*args, **kwargs)
+        finally:
+            self._mode = mode
+
     def integrate_states(self, f, t: float, h: float) -> None:
         """Advance :attr:`STATES` over [t, t + h] by RK4 substeps of at most ``max_step``;
         ``f(t, y)`` gives their derivatives in the order of :attr:`STATES`."""

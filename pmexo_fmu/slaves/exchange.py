@@ -127,6 +127,9 @@ class ExchangePlans:
         # the answers to the reference lists a host has asked for (at most MAX_PLANS of each)
 
     def get_real(self, vrs):
+        if self._mode == "instantiated" and len(vrs):  # (the loader drains the log queue with an empty get)
+            self._refuse_get("Real")
+            return [math.nan] * len(vrs)
         try:
             key = tuple(vrs)
             plan = self._get_plans[key]  # stays empty on the plain path
@@ -195,13 +198,16 @@ class ExchangePlans:
         return True
 
     def get_integer(self, vrs):
-        return super().get_integer(vrs) if self._checked(vrs, "Integer", Integer) else [0] * len(vrs)
+        ok = self._mode != "instantiated" or not len(vrs) or self._refuse_get("Integer")
+        return super().get_integer(vrs) if ok and self._checked(vrs, "Integer", Integer) else [0] * len(vrs)
 
     def get_boolean(self, vrs):
-        return super().get_boolean(vrs) if self._checked(vrs, "Boolean", Boolean) else [False] * len(vrs)
+        ok = self._mode != "instantiated" or not len(vrs) or self._refuse_get("Boolean")
+        return super().get_boolean(vrs) if ok and self._checked(vrs, "Boolean", Boolean) else [False] * len(vrs)
 
     def get_string(self, vrs):
-        return super().get_string(vrs) if self._checked(vrs, "String", String) else [""] * len(vrs)
+        ok = self._mode != "instantiated" or not len(vrs) or self._refuse_get("String")
+        return super().get_string(vrs) if ok and self._checked(vrs, "String", String) else [""] * len(vrs)
 
     def set_integer(self, vrs, values):
         if self._checked(vrs, "Integer", Integer, setting=True):

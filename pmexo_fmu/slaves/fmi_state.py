@@ -37,6 +37,8 @@ class FmiState:
         self._configured = False
         self._mode = "instantiated"
         """FMI state: instantiated, initialization, stepping, terminated."""
+        self._stop_time: float | None = None
+        """The stop time fmi2SetupExperiment gave, if it gave one: no step may end after it."""
         self.stepped = False
         """True once a step has succeeded: the states no longer follow their start parameters."""
 
@@ -105,6 +107,7 @@ class FmiState:
             return self._refuse_call(f"fmi2SetupExperiment: tolerance {tolerance!r} is not a finite number >= 0 "
                                      "(call ignored)")
         self.time = start
+        self._stop_time = None if stop_time is None else float(stop_time)
 
     def enter_initialization_mode(self):
         if self._mode != "instantiated":
@@ -124,7 +127,15 @@ class FmiState:
     def terminate(self):
         if self._mode == "terminated":
             return self._refuse_call("fmi2Terminate called twice (call ignored)")
+        if self._mode != "stepping":
+            return self._refuse_call(f"fmi2Terminate in {self._mode} mode: it ends a simulation that "
+                                     "fmi2ExitInitializationMode started (call ignored)")
         self._mode = "terminated"
+
+    def _refuse_get(self, kind: str) -> None:
+        """fmi2Get<kind> before fmi2EnterInitializationMode: FMI 2.0 has no values to read yet."""
+        self._refuse_call(f"fmi2Get{kind} in instantiated mode: values are read from fmi2EnterInitializationMode "
+                          "on (call ignored)")
 
     def _misuse(self, current_time, step_size) -> str | None:
         """Why a doStep cannot be taken, or None."""
@@ -136,14 +147,20 @@ class FmiState:
         if not (math.isfinite(current_time) and abs(current_time - self.time) <= 1e-9 * max(1.0, abs(self.time))):
             return (f"doStep from t = {current_time!r} s, but this instance is at t = {self.time!r} s "
                     "(a co-simulation FMU cannot jump in time)")
+        stop = self._stop_time
+        if stop is not None and current_time + step_size > stop + 1e-9 * max(1.0, abs(stop)):
+            return (f"communication step {step_size!r} s from t = {fmt_time(current_time)} s ends at "
+                    f"{fmt_time(current_time + step_size)} s, after the stop time {stop!r} s that fmi2SetupExperiment "
+                    "gave")
         return None
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
-            now = self.time
+            now, stop = self.time, self._stop_time
             if not (self._mode == "stepping" and step_size.__class__ is float and 0.0 < step_size < math.inf
                     and current_time.__class__ is float
-                    and abs(current_time - now) <= 1e-9 * (now if now > 1.0 else -now if now < -1.0 else 1.0)):
+                    and abs(current_time - now) <= 1e-9 * (now if now > 1.0 else -now if now < -1.0 else 1.0)
+                    and (stop is None or current_time + step_size <= stop)):
                 misuse = self._misuse(current_time, step_size)  # the full check, which says what is wrong
                 if misuse:
                     self._refuse_call(misuse + ": step refused")

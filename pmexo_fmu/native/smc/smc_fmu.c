@@ -63,7 +63,88 @@ typedef struct {
     double last_successful_time;
     int terminated_flag;
     int misused; /* this call was a misuse: it answers fmi2Error (PmexoSlave._refuse_call) */
+    int has_stop;
+    double stop; /* the stop time fmi2SetupExperiment gave, if it gave one: no step ends after it */
+    void *next_live; /* the registry of live instances (below) */
 } Instance;
+
+/* -- the live instances: a call on an instance fmi2FreeInstance has freed (or a second
+ * fmi2FreeInstance) is an error message through that instance's logger, never a crash or a
+ * read of freed memory. The registry is searched before a handle is used; the last N_FREED
+ * freed handles keep their logger and name for the message. Guarded by a spin lock where the
+ * compiler has atomic builtins (GCC, Clang, MinGW); elsewhere instantiate and free one
+ * instance at a time. -- */
+#if defined(__GNUC__)
+static volatile int live_lock;
+#define LIVE_LOCK() while (__sync_lock_test_and_set(&live_lock, 1)) {}
+#define LIVE_UNLOCK() __sync_lock_release(&live_lock)
+#else
+#define LIVE_LOCK()
+#define LIVE_UNLOCK()
+#endif
+#define N_FREED 32
+static Instance *live_head;
+static struct {
+    const void *handle;
+    fmi2CallbackLogger logger;
+    fmi2ComponentEnvironment env;
+    char name[64];
+} freed_handles[N_FREED];
+static int next_freed;
+
+static void register_live(Instance *in) {
+    int i;
+    LIVE_LOCK();
+    for (i = 0; i < N_FREED; i++) /* the allocator gave a freed handle's memory to this one */
+        if (freed_handles[i].handle == (const void *)in) freed_handles[i].handle = NULL;
+    in->next_live = live_head;
+    live_head = in;
+    LIVE_UNLOCK();
+}
+
+static void unregister_live(Instance *in) {
+    Instance **p;
+    LIVE_LOCK();
+    for (p = &live_head; *p; p = (Instance **)&(*p)->next_live)
+        if (*p == in) {
+            *p = (Instance *)in->next_live;
+            break;
+        }
+    freed_handles[next_freed].handle = in;
+    freed_handles[next_freed].logger = in->logger;
+    freed_handles[next_freed].env = in->env;
+    strncpy(freed_handles[next_freed].name, in->name ? in->name : "", sizeof freed_handles[next_freed].name - 1);
+    freed_handles[next_freed].name[sizeof freed_handles[next_freed].name - 1] = 0;
+    next_freed = (next_freed + 1) % N_FREED;
+    LIVE_UNLOCK();
+}
+
+/* The instance `c` names in `function`'s call if it is live; else NULL, with a message when it is
+ * one fmi2FreeInstance freed. */
+static Instance *live(fmi2Component c, const char *function) {
+    Instance *p;
+    fmi2CallbackLogger logger = NULL;
+    fmi2ComponentEnvironment env = NULL;
+    char name[64] = "";
+    int i, known = 0;
+    if (!c) return NULL;
+    LIVE_LOCK();
+    for (p = live_head; p; p = (Instance *)p->next_live)
+        if (p == (Instance *)c) break;
+    if (!p)
+        for (i = 0; i < N_FREED && !known; i++)
+            if (freed_handles[i].handle == (const void *)c) {
+                known = 1;
+                logger = freed_handles[i].logger;
+                env = freed_handles[i].env;
+                memcpy(name, freed_handles[i].name, sizeof name);
+            }
+    LIVE_UNLOCK();
+    if (known && logger)
+        logger(env, name, fmi2Error, "logStatusError", "%s '%s': %s on an instance that fmi2FreeInstance has freed "
+               "(call ignored)", SMC_MODEL_NAME, name, function);
+    return p;
+}
 
 /* snprintf, truncating quietly: a message longer than its buffer is cut, never overrun */
 static int put(char *dst, size_t size, const char *format, ...) {
@@ -267,7 +348,7 @@ FMI2_EXPORT const char *fmi2GetVersion(void) { return fmi2Version; }
 
 FMI2_EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n,
                                            const fmi2String categories[]) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2SetDebugLogging");
     (void)n;
     (void)categories;
     if (!in) return fmi2Error;
@@ -283,6 +364,18 @@ FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     fmi2ComponentEnvironment env = functions ? functions->componentEnvironment : NULL;
     const char *name = instanceName ? instanceName : "";
     (void)resources;
+    /* FMI 2.0: the callback functions and their logger are given, the instance name is not empty */
+    if (!logger) {
+        fprintf(stderr, "%s '%s': fmi2Instantiate without %s: this FMU reports every refusal through the host's "
+                "logger (instance not made)\n", SMC_MODEL_NAME, name, functions ? "a logger" : "callback functions");
+        return NULL;
+    }
+    if (!name[strspn(name, " \t\r\n")]) {
+        logger(env, name, fmi2Error, "logStatusError", "%s '': fmi2Instantiate with %s: FMI 2.0 asks for a non-empty "
+               "one, which names the instance in every message (instance not made)", SMC_MODEL_NAME,
+               instanceName ? "an empty instance name" : "no instance name (NULL)");
+        return NULL;
+    }
     (void)visible;
     if (fmuType != fmi2CoSimulation) {
         if (logger)
@@ -309,13 +402,15 @@ FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     in->env = env;
     in->logging = loggingOn != 0;
     set_defaults(in);
+    register_live(in);
     return in;
 }
 
 FMI2_EXPORT void fmi2FreeInstance(fmi2Component c) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2FreeInstance");
     int i;
     if (!in) return;
+    unregister_live(in);
     for (i = 0; i < SMC_N_STRING; i++) free(in->sv[i]);
     free(in->name);
     free(in);
@@ -323,7 +418,7 @@ FMI2_EXPORT void fmi2FreeInstance(fmi2Component c) {
 
 FMI2_EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                            fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2SetupExperiment");
     char text[FAULT_TEXT], a[40], b[40];
     if (!in) return fmi2Error;
     if (in->mode != M_INSTANTIATED) {
@@ -348,12 +443,14 @@ FMI2_EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranc
     else {
         in->time = startTime;
         in->start = in->next_sample = startTime;
+        in->has_stop = stopTimeDefined != 0;
+        in->stop = stopTime;
     }
     return answer(in);
 }
 
 FMI2_EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2EnterInitializationMode");
     char text[FAULT_TEXT], what[40];
     if (!in) return fmi2Error;
     if (in->mode != M_INSTANTIATED) {
@@ -369,7 +466,7 @@ FMI2_EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 }
 
 FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2ExitInitializationMode");
     char text[FAULT_TEXT], what[60];
     if (!in) return fmi2Error;
     if (in->mode != M_INITIALIZATION) {
@@ -386,10 +483,17 @@ FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 }
 
 FMI2_EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2Terminate");
+    char text[FAULT_TEXT];
     if (!in) return fmi2Error;
     if (in->mode == M_TERMINATED) {
         refuse_call(in, "fmi2Terminate called twice (call ignored)");
+        return answer(in);
+    }
+    if (in->mode != M_STEPPING) {
+        put(text, sizeof text, "fmi2Terminate in %s mode: it ends a simulation that fmi2ExitInitializationMode "
+            "started (call ignored)", mode_name(in->mode));
+        refuse_call(in, text);
         return answer(in);
     }
     in->mode = M_TERMINATED;
@@ -397,10 +501,20 @@ FMI2_EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
 }
 
 FMI2_EXPORT fmi2Status fmi2Reset(fmi2Component c) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2Reset");
     if (!in) return fmi2Error;
     set_defaults(in);
     return fmi2OK;
+}
+
+/* FmiState._refuse_get: no values to read before fmi2EnterInitializationMode (FMI 2.0) */
+static int refused_get(Instance *in, const char *kind, size_t n) {
+    char text[160];
+    if (in->mode != M_INSTANTIATED || n == 0) return 0;
+    put(text, sizeof text, "fmi2Get%s in instantiated mode: values are read from fmi2EnterInitializationMode on "
+        "(call ignored)", kind);
+    refuse_call(in, text);
+    return 1;
 }
 
 /* PmexoSlave._checked: a reference of no variable, of another type, or not settable */
@@ -443,7 +557,7 @@ static void parameter_set(Instance *in) {
 }
 
 FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[]) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2SetReal");
     char text[FAULT_TEXT], rv[40], t[32];
     size_t i;
     int accepted = 0;
@@ -487,7 +601,7 @@ FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[
 
 FMI2_EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                       const fmi2Integer value[]) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2SetInteger");
     char rv[32];
     size_t i;
     if (!in) return fmi2Error;
@@ -504,10 +618,18 @@ FMI2_EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference 
 
 FMI2_EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                       const fmi2Boolean value[]) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2SetBoolean");
     size_t i;
     if (!in) return fmi2Error;
     if (!checked(in, vr, n, SMC_BOOLEAN, "Boolean", 1)) return answer(in);
+    for (i = 0; i < n; i++)
+        if (value[i] != fmi2True && value[i] != fmi2False) {
+            char text[160];
+            put(text, sizeof text, "fmi2SetBoolean with value reference %u: %d is neither fmi2True (1) nor fmi2False "
+                "(0) (call ignored)", vr[i], (int)value[i]);
+            refuse_call(in, text);
+            return answer(in);
+        }
     for (i = 0; i < n; i++) {
         const SmcVariable *v = &SMC_VARIABLES[vr[i]];
         if (parameter_fixed(in, v, value[i] ? "True" : "False")) continue;
@@ -519,7 +641,7 @@ FMI2_EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference 
 
 FMI2_EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                      const fmi2String value[]) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2SetString");
     char rv[FAULT_TEXT / 2];
     size_t i;
     if (!in) return fmi2Error;
@@ -538,10 +660,10 @@ FMI2_EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference v
 }
 
 FMI2_EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real value[]) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2GetReal");
     size_t i;
     if (!in) return fmi2Error;
-    if (!checked(in, vr, n, SMC_REAL, "Real", 0)) {
+    if (refused_get(in, "Real", n) || !checked(in, vr, n, SMC_REAL, "Real", 0)) {
         for (i = 0; i < n; i++) value[i] = NAN;
         return answer(in);
     }
@@ -556,10 +678,10 @@ FMI2_EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[
 }
 
 FMI2_EXPORT fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer value[]) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2GetInteger");
     size_t i;
     if (!in) return fmi2Error;
-    if (!checked(in, vr, n, SMC_INTEGER, "Integer", 0)) {
+    if (refused_get(in, "Integer", n) || !checked(in, vr, n, SMC_INTEGER, "Integer", 0)) {
         for (i = 0; i < n; i++) value[i] = 0;
         return answer(in);
     }
@@ -568,10 +690,10 @@ FMI2_EXPORT fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference 
 }
 
 FMI2_EXPORT fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean value[]) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2GetBoolean");
     size_t i;
     if (!in) return fmi2Error;
-    if (!checked(in, vr, n, SMC_BOOLEAN, "Boolean", 0)) {
+    if (refused_get(in, "Boolean", n) || !checked(in, vr, n, SMC_BOOLEAN, "Boolean", 0)) {
         for (i = 0; i < n; i++) value[i] = fmi2False;
         return answer(in);
     }
@@ -580,10 +702,10 @@ FMI2_EXPORT fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference 
 }
 
 FMI2_EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String value[]) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2GetString");
     size_t i;
     if (!in) return fmi2Error;
-    if (!checked(in, vr, n, SMC_STRING, "String", 0)) {
+    if (refused_get(in, "String", n) || !checked(in, vr, n, SMC_STRING, "String", 0)) {
         for (i = 0; i < n; i++) value[i] = "";
         return answer(in);
     }
@@ -637,6 +759,12 @@ static const char *misuse(const Instance *in, double t, double h, char *buf, siz
                  "jump in time)", smc_repr(t, a), smc_repr(in->time, b));
         return buf;
     }
+    if (in->has_stop && t + h > in->stop + 1e-9 * (fabs(in->stop) > 1.0 ? fabs(in->stop) : 1.0)) {
+        char te[32];
+        put(buf, size, "communication step %s s from t = %s s ends at %s s, after the stop time %s s that "
+            "fmi2SetupExperiment gave", smc_repr(h, a), fmt_time(t, ts), fmt_time(t + h, te), smc_repr(in->stop, b));
+        return buf;
+    }
     return NULL;
 }
 
@@ -685,7 +813,7 @@ static int do_step(Instance *in, double t, double h) {
 }
 
 FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2DoStep");
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!in) return fmi2Error;
     if (do_step(in, t, h)) {
@@ -711,7 +839,7 @@ FMI2_EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fm
 }
 
 FMI2_EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2GetRealStatus");
     if (!in || s != fmi2LastSuccessfulTime || !value) return fmi2Discard;
     *value = in->last_successful_time;
     return fmi2OK;
@@ -725,7 +853,7 @@ FMI2_EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKin
 }
 
 FMI2_EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2GetBooleanStatus");
     if (!in || s != fmi2Terminated || !value) return fmi2Discard;
     *value = in->terminated_flag;
     return fmi2OK;
@@ -741,7 +869,7 @@ FMI2_EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind
 /* -- what the model description says this FMU cannot do ------------------------------------------ */
 
 static fmi2Status unsupported(fmi2Component c, const char *function) {
-    Instance *in = (Instance *)c;
+    Instance *in = live(c, "fmi2GetStringStatus");
     char text[160];
     if (!in) return fmi2Error;
     put(text, sizeof text, "%s is not supported (see the model description's capabilities)", function);
