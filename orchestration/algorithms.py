@@ -10,6 +10,7 @@ from __future__ import annotations
 import ctypes
 import math
 import operator
+import sys
 from typing import TYPE_CHECKING, Iterable, Sequence
 
 from .bare_calls import fmi_function
@@ -343,6 +344,26 @@ class Jacobi(Algorithm):
         if ex.manipulate(t_end):
             self.compile()
         self._run_ops(self.plans[tick % ex.period][2], t_end)
+
+
+def call_in_progress(thread_id: int) -> str | None:
+    """The FMI call the thread ``thread_id`` is inside, read from its frames (for a watchdog on
+    another thread: nothing is recorded per call): ``"component: function at t = T s"``, or None
+    when it is inside none of an algorithm's calls."""
+    frame = sys._current_frames().get(thread_id)
+    while frame is not None:
+        code = frame.f_code
+        if code.co_filename == __file__ and code.co_name in ("_run_ops", "_step"):
+            local = frame.f_locals
+            t = local.get("t")
+            when = f" at t = {t:.6g} s" if isinstance(t, float) else ""
+            if code.co_name == "_step":
+                return f"{local.get('comp')}: fmi2DoStep{when}"
+            op = local.get("op")
+            if op is not None:
+                return f"{op.comp}: {op.fname}{when}"
+        frame = frame.f_back
+    return None
 
 
 ALGORITHMS: dict[str, type[Algorithm]] = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}

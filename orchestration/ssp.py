@@ -97,8 +97,9 @@ def system_to_ssd(system: System, sources: dict[str, str]) -> bytes:
         info = describe_fmu(c.fmu)
         comp = ET.SubElement(elements, _q("ssd", "Component"),
                              {"name": c.name, "source": sources[c.name], "type": "application/x-fmu-sharedlibrary"})
-        conns = ET.SubElement(comp, _q("ssd", "Connectors"))
-        for name in sorted(connected.get(c.name, ()), key=list(info).index):
+        names = sorted(connected.get(c.name, ()), key=list(info).index)
+        conns = ET.SubElement(comp, _q("ssd", "Connectors")) if names else None  # SSP 1.0: none, or one or more
+        for name in names:
             v = info[name]
             con = ET.SubElement(conns, _q("ssd", "Connector"), {"name": name, "kind": v.causality})
             attrs = {}
@@ -126,7 +127,7 @@ def system_to_ssd(system: System, sources: dict[str, str]) -> bytes:
         ann = ET.SubElement(ET.SubElement(comp, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
                             {"type": OSP_ANNOTATION})
         ET.SubElement(ann, _q("osp", "StepSizeHint"), {"value": _fmt(c.step)})
-    conns_el = ET.SubElement(sys_el, _q("ssd", "Connections"))
+    conns_el = ET.SubElement(sys_el, _q("ssd", "Connections")) if system.connections else None
     for conn in system.connections:
         (sc, sv), (dc, dv) = conn.src, conn.dst
         el = ET.SubElement(conns_el, _q("ssd", "Connection"),

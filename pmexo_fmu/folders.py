@@ -30,6 +30,8 @@ import os
 import shutil
 import signal
 import stat
+import sys
+import threading
 import time
 from typing import Any
 
@@ -422,23 +424,86 @@ the run as Ctrl-C does, with its summary saying so. Not handled: SIGKILL (it can
 (ignored by Python: a closed reader is a BrokenPipeError)."""
 
 
+STUCK_AFTER_S = 5.0
+"""How long a call that has not returned may hold a run after a stop signal: then the run's summary
+says it was interrupted, naming the call, and the process ends (:class:`StopRequest`)."""
+
+
 class StopRequest:
     """The :data:`STOP_SIGNALS` as a flag while installed (a context manager; main thread only).
 
     The flag is checked between FMI calls, so that a signal never lands inside an FMU. Where no
     FMU is instantiated (reading and extracting an SSP, checking a system), :meth:`immediate`
-    makes a signal raise at once instead: the wait is never longer than a Python step."""
+    makes a signal raise at once instead: the wait is never longer than a Python step.
+
+    A watchdog hears every signal as it arrives (through the interpreter's wakeup file
+    descriptor, so also while the main thread is inside a C call): when the run has not reached a
+    check :data:`STUCK_AFTER_S` after a stop signal (an FMU call that does not return), it asks
+    :attr:`where` which call holds it, lets :attr:`on_stuck` write what the run has, says so on
+    stderr and ends the process with the signal's exit code."""
 
     requested: str | None = None
     _immediate: int = 0
+    _heard: bool = False
+    on_stuck = None
+    """Set while a run can say how it ended: ``(signal name, the call that holds it or None) -> None``."""
+    where = None
+    """Set while a run steps FMUs: ``() -> str | None``, the FMI call in progress on the main thread."""
 
     def __enter__(self) -> "StopRequest":
         StopRequest.requested = None
+        StopRequest._heard = False
         self._old = {}
         for sig in STOP_SIGNALS:
             if signal.getsignal(sig) is not signal.SIG_IGN:  # an ignored one stays ignored (nohup, a job started with &)
                 self._old[sig] = signal.signal(sig, self._handler)
+        self._start_watchdog()
         return self
+
+    def _start_watchdog(self) -> None:
+        self._pipe = None
+        try:
+            r, w = os.pipe()
+            os.set_blocking(w, False)
+            self._old_fd = signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+        except (OSError, ValueError):  # no pipe left, or not the main thread: the flag alone
+            return
+        self._pipe = (r, w)
+        threading.Thread(target=self._watch, args=(r,), name="pmexo-stop-watchdog", daemon=True).start()
+
+    @staticmethod
+    def _watch(r: int) -> None:
+        while True:
+            try:
+                data = os.read(r, 64)
+            except OSError:
+                data = b""
+            if not data:  # the run ended: its end closed the pipe's write end
+                os.close(r)
+                return
+            stops = [b for b in data if b in {int(s) for s in STOP_SIGNALS}]
+            if not stops:
+                continue
+            deadline = time.monotonic() + STUCK_AFTER_S
+            while time.monotonic() < deadline:
+                time.sleep(0.05)
+                if StopRequest._heard:
+                    break
+            else:
+                StopRequest._stuck(signal.Signals(stops[0]).name)
+
+    @staticmethod
+    def _stuck(name: str) -> None:
+        call = None
+        try:
+            call = StopRequest.where() if StopRequest.where else None
+            if StopRequest.on_stuck:
+                StopRequest.on_stuck(name, call)
+        except BaseException:  # the process ends whatever the summary's writing met
+            pass
+        print(f"pmexo: interrupted by {name}: {call or 'a call'} had not returned {STUCK_AFTER_S:g} s after the "
+              "signal; the process ends", file=sys.stderr, flush=True)
+        os._exit(128 + int(getattr(signal, name, signal.SIGTERM)))
 
     @staticmethod
     def _handler(signum, frame) -> None:
@@ -464,6 +529,7 @@ class StopRequest:
     def check() -> None:
         """Raise :class:`Interrupted` if a stop was requested."""
         if StopRequest.requested is not None:
+            StopRequest._heard = True  # the run reached a check: the watchdog stands down
             raise Interrupted(StopRequest.requested)
 
     @staticmethod
@@ -472,6 +538,10 @@ class StopRequest:
         StopRequest.check()
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        StopRequest._heard = True
+        if self._pipe is not None:
+            signal.set_wakeup_fd(self._old_fd)
+            os.close(self._pipe[1])  # the watchdog reads the pipe's end, closes its read end and stops
         for sig, old in self._old.items():
             signal.signal(sig, old)
         requested, StopRequest.requested = StopRequest.requested, None

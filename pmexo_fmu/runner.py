@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 import time
 from typing import Any
 
 from tqdm import tqdm
 
+from orchestration.algorithms import call_in_progress
 from orchestration.errors import OrchestrationError
 from orchestration.fmi import unzipped
 from orchestration.master import MAX_TICKS, Execution, exchanged_outputs
@@ -24,7 +26,7 @@ from .fmu_set import ensure_fmus
 from .monolithic import INTEGRATORS, check_monolithic, run_monolithic
 from .metrics import safety_metrics, scenario_metrics, tracking_metrics
 from .results import CsvRecorder, plot_tracking, run_title, write_columns
-from .folders import Interrupted, RunFolder, StopRequest
+from .folders import STUCK_AFTER_S, Interrupted, RunFolder, StopRequest
 from .plant_start import check_plant_start
 from .scenarios import ScenarioSetup, build
 from .loop import P0_REF, THETA, THETA_REF, columns_for
@@ -64,8 +66,9 @@ class Progress:
             self.bar.close()
 
 
-def _failed(folder: RunFolder, rec: CsvRecorder | None, exc: BaseException) -> None:
-    """Say in summary.json how the run ended, with what it kept (never raises over ``exc``)."""
+def _failed(folder: RunFolder, rec: CsvRecorder | None, exc: BaseException, why: str | None = None) -> None:
+    """Say in summary.json how the run ended (and ``why``, if given), with what it kept (never
+    raises over ``exc``)."""
     if rec is not None:
         try:
             rec.close()
@@ -78,6 +81,8 @@ def _failed(folder: RunFolder, rec: CsvRecorder | None, exc: BaseException) -> N
         status, message = "interrupted", f"interrupted by {by}" + (f" at t = {last:.6g} s" if last is not None else "")
     else:
         status, message = "failed", str(exc) or type(exc).__name__
+    if why:
+        message += f": {why}"
     try:
         folder.write_summary(status=status, error=message, rows_recorded=rows, last_time_s=last)
     except OSError as write_exc:
@@ -86,8 +91,17 @@ def _failed(folder: RunFolder, rec: CsvRecorder | None, exc: BaseException) -> N
 
 def _recorded(folder: RunFolder, columns, bar: Progress, simulate):
     """``simulate(recorder, progress)`` with its rows streamed to ``results.csv``; a failure or
-    an interrupt is written into the summary with what was kept, then re-raised."""
+    an interrupt is written into the summary with what was kept, then re-raised. A stop signal
+    that an FMU call does not let the run hear (:data:`~pmexo_fmu.folders.STUCK_AFTER_S`) is
+    written the same way, naming the call, before the process ends."""
     rec = None
+
+    def stuck(name: str, call: str | None) -> None:
+        exc = Interrupted(name)
+        _failed(folder, rec, exc, f"{call or 'an FMU call'} had not returned {STUCK_AFTER_S:g} s after the signal")
+
+    main = threading.main_thread().ident
+    StopRequest.where, StopRequest.on_stuck = (lambda: call_in_progress(main)), stuck
     try:
         rec = CsvRecorder(folder.file("results.csv"), columns)
         out = simulate(rec, bar)
@@ -97,6 +111,7 @@ def _recorded(folder: RunFolder, columns, bar: Progress, simulate):
         _failed(folder, rec, exc)
         raise
     finally:
+        StopRequest.where = StopRequest.on_stuck = None
         bar.close()
 
 

@@ -508,3 +508,40 @@ def test_a_build_stops_at_once_and_leaves_no_partial_file(tmp_path, monkeypatch)
     assert main(["build", "--out", str(out), "-q"]) == 143
     assert calls == ["replace"]  # the second FMU was never started
     assert sorted(p.name for p in out.iterdir()) == []  # and the first's partial file is gone
+
+
+def test_a_stop_signal_ends_a_run_that_an_fmu_call_holds(probe_fmu, tmp_path):
+    """An FMU whose step never returns: SIGTERM still ends the run soon after the watchdog's
+    grace, with summary.json saying interrupted and naming the call that held it."""
+    import signal
+    import time as _time
+
+    from orchestration import ssp as ossp
+    from orchestration.system import Component, Experiment, System
+    from pmexo_fmu.folders import STUCK_AFTER_S
+
+    system = System("stuck", [Component("probe", probe_fmu, 0.01, parameters={"hang_at": 0.05})], [],
+                    Experiment(0.0, 10.0, 0.01))
+    path = ossp.export_ssp(system, tmp_path / "stuck.ssp")
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "pmexo_fmu.cli", "run", "--ssp", str(path), "--out", str(out),
+                             "--no-figure", "-q"], stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = _time.monotonic() + 60
+        while _time.monotonic() < deadline and not (out / "results.csv").exists():
+            _time.sleep(0.1)
+        _time.sleep(1.0)  # the probe is past t = 0.05 s and spinning in its step
+        assert proc.poll() is None
+        sent = _time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        err = proc.communicate(timeout=STUCK_AFTER_S + 30)[1]
+        took = _time.monotonic() - sent
+    finally:
+        proc.kill()
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert took >= STUCK_AFTER_S - 0.5  # the run had its grace to stop at a check first
+    assert "probe: fmi2DoStep at t = 0.05 s had not returned" in err, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert summary["error"].startswith("interrupted by SIGTERM") and "probe: fmi2DoStep at t = 0.05 s" in summary["error"]
+    assert summary["rows_recorded"] >= 5  # what was recorded before is kept
