@@ -34,6 +34,7 @@ from .model.assessment import assess
 from .model.bounds import DTHETA_MAX, angle_range, check_knee, check_pressures
 from .model.force import flow_mode, joint_torque, muscle_forces
 from .model.load import knee_acceleration, stop_torque
+from .model.plant import plant_signals
 from .model.pressure import pressure_rates
 from .model.valve import effective_area, valve_mass_flow
 
@@ -175,6 +176,15 @@ KNEE = Dynamics(
     start=lambda s: (s.initial_state.theta, s.initial_state.dtheta),
     derivative=("dtheta", "ddtheta"), atol=(1e-12, 1e-10),
     guard=_knee_guard, bounds=lambda inst, x, u, p, t: check_knee(inst, x[0], x[1], p[0], t))
+
+
+def start_acceleration(setup) -> float:
+    """The knee's acceleration at the start under the start's torque (no command yet: the valves
+    closed, the muscles in their start modes), rad/s^2: what its acceleration sensor reads before
+    the first step in both engines (the monolithic engine's sensors read the plant under the command
+    held before t = 0, which is none)."""
+    x = setup.initial_state
+    return plant_signals(x, 0.0, 0.0, setup.human(0.0), setup.initial_modes, setup.plant).ddtheta
 
 
 LOOP: list[Stage] = [
@@ -333,7 +343,8 @@ Per muscle, P in gauge bar (eq 4-6, D2-D5):
     Stage(
         "knee", ("KneeLoad",), "mechanics",
         lambda s, st: {**P.LOAD.values(s.plant.load), "theta_start": s.initial_state.theta,
-                       "dtheta_start": s.initial_state.dtheta, "max_step": min(st.mechanics, 1e-3)},
+                       "dtheta_start": s.initial_state.dtheta, "ddtheta_start": start_acceleration(s),
+                       "max_step": min(st.mechanics, 1e-3)},
         {"theta": "knee flexion angle", "dtheta": "knee angular velocity", "ddtheta": "knee angular acceleration",
          "tau_stop": "torque of the joint's end stops, positive flexing"},
         None, dynamics=KNEE,
@@ -343,6 +354,9 @@ States θ, θ̇, torques held over each step (eq 3, D6):
 - J θ̈ = τ + τ_h − ξθ̇ − G sin(θ − θ_h) + τ_stop
 - end stops (D20): τ_stop = max(0, k_s(θ_ext − θ) − c_s θ̇) below `stop_extension`,
   min(0, −k_s(θ − θ_flex) − c_s θ̇) above `stop_flexion`, 0 between (output `tau_stop`)
+- the acceleration sensor `ddtheta_meas`: θ̈ at the end of the last step under the torques held
+  over it; before the first step `ddtheta_start` (no step has ended; the scenarios give it the
+  acceleration under the start's torque), never the inputs of the instant: it has no feedthrough
 
 Integrated with RK4 substeps of at most `max_step`.""", dict(
         inputs={"tau": lambda t: 10.0 * np.sin(2 * np.pi * t), "tau_h": lambda t: 0 * t},

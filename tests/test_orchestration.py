@@ -42,20 +42,32 @@ def test_gauss_seidel_agrees_with_the_monolithic_engine(fmu_dir):
     assert np.max(np.abs(p(cos) - p(mono))) < 5e3
 
 
+def test_both_engines_start_from_the_same_first_command(fmu_dir):
+    """At t = 0 the acceleration sensor reads the knee's acceleration under the start's torque in
+    both engines (KneeLoad's ddtheta_start): the master's second initialization pass, which
+    brings the controller's first command to the valves and so changes the muscles' flow
+    directions, leaves it unchanged, and the first command is the monolithic engine's."""
+    setup = build("gait", stop_time=0.05)
+    mono = run_monolithic(setup)
+    cos = run_cosim(setup, str(fmu_dir), build=False)
+    for col in ("sensors.ddtheta_meas", "controller.A_F", "controller.A_E", "controller.sigma1"):
+        assert cos[col][0] == pytest.approx(mono[col][0], rel=1e-12, abs=1e-15), col
+    assert cos["sensors.ddtheta_meas"][0] != 0.0
+
+
 def test_cosim_converges_to_the_monolithic_engine_at_first_order(fmu_dir):
-    """Before any discrete switch of the model, halving the steps halves the difference. With
-    TABLE I's robust gain: the eq 43-49 gain doubles the loop's response to the one discrete
-    difference of the two engines at the start (the sensed acceleration at t = 0, docs/cosimulation.md),
-    which then outweighs the step's error at every step."""
-    setup = build("gait", {"k_switch": "continuous", "robust_gain": "table"}, stop_time=2.0)
+    """Before any discrete switch of the model (the continuous K), halving the steps halves the
+    difference, down to the finest step: no difference of the two engines at the start outweighs
+    the step's error (docs/cosimulation.md)."""
+    setup = build("gait", {"k_switch": "continuous"}, stop_time=2.0)
     ref = run_monolithic(setup, integrator="solve_ivp", rtol=1e-10)
     errs = []
-    for h in (1e-3, 5e-4):
+    for h in (1e-3, 5e-4, 2.5e-4):
         res = run_cosim(setup, str(fmu_dir), StepSizes(h, h), build=False)
         errs.append(np.max(np.abs(res["knee.theta"] - ref["knee.theta"])))
-    order = np.log(errs[0] / errs[1]) / np.log(2)
-    assert 0.8 < order < 1.3
-    assert np.degrees(errs[1]) < 0.01
+    orders = np.log(np.array(errs[:-1]) / np.array(errs[1:])) / np.log(2)
+    assert np.all((0.9 < orders) & (orders < 1.1)), orders
+    assert np.degrees(errs[-1]) < 0.002
 
 
 def test_controller_samples_at_100_hz_and_acts_without_delay(fmu_dir):

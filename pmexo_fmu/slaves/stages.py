@@ -205,6 +205,8 @@ class KneeLoad(PmexoSlave):
         _out("tau_stop", "N.m", "torque of the end stops, positive flexing (D20)"),
         Port("theta_start", "parameter", "rad", "knee angle at the start", 0.0, -THETA_LIMIT, THETA_LIMIT),
         Port("dtheta_start", "parameter", "rad/s", "knee velocity at the start", 0.0, -DTHETA_LIMIT, DTHETA_LIMIT),
+        Port("ddtheta_start", "parameter", "rad/s2", "what the acceleration sensor ddtheta_meas reads before the "
+             "first step (no step has ended: the acceleration under the start's torque)", 0.0),
         _max_step(1.0e-3),
     ) + P.LOAD.ports
     DEPENDENCIES = {"ddtheta": ("tau", "tau_h")}
@@ -227,8 +229,8 @@ class KneeLoad(PmexoSlave):
         self.tau_stop = stop_torque(self.theta, self.dtheta, self.lp)
         if self.ddtheta - self.ddtheta != 0.0 or self.tau_stop - self.tau_stop != 0.0:  # nan or inf (D26)
             check_finite(self.instance_name, {"ddtheta": self.ddtheta, "tau_stop": self.tau_stop}, self.time)
-        if not self.stepped:
-            self.ddtheta_meas = self.ddtheta
+        if not self.stepped:  # a parameter, never the inputs of this instant: ddtheta_meas has no feedthrough
+            self.ddtheta_meas = self.ddtheta_start
 
     def advance(self, t, h):
         tau, tau_h, lp = self.tau, self.tau_h, self.lp
