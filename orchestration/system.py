@@ -7,6 +7,8 @@ it against the FMUs' model descriptions before anything is instantiated.
 
 from __future__ import annotations
 
+import difflib
+
 import math
 import os
 from dataclasses import dataclass, field
@@ -311,13 +313,20 @@ def _check_components(system: System, describe,
         for pname, value in c.parameters.items():
             v = infos[c.name].get(pname)
             if v is None:
-                errors.append(f"component {c.name!r}: no variable {pname!r} to set (value {value!r})")
+                errors.append(f"component {c.name!r}: no variable {pname!r} to set (value {value!r})"
+                              + suggestion(pname, infos[c.name]))
             elif v.causality not in ("parameter", "input") or v.variability == "constant":
                 errors.append(f"component {c.name!r}: {pname!r} has causality {v.causality!r} and cannot be "
                               f"set (value {value!r})")
             elif (why := value_problem(v, value)) is not None:
                 errors.append(f"component {c.name!r}: {pname!r} = {why}")
     return infos, seen
+
+
+def suggestion(name: str, names) -> str:
+    """``"; did you mean 'x'?"`` with the closest of ``names`` (difflib), or nothing."""
+    match = difflib.get_close_matches(str(name), [str(n) for n in names], n=1, cutoff=0.6)
+    return f"; did you mean {match[0]!r}?" if match else ""
 
 
 def _check_connections(system: System, infos, seen, errors: list[str]) -> dict[tuple[str, str], str]:
@@ -333,11 +342,12 @@ def _check_connections(system: System, infos, seen, errors: list[str]) -> dict[t
         ok = True
         for comp, var, role in ((sc, sv, "source"), (dc, dv, "target")):
             if comp not in seen:
-                errors.append(f"connection {conn.source} -> {conn.target}: unknown component {comp!r}")
+                errors.append(f"connection {conn.source} -> {conn.target}: unknown component {comp!r}"
+                              + suggestion(comp, seen))
                 ok = False
             elif comp in infos and var not in infos[comp]:
                 errors.append(f"connection {conn.source} -> {conn.target}: component {comp!r} has no "
-                              f"variable {var!r}")
+                              f"variable {var!r}" + suggestion(var, infos[comp]))
                 ok = False
         if not ok or sc not in infos or dc not in infos:
             continue

@@ -17,7 +17,7 @@ from orchestration.fmi import unzipped
 from orchestration.master import MAX_TICKS, Execution, exchanged_outputs
 from orchestration.run import run_system
 from orchestration.ssp import SspNoStep, read_ssp
-from orchestration.system import describe_fmu, parse_value
+from orchestration.system import describe_fmu, parse_value, suggestion
 
 from . import __version__
 from .cosim import StepSizes, run_cosim, scenario_system
@@ -272,11 +272,15 @@ def _apply_start_values(system, values: dict[str, Any]) -> None:
         try:
             c = system.component(comp)
         except KeyError:
+            names = [x.name for x in system.components]
             raise PmexoError(f"start value {target}: no component {comp!r} in {system.name} "
-                             f"(components: {', '.join(x.name for x in system.components)})") from None
-        info = describe_fmu(c.fmu).get(var)
+                             f"(components: {', '.join(names)}){suggestion(comp, names)}") from None
+        infos = describe_fmu(c.fmu)
+        info = infos.get(var)
         if info is None or info.causality not in ("parameter", "input"):
-            raise PmexoError(f"start value {target}: {var!r} is not a parameter or input of {comp} ({c.fmu})")
+            settable = [n for n, v in infos.items() if v.causality in ("parameter", "input")]
+            raise PmexoError(f"start value {target}: {var!r} is not a parameter or input of {comp} ({c.fmu})"
+                             + suggestion(var, settable))
         text = str(value).strip()
         try:
             c.parameters[var] = parse_value(info.type, text)

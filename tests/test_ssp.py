@@ -380,3 +380,29 @@ def test_a_step_size_hint_that_is_no_step_is_refused_by_name(gait, tmp_path, val
                   f'<osp:StepSizeHint value="{value}"'.encode())
     with pytest.raises(SspError, match=rf"component '\w+'.*osp:StepSizeHint value='{re.escape(value)}' must be a step > 0 s"):
         read_ssp(bad)
+
+
+@pytest.mark.parametrize("words, message", [
+    (["knee.JJ", "0.7"], r"start value knee\.JJ: 'JJ' is not a parameter or input of knee .*; did you mean 'J'\?"),
+    (["kne.J", "0.7"], r"start value kne\.J: no component 'kne' in .*; did you mean 'knee'\?"),
+])
+def test_a_misspelt_start_value_of_an_ssp_gets_a_did_you_mean(gait, tmp_path, capsys, words, message):
+    from pmexo_fmu.cli import main
+
+    ssp = export_ssp(gait, tmp_path / "gait.ssp")
+    assert main(["run", "--ssp", str(ssp), "--out", str(tmp_path / "run"), "--start-values", *words, "-q"]) == 2
+    assert re.search(message, capsys.readouterr().err)
+    assert not (tmp_path / "run").exists()  # refused before anything is written
+
+
+def test_a_misspelt_variable_of_a_system_gets_a_did_you_mean(gait):
+    import dataclasses
+
+    from orchestration.errors import SystemDefinitionError
+    from orchestration.system import check_system
+
+    knee = next(c for c in gait.components if c.name == "knee")
+    bad = dataclasses.replace(gait, components=[dataclasses.replace(c, parameters={**c.parameters, "theta_strat": 0.3})
+                                                if c is knee else c for c in gait.components])
+    with pytest.raises(SystemDefinitionError, match=r"no variable 'theta_strat' to set .*; did you mean 'theta_start'\?"):
+        check_system(bad)
