@@ -1,16 +1,22 @@
-"""The measured numbers the README states, from real runs: ``docs/figures.json``.
+"""The measured numbers the README and the docs state, from real runs: ``docs/figures.json``.
 
-The README states numbers that runs measure (the RMS error of ``pmexo run gait``, the trends of
-``pmexo reproduce``, the two studies). Each is written in the README after a marker that names
-it, ``<!-- fig:KEY -->0.9``, and this command writes every KEY's value from the result folders
-of those commands; ``tests/test_doc_figures.py`` fails when a marked number and the file differ
-beyond the number's own rounding, when a marker names a key the file does not hold, or when the
-README states a measured number (a decimal with a unit) that no marker names.
+The README and the docs state numbers that runs measure (the RMS error of ``pmexo run gait``, the
+trends of ``pmexo reproduce``, the two studies, the step-size studies). Each is written after a
+marker that names it, ``<!-- fig:KEY -->0.9``, and this command writes every KEY's value from the
+result folders of those commands; ``tests/test_doc_figures.py`` fails when a marked number and
+the file differ beyond the number's own rounding, when a marker names a key the file does not
+hold, when a key of the file is stated nowhere, or when the README states a measured number (a
+decimal with a unit) that no marker names.
 
     pmexo reproduce --jobs 2
     pmexo study integral --jobs 2
     pmexo study assist --jobs 2
-    python -m pmexo_fmu.doc_figures      # reads results/reproduce, results/study-integral, results/study-assist
+    S=--steps=0.00025,0.0005,0.001,0.002
+    pmexo converge gait $S
+    pmexo converge gait $S --set k_switch=continuous --out results/converge-gait-continuous
+    pmexo converge gait $S --set acceleration=model --out results/converge-gait-model-acc
+    pmexo crosscheck gait
+    python -m pmexo_fmu.doc_figures      # reads those folders under results/
 
 Nothing here is typed by hand: a key is a formula over the folders' JSON files.
 """
@@ -29,7 +35,7 @@ from . import __version__
 from .errors import PmexoError
 
 FIGURES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs", "figures.json")
-MARKER = re.compile(r"<!-- fig:(\w+) -->([−-]?\d+(?:\.\d+)?)")
+MARKER = re.compile(r"<!-- fig:(\w+) -->([−-]?\d+(?:\.\d+)?(?:e[−-]?\d+)?)")
 """A marked number in a doc: the key, then the number as printed."""
 SUBJECTS = ("S1", "S2", "S3", "S4", "S5")
 PRESSURES = (180, 270, 360)
@@ -44,8 +50,41 @@ def _load(folder: str, name: str) -> Any:
         raise PmexoError(f"cannot read {path}: {exc} (run the command that writes it first)") from None
 
 
-def figures(reproduce_dir: str, integral_dir: str, assist_dir: str) -> dict[str, float]:
-    """Every key's value, from the three result folders."""
+CONVERGE = (("converge", "converge-gait"), ("converge_continuous", "converge-gait-continuous"),
+            ("converge_model_acc", "converge-gait-model-acc"))
+"""(key prefix, folder under results/) of the step-size studies the docs cite."""
+
+
+def converge_figures(prefix: str, folder: str) -> dict[str, float]:
+    """A step-size study's numbers: the knee angle's RMS difference from the reference with both plant
+    groups at each step (``PREFIX_together_H_deg``, H in ms with ``_`` for ``.``), the monolithic RK4's
+    own difference, and the observed orders of the together sweep where it has them."""
+    report = _load(folder, "converge.json")
+    out: dict[str, float] = {}
+    together = sorted((p for p in report["points"] if p["sweep"] == "together"), key=lambda p: p["pneumatics_ms"])
+    for p in together:
+        out[f"{prefix}_together_{p['pneumatics_ms']:g}".replace(".", "_") + "_deg"] = p["rms_diff_deg"]
+    out[f"{prefix}_rk4_deg"] = report["monolithic_rk4_1ms_rms_diff_deg"]
+    for i, order in enumerate(report["sweeps"]["together"]["observed_orders"]):
+        out[f"{prefix}_order_{i}"] = order
+    return out
+
+
+CROSSCHECK = "crosscheck-gait"
+"""The folder under results/ of ``pmexo crosscheck gait``, which the docs cite."""
+
+
+def crosscheck_figures(folder: str) -> dict[str, float]:
+    """libcosim against this master and both against the monolithic engine, on ``gait``."""
+    k = _load(folder, "crosscheck.json")["knee_angle"]
+    return {"crosscheck_jacobi_libcosim_max_rad": k["jacobi_vs_libcosim_max_rad"],
+            "crosscheck_libcosim_monolithic_rms_deg": k["libcosim_vs_monolithic"]["rms_deg"],
+            "crosscheck_gauss_seidel_monolithic_rms_deg": k["gauss_seidel_vs_monolithic"]["rms_deg"]}
+
+
+def figures(reproduce_dir: str, integral_dir: str, assist_dir: str, converge_dirs=(),
+            crosscheck_dir: str | None = None) -> dict[str, float]:
+    """Every key's value, from the result folders (``converge_dirs``: (prefix, folder) pairs)."""
     runs = {r["name"]: r for r in _load(reproduce_dir, "runs.json")}
     report = _load(reproduce_dir, "reproduce.json")
 
@@ -89,13 +128,18 @@ def figures(reproduce_dir: str, integral_dir: str, assist_dir: str) -> dict[str,
     module = assist["module (tolerance 1 deg)"]
     out["assist_active_pressure_kpa"] = module["active_mean_pressure_kpa"]
     out["assist_active_extra_rms_deg"] = module["active_rms_error_deg"] - assist["fixed"]["active_rms_error_deg"]
+    for prefix, folder in converge_dirs:
+        out.update(converge_figures(prefix, folder))
+    if crosscheck_dir is not None:
+        out.update(crosscheck_figures(crosscheck_dir))
     return {k: float(v) for k, v in out.items()}
 
 
 def write(values: dict[str, float], path: str = FIGURES) -> None:
-    doc = {"_about": "measured numbers the README states, written by python -m pmexo_fmu.doc_figures from the result "
-                     "folders of pmexo reproduce, pmexo study integral and pmexo study assist; "
-                     "tests/test_doc_figures.py checks the README against them", "_version": __version__,
+    doc = {"_about": "measured numbers the README and the docs state, written by python -m pmexo_fmu.doc_figures "
+                     "from the result folders of pmexo reproduce, pmexo study integral, pmexo study assist and "
+                     "pmexo converge; tests/test_doc_figures.py checks the README and the docs against them",
+           "_version": __version__,
            **dict(sorted(values.items()))}
     with open(path, "w") as fh:
         json.dump(doc, fh, indent=1)
@@ -107,10 +151,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reproduce", default=os.path.join("results", "reproduce"), help="pmexo reproduce's folder")
     ap.add_argument("--integral", default=os.path.join("results", "study-integral"), help="pmexo study integral's")
     ap.add_argument("--assist", default=os.path.join("results", "study-assist"), help="pmexo study assist's")
+    ap.add_argument("--results", default="results", help="the folder holding the step-size studies' folders")
     ap.add_argument("--out", default=FIGURES, help="the file to write (default: docs/figures.json)")
     args = ap.parse_args(argv)
     try:
-        values = figures(args.reproduce, args.integral, args.assist)
+        values = figures(args.reproduce, args.integral, args.assist,
+                         [(prefix, os.path.join(args.results, folder)) for prefix, folder in CONVERGE],
+                         os.path.join(args.results, CROSSCHECK))
     except PmexoError as exc:
         print(f"pmexo: error: {exc}", file=sys.stderr)
         return 2

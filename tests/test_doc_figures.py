@@ -1,6 +1,7 @@
-"""The README's measured numbers come from docs/figures.json (python -m pmexo_fmu.doc_figures,
-from the result folders of pmexo reproduce and pmexo study): each is marked with its key, equal
-to the file's value within its own printed rounding, and none is stated without a marker."""
+"""The measured numbers of the README and the docs come from docs/figures.json (python -m
+pmexo_fmu.doc_figures, from the result folders of pmexo reproduce, pmexo study and pmexo
+converge): each is marked with its key, equal to the file's value within its own printed
+rounding, every key is stated somewhere, and the README states none without a marker."""
 
 import json
 import re
@@ -25,17 +26,22 @@ def _figures():
     return json.loads(Path(FIGURES).read_text())
 
 
-def _check(text: str, figures: dict) -> list[str]:
+DOCS = sorted((ROOT / "docs").glob("*.md"))
+
+
+def _check(text: str, figures: dict, unmarked: bool = True) -> list[str]:
     problems = []
     for key, shown in MARKER.findall(text):
         if key not in figures:
             problems.append(f"{key}: not in docs/figures.json")
             continue
         value = float(shown.replace("−", "-"))
-        decimals = len(shown.split(".")[1]) if "." in shown else 0
-        if abs(figures[key] - value) > 0.5 * 10 ** -decimals + 1e-9:
+        mantissa, _, exponent = shown.replace("−", "-").partition("e")
+        decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
+        tolerance = 0.5 * 10.0 ** (int(exponent or 0) - decimals) + (1e-9 if not exponent else 0.0)
+        if abs(figures[key] - value) > tolerance:
             problems.append(f"{key}: the README says {shown}, docs/figures.json {figures[key]!r}")
-    for number, unit in MEASURED.findall(_prose(MARKER.sub("", text))):
+    for number, unit in MEASURED.findall(_prose(MARKER.sub("", text))) if unmarked else ():
         problems.append(f"{number} {unit}: a measured number with no marker naming its key in docs/figures.json")
     return problems
 
@@ -56,7 +62,13 @@ def test_a_number_edited_by_hand_or_stated_unmarked_is_caught():
     assert any("no_such_key" in p for p in _check(text + "<!-- fig:no_such_key -->1.0", figures))
 
 
+def test_every_marked_number_in_the_docs_is_the_generated_files():
+    figures = _figures()
+    problems = {doc.name: _check(doc.read_text(), figures, unmarked=False) for doc in DOCS}
+    assert {k: v for k, v in problems.items() if v} == {}
+    assert MARKER.search((ROOT / "docs" / "cosimulation.md").read_text())  # the step-size studies' numbers
+
+
 def test_every_generated_number_is_stated():
-    text = (ROOT / "README.md").read_text()
-    used = {k for k, _ in MARKER.findall(text)}
+    used = {k for doc in [ROOT / "README.md", *DOCS] for k, _ in MARKER.findall(doc.read_text())}
     assert {k for k in _figures() if not k.startswith("_")} == used
