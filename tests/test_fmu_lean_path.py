@@ -156,14 +156,19 @@ def test_before_the_first_step_the_states_follow_their_start_parameters():
     vr = {v.name: v.value_reference for v in s.vars.values()}
     s.setup_experiment(0.0)
     s.enter_initialization_mode()
-    s.set_real([vr["theta_start"], vr["dtheta_start"]], [0.4, -0.2])
-    assert s.get_real([vr["theta"], vr["dtheta"], vr["ddtheta_meas"]])[:2] == [0.4, -0.2]
+    s.set_real([vr["theta_start"], vr["dtheta_start"], vr["ddtheta_start"]], [0.4, -0.2, 1.5])
+    assert s.get_real([vr["theta"], vr["dtheta"], vr["ddtheta_meas"]]) == [0.4, -0.2, 1.5]
     s.set_real([vr["theta_start"]], [0.7])
     assert s.get_real([vr["theta"]]) == [0.7]
     s.exit_initialization_mode()
     s.set_real([vr["tau"]], [3.0])
     ddtheta, meas = s.get_real([vr["ddtheta"], vr["ddtheta_meas"]])
-    assert meas == ddtheta  # the acceleration sensor reads the model's acceleration until the first step
+    # until the first step the acceleration sensor reads its start parameter, never the inputs of the
+    # instant (it has no feedthrough); after it, the acceleration at the step's end
+    assert meas == 1.5 and ddtheta != 1.5
+    assert s.do_step(0.0, 1e-3)
+    ddtheta, meas = s.get_real([vr["ddtheta"], vr["ddtheta_meas"]])
+    assert meas == ddtheta
 
 
 def test_the_unrolled_two_state_rk4_is_the_general_one_bit_for_bit():
