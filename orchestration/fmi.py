@@ -16,7 +16,9 @@ from __future__ import annotations
 import atexit
 import os
 import shutil
+import signal
 import tempfile
+import threading
 import time
 import zipfile
 from ctypes import byref
@@ -36,6 +38,13 @@ _ROOT: list[str] = []
 
 
 def _cleanup() -> None:
+    """Remove this process's extraction folders at exit. The process is already ending: a further
+    Ctrl-C (or another terminating signal) meanwhile is ignored, where it would stop the removal
+    half-way with a traceback and leave a folder behind."""
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+            if sig is not None:
+                signal.signal(sig, signal.SIG_IGN)
     for d in _ROOT:
         shutil.rmtree(d, ignore_errors=True)
 

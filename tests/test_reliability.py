@@ -545,3 +545,26 @@ def test_a_stop_signal_ends_a_run_that_an_fmu_call_holds(probe_fmu, tmp_path):
     assert summary["status"] == "interrupted"
     assert summary["error"].startswith("interrupted by SIGTERM") and "probe: fmi2DoStep at t = 0.05 s" in summary["error"]
     assert summary["rows_recorded"] >= 5  # what was recorded before is kept
+
+
+def test_a_second_ctrl_c_while_the_extraction_folders_go_is_ignored(fmu_dir, tmp_path):
+    """At exit the FMUs' extraction folders are removed; a Ctrl-C in the middle neither stops the
+    removal (no folder left) nor prints a traceback."""
+    code = (
+        "import shutil, sys, time\n"
+        "import orchestration.fmi as f\n"
+        "f.unzipped(sys.argv[1])\n"
+        "real = shutil.rmtree\n"
+        "def slow(p, **k):\n"
+        "    print('cleaning', flush=True); time.sleep(1.0); real(p, **k)\n"
+        "f.shutil.rmtree = slow\n"
+        "print(f._ROOT[0], flush=True)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(fmu_dir / "KneeLoad.fmu")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    root = proc.stdout.readline().strip()
+    assert proc.stdout.readline().strip() == "cleaning"
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert root and not os.path.exists(root)
