@@ -568,3 +568,19 @@ def test_a_second_ctrl_c_while_the_extraction_folders_go_is_ignored(fmu_dir, tmp
     assert proc.returncode == 0, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert root and not os.path.exists(root)
+
+
+def test_an_fmu_whose_model_exits_the_interpreter_fails_the_run_by_name(probe_fmu, tmp_path):
+    """A model that raises SystemExit inside its step: the run fails naming the component, the call,
+    the time and the exit, with what was recorded kept; the host process goes on."""
+    from orchestration import ssp as ossp
+    from orchestration.system import Component, Experiment, System
+
+    system = System("exits", [Component("probe", probe_fmu, 0.01, parameters={"exit_at": 0.05})], [],
+                    Experiment(0.0, 1.0, 0.01))
+    path = ossp.export_ssp(system, tmp_path / "exits.ssp")
+    r = pmexo("run", "--ssp", str(path), "--out", str(tmp_path / "run"), "--no-figure", "-q")
+    assert r.returncode == 1, r.stderr
+    assert re.search(r"probe: fmi2DoStep at t = 0\.05 s returned fatal: .*SystemExit\(7\)", r.stderr, re.S), r.stderr
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["status"] == "failed" and "SystemExit(7)" in summary["error"] and summary["rows_recorded"] >= 5
