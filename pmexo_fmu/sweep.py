@@ -262,6 +262,12 @@ def _connect(Client, scheduler: str):
     return made["client"]
 
 
+WORKER_CHECK_S = 5.0
+"""How often a Dask batch with nothing finished asks the scheduler whether it still has workers, s."""
+NO_WORKER_S = 30.0
+"""How long a Dask batch waits for a worker when the cluster has none before it fails what is pending, s."""
+
+
 def _run_dask(tasks, scheduler, fmu_dir, progress, client=None, runner=run_task) -> list[Outcome]:
     try:  # dask.distributed is optional (the dask extra)
         from distributed import Client, wait
@@ -282,13 +288,36 @@ def _run_dask(tasks, scheduler, fmu_dir, progress, client=None, runner=run_task)
                                  retries=0): i for i, t in enumerate(tasks)}
         results: dict[int, Outcome] = {}
         pending = set(futures)
+
+        def lost(why: str) -> None:  # the runs the cluster can no longer give back: failed, said why
+            for fut in pending:
+                t = tasks[futures[fut]]
+                results[futures[fut]] = Outcome(t.name, t.scenario, dict(t.overrides), "failed", {}, why)
+                if progress:
+                    progress(results[futures[fut]], len(results), len(tasks))
+
+        workers_seen = time.monotonic()
         try:
             while pending:
                 try:  # a fifth of a second at most between two looks at the stop signals
                     done, pending = wait(pending, timeout=0.2, return_when="FIRST_COMPLETED")
                 except TimeoutError:
                     done = set()
+                except Exception as exc:  # the scheduler gone, or the runs forgotten with their workers
+                    lost(f"lost on the Dask cluster: {type(exc).__name__}: {exc}")
+                    break
                 StopRequest.check()  # Ctrl-C or SIGTERM: what is still pending is cancelled below
+                if not done and time.monotonic() - workers_seen > WORKER_CHECK_S:
+                    try:
+                        alive = bool(client.scheduler_info().get("workers"))
+                    except Exception as exc:
+                        lost(f"lost on the Dask cluster: {type(exc).__name__}: {exc}")
+                        break
+                    if alive:
+                        workers_seen = time.monotonic()
+                    elif time.monotonic() - workers_seen > NO_WORKER_S:
+                        lost(f"the Dask cluster has had no worker for {NO_WORKER_S:g} s: run not done")
+                        break
                 for fut in sorted(done, key=futures.get):
                     i = futures[fut]
                     t = tasks[i]
@@ -301,12 +330,18 @@ def _run_dask(tasks, scheduler, fmu_dir, progress, client=None, runner=run_task)
                     if progress:
                         progress(outcome, len(results), len(tasks))
         finally:
-            if pending:  # interrupted: the cluster stops the runs nobody will collect
-                client.cancel(list(pending))
+            if pending:  # interrupted, or lost: the cluster stops the runs nobody will collect
+                try:
+                    client.cancel(list(pending))
+                except Exception:  # a scheduler that is gone has nothing left to cancel
+                    pass
         return [results[i] for i in range(len(tasks))]
     finally:
         if own:
-            client.close()
+            try:
+                client.close(timeout=CONNECT_TIMEOUT)
+            except Exception:  # a scheduler that is gone: nothing to close on its side
+                pass
 
 
 # -- tables -------------------------------------------------------------------------------------

@@ -7,6 +7,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -584,3 +585,49 @@ def test_an_fmu_whose_model_exits_the_interpreter_fails_the_run_by_name(probe_fm
     assert re.search(r"probe: fmi2DoStep at t = 0\.05 s returned fatal: .*SystemExit\(7\)", r.stderr, re.S), r.stderr
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["status"] == "failed" and "SystemExit(7)" in summary["error"] and summary["rows_recorded"] >= 5
+
+
+def test_a_dask_cluster_that_loses_every_worker_fails_what_is_pending_by_name(fmu_dir, monkeypatch):
+    """The only worker dies after the first run: the batch does not wait for ever, it fails the runs
+    still pending saying why, and keeps the one that came back."""
+    distributed = pytest.importorskip("distributed")
+    import pmexo_fmu.sweep as sw
+
+    monkeypatch.setattr(sw, "WORKER_CHECK_S", 0.2)
+    monkeypatch.setattr(sw, "NO_WORKER_S", 1.0)
+    tasks = [sw.Task(f"lam{v}", "gait", {"lam": float(v)}, stop_time=2.0 if v == 6 else 60.0) for v in (6, 7, 8)]
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as c, \
+            distributed.Client(c) as client:
+        def progress(outcome, done, total):
+            if done == 1:
+                c.scale(0)  # the cluster's one worker goes, with the runs it holds
+
+        outcomes = sw.run_batch(tasks, fmu_dir=str(fmu_dir), progress=progress, client=client)
+    assert [o.status for o in outcomes] == ["ok", "failed", "failed"]
+    # the scheduler forgets the runs its last worker held (or, where it keeps them, none runs for 1 s)
+    assert all(o.error.startswith("lost on the Dask cluster: FuturesCancelledError") or
+               o.error == "the Dask cluster has had no worker for 1 s: run not done" for o in outcomes[1:]), outcomes
+
+
+def test_a_dask_scheduler_lost_mid_batch_fails_what_is_pending_by_name(fmu_dir, monkeypatch):
+    """The scheduler's connection drops while runs are pending: each pending run fails naming the
+    loss, and the batch returns (a sweep then writes sweep.json) instead of a traceback."""
+    distributed = pytest.importorskip("distributed")
+    import pmexo_fmu.sweep as sw
+
+    real = distributed.wait
+    calls = []
+
+    def wait(*a, **k):
+        calls.append(1)
+        if len(calls) > 3:
+            raise OSError("Timed out trying to connect to tcp://127.0.0.1:1")
+        return real(*a, **k)
+
+    monkeypatch.setattr(distributed, "wait", wait)
+    tasks = [sw.Task(f"lam{v}", "gait", {"lam": float(v)}, stop_time=60.0) for v in (7, 8)]
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as c, \
+            distributed.Client(c) as client:
+        outcomes = sw.run_batch(tasks, fmu_dir=str(fmu_dir), client=client)
+    assert [o.status for o in outcomes] == ["failed", "failed"]
+    assert all(o.error.startswith("lost on the Dask cluster: OSError: Timed out") for o in outcomes)
