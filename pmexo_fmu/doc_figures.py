@@ -121,9 +121,29 @@ def figures(reproduce_dir: str, integral_dir: str, assist_dir: str, converge_dir
         if reading == "default":
             out["reference_peak_speed_deg_s"] = fast["reference_peak_deg_s"]
             out["valve_reversals_per_s"] = max(w["most_reversals"]["per_s"] for w in worst)
+    # docs/reproduce.md's saturation table: S1-S5 relaxed and under a 30 N m push, per reading
+    for reading, pre, push in (("pressure", "", "fig4-{s}-{p}-obstruct"), ("scale", "scale:", "scale:map-{s}-{p}-30"),
+                               ("clip", "clip:", "clip:map-{s}-{p}-30")):
+        for p in PRESSURES:
+            pushed = [runs[push.format(s=s, p=p)]["metrics"] for s in SUBJECTS]
+            key = f"saturation_{reading}_{p}"
+            out[f"{key}_relaxed_rms_deg"] = mean(m(f"{pre}fig4-{s}-{p}-relaxed", "rms_error_deg") for s in SUBJECTS)
+            out[f"{key}_window_rms_deg"] = mean(x["window_rms_error_deg"] for x in pushed)
+            out[f"{key}_backdrive_deg"] = mean(x["window_max_lag_deg"] for x in pushed)
+            out[f"{key}_p0_off_kpa"] = max(x["window_max_pressure_deviation_kpa"] for x in pushed)
     integral = {(r["p0_kpa"], r["torque_nm"], r["surface"]): r for r in _load(integral_dir, "integral.json")["obstructed"]}
     out["integral_overshoot_270_30_deg"] = integral[(270, 30.0, "integral")]["overshoot_deg"]
     out["standard_overshoot_270_30_deg"] = integral[(270, 30.0, "standard")]["overshoot_deg"]
+    out["integral_overshoot_360_30_deg"] = integral[(360, 30.0, "integral")]["overshoot_deg"]
+    out["standard_overshoot_360_30_deg"] = integral[(360, 30.0, "standard")]["overshoot_deg"]
+    for surface in ("integral", "standard"):
+        out[f"{surface}_excess_speed_270_30_deg_s"] = integral[(270, 30.0, surface)]["peak_velocity_excess_deg_s"]
+    out["antiwindup_max_overshoot_deg"] = max(r["overshoot_deg"] for k, r in integral.items()
+                                              if k[2] == "integral+anti-windup")
+    relaxed = {(r["p0_kpa"], r["surface"]): r for r in _load(integral_dir, "integral.json")["relaxed"]}
+    for p in PRESSURES:
+        for surface in ("integral", "standard"):
+            out[f"{surface}_relaxed_rms_{p}_deg"] = relaxed[(p, surface)]["rms_error_deg"]
     assist = {r["run"]: r for r in _load(assist_dir, "assist.json")["runs"]}
     module = assist["module (tolerance 1 deg)"]
     out["assist_active_pressure_kpa"] = module["active_mean_pressure_kpa"]
