@@ -68,9 +68,10 @@ class Stage:
     """(scenario setup, resolved step sizes) -> its parameter values, in the order they are set."""
     signals: dict[str, str]
     """Recorded output -> meaning (its unit is the FMU port's)."""
-    record: Callable[[Any], dict[str, float]] | None
-    """The monolithic engine's values of ``signals`` at a sample (see :class:`pmexo_fmu.monolithic.Sample`);
-    None for a plant row (``dynamics``), whose values are the assembled plant's."""
+    extract: Callable[[Any], dict[str, float]] | None
+    """How the monolithic engine takes the values of ``signals`` from what it knows at a sample (see
+    :class:`pmexo_fmu.monolithic.Sample`); None for a plant row (``dynamics``), whose values are the
+    assembled plant's."""
     wiring: dict[str, str] = field(default_factory=dict)
     """Input ``component.variable`` -> the output that drives it, where that is not the one output
     of the same name. A row may name another component's input: the wiring holds while it is present."""

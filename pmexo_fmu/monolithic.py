@@ -76,7 +76,7 @@ def check_monolithic(setup: ScenarioSetup, integrator: str = "rk4", step: float 
 
 @dataclass
 class Sample:
-    """What the monolithic engine knows at a controller sample, for the stages' ``record``
+    """What the monolithic engine knows at a controller sample, for the stages' ``extract``
     (:class:`pmexo_fmu.loop.Stage`): ``sense`` stages read ``t``, ``r``, ``P0``, ``dP0``, ``tau_h``
     and ``m`` (the sensors' reading); ``supervise`` stages ``supervised`` (their law's outputs by
     instance); ``act`` stages also ``u`` (the command), ``integral`` (the integral of e the command
@@ -117,8 +117,8 @@ class _Loop:
     def record(self, q: Sample, phase: str) -> None:
         """Record the stages of ``phase``; in ``act``, the plant rows' only with ``q.plant`` known."""
         for s in self.by_phase[phase]:
-            if s.record is not None:
-                values = s.record(q)
+            if s.extract is not None:
+                values = s.extract(q)
             elif q.plant:  # a plant row: the assembled plant's values
                 values = {var: q.plant[f"{s.instance}.{var}"] for var in s.signals}
             else:
