@@ -181,9 +181,40 @@ def test_every_example_has_a_check():
     assert pys == set(PYTHON)
 
 
+def _tree(root):
+    """The files under ``root`` (not the session's FMUs, which ``fmus`` links to)."""
+    return {p.relative_to(root).as_posix() for p in root.rglob("*")
+            if p.is_file() and p.relative_to(root).parts[0] != "fmus"}
+
+
+WRITTEN: dict[str, list[str]] = {}
+"""Every example's new files, by example (what the docs' examples write, all under results/ or named)."""
+
+
 @pytest.mark.parametrize("path, lang, example", EXAMPLES)
-def test_the_example_runs_and_does_what_it_says(path, lang, example, workspace, monkeypatch, capsys):
+def test_the_example_runs_and_does_what_it_says(path, lang, example, workspace, monkeypatch, capsys, tmp_path):
     monkeypatch.chdir(workspace)
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("XDG_CACHE_HOME", str(cache))  # nothing may go to a user's cache unasked
+    before = _tree(workspace)
+    try:
+        _run_example(path, lang, example, workspace, monkeypatch, capsys)
+    finally:
+        new = sorted(_tree(workspace) - before)
+        WRITTEN[f"{path}: {example if lang == 'bash' else 'python block %d' % example[0]}"] = new
+    # the command with the flags this test adds (an --out of its own), or the Python block
+    text = f"{example} {' '.join(COMMANDS.get(example, ([], None))[0])}" if lang == "bash" else example[1]
+    # only where the user asked: the results folder, a file or folder the example names (gait.ssp, --out built)
+    words = text.split()
+    stray = [f for f in new if not (f.startswith("results/") or f in text or os.path.basename(f) in text
+                                    or f.split("/")[0] in words)]
+    assert not stray, f"{path}: the example wrote outside the folders it names: {stray}"
+    # the user cache: matplotlib's own font list at most, nothing of pmexo's (./fmus holds the FMUs here)
+    cached = sorted(p.name for p in cache.iterdir()) if cache.exists() else []
+    assert set(cached) <= {"matplotlib"}, f"{path}: the example wrote into the user cache: {cached}"
+
+
+def _run_example(path, lang, example, workspace, monkeypatch, capsys):
     if lang == "bash":
         argv = shlex.split(example)[1:]
         if example in PARSED_ONLY:
