@@ -11,6 +11,7 @@ gates CI.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -42,6 +43,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=5, help="runs of each case; the best counts")
     ap.add_argument("--source", help="import pmexo_fmu from this folder instead of the installed one")
+    ap.add_argument("--json", help="also write the best times (s, by case) to this file (docs/cli.md cites it "
+                                   "through python -m pmexo_fmu.doc_figures)")
     args = ap.parse_args()
     env = dict(os.environ)
     if args.source:
@@ -61,6 +64,9 @@ def main() -> None:
         print(f"  {name:44s} {s:6.3f} s")
     worst = max(s for name, s in best.items() if name.startswith("pmexo"))
     print(f"  slowest pmexo case                           {worst:6.3f} s")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"repeat": args.repeat, "best_s": best}, fh, indent=1)
 
 
 if __name__ == "__main__":

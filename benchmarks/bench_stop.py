@@ -13,6 +13,7 @@ command loaded. Not a test: nothing here gates CI.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import signal
 import subprocess
@@ -61,6 +62,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--signal", default="SIGINT", choices=("SIGINT", "SIGTERM", "SIGHUP"))
     ap.add_argument("--delay", type=float, default=3.0, help="seconds from the start to the signal")
+    ap.add_argument("--json", help="also write each command's times (s from the signal) to this file (docs/cli.md "
+                                   "cites it through python -m pmexo_fmu.doc_figures)")
     args = ap.parse_args()
     sig = getattr(signal, args.signal)
     with tempfile.TemporaryDirectory(prefix="bench_stop_") as ws:
@@ -82,10 +85,15 @@ def main() -> None:
         }
         print(f"{args.signal} {args.delay:g} s after the start; seconds from the signal")
         print(f"  {'command':36s} {'message':>8s} {'exit':>7s}  status")
+        measured = {}
         for label, argv in cases.items():
             said, ended, code = stop_times(argv, ws, sig, args.delay)
             said_text = f"{said:8.3f}" if said is not None else "    none"
             print(f"  {label:36s} {said_text} {ended:7.3f}  {code}")
+            measured[label] = {"message_s": said, "end_s": ended, "exit": code}
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"signal": args.signal, "delay_s": args.delay, "commands": measured}, fh, indent=1)
 
 
 if __name__ == "__main__":
