@@ -16,7 +16,9 @@ decimal with a unit) that no marker names.
     pmexo converge gait $S --set k_switch=continuous --out results/converge-gait-continuous
     pmexo converge gait $S --set acceleration=model --out results/converge-gait-model-acc
     pmexo crosscheck gait
-    python -m pmexo_fmu.doc_figures      # reads those folders under results/
+    python benchmarks/bench_startup.py --json results/bench-startup.json
+    python benchmarks/bench_stop.py --json results/bench-stop.json
+    python -m pmexo_fmu.doc_figures      # reads those folders and files under results/
 
 Nothing here is typed by hand: a key is a formula over the folders' JSON files.
 """
@@ -82,8 +84,32 @@ def crosscheck_figures(folder: str) -> dict[str, float]:
             "crosscheck_gauss_seidel_monolithic_rms_deg": k["gauss_seidel_vs_monolithic"]["rms_deg"]}
 
 
+BENCHMARKS = ("bench-startup.json", "bench-stop.json")
+"""The benchmarks' files under results/ that docs/cli.md cites."""
+
+
+def bench_figures(startup_path: str, stop_path: str) -> dict[str, float]:
+    """The start-up and stop times docs/cli.md states: the range of ``--version`` and the ``--help``
+    of every command, the slowest refusal, ``import fmpy`` for scale; the range from a stop signal to
+    each command's message and to its end."""
+    def load(path):
+        return _load(os.path.dirname(path) or ".", os.path.basename(path))
+
+    best = load(startup_path)["best_s"]
+    helps = [v for k, v in best.items() if k.startswith("pmexo") and not k.endswith("(refused)")]
+    refusals = [v for k, v in best.items() if k.endswith("(refused)")]
+    stops = load(stop_path)["commands"].values()
+    said = [c["message_s"] for c in stops if c["message_s"] is not None]
+    ended = [c["end_s"] for c in stops]
+    return {"startup_help_min_s": min(helps), "startup_help_max_s": max(helps),
+            "startup_refusal_max_s": max(refusals),
+            "startup_import_fmpy_s": next(v for k, v in best.items() if "import fmpy" in k),
+            "stop_message_min_s": min(said), "stop_message_max_s": max(said),
+            "stop_end_min_s": min(ended), "stop_end_max_s": max(ended)}
+
+
 def figures(reproduce_dir: str, integral_dir: str, assist_dir: str, converge_dirs=(),
-            crosscheck_dir: str | None = None) -> dict[str, float]:
+            crosscheck_dir: str | None = None, bench_paths: tuple[str, str] | None = None) -> dict[str, float]:
     """Every key's value, from the result folders (``converge_dirs``: (prefix, folder) pairs)."""
     runs = {r["name"]: r for r in _load(reproduce_dir, "runs.json")}
     report = _load(reproduce_dir, "reproduce.json")
@@ -152,6 +178,8 @@ def figures(reproduce_dir: str, integral_dir: str, assist_dir: str, converge_dir
         out.update(converge_figures(prefix, folder))
     if crosscheck_dir is not None:
         out.update(crosscheck_figures(crosscheck_dir))
+    if bench_paths is not None:
+        out.update(bench_figures(*bench_paths))
     return {k: float(v) for k, v in out.items()}
 
 
@@ -177,7 +205,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         values = figures(args.reproduce, args.integral, args.assist,
                          [(prefix, os.path.join(args.results, folder)) for prefix, folder in CONVERGE],
-                         os.path.join(args.results, CROSSCHECK))
+                         os.path.join(args.results, CROSSCHECK),
+                         tuple(os.path.join(args.results, name) for name in BENCHMARKS))
     except PmexoError as exc:
         print(f"pmexo: error: {exc}", file=sys.stderr)
         return 2
