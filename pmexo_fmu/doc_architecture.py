@@ -31,11 +31,15 @@ def _unit(module: str) -> str | None:
     return parts[1]
 
 
-def _module_imports(path: Path, module: str) -> set[str]:
+def module_imports(path: Path, module: str, top_level_only: bool = True) -> set[str]:
+    """Every dotted name the module ``module`` (at ``path``) imports: the modules, and the names
+    it takes from them as ``module.name``; at module level only (the layers: the commands' imports
+    inside functions are deferred), or everywhere."""
     tree = ast.parse(path.read_text())
+    nodes = tree.body if top_level_only else list(ast.walk(tree))
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     out = set()
-    for node in tree.body:  # module level only: the commands' imports inside functions are deferred
+    for node in nodes:
         if isinstance(node, ast.ImportFrom):
             if node.level:
                 base = package.split(".")
@@ -61,7 +65,7 @@ def unit_graph() -> dict[str, set[str]]:
         unit = _unit(module)
         if unit not in units:
             continue
-        for target in _module_imports(path, module):
+        for target in module_imports(path, module):
             u = _unit(target)
             if u is not None and u != unit and (u in units or u == "orchestration"):
                 graph[unit].add(u)

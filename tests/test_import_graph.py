@@ -1,8 +1,9 @@
 """The house: the application imports the master, never the other way; the modules import each
 other without a cycle; the master knows nothing of the knee (docs/architecture.md)."""
 
-import ast
 import pathlib
+
+from pmexo_fmu.doc_architecture import module_imports
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
@@ -14,23 +15,7 @@ def _module(path: pathlib.Path) -> str:
 
 def _imports(path: pathlib.Path, module: str, top_level_only: bool) -> set[str]:
     """The project modules ``path`` imports (at module level only, if asked)."""
-    tree = ast.parse(path.read_text())
-    nodes = tree.body if top_level_only else list(ast.walk(tree))
-    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
-    out = set()
-    for node in nodes:
-        if isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")
-                base = base[: len(base) - node.level + 1]
-                target = ".".join(base + ([node.module] if node.module else []))
-            else:
-                target = node.module or ""
-            names = [f"{target}.{a.name}" for a in node.names]
-            out.update(n for n in names + [target] if n.split(".")[0] in ("pmexo_fmu", "orchestration"))
-        elif isinstance(node, ast.Import):
-            out.update(a.name for a in node.names if a.name.split(".")[0] in ("pmexo_fmu", "orchestration"))
-    return out
+    return {n for n in module_imports(path, module, top_level_only) if n.split(".")[0] in ("pmexo_fmu", "orchestration")}
 
 
 def _graph(top_level_only=True):
