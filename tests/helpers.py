@@ -170,17 +170,23 @@ def pythons_on_machine() -> dict[str, str]:
     return found
 
 
-def rewritten_ssp(src, dst, edit=None, extra=()):
-    """A copy of the SSP ``src`` with its SystemStructure.ssd passed through ``edit`` (text ->
-    text) and ``extra`` members (name, bytes) added."""
+def rewritten_archive(src, dst, member: str, edit=None, extra=()):
+    """A copy of the zip archive ``src`` (an FMU, an SSP) with its ``member`` passed through ``edit``
+    (bytes -> bytes) and ``extra`` members (name, bytes) added."""
     import zipfile
 
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
         for info in zin.infolist():
             data = zin.read(info)
-            if info.filename == "SystemStructure.ssd" and edit:
-                data = edit(data.decode()).encode()
+            if info.filename == member and edit:
+                data = edit(data)
             zout.writestr(info, data)
         for name, data in extra:
             zout.writestr(name, data)
     return dst
+
+
+def rewritten_ssp(src, dst, edit=None, extra=()):
+    """A copy of the SSP ``src`` with its SystemStructure.ssd passed through ``edit`` (text ->
+    text) and ``extra`` members (name, bytes) added."""
+    return rewritten_archive(src, dst, "SystemStructure.ssd", edit and (lambda b: edit(b.decode()).encode()), extra)

@@ -18,6 +18,7 @@ from pmexo_fmu.fmu_build import BuildWarning
 from pmexo_fmu.fmu_set import build_fmus
 from pmexo_fmu.validate import python_support, validate
 
+from helpers import rewritten_archive
 from test_c_controller import C, PY, OBSTRUCT, assert_equal_at_every_sample, drive, recorded_inputs
 
 LINUX = sys.platform.startswith("linux")
@@ -31,13 +32,7 @@ def _with_binary(fmu: Path, library: Path, dest: Path) -> Path:
     """A copy of the C FMU with another linux64 binary."""
     out = dest / f"{C}.fmu"
     out.parent.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(out, "w") as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == f"binaries/linux64/{C}.so":
-                data = library.read_bytes()
-            zout.writestr(item, data)
-    return out
+    return rewritten_archive(fmu, out, f"binaries/linux64/{C}.so", lambda _: library.read_bytes())
 
 
 @pytest.mark.parametrize("compiler", ["gcc", "clang"])

@@ -22,6 +22,8 @@ from pmexo_fmu.monolithic import run_monolithic
 from pmexo_fmu.scenarios import build
 from pmexo_fmu.validate import validate
 
+from helpers import rewritten_archive
+
 GAS, VALVE, GEO, FP, LOAD = GasParams(), ValveParams(), MuscleGeometry(), ForceParams(), LoadParams()
 H = 1e-3
 T_END = 0.5
@@ -53,16 +55,8 @@ def test_built_fmus_validate_clean(fmu_dir, name):
 
 def test_pmexo_validate_reports_problems_of_a_bare_pythonfmu_description(tmp_path, fmu_dir):
     """The project's checks fail where pythonfmu alone leaves gaps."""
-    import zipfile
-
-    src = fmu_dir / "KneeLoad.fmu"
-    bad = tmp_path / "KneeLoad.fmu"
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(bad, "w") as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == "modelDescription.xml":
-                data = data.replace(b' unit="N.m"', b"").replace(b'dependencies="1 2"', b"")
-            zout.writestr(item, data)
+    bad = rewritten_archive(fmu_dir / "KneeLoad.fmu", tmp_path / "KneeLoad.fmu", "modelDescription.xml",
+                            lambda d: d.replace(b' unit="N.m"', b"").replace(b'dependencies="1 2"', b""))
     problems = validate(str(bad))
     assert "variable 'tau' has no unit" in problems
     assert "output 'ddtheta' declares no dependencies" in problems

@@ -11,7 +11,7 @@ import pytest
 from pmexo_fmu.cli import main
 from pmexo_fmu.errors import PmexoError
 
-from helpers import rewritten_ssp
+from helpers import rewritten_archive, rewritten_ssp
 
 RUN = ["run", "gait", "--engine", "monolithic", "--stop-time", "0.2", "--no-figure", "-q"]
 
@@ -283,19 +283,12 @@ def test_an_fmu_that_cannot_be_extracted_names_the_fmu_and_the_folder(tmp_path, 
 def test_an_instantiation_the_fmu_refuses_says_the_fmus_reason(fmu_dir, tmp_path):
     """A GUID that is not the FMU's: fmpy says only that instantiation failed; the error carries
     what the FMU logged."""
-    import zipfile as zf
-
     from orchestration.errors import OrchestrationError
     from orchestration.fmi import FmuInstance
 
-    src = fmu_dir / "SlidingModeControllerC.fmu"
-    bad = tmp_path / "SlidingModeControllerC.fmu"
-    with zf.ZipFile(src) as zin, zf.ZipFile(bad, "w") as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == "modelDescription.xml":
-                data = re.sub(rb'guid="[^"]*"', b'guid="{00000000-0000-0000-0000-000000000000}"', data)
-            zout.writestr(item, data)
+    bad = rewritten_archive(fmu_dir / "SlidingModeControllerC.fmu", tmp_path / "SlidingModeControllerC.fmu",
+                            "modelDescription.xml",
+                            lambda d: re.sub(rb'guid="[^"]*"', b'guid="{00000000-0000-0000-0000-000000000000}"', d))
     with pytest.raises(OrchestrationError, match=r"could not instantiate .*; the FMU said: .*fmi2Instantiate with GUID "
                                                  r"\{00000000-0000-0000-0000-000000000000\}, but this FMU's is"):
         FmuInstance(str(bad), "guid")
