@@ -72,6 +72,7 @@ class _Row:
         self.u: tuple[int, ...] = ()  # its inputs' slots in the signal vector
         self.y: tuple[int, ...] = ()  # its outputs' slots
         self.xs: tuple[int, ...] = ()  # its states' slots
+        self.args: tuple[str, ...] = ()  # its functions' arguments in the code written out for the plant
 
 
 class AssembledPlant:
@@ -185,9 +186,8 @@ class AssembledPlant:
         for i, k in enumerate(self._state_slots):
             lines.append(f"s{k} = y[{i}]")
         ns["H"], ns["BAD"] = self._held, _not_finite
-        for col, k in zip(self.external, self._external_slots):
+        for j, (col, k) in enumerate(zip(self.external, self._external_slots)):
             if col in self._timed:
-                j = len([c for c in ns if c.startswith("T")])
                 ns[f"T{j}"], ns[f"C{j}"] = self._timed[col], col
                 lines.append(f"s{k} = T{j}(t)[{col.partition('.')[2]!r}]")
                 lines.append(f"if s{k} - s{k} != 0.0:\n        BAD(C{j}, t, s{k})")
@@ -273,11 +273,6 @@ class AssembledPlant:
     def hold(self, values: dict[str, float]) -> None:
         """Hold the inputs of :attr:`held_columns` at ``values`` (by column) until the next call."""
         self._held[:] = [values[c] for c in self.held_columns]
-
-    @property
-    def held(self) -> dict[str, float]:
-        """The held inputs' values, by column."""
-        return dict(zip(self.held_columns, self._held))
 
     def values(self, t: float, y) -> dict[str, float]:
         """Every plant signal at ``t``, ``y`` under the held inputs (``component.variable``: states,

@@ -104,7 +104,8 @@ class _Loop:
     def __init__(self, setup: ScenarioSetup):
         stages = stages_for(setup)
         self.columns = columns_for(setup)
-        self.by_phase = {ph: [s for s in stages if s.phase == ph] for ph in PHASES}
+        self.by_phase = {ph: [s for s in stages if s.phase == ph and s.dynamics is None] for ph in PHASES}
+        self.plant_rows = [s for s in stages if s.dynamics is not None]
         wires = connections(stages)
         self.plant = AssembledPlant(stages, wires, setup, COLUMN_ORDER)
         self.inputs = {s.instance: [(src, dst.partition(".")[2]) for src, dst in wires
@@ -114,18 +115,19 @@ class _Loop:
         self.sensed = tuple(drivers[f"sensors.{v}"] for v in SENSED)
         self.params = {s.instance: s.law_params(setup) for s in self.by_phase["supervise"]}
         self.states: dict[str, Any] = {s.instance: None for s in self.by_phase["supervise"]}
+
     def record(self, q: Sample, phase: str) -> None:
-        """Record the stages of ``phase``; in ``act``, the plant rows' only with ``q.plant`` known."""
+        """Record the stages of ``phase`` (the plant's rows apart: :meth:`record_plant`)."""
         for s in self.by_phase[phase]:
-            if s.extract is not None:
-                values = s.extract(q)
-            elif q.plant:  # a plant row: the assembled plant's values
-                values = {var: q.plant[f"{s.instance}.{var}"] for var in s.signals}
-            else:
-                continue
-            for var, value in values.items():
+            for var, value in s.extract(q).items():
                 if var in s.signals:
                     q.values[f"{s.instance}.{var}"] = value
+
+    def record_plant(self, q: Sample) -> None:
+        """Record the plant's rows: the assembled plant's values under the command (``q.plant``)."""
+        for s in self.plant_rows:
+            for var in s.signals:
+                q.values[f"{s.instance}.{var}"] = q.plant[f"{s.instance}.{var}"]
 
     def supervise(self, q: Sample, guard) -> None:
         """Run the supervising stages' laws on what the sensing stages recorded."""
@@ -238,11 +240,9 @@ class _Engine:
         q.u = u
         self.loop.record(q, "act")  # the controller's row: its command drives the plant
         held = {col: q.values[col] for col in self.plant.held_columns}
-        previous = self.plant.held
-        self.plant.hold(held)
+        self.plant.hold(held)  # from this sample on (zero-order hold)
         q.plant = _guard(self.plant.values, t, t, self.x)
-        self.plant.hold(previous)  # the sensors sample under the previous command until the plant advances
-        self.loop.record(q, "act")  # and the plant's rows under it
+        self.loop.record_plant(q)
         return self.loop.row(q, t == 0.0), held
 
     def advance(self, t: float, held: dict[str, float]) -> None:
