@@ -21,7 +21,7 @@ from orchestration.errors import CosimError, OrchestrationError, SimulationError
 
 from .errors import PmexoError
 from .folders import Interrupted, StopRequest, json_safe
-from .cli_parser import MAX_TICKS, _step, parser
+from .cli_parser import MAX_TICKS, step_seconds, parser
 from .scenarios import SCENARIOS, build, parse_grid, resolve
 
 USER_ERRORS = (PmexoError, OrchestrationError)
@@ -433,7 +433,7 @@ def _cmd_converge(args) -> int:
     progress = not args.quiet and not args.json
     out = args.out or os.path.join("results", f"converge-{args.scenario}")
     try:
-        steps = [_step(s) for s in args.steps.split(",")]
+        steps = [step_seconds(s) for s in args.steps.split(",")]
         window = tuple(float(x) for x in args.window.split(":")) if args.window else None
     except (ValueError, argparse.ArgumentTypeError) as exc:
         raise PmexoError(f"--steps takes comma-separated steps in seconds, --window START:END seconds "

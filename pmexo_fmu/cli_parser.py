@@ -59,7 +59,8 @@ def _positive_int(text: str) -> int:
     return v
 
 
-def _step(text: str) -> float:
+def step_seconds(text: str) -> float:
+    """A communication step typed on the command line: a positive number of seconds, below 0.1 s."""
     v = _positive_float(text)
     if v >= 0.1:
         raise argparse.ArgumentTypeError(
@@ -78,8 +79,9 @@ def _add_cosim_args(p, algorithm: bool = True) -> None:
     g.add_argument("--algorithm", choices=tuple(ALGORITHMS),  # None: not given (gauss-seidel)
                    help="exchange: dependency-ordered (default) or libcosim's Jacobi" if algorithm
                    else argparse.SUPPRESS)  # export-ssp: refused with a hint (an SSP holds no algorithm)
-    g.add_argument("--pneumatics-step", type=_step, metavar="S", help="ValveFlow, MusclePressure step, s (0.001)")
-    g.add_argument("--mechanics-step", type=_step, metavar="S",
+    g.add_argument("--pneumatics-step", type=step_seconds, metavar="S",
+                   help="ValveFlow, MusclePressure step, s (0.001)")
+    g.add_argument("--mechanics-step", type=step_seconds, metavar="S",
                    help="MuscleForce, KneeLoad, HumanTorque step, s (0.001)")
     _add_fmu_dir(g)
 
