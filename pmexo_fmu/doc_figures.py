@@ -88,17 +88,14 @@ BENCHMARKS = ("bench-startup.json", "bench-stop.json")
 """The benchmarks' files under results/ that docs/cli.md cites."""
 
 
-def bench_figures(startup_path: str, stop_path: str) -> dict[str, float]:
-    """The start-up and stop times docs/cli.md states: the range of ``--version`` and the ``--help``
-    of every command, the slowest refusal, ``import fmpy`` for scale; the range from a stop signal to
-    each command's message and to its end."""
-    def load(path):
-        return _load(os.path.dirname(path) or ".", os.path.basename(path))
-
-    best = load(startup_path)["best_s"]
+def bench_figures(folder: str) -> dict[str, float]:
+    """The start-up and stop times docs/cli.md states, from :data:`BENCHMARKS` in ``folder``: the
+    range of ``--version`` and the ``--help`` of every command, the slowest refusal, ``import
+    fmpy`` for scale; the range from a stop signal to each command's message and to its end."""
+    best = _load(folder, BENCHMARKS[0])["best_s"]
     helps = [v for k, v in best.items() if k.startswith("pmexo") and not k.endswith("(refused)")]
     refusals = [v for k, v in best.items() if k.endswith("(refused)")]
-    stops = load(stop_path)["commands"].values()
+    stops = _load(folder, BENCHMARKS[1])["commands"].values()
     said = [c["message_s"] for c in stops if c["message_s"] is not None]
     ended = [c["end_s"] for c in stops]
     return {"startup_help_min_s": min(helps), "startup_help_max_s": max(helps),
@@ -109,7 +106,7 @@ def bench_figures(startup_path: str, stop_path: str) -> dict[str, float]:
 
 
 def figures(reproduce_dir: str, integral_dir: str, assist_dir: str, converge_dirs=(),
-            crosscheck_dir: str | None = None, bench_paths: tuple[str, str] | None = None) -> dict[str, float]:
+            crosscheck_dir: str | None = None, bench_dir: str | None = None) -> dict[str, float]:
     """Every key's value, from the result folders (``converge_dirs``: (prefix, folder) pairs)."""
     runs = {r["name"]: r for r in _load(reproduce_dir, "runs.json")}
     report = _load(reproduce_dir, "reproduce.json")
@@ -178,8 +175,8 @@ def figures(reproduce_dir: str, integral_dir: str, assist_dir: str, converge_dir
         out.update(converge_figures(prefix, folder))
     if crosscheck_dir is not None:
         out.update(crosscheck_figures(crosscheck_dir))
-    if bench_paths is not None:
-        out.update(bench_figures(*bench_paths))
+    if bench_dir is not None:
+        out.update(bench_figures(bench_dir))
     return {k: float(v) for k, v in out.items()}
 
 
@@ -205,8 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         values = figures(args.reproduce, args.integral, args.assist,
                          [(prefix, os.path.join(args.results, folder)) for prefix, folder in CONVERGE],
-                         os.path.join(args.results, CROSSCHECK),
-                         tuple(os.path.join(args.results, name) for name in BENCHMARKS))
+                         os.path.join(args.results, CROSSCHECK), args.results)
     except PmexoError as exc:
         print(f"pmexo: error: {exc}", file=sys.stderr)
         return 2
