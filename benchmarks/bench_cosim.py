@@ -43,14 +43,14 @@ from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from orchestration.run import run_system
-from pmexo_fmu.cosim import run_cosim
-from pmexo_fmu.cosim import scenario_system
+from pmexo_fmu.engines.cosim import run_cosim
+from pmexo_fmu.engines.cosim import scenario_system
 from orchestration.system import Connection, System
-from pmexo_fmu.fmu_set import build_fmus
+from pmexo_fmu.build.fmu_set import build_fmus
 from orchestration.fmi import unzipped
-from pmexo_fmu.monolithic import run_monolithic
-from pmexo_fmu.scenarios import build
-from pmexo_fmu.loop import SIGNALS
+from pmexo_fmu.engines.monolithic import run_monolithic
+from pmexo_fmu.system.scenarios import build
+from pmexo_fmu.system.loop import SIGNALS
 
 
 def without_sensors(system: System) -> System:
@@ -189,8 +189,8 @@ def hand_loop(setup, fmu_dir: str, bare: bool = False) -> float:
 MEMORY_PROBE = """
 import json, sys
 from orchestration.run import run_system
-from pmexo_fmu.cosim import scenario_system
-from pmexo_fmu.scenarios import build
+from pmexo_fmu.engines.cosim import scenario_system
+from pmexo_fmu.system.scenarios import build
 system = scenario_system(build("gait", stop_time=float(sys.argv[2])), sys.argv[1])
 res, _ = run_system(system)  # every output, every base tick
 # VmHWM is this process image's own peak (ru_maxrss would also count the parent it forked from)

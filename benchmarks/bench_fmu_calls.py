@@ -38,9 +38,9 @@ from fmpy.fmi2 import FMU2Slave
 from pythonfmu.builder import FmuBuilder
 
 from orchestration.fmi import unzipped
-from pmexo_fmu.c_controller import MODEL_NAME as C_CONTROLLER
-from pmexo_fmu.fmu_set import build_fmus
-from pmexo_fmu.slaves import FMU_CLASSES, fmu_class
+from pmexo_fmu.build.c_controller import MODEL_NAME as C_CONTROLLER
+from pmexo_fmu.build.fmu_set import build_fmus
+from pmexo_fmu.components import FMU_CLASSES, fmu_class
 
 TRIVIAL = """
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real

@@ -49,7 +49,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.fmu_dir
         if folder is None:
-            from pmexo_fmu.fmu_set import build_fmus
+            from pmexo_fmu.build.fmu_set import build_fmus
 
             folder = tmp
             build_fmus(folder)

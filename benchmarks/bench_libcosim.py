@@ -13,12 +13,12 @@ import tempfile
 
 from common import arguments, best_of, wall
 
-from pmexo_fmu.crosscheck import run_libcosim
+from pmexo_fmu.studies.crosscheck import run_libcosim
 from orchestration.run import run_system
-from pmexo_fmu.cosim import scenario_system
+from pmexo_fmu.engines.cosim import scenario_system
 from orchestration.ssp import export_ssp, read_ssp
-from pmexo_fmu.fmu_set import build_fmus
-from pmexo_fmu.scenarios import build
+from pmexo_fmu.build.fmu_set import build_fmus
+from pmexo_fmu.system.scenarios import build
 
 
 def main() -> None:

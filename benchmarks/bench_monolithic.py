@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from common import arguments, best_of, wall
 
-from pmexo_fmu.monolithic import run_monolithic
-from pmexo_fmu.scenarios import build
+from pmexo_fmu.engines.monolithic import run_monolithic
+from pmexo_fmu.system.scenarios import build
 
 
 def main() -> None:

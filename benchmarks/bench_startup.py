@@ -3,7 +3,7 @@ the refusal of a bad scenario name or value (each an exit 2 with its message).
 
 Run: ``python benchmarks/bench_startup.py`` (``--source DIR`` times another checkout of the
 package, e.g. an older version unpacked with ``git archive``). Each case runs in a fresh
-Python process (``python -m pmexo_fmu.cli ...``); prints the best of ``--repeat`` wall
+Python process (``python -m pmexo_fmu.interfaces.cli ...``); prints the best of ``--repeat`` wall
 times, with ``import fmpy`` and the bare interpreter for scale. Not a test: nothing here
 gates CI.
 """
@@ -44,12 +44,12 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5, help="runs of each case; the best counts")
     ap.add_argument("--source", help="import pmexo_fmu from this folder instead of the installed one")
     ap.add_argument("--json", help="also write the best times (s, by case) to this file (docs/cli.md cites it "
-                                   "through python -m pmexo_fmu.doc_figures)")
+                                   "through python -m pmexo_fmu.docgen.figures)")
     args = ap.parse_args()
     env = dict(os.environ)
     if args.source:
         env["PYTHONPATH"] = os.path.abspath(args.source)
-    cli = [sys.executable, "-m", "pmexo_fmu.cli"]
+    cli = [sys.executable, "-m", "pmexo_fmu.interfaces.cli"]
     cases = {"pmexo --version": cli + ["--version"], "pmexo --help": cli + ["--help"]}
     cases.update({f"pmexo {c} --help": cli + [c, "--help"] for c in COMMANDS})
     refusals = {f"pmexo {name} (refused)": cli + argv for name, argv in REFUSALS.items()}

@@ -23,7 +23,7 @@ import threading
 import time
 import zipfile
 
-PMEXO = [sys.executable, "-m", "pmexo_fmu.cli"]
+PMEXO = [sys.executable, "-m", "pmexo_fmu.interfaces.cli"]
 
 
 def stop_times(argv: list[str], cwd: str, sig: int, delay: float) -> tuple[float | None, float, int]:
@@ -63,7 +63,7 @@ def main() -> None:
     ap.add_argument("--signal", default="SIGINT", choices=("SIGINT", "SIGTERM", "SIGHUP"))
     ap.add_argument("--delay", type=float, default=3.0, help="seconds from the start to the signal")
     ap.add_argument("--json", help="also write each command's times (s from the signal) to this file (docs/cli.md "
-                                   "cites it through python -m pmexo_fmu.doc_figures)")
+                                   "cites it through python -m pmexo_fmu.docgen.figures)")
     args = ap.parse_args()
     sig = getattr(signal, args.signal)
     with tempfile.TemporaryDirectory(prefix="bench_stop_") as ws:

@@ -12,8 +12,8 @@ from __future__ import annotations
 import tempfile
 import time
 
-from pmexo_fmu.fmu_set import build_fmus
-from pmexo_fmu.sweep import sweep
+from pmexo_fmu.build.fmu_set import build_fmus
+from pmexo_fmu.studies.sweep import sweep
 
 GRID = {"p0_kpa": [180, 240, 300, 360], "human": ["relaxed", "obstruct"]}
 BASE = {"cycles": 1, "settle_cycles": 0}

@@ -1,9 +1,9 @@
 """pmexo-fmu: FMI co-simulation of a pneumatic-muscle knee exoskeleton and its MIMO
 sliding-mode controller.
 
-The pure model (``pmexo_fmu.model``) needs only the Python standard library, so
+The pure model (``pmexo_fmu.components``) needs only the Python standard library, so
 that it can travel inside FMUs; importing this package imports nothing else. The
-Python API (:mod:`pmexo_fmu.api`: ``run``, ``run_ssp``, ``load``, ``compare``,
+Python API (:mod:`pmexo_fmu.interfaces.api`: ``run``, ``run_ssp``, ``load``, ``compare``,
 ``scenarios``, ``Result``) is imported on first use::
 
     import pmexo_fmu as pm
@@ -15,8 +15,9 @@ import types as _types
 
 __version__ = "0.1.0"
 
-_API = {"run": "api", "run_ssp": "api", "load": "api", "scenarios": "api", "Result": "api",
-        "default_fmu_dir": "api", "compare": "api", "build_fmus": "fmu_set"}
+_API = {"run": "interfaces.api", "run_ssp": "interfaces.api", "load": "interfaces.api", "scenarios": "interfaces.api",
+        "Result": "interfaces.api", "default_fmu_dir": "interfaces.api", "compare": "interfaces.api",
+        "build_fmus": "build.fmu_set"}
 
 
 def __getattr__(name):
@@ -34,9 +35,9 @@ def __dir__():
 
 class _Package(_types.ModuleType):
     """The package, whose API functions are never replaced by a submodule of the same
-    name: importing ``pmexo_fmu.compare`` or ``pmexo_fmu.scenarios`` would otherwise bind
-    the module to ``pmexo_fmu.compare``, and ``pm.compare([...])`` would call a module.
-    The submodules stay importable by name (``from pmexo_fmu.scenarios import SCENARIOS``)."""
+    name: importing ``pmexo_fmu.runs.compare`` or ``pmexo_fmu.system.scenarios`` would otherwise bind
+    the module to ``pmexo_fmu.runs.compare``, and ``pm.compare([...])`` would call a module.
+    The submodules stay importable by name (``from pmexo_fmu.system.scenarios import SCENARIOS``)."""
 
     def __setattr__(self, name, value):
         if name in _API and isinstance(value, _types.ModuleType):

@@ -1,7 +1,7 @@
 """The one unit table: every unit an FMU port or a recorded signal uses.
 
 Each SI unit has its base-unit exponents and factor (the FMUs' ``UnitDefinitions``, written by
-:mod:`pmexo_fmu.fmu_build`), its display units with their factors (the same definitions), and
+:mod:`pmexo_fmu.build.fmu_build`), its display units with their factors (the same definitions), and
 ``shown``: the display unit figures, printed metrics and ``columns.json`` use (deg, deg/s, deg/s2,
 kPa, kPa/s). The model descriptions name ``shown`` as a variable's ``displayUnit`` where
 ``on_variables`` is set (angles, angular velocities and pressures, as the FMUs always have).

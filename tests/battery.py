@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 CLASSES = ("clean", "clear", "unclear", "traceback", "silent", "lying", "hang", "crash", "escape")
 TIMEOUT = 60.0
-PMEXO = [sys.executable, "-m", "pmexo_fmu.cli"]
+PMEXO = [sys.executable, "-m", "pmexo_fmu.interfaces.cli"]
 
 
 @dataclass
@@ -90,7 +90,7 @@ QUICK = ["--engine", "monolithic", "--stop-time", "0.05", "--no-figure", "-q"]
 
 def _scenario_parameters() -> dict[str, dict]:
     """Each scenario's parameters: gait's all, the others' only those gait does not have."""
-    from pmexo_fmu.scenarios import SCENARIOS, scenario_info
+    from pmexo_fmu.system.scenarios import SCENARIOS, scenario_info
 
     info = {n: scenario_info(n) for n in SCENARIOS}
     shared = set(info["gait"]["parameters"])

@@ -14,7 +14,7 @@ for _sig, _default in ((signal.SIGINT, signal.default_int_handler), (signal.SIGT
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory):
     """Every pmexo FMU, built once per test session into a temporary folder."""
-    from pmexo_fmu.fmu_set import build_fmus
+    from pmexo_fmu.build.fmu_set import build_fmus
 
     out = tmp_path_factory.mktemp("fmus")
     build_fmus(out)

@@ -48,7 +48,7 @@ def run_or_die(task, fmu_dir=None, fmu_bundle=None):
     """A batch runner for tests: a task named ``die*`` kills its worker process."""
     import os
 
-    from pmexo_fmu.sweep import run_task
+    from pmexo_fmu.studies.sweep import run_task
 
     if task.name.startswith("die"):
         os._exit(13)

@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 
-from pmexo_fmu.fmu_build import PACKAGE_DIR
+from pmexo_fmu.build.fmu_build import PACKAGE_DIR
 
 SOURCE = os.path.join(os.path.dirname(__file__), "fmu_sources", "pmexo_test_lag.py")
 ROW = '''    Stage(
@@ -33,33 +33,34 @@ ROW = '''    Stage(
 def _add_stage(package):
     """The documented edits, each one place; returns their list."""
     places = []
-    # 1. the slave class (its ports, states and physics): a module of pmexo_fmu/slaves
-    shutil.copy(SOURCE, package / "slaves" / "pressure_lag.py")
-    places.append("slaves/pressure_lag.py: the PressureLag class")
+    # 1. the FMU's folder: its slave class (its ports, states and physics)
+    (package / "components" / "pressure_lag").mkdir()
+    shutil.copy(SOURCE, package / "components" / "pressure_lag" / "slave.py")
+    places.append("components/pressure_lag/slave.py: the PressureLag class, in its own folder")
     # 2. its registration by model name
-    init = package / "slaves" / "__init__.py"
+    init = package / "components" / "__init__.py"
     text = init.read_text()
-    assert text.count('    "KneeLoad": "stages",\n') == 1
-    init.write_text(text.replace('    "KneeLoad": "stages",\n',
-                                 '    "KneeLoad": "stages",\n    "PressureLag": "pressure_lag",\n'))
-    places.append("slaves/__init__.py: FMU_CLASSES")
+    anchor = '    "KneeLoad": "knee_load.slave",\n'
+    assert text.count(anchor) == 1
+    init.write_text(text.replace(anchor, anchor + '    "PressureLag": "pressure_lag.slave",\n'))
+    places.append("components/__init__.py: FMU_CLASSES")
     # 3. its row in the loop table, after MusclePressure: where it sits, its parameters, its model
-    table = package / "loop.py"
+    table = package / "system" / "loop.py"
     text = table.read_text()
     anchor = '    Stage(\n        "muscle_force", ("MuscleForce",)'
     assert text.count(anchor) == 1
     table.write_text(text.replace(anchor, ROW + anchor))
-    places.append("loop.py: its row of LOOP")
+    places.append("system/loop.py: its row of LOOP")
     return places
 
 
 RUN = r'''
 import json, sys
 import numpy as np
-from pmexo_fmu.cosim import run_cosim, scenario_system
-from pmexo_fmu.monolithic import run_monolithic
-from pmexo_fmu.scenarios import build
-from pmexo_fmu.fmu_set import ensure_fmus
+from pmexo_fmu.engines.cosim import run_cosim, scenario_system
+from pmexo_fmu.engines.monolithic import run_monolithic
+from pmexo_fmu.system.scenarios import build
+from pmexo_fmu.build.fmu_set import ensure_fmus
 fmu_dir = sys.argv[1]
 ensure_fmus(fmu_dir)
 setup = build("gait", {"human": "obstruct"}, stop_time=2.0)

@@ -11,9 +11,9 @@ import re
 import pytest
 
 import pmexo_fmu as pm
-from pmexo_fmu.cli import main
+from pmexo_fmu.interfaces.cli import main
 from pmexo_fmu.errors import PmexoError
-from pmexo_fmu.results import read_results
+from pmexo_fmu.runs.results import read_results
 
 
 def test_run_in_memory_writes_nothing_and_matches_the_cli(tmp_path, fmu_dir, monkeypatch):
@@ -68,7 +68,7 @@ def test_importing_the_package_imports_no_numpy():
     code = "import sys, pmexo_fmu; assert 'numpy' not in sys.modules; print(pmexo_fmu.run.__module__)"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == "pmexo_fmu.api"
+    assert r.stdout.strip() == "pmexo_fmu.interfaces.api"
 
 
 def test_sweep_keeps_each_runs_series_on_request(tmp_path, capsys):
@@ -86,12 +86,12 @@ def test_sweep_keeps_each_runs_series_on_request(tmp_path, capsys):
 
 
 def test_api_functions_are_not_shadowed_by_submodules_of_the_same_name():
-    # pmexo_fmu.compare and pmexo_fmu.scenarios are modules too: importing them (as any
+    # pmexo_fmu.runs.compare and pmexo_fmu.system.scenarios are modules too: importing them (as any
     # other API call does) must leave pm.compare and pm.scenarios the functions.
     code = ("import types, pmexo_fmu as pm\n"
             "pm.run  # the API, which imports the compare and scenarios modules\n"
-            "import pmexo_fmu.compare, pmexo_fmu.scenarios\n"
-            "from pmexo_fmu.scenarios import SCENARIOS\n"
+            "import pmexo_fmu.runs.compare, pmexo_fmu.system.scenarios\n"
+            "from pmexo_fmu.system.scenarios import SCENARIOS\n"
             "print(callable(pm.compare), callable(pm.scenarios), isinstance(pm.scenarios, types.ModuleType),\n"
             "      sorted(pm.scenarios()) == sorted(SCENARIOS))\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -164,7 +164,7 @@ def test_numpy_scalars_are_numbers_and_numpy_bools_are_not():
     import numpy as np
 
     from pmexo_fmu.errors import ScenarioError
-    from pmexo_fmu.scenarios import build
+    from pmexo_fmu.system.scenarios import build
 
     s = build("gait", {"lam": np.float32(8.0), "harmonics": np.int64(6), "p0_ramp_s": np.float64(0.0)})
     assert s.controller.lam == 8.0 and type(s.values["lam"]) is float and type(s.values["harmonics"]) is int
@@ -201,7 +201,7 @@ def test_odd_arguments_are_refused_by_name(scenario, kw, words):
 def test_a_step_size_that_is_not_a_finite_positive_number_is_refused():
     import math
 
-    from pmexo_fmu.cosim import StepSizes
+    from pmexo_fmu.engines.cosim import StepSizes
     from pmexo_fmu.errors import PmexoError
 
     for bad in (dict(pneumatics=math.nan), dict(mechanics=-1e-3), dict(base=0.0), dict(sensors=math.inf)):

@@ -1,5 +1,5 @@
-"""The monolithic engine's plant, assembled from the loop's rows (pmexo_fmu.assembly), and the one
-shared integrator (pmexo_fmu.model.integrate.solve_rk4)."""
+"""The monolithic engine's plant, assembled from the loop's rows (pmexo_fmu.system.assembly), and the one
+shared integrator (pmexo_fmu.components.shared.integrate.solve_rk4)."""
 
 import dataclasses
 import math
@@ -8,12 +8,12 @@ import random
 import pytest
 
 from orchestration.errors import SimulationError
-from pmexo_fmu.assembly import AssembledPlant, Dynamics
+from pmexo_fmu.system.assembly import AssembledPlant, Dynamics
 from pmexo_fmu.errors import PmexoError
-from pmexo_fmu.loop import COLUMN_ORDER, Stage, connections, stages_for
-from pmexo_fmu.model.integrate import rk4, solve_rk4
-from pmexo_fmu.model.plant import PlantState, plant_signals
-from pmexo_fmu.scenarios import build
+from pmexo_fmu.system.loop import COLUMN_ORDER, Stage, connections, stages_for
+from pmexo_fmu.components.shared.integrate import rk4, solve_rk4
+from pmexo_fmu.components.shared.plant import PlantState, plant_signals
+from pmexo_fmu.system.scenarios import build
 
 
 def _plant(setup):

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from pmexo_fmu.errors import ModelDomainError, ParameterError, ScenarioError
-from pmexo_fmu.model.assessment import AssessmentParams, assess
-from pmexo_fmu.model.sources import GaitReference, HumanTorque
-from pmexo_fmu.scenarios import build
+from pmexo_fmu.components.gait_assessment.model import AssessmentParams, assess
+from pmexo_fmu.components.gait_reference.model import GaitReference
+from pmexo_fmu.components.human_torque.model import HumanTorque
+from pmexo_fmu.system.scenarios import build
 
 # 0.25 Hz at 100 Hz: 400 samples per gait cycle
 P = AssessmentParams(frequency=0.25, P_start=300e3)
@@ -93,8 +94,8 @@ def test_the_active_subject_carries_their_leg_along_the_reference():
 def test_the_module_in_both_engines(fmu_dir):
     """The GaitAssessment FMU in the co-simulation sets the set point as the model's law
     does in the monolithic engine, within the coupling error."""
-    from pmexo_fmu.cosim import run_cosim
-    from pmexo_fmu.monolithic import run_monolithic
+    from pmexo_fmu.engines.cosim import run_cosim
+    from pmexo_fmu.engines.monolithic import run_monolithic
 
     setup = build("assist", {"active_start_cycles": 0.0, "active_end_cycles": 1.0}, stop_time=15.0)
     c = run_cosim(setup, str(fmu_dir), build=False)

@@ -1,7 +1,7 @@
 """The build cache's digest covers everything that goes into an FMU.
 
 ``ensure_fmus`` and the API's cache folder (``fmus-<digest>``) reuse FMUs whose recorded
-digest equals :func:`~pmexo_fmu.fmu_build.source_digest`: a change in any input of the
+digest equals :func:`~pmexo_fmu.build.fmu_build.source_digest`: a change in any input of the
 build (its code and unit table, the loader, the model, pythonfmu, the Python version)
 must give another digest, and so a rebuild.
 """
@@ -12,9 +12,9 @@ import sys
 
 import pytest
 
-from pmexo_fmu import fmu_build, fmu_set
-from pmexo_fmu.fmu_build import PACKAGE_DIR, PYTHONFMU_DIR, built_digest, source_digest
-from pmexo_fmu.fmu_set import ensure_fmus
+from pmexo_fmu.build import fmu_build, fmu_set
+from pmexo_fmu.build.fmu_build import PACKAGE_DIR, PYTHONFMU_DIR, built_digest, source_digest
+from pmexo_fmu.build.fmu_set import ensure_fmus
 
 _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc")
 
@@ -36,10 +36,10 @@ def package_copy(tmp_path):
 EDITS = {
     "a unit factor of the build": ("units.py", '"bar": Unit({"kg": 1, "m": -1, "s": -2}, 1.0e5, {})',
                                    '"bar": Unit({"kg": 1, "m": -1, "s": -2}, 1.0e4, {})'),
-    "the entry script": ("fmu_build.py", "globals()[\"@NAME@\"] = @NAME@", "globals()[\"@NAME@\"] = (@NAME@)"),
-    "the loader": ("native/loader.c", "#define REAL_LIBRARY", "/* edited */\n#define REAL_LIBRARY"),
-    "the model": ("model/load.py", "\n", "\n# edited\n"),
-    "the gait data": ("data/knee_flexion_normative.csv", "\n", "\n\n"),
+    "the entry script": ("build/fmu_build.py", "globals()[\"@NAME@\"] = @NAME@", "globals()[\"@NAME@\"] = (@NAME@)"),
+    "the loader": ("build/loader.c", "#define REAL_LIBRARY", "/* edited */\n#define REAL_LIBRARY"),
+    "the model": ("components/knee_load/model.py", "\n", "\n# edited\n"),
+    "the gait data": ("components/gait_reference/knee_flexion_normative.csv", "\n", "\n\n"),
 }
 
 
@@ -51,6 +51,15 @@ def test_the_digest_changes_with_each_part_of_the_build(what, package_copy):
     assert old in text, f"{old!r} is not in {path}"
     target.write_text(text.replace(old, new, 1))
     assert source_digest(package_copy) != source_digest()
+
+
+@pytest.mark.parametrize("path", ["components/knee_load/KneeLoad.md", "components/knee_load/KneeLoad_ref.csv",
+                                  "components/sliding_mode_controller_c/smc_law.c"])
+def test_a_page_or_the_c_fmus_source_leaves_the_python_fmus_digest(path, package_copy):
+    # what the Python FMUs do not carry: an FMU's page and reference result, the C controller's sources
+    target = package_copy / path
+    target.write_text(target.read_text() + "\n")
+    assert source_digest(package_copy) == source_digest()
 
 
 def test_the_digest_changes_with_pythonfmu_and_the_python_version(tmp_path):
@@ -87,7 +96,7 @@ def test_a_process_with_an_fmus_copy_of_pythonfmu_first_on_its_path_digests_and_
         shutil.copy(f, copy)
     code = (f"import sys; sys.path.insert(0, {str(copy.parent)!r}); import pythonfmu; "
             f"assert pythonfmu.__file__.startswith({str(copy)!r}), pythonfmu.__file__; "
-            "from pmexo_fmu.fmu_build import BuildError, build_fmu, source_digest; print(source_digest())\n"
+            "from pmexo_fmu.build.fmu_build import BuildError, build_fmu, source_digest; print(source_digest())\n"
             f"try:\n    build_fmu('HumanTorque', {str(tmp_path / 'out')!r}); print('built')\n"
             "except BuildError as exc:\n    print(exc)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)

@@ -15,8 +15,8 @@ from fmpy import simulate_fmu
 
 from orchestration.errors import CosimError
 from orchestration.fmi import FMICallException, FmuInstance, status_label
-from pmexo_fmu.monolithic import run_monolithic
-from pmexo_fmu.scenarios import build
+from pmexo_fmu.engines.monolithic import run_monolithic
+from pmexo_fmu.system.scenarios import build
 
 PY, C = "SlidingModeController", "SlidingModeControllerC"
 pytestmark = pytest.mark.usefixtures("c_binary")
@@ -235,8 +235,8 @@ def test_the_c_fmu_has_no_python_in_it(fmu_dir, tmp_path):
 
 
 def test_the_c_fmus_documented_reference_result_is_the_python_fmus():
-    docs = Path(__file__).parent.parent / "docs" / "fmus"
-    assert (docs / f"{C}_ref.csv").read_bytes() == (docs / f"{PY}_ref.csv").read_bytes()
+    from pmexo_fmu.docgen.fmu_pages import ROOT, csv_path
+    assert (ROOT / csv_path(C)).read_bytes() == (ROOT / csv_path(PY)).read_bytes()
 
 
 def test_a_reset_c_instance_starts_again_from_its_start_values(fmu_dir):

@@ -19,10 +19,10 @@ import pytest
 from fmpy import read_model_description
 
 from orchestration.master import Execution
-from pmexo_fmu.cosim import StepSizes, run_cosim, scenario_system
-from pmexo_fmu.fmu_build import PYTHON_RANGE, build_fmu, compile_loader, libpython
-from pmexo_fmu.slaves import FMU_CLASSES
-from pmexo_fmu.scenarios import build
+from pmexo_fmu.engines.cosim import StepSizes, run_cosim, scenario_system
+from pmexo_fmu.build.fmu_build import PYTHON_RANGE, build_fmu, compile_loader, libpython
+from pmexo_fmu.components import FMU_CLASSES
+from pmexo_fmu.system.scenarios import build
 
 from helpers import pythons_on_machine
 

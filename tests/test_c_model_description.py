@@ -8,8 +8,8 @@ import zipfile
 import pytest
 
 from orchestration.fmi import FmuInstance
-from pmexo_fmu import c_controller
-from pmexo_fmu.slaves import fmu_class
+from pmexo_fmu.build import c_controller
+from pmexo_fmu.components import fmu_class
 
 PY, C = "SlidingModeController", "SlidingModeControllerC"
 

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from pmexo_fmu import c_controller, fmu_build
-from pmexo_fmu.fmu_build import BuildWarning
-from pmexo_fmu.fmu_set import build_fmus
-from pmexo_fmu.validate import python_support, validate
+from pmexo_fmu.build import c_controller, fmu_build
+from pmexo_fmu.build.fmu_build import BuildWarning
+from pmexo_fmu.build.fmu_set import build_fmus
+from pmexo_fmu.build.validate import python_support, validate
 
 from helpers import rewritten_archive
 from test_c_controller import C, PY, OBSTRUCT, assert_equal_at_every_sample, drive, recorded_inputs
@@ -124,7 +124,7 @@ def test_without_a_compiler_the_build_warns_and_ships_the_sources(tmp_path, monk
 
 
 def test_pmexo_build_says_which_compiler_built_the_binary(tmp_path, capsys):
-    from pmexo_fmu.cli import main
+    from pmexo_fmu.interfaces.cli import main
 
     if fmu_build.c_compiler() is None or not LINUX:
         pytest.skip("needs a C compiler on Linux")

@@ -8,12 +8,12 @@ import pytest
 
 import pmexo_fmu as pm
 from orchestration.ssp import read_ssp
-from pmexo_fmu.cli import main
-from pmexo_fmu.controller_fmus import reference_setup
-from pmexo_fmu.cosim import run_cosim, scenario_system
+from pmexo_fmu.interfaces.cli import main
+from pmexo_fmu.system.controller_fmus import reference_setup
+from pmexo_fmu.engines.cosim import run_cosim, scenario_system
 from pmexo_fmu.errors import ScenarioError
-from pmexo_fmu.monolithic import run_monolithic
-from pmexo_fmu.scenarios import build
+from pmexo_fmu.engines.monolithic import run_monolithic
+from pmexo_fmu.system.scenarios import build
 
 
 def test_an_unknown_controller_is_refused_with_the_choices():
@@ -68,7 +68,7 @@ def test_libcosim_runs_the_c_controller_as_this_master_does(fmu_dir, c_binary, t
     """The cross-check with controller=c: libcosim runs the exported system with the C
     controller, and this master's Jacobi mode gives its trajectory to rounding."""
     pytest.importorskip("libcosimpy")
-    from pmexo_fmu.crosscheck import crosscheck
+    from pmexo_fmu.studies.crosscheck import crosscheck
 
     r = crosscheck("gait", str(tmp_path), {"controller": "c"}, stop_time=1.0, fmu_dir=str(fmu_dir), figure=False)
     assert "resources/SlidingModeControllerC.fmu" in zipfile.ZipFile(r["ssp"]).namelist()

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from pmexo_fmu.cli import main
+from pmexo_fmu.interfaces.cli import main
 
 
 def test_run_writes_results_summary_and_figure(tmp_path, capsys):
@@ -73,7 +73,7 @@ def test_console_script_is_installed():
     from importlib.metadata import entry_points
 
     (ep,) = [e for e in entry_points(group="console_scripts") if e.name == "pmexo"]
-    assert ep.value == "pmexo_fmu.entry:main"
+    assert ep.value == "pmexo_fmu.interfaces.entry:main"
     script = os.path.join(os.path.dirname(sys.executable), "pmexo")
     assert os.path.exists(script), f"no pmexo script beside {sys.executable}: install the package (pip install -e .)"
     r = subprocess.run([script, "scenarios", "gait"], capture_output=True, text=True)
@@ -90,7 +90,7 @@ def test_run_cosim_export_ssp_and_run_it_back(tmp_path, capsys, fmu_dir):
     assert main(["run", "--ssp", str(ssp), "--out", str(tmp_path / "ssp")]) == 0
     import numpy as np
 
-    from pmexo_fmu.results import read_results
+    from pmexo_fmu.runs.results import read_results
 
     ca, da = read_results(str(tmp_path / "cosim" / "results.csv"))
     cb, db = read_results(str(tmp_path / "ssp" / "results.csv"))
@@ -168,7 +168,7 @@ def test_compare_runs(tmp_path, capsys, fmu_dir):
     rep = json.loads(capsys.readouterr().out)
     import numpy as np
 
-    from pmexo_fmu.results import read_results
+    from pmexo_fmu.runs.results import read_results
 
     c, a = read_results(str(tmp_path / "cosim" / "results.csv"))
     _, b = read_results(str(tmp_path / "mono" / "results.csv"))
@@ -192,7 +192,7 @@ def test_compare_runs(tmp_path, capsys, fmu_dir):
 def test_a_bad_scenario_or_value_is_refused_before_the_engines_load(argv):
     """The refusal comes from the standard library alone: no numpy, scipy, matplotlib or fmpy is
     imported for it (they take a second or two; benchmarks/bench_startup.py measures it)."""
-    code = ("import sys\nfrom pmexo_fmu.cli import main\nrc = main(%r)\n"
+    code = ("import sys\nfrom pmexo_fmu.interfaces.cli import main\nrc = main(%r)\n"
             "print(rc, sorted(m for m in ('fmpy', 'scipy', 'matplotlib', 'numpy') if m in sys.modules))" % argv)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.stdout.split("\n")[-2] == "2 []", (r.stdout, r.stderr)
@@ -200,7 +200,7 @@ def test_a_bad_scenario_or_value_is_refused_before_the_engines_load(argv):
 
 
 def test_progress_off_a_terminal_is_a_line_every_few_seconds(capsys, monkeypatch):
-    from pmexo_fmu.runner import Progress
+    from pmexo_fmu.runs.runner import Progress
 
     monkeypatch.setattr(Progress, "LINE_EVERY_S", 0.0)
     p = Progress(30.0, True, "gait")
@@ -224,7 +224,7 @@ def test_bad_input_exits_2_and_says_what_was_meant(argv, code, words, capsys):
 
 
 def test_compares_default_figure_never_lands_inside_a_study_folder(tmp_path):
-    from pmexo_fmu.compare import default_figure_path
+    from pmexo_fmu.runs.compare import default_figure_path
 
     sweep = tmp_path / "results" / "sweep-gait"
     (sweep / "runs" / "lam8").mkdir(parents=True)
@@ -235,7 +235,8 @@ def test_compares_default_figure_never_lands_inside_a_study_folder(tmp_path):
 
 
 def test_one_fmu_location_rule_for_the_cli_and_the_api(tmp_path, monkeypatch):
-    from pmexo_fmu import api, fmu_build
+    from pmexo_fmu.interfaces import api
+    from pmexo_fmu.build import fmu_build
 
     monkeypatch.delenv("PMEXO_FMU_DIR", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
@@ -244,7 +245,7 @@ def test_one_fmu_location_rule_for_the_cli_and_the_api(tmp_path, monkeypatch):
     assert cache.startswith(str(tmp_path / "cache" / "pmexo-fmu" / "fmus-")) and api.default_fmu_dir is \
         fmu_build.default_fmu_dir  # outside the checkout: the user cache, never ./fmus made unasked
     (tmp_path / "fmus").mkdir()
-    assert fmu_build.default_fmu_dir() == cache  # an fmus folder with no FMUs (docs/fmus holds pages) is not one
+    assert fmu_build.default_fmu_dir() == cache  # an fmus folder with no FMUs (docs/fmus holds the pages' index) is not one
     (tmp_path / "fmus" / "A.fmu").write_bytes(b"")
     assert fmu_build.default_fmu_dir() == "fmus"  # a folder of FMUs here is
     monkeypatch.setenv("PMEXO_FMU_DIR", str(tmp_path / "mine"))

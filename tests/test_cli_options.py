@@ -20,7 +20,7 @@ import shutil
 
 import pytest
 
-from pmexo_fmu import cli
+from pmexo_fmu.interfaces import cli
 from pmexo_fmu.errors import PmexoError
 
 A, R = "acts", "refused"
@@ -214,14 +214,14 @@ def recorded(monkeypatch):
         return fn
 
     import orchestration.ssp
-    import pmexo_fmu.studies
-    import pmexo_fmu.compare
-    import pmexo_fmu.converge
-    import pmexo_fmu.crosscheck
-    import pmexo_fmu.fmu_set
-    import pmexo_fmu.reproduce
-    import pmexo_fmu.sweep
-    import pmexo_fmu.validate
+    import pmexo_fmu.studies.further
+    import pmexo_fmu.runs.compare
+    import pmexo_fmu.studies.converge
+    import pmexo_fmu.studies.crosscheck
+    import pmexo_fmu.build.fmu_set
+    import pmexo_fmu.studies.reproduce
+    import pmexo_fmu.studies.sweep
+    import pmexo_fmu.build.validate
 
     def export(system, path):
         if calls.fail:
@@ -231,20 +231,20 @@ def recorded(monkeypatch):
         return path
 
     monkeypatch.setattr(orchestration.ssp, "export_ssp", export)
-    monkeypatch.setattr(pmexo_fmu.fmu_set, "build_fmus", recorder(["KneeLoad.fmu"]))
-    monkeypatch.setattr(pmexo_fmu.validate, "validate", recorder([]))
-    monkeypatch.setattr(pmexo_fmu.converge, "run_study", recorder({}))
-    monkeypatch.setattr(pmexo_fmu.crosscheck, "crosscheck", recorder({}))
-    monkeypatch.setattr(pmexo_fmu.sweep, "sweep", recorder([]))
-    monkeypatch.setattr(pmexo_fmu.reproduce, "reproduce", recorder(
+    monkeypatch.setattr(pmexo_fmu.build.fmu_set, "build_fmus", recorder(["KneeLoad.fmu"]))
+    monkeypatch.setattr(pmexo_fmu.build.validate, "validate", recorder([]))
+    monkeypatch.setattr(pmexo_fmu.studies.converge, "run_study", recorder({}))
+    monkeypatch.setattr(pmexo_fmu.studies.crosscheck, "crosscheck", recorder({}))
+    monkeypatch.setattr(pmexo_fmu.studies.sweep, "sweep", recorder([]))
+    monkeypatch.setattr(pmexo_fmu.studies.reproduce, "reproduce", recorder(
         {"runs": 0, "wall_time_s": 0.0, "jobs": 1, "trends": [], "failed": []}))
     import importlib
 
-    compare_module = importlib.import_module("pmexo_fmu.compare")  # pmexo_fmu.compare is the API function
+    compare_module = importlib.import_module("pmexo_fmu.runs.compare")  # pmexo_fmu.runs.compare is the API function
     monkeypatch.setattr(compare_module, "compare", recorder(
         {"baseline": "a", "runs": [], "differences": {}, "figure": None, "signals": []}))
-    monkeypatch.setattr(pmexo_fmu.studies, "integral_study", recorder({"verdict": {"paper_claim": "-"}}))
-    monkeypatch.setattr(pmexo_fmu.studies, "assist_study", recorder({}))
+    monkeypatch.setattr(pmexo_fmu.studies.further, "integral_study", recorder({"verdict": {"paper_claim": "-"}}))
+    monkeypatch.setattr(pmexo_fmu.studies.further, "assist_study", recorder({}))
     return calls
 
 

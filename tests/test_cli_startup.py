@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-HEAVY = ("numpy", "scipy", "matplotlib", "fmpy", "pythonfmu", "tqdm", "pmexo_fmu.runner", "orchestration.master")
+HEAVY = ("numpy", "scipy", "matplotlib", "fmpy", "pythonfmu", "tqdm", "pmexo_fmu.runs.runner", "orchestration.master")
 COMMANDS = ("run", "scenarios", "build", "validate", "export-ssp", "converge", "crosscheck", "sweep", "reproduce",
             "compare", "study")
 
@@ -16,7 +16,7 @@ COMMANDS = ("run", "scenarios", "build", "validate", "export-ssp", "converge", "
 @pytest.mark.parametrize("argv", [["--version"], ["--help"]] + [[c, "--help"] for c in COMMANDS])
 def test_version_and_help_import_nothing_heavy(argv):
     code = ("import sys\n"
-            "from pmexo_fmu.cli import main\n"
+            "from pmexo_fmu.interfaces.cli import main\n"
             "try:\n"
             f"    main({argv!r})\n"
             "except SystemExit:\n"
@@ -30,7 +30,10 @@ def test_version_and_help_import_nothing_heavy(argv):
 def test_the_parsers_choices_are_the_modules_values():
     from orchestration.master import ALGORITHMS, MAX_TICKS
 
-    from pmexo_fmu import cli, cli_parser, monolithic, runner, sweep
+    from pmexo_fmu.interfaces import cli, cli_parser
+    from pmexo_fmu.engines import monolithic
+    from pmexo_fmu.runs import runner
+    from pmexo_fmu.studies import sweep
 
     assert cli_parser.ALGORITHMS == tuple(ALGORITHMS) and cli_parser.MAX_TICKS == MAX_TICKS
     assert cli_parser.ENGINES == runner.ENGINES and cli_parser.INTEGRATORS == monolithic.INTEGRATORS

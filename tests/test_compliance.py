@@ -4,8 +4,8 @@ subjects S1-S5, under the default saturation reading, against the independent cl
 import numpy as np
 import pytest
 
-from pmexo_fmu.paper import FIG4_SUBJECTS
-from pmexo_fmu.sweep import Task, run_batch
+from pmexo_fmu.studies.paper import FIG4_SUBJECTS
+from pmexo_fmu.studies.sweep import Task, run_batch
 
 PUSH = 30.0
 

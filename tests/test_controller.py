@@ -6,13 +6,18 @@ import math
 import pytest
 
 from pmexo_fmu.errors import ParameterError
-from pmexo_fmu.model.controller import (
-    ControllerParams, Reference, area_for_flow, model_terms, sat, smc_control,
+from pmexo_fmu.components.sliding_mode_controller.model import (
+    ControllerParams,
+    Reference,
+    area_for_flow,
+    model_terms,
+    sat,
+    smc_control,
 )
-from pmexo_fmu.model.plant import PlantParams, PlantState, plant_derivatives, plant_signals
-from pmexo_fmu.model.pressure import pressure_rates
-from pmexo_fmu.model.sources import GaitReference
-from pmexo_fmu.model.valve import valve_mass_flow, valve_voltage
+from pmexo_fmu.components.shared.plant import PlantParams, PlantState, plant_derivatives, plant_signals
+from pmexo_fmu.components.muscle_pressure.model import pressure_rates
+from pmexo_fmu.components.gait_reference.model import GaitReference
+from pmexo_fmu.components.valve_flow.model import valve_mass_flow, valve_voltage
 
 MODEL = PlantParams()
 STATES = [
@@ -305,7 +310,7 @@ def test_integral_anti_windup_clamps_and_bad_values_are_refused():
 
 # -- commands the valves cannot give (D25) ---------------------------------------------------
 
-from pmexo_fmu.model.controller import SATURATIONS, allocate, flow_box  # noqa: E402
+from pmexo_fmu.components.sliding_mode_controller.model import SATURATIONS, allocate, flow_box  # noqa: E402
 
 
 def _true_box(P, p=MODEL):
@@ -367,8 +372,8 @@ def test_a_feasible_command_passes_unchanged_under_every_reading():
     """At every controller sample of a recorded push at 180 kPa where the command the law asks
     for lies inside the valves' flow box, the three readings give the same output, bit for
     bit; where it does not, they part."""
-    from pmexo_fmu.monolithic import run_monolithic
-    from pmexo_fmu.scenarios import build
+    from pmexo_fmu.engines.monolithic import run_monolithic
+    from pmexo_fmu.system.scenarios import build
 
     setup = build("compliance", {"subject": "S1", "p0_kpa": 180, "human": "obstruct", "obstruct_torque_nm": 30.0,
                                  "settle_cycles": 0}, stop_time=5.0)

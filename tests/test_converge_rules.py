@@ -4,7 +4,7 @@ dearer and less accurate than the default."""
 
 import pytest
 
-from pmexo_fmu.converge import Point, largest_step_within, observed_orders, recommend
+from pmexo_fmu.studies.converge import Point, largest_step_within, observed_orders, recommend
 
 
 def _p(sweep, pn, me, diff):

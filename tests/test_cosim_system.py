@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 from helpers import InProcess
 
-from pmexo_fmu.cosim import StepSizes, run_cosim, scenario_system
-from pmexo_fmu.slaves import fmu_class
-from pmexo_fmu.monolithic import run_monolithic
-from pmexo_fmu.scenarios import build
-from pmexo_fmu.loop import COMPONENTS
+from pmexo_fmu.engines.cosim import StepSizes, run_cosim, scenario_system
+from pmexo_fmu.components import fmu_class
+from pmexo_fmu.engines.monolithic import run_monolithic
+from pmexo_fmu.system.scenarios import build
+from pmexo_fmu.system.loop import COMPONENTS
 
 # every value away from its default, so that a value not passed on shows
 OVERRIDES = {
@@ -90,10 +90,10 @@ def test_both_engines_record_every_signal_alike(fmu_dir):
 
 
 def test_wiring_by_name_and_its_exceptions():
-    from pmexo_fmu.cosim import CONNECTIONS, WIRING_EXCEPTIONS
-    from pmexo_fmu.loop import wire_by_name
+    from pmexo_fmu.engines.cosim import CONNECTIONS, WIRING_EXCEPTIONS
+    from pmexo_fmu.system.loop import wire_by_name
     from pmexo_fmu.errors import PmexoError
-    from pmexo_fmu.slaves.base import Port
+    from pmexo_fmu.components.shared.base import Port
 
     def ports(*spec):
         return tuple(Port(n, c, "1", "") for n, c in spec)

@@ -7,16 +7,16 @@ import pytest
 
 pytest.importorskip("libcosimpy")
 
-from pmexo_fmu.crosscheck import crosscheck, run_libcosim  # noqa: E402
+from pmexo_fmu.studies.crosscheck import crosscheck, run_libcosim  # noqa: E402
 from orchestration.run import run_system  # noqa: E402
-from pmexo_fmu.cosim import scenario_system  # noqa: E402
+from pmexo_fmu.engines.cosim import scenario_system  # noqa: E402
 from orchestration.ssp import export_ssp, read_ssp  # noqa: E402
 from orchestration.fmi import FmuInstance  # noqa: E402
-from pmexo_fmu.model.plant import PlantState, plant_derivatives, plant_signals  # noqa: E402
-from pmexo_fmu.cosim import run_cosim  # noqa: E402
-from pmexo_fmu.monolithic import run_monolithic  # noqa: E402
-from pmexo_fmu.scenarios import build  # noqa: E402
-from pmexo_fmu.loop import SIGNALS  # noqa: E402
+from pmexo_fmu.components.shared.plant import PlantState, plant_derivatives, plant_signals  # noqa: E402
+from pmexo_fmu.engines.cosim import run_cosim  # noqa: E402
+from pmexo_fmu.engines.monolithic import run_monolithic  # noqa: E402
+from pmexo_fmu.system.scenarios import build  # noqa: E402
+from pmexo_fmu.system.loop import SIGNALS  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -20,7 +20,7 @@ import shlex
 
 import pytest
 
-from pmexo_fmu.cli import main, parser
+from pmexo_fmu.interfaces.cli import main, parser
 from pmexo_fmu.errors import PmexoError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -103,13 +103,13 @@ TEMPLATES = ("./your_host",)  # a block that shows how to start a host of yours
 
 def _short_run(scenario, set=None, **kw):
     """pm.run for the doc examples: every run 0.3 s, measured from its start."""
-    import pmexo_fmu.api as api
+    import pmexo_fmu.interfaces.api as api
 
     return api.run(scenario, {**(set or {}), "settle_cycles": 0}, **{**kw, "stop_time": 0.3})
 
 
 def _short_run_ssp(path, **kw):
-    import pmexo_fmu.api as api
+    import pmexo_fmu.interfaces.api as api
 
     return api.run_ssp(path, **{**kw, "stop_time": 0.3})
 

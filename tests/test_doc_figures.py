@@ -1,5 +1,5 @@
 """The measured numbers of the README and the docs come from docs/figures.json (python -m
-pmexo_fmu.doc_figures, from the result folders of pmexo reproduce, pmexo study and pmexo
+pmexo_fmu.docgen.figures, from the result folders of pmexo reproduce, pmexo study and pmexo
 converge): each is marked with its key, equal to the file's value within its own printed
 rounding, every key is stated somewhere, and the README states none without a marker."""
 
@@ -8,7 +8,7 @@ import re
 from pathlib import Path
 
 
-from pmexo_fmu.doc_figures import FIGURES, MARKER
+from pmexo_fmu.docgen.figures import FIGURES, MARKER
 
 ROOT = Path(__file__).resolve().parents[1]
 MEASURED = re.compile(r"(?<![\w.>])([−-]?\d+\.\d+)\s?(°/s|°|kPa|deg|s\b|%)")

@@ -139,9 +139,9 @@ def test_the_gait_loop_sets_each_component_once_and_reads_at_most_what_it_uses(f
     """The closed loop at 1 ms with the controller and the record at 10 ms: one fmi2SetReal per
     due component per tick; between controller samples nothing reads the sensors' or the
     controller's outputs, nor an output that is only recorded."""
-    from pmexo_fmu.cosim import scenario_system
-    from pmexo_fmu.scenarios import build
-    from pmexo_fmu.loop import SIGNALS
+    from pmexo_fmu.engines.cosim import scenario_system
+    from pmexo_fmu.system.scenarios import build
+    from pmexo_fmu.system.loop import SIGNALS
 
     ex = Execution(scenario_system(build("gait", stop_time=0.1), str(fmu_dir)),
                    observers=[Recorder(list(SIGNALS), every=10)])

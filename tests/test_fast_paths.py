@@ -1,8 +1,8 @@
 """The three fast paths against their plain paths, and what they rest on.
 
-- the slaves' generated value exchange (``pmexo_fmu/slaves/exchange.py``) against
+- the slaves' generated value exchange (``pmexo_fmu/components/shared/exchange.py``) against
   pythonfmu's own ``get_real``/``set_real``;
-- the loader's direct step calls (``pmexo_fmu/native/loader.c``) against pythonfmu's
+- the loader's direct step calls (``pmexo_fmu/build/loader.c``) against pythonfmu's
   library;
 - the master's bare C calls (``orchestration/bare_calls.py``) against fmpy's wrappers.
 
@@ -29,7 +29,7 @@ from fmpy.fmi2 import FMU2Slave
 from orchestration.bare_calls import FMPY_INTERNALS, fast_calls_enabled, fmi_function
 from orchestration.errors import OrchestrationError
 from orchestration.fmi import _LIVE, FmuInstance, _callbacks, unzipped
-from pmexo_fmu.slaves.exchange import fast_paths
+from pmexo_fmu.components.shared.exchange import fast_paths
 
 from test_loader_direct import Opened, _slave_named
 
@@ -44,7 +44,7 @@ def _run(fmu_dir, out: Path, switch: str | None, *args) -> bytes:
     env.pop("PMEXO_FAST_PATHS", None)
     if switch is not None:
         env["PMEXO_FAST_PATHS"] = switch
-    r = subprocess.run([sys.executable, "-m", "pmexo_fmu.cli", "run", *args, "--fmu-dir", str(fmu_dir), "--out",
+    r = subprocess.run([sys.executable, "-m", "pmexo_fmu.interfaces.cli", "run", *args, "--fmu-dir", str(fmu_dir), "--out",
                         str(out), "-q", "--no-figure"], env=env, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     return (out / "results.csv").read_bytes()

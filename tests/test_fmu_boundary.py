@@ -38,7 +38,7 @@ def _run_gait(fmu_dir, out: Path, tmpdir: bytes | None) -> bytes:
     env = dict(os.environb)
     if tmpdir is not None:
         env[b"TMPDIR"] = tmpdir
-    r = subprocess.run([sys.executable, "-m", "pmexo_fmu.cli", "run", "gait", "--stop-time", "0.3", "--fmu-dir",
+    r = subprocess.run([sys.executable, "-m", "pmexo_fmu.interfaces.cli", "run", "gait", "--stop-time", "0.3", "--fmu-dir",
                         str(fmu_dir), "--out", str(out), "-q", "--no-figure"], env=env, capture_output=True)
     assert r.returncode == 0, (r.returncode, r.stderr.decode(errors="replace"))  # -11 was the segfault
     return (out / "results.csv").read_bytes()

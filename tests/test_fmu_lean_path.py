@@ -8,9 +8,11 @@ import random
 import pytest
 from helpers import InProcess
 
-from pmexo_fmu.slaves import FMU_CLASSES, fmu_class
-from pmexo_fmu.slaves.control import Sensors
-from pmexo_fmu.slaves.stages import KneeLoad, MusclePressure, ValveFlow
+from pmexo_fmu.components import FMU_CLASSES, fmu_class
+from pmexo_fmu.components.sensors.slave import Sensors
+from pmexo_fmu.components.knee_load.slave import KneeLoad
+from pmexo_fmu.components.muscle_pressure.slave import MusclePressure
+from pmexo_fmu.components.valve_flow.slave import ValveFlow
 
 
 def _vrs(s, causality):
@@ -172,7 +174,7 @@ def test_before_the_first_step_the_states_follow_their_start_parameters():
 
 
 def test_the_unrolled_two_state_rk4_is_the_general_one_bit_for_bit():
-    from pmexo_fmu.slaves.base import rk4
+    from pmexo_fmu.components.shared.base import rk4
 
     def f2(t, y):
         return [y[1] * math.cos(t) - 0.3 * y[0] ** 3, -math.sin(y[0]) + 1e-3 * y[1] * t]

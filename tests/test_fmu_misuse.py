@@ -9,9 +9,11 @@ from fmpy.fmi2 import FMU2Slave
 from helpers import InProcess
 
 from orchestration.fmi import unzipped
-from pmexo_fmu.slaves.base import MAX_SUBSTEPS
-from pmexo_fmu.slaves.control import GaitReference, HumanTorque
-from pmexo_fmu.slaves.stages import KneeLoad, MusclePressure
+from pmexo_fmu.components.shared.base import MAX_SUBSTEPS
+from pmexo_fmu.components.gait_reference.slave import GaitReference
+from pmexo_fmu.components.human_torque.slave import HumanTorque
+from pmexo_fmu.components.knee_load.slave import KneeLoad
+from pmexo_fmu.components.muscle_pressure.slave import MusclePressure
 
 
 @pytest.mark.parametrize("t, h, match", [

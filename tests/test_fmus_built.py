@@ -12,15 +12,15 @@ from scipy.integrate import solve_ivp
 
 from orchestration.errors import CosimError
 from orchestration.fmi import FmuInstance
-from pmexo_fmu.slaves import FMU_CLASSES
-from pmexo_fmu.model.common import GasParams, MuscleGeometry
-from pmexo_fmu.model.force import ForceParams, flow_mode, joint_torque, muscle_forces
-from pmexo_fmu.model.load import LoadParams, knee_acceleration
-from pmexo_fmu.model.pressure import pressure_rates
-from pmexo_fmu.model.valve import ValveParams, valve_mass_flow
-from pmexo_fmu.monolithic import run_monolithic
-from pmexo_fmu.scenarios import build
-from pmexo_fmu.validate import validate
+from pmexo_fmu.components import FMU_CLASSES
+from pmexo_fmu.components.shared.common import GasParams, MuscleGeometry
+from pmexo_fmu.components.muscle_force.model import ForceParams, flow_mode, joint_torque, muscle_forces
+from pmexo_fmu.components.knee_load.model import LoadParams, knee_acceleration
+from pmexo_fmu.components.muscle_pressure.model import pressure_rates
+from pmexo_fmu.components.valve_flow.model import ValveParams, valve_mass_flow
+from pmexo_fmu.engines.monolithic import run_monolithic
+from pmexo_fmu.system.scenarios import build
+from pmexo_fmu.build.validate import validate
 
 from helpers import rewritten_archive
 
@@ -285,7 +285,7 @@ print(r['theta'][-1])
 
 
 def test_cli_build_and_validate(tmp_path, capsys):
-    from pmexo_fmu.cli import main
+    from pmexo_fmu.interfaces.cli import main
 
     assert main(["build", "--out", str(tmp_path), "KneeLoad", "HumanTorque"]) == 0
     assert sorted(p.name for p in tmp_path.glob("*.fmu")) == ["HumanTorque.fmu", "KneeLoad.fmu"]

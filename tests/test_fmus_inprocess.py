@@ -6,16 +6,21 @@ import math
 import pytest
 from helpers import InProcess
 
-from pmexo_fmu.slaves import FMU_CLASSES, fmu_class
-from pmexo_fmu.slaves.control import GaitReference, HumanTorque, SlidingModeController
-from pmexo_fmu.slaves.stages import KneeLoad, MuscleForce, MusclePressure, ValveFlow
-from pmexo_fmu.model.common import GasParams, MuscleGeometry
-from pmexo_fmu.model.controller import ControllerParams, Reference, smc_control
-from pmexo_fmu.model.force import ForceParams, joint_torque, muscle_forces
-from pmexo_fmu.model.pressure import muscle_volume
-from pmexo_fmu.model.sources import GaitReference as RefModel
-from pmexo_fmu.model.sources import HumanTorque as HumanModel
-from pmexo_fmu.model.valve import ValveParams, valve_mass_flow
+from pmexo_fmu.components import FMU_CLASSES, fmu_class
+from pmexo_fmu.components.gait_reference.slave import GaitReference
+from pmexo_fmu.components.human_torque.slave import HumanTorque
+from pmexo_fmu.components.sliding_mode_controller.slave import SlidingModeController
+from pmexo_fmu.components.knee_load.slave import KneeLoad
+from pmexo_fmu.components.muscle_force.slave import MuscleForce
+from pmexo_fmu.components.muscle_pressure.slave import MusclePressure
+from pmexo_fmu.components.valve_flow.slave import ValveFlow
+from pmexo_fmu.components.shared.common import GasParams, MuscleGeometry
+from pmexo_fmu.components.sliding_mode_controller.model import ControllerParams, Reference, smc_control
+from pmexo_fmu.components.muscle_force.model import ForceParams, joint_torque, muscle_forces
+from pmexo_fmu.components.muscle_pressure.model import muscle_volume
+from pmexo_fmu.components.gait_reference.model import GaitReference as RefModel
+from pmexo_fmu.components.human_torque.model import HumanTorque as HumanModel
+from pmexo_fmu.components.valve_flow.model import ValveParams, valve_mass_flow
 
 GAS, VALVE, GEO, FP = GasParams(), ValveParams(), MuscleGeometry(), ForceParams()
 

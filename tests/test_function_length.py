@@ -26,7 +26,7 @@ def test_no_function_is_longer_than_the_limit():
 
 def test_the_walk_sees_the_packages():
     found = {rel for rel, _, _ in _functions()}
-    assert {"pmexo_fmu/cli.py", "pmexo_fmu/loop.py", "pmexo_fmu/slaves/base.py", "orchestration/system.py",
+    assert {"pmexo_fmu/interfaces/cli.py", "pmexo_fmu/system/loop.py", "pmexo_fmu/components/shared/base.py", "orchestration/system.py",
             "orchestration/master.py"} <= found
 
 

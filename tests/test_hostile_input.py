@@ -8,7 +8,7 @@ import re
 
 import pytest
 
-from pmexo_fmu.cli import main
+from pmexo_fmu.interfaces.cli import main
 from pmexo_fmu.errors import PmexoError
 
 from helpers import rewritten_archive, rewritten_ssp
@@ -86,7 +86,7 @@ def test_a_broken_results_csv_is_refused_by_name(tmp_path, capsys, content, mess
     ({"set": {"harmonics": 6.5}}, "parameter 'harmonics' expects int, got 6.5"),
     ({"set": {"subject": ["S1"]}}, "parameter 'subject' expects text, got ['S1']"),
     ({"set": "lam=8"}, "set= takes a mapping (dict) of parameter names to values, not 'lam=8' (str)"),
-    ({"steps": 0.001}, "steps= takes a pmexo_fmu.cosim.StepSizes"),
+    ({"steps": 0.001}, "steps= takes a pmexo_fmu.engines.cosim.StepSizes"),
     ({"stop_time": "5"}, "stop_time= takes a number, not '5' (str)"),
     ({"figure": 1, "out": "x"}, "figure= takes True or False, not 1 (int)"),
 ])
@@ -108,7 +108,7 @@ def test_a_whole_number_given_as_a_float_is_still_an_integer():
 
 
 def test_column_names_with_commas_or_quotes_are_written_quoted_and_read_back(tmp_path):
-    from pmexo_fmu.results import CsvRecorder, read_results
+    from pmexo_fmu.runs.results import CsvRecorder, read_results
 
     names = ("time", "valve,left.mdot", 'knee "right".theta', "plain.x")
     path = str(tmp_path / "results.csv")
@@ -236,12 +236,12 @@ def test_an_fmu_whose_extraction_would_exhaust_the_machine_is_refused_before_it(
 
 
 def test_the_fmu_pages_tool_answers_help_and_writes_nothing(tmp_path, monkeypatch, capsys):
-    from pmexo_fmu import fmu_docs
+    from pmexo_fmu.docgen import fmu_pages as fmu_docs
 
     monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit) as info:
         fmu_docs.main(["--help"])
-    assert info.value.code == 0 and "usage: python -m pmexo_fmu.fmu_docs" in capsys.readouterr().out
+    assert info.value.code == 0 and "usage: python -m pmexo_fmu.docgen.fmu_pages" in capsys.readouterr().out
     assert os.listdir(tmp_path) == []  # no folder named --help
 
 

@@ -3,7 +3,7 @@ other without a cycle; the master knows nothing of the knee (docs/architecture.m
 
 import pathlib
 
-from pmexo_fmu.doc_architecture import module_imports
+from pmexo_fmu.docgen.architecture import module_imports
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
@@ -42,7 +42,7 @@ def test_the_module_level_imports_have_no_cycle():
 
     for m in sorted(graph):
         visit(m, [])
-    assert "pmexo_fmu.loop" in graph["pmexo_fmu.cosim"]  # the walk sees the imports
+    assert "pmexo_fmu.system.loop" in graph["pmexo_fmu.engines.cosim"]  # the walk sees the imports
 
 
 def test_the_master_imports_nothing_of_the_application_and_knows_no_knee():
@@ -52,12 +52,22 @@ def test_the_master_imports_nothing_of_the_application_and_knows_no_knee():
 
 
 def test_the_architecture_page_lists_the_imports_the_code_has():
-    from pmexo_fmu import doc_architecture
+    from pmexo_fmu.docgen import architecture as doc_architecture
 
     block = doc_architecture.BLOCK.search(doc_architecture.DOC.read_text())
     assert block, "docs/architecture.md has no <!-- imports --> block"
-    assert block.group(2) == doc_architecture.table(), "run python -m pmexo_fmu.doc_architecture"
+    assert block.group(2) == doc_architecture.table(), "run python -m pmexo_fmu.docgen.architecture"
     # the table is the code's: a module's row names what it imports
     rows = {line.split(" | ")[1]: line for line in block.group(2).splitlines()[2:]}
-    assert "`fmu_build`" in rows["`c_controller`"] and "`c_controller`" not in rows["`fmu_build`"]
-    assert "`assembly`" in rows["`monolithic`"]
+    assert "`build.fmu_build`" in rows["`build.c_controller`"] and "`build.c_controller`" not in rows["`build.fmu_build`"]
+    assert "`system.assembly`" in rows["`engines.monolithic`"]
+
+
+def test_each_folder_imports_only_the_folders_below_it():
+    from pmexo_fmu.docgen import architecture as doc_architecture
+
+    graph = doc_architecture.unit_graph()
+    assert doc_architecture.folder_faults(graph) == []
+    assert "components" in graph["build.fmu_build"] and "system.loop" in graph["engines.cosim"]  # the graph is read
+    planted = {**graph, "components": graph["components"] | {"system.loop"}}
+    assert doc_architecture.folder_faults(planted) == ["components (components) imports system.loop (system)"]

@@ -1,6 +1,6 @@
 """The loader's direct step calls against pythonfmu's own path, call for call.
 
-Every pmexo FMU's Linux binary is the loader (``pmexo_fmu/native/loader.c``). A pmexo
+Every pmexo FMU's Linux binary is the loader (``pmexo_fmu/build/loader.c``). A pmexo
 slave hands itself to it while it is constructed, and the loader then takes
 fmi2SetReal, fmi2GetReal and fmi2DoStep straight to the slave's methods. Here one
 instance goes through the loader and one through pythonfmu's library beside it (as a
@@ -20,8 +20,8 @@ from fmpy.fmi2 import FMU2Slave
 from pythonfmu import Fmi2Slave
 
 from orchestration.fmi import _LIVE, _callbacks, unzipped
-from pmexo_fmu.slaves import FMU_CLASSES, fmu_class
-from pmexo_fmu.slaves.base import PmexoSlave
+from pmexo_fmu.components import FMU_CLASSES, fmu_class
+from pmexo_fmu.components.shared.base import PmexoSlave
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the loader is the linux64 binary")
 
@@ -203,7 +203,8 @@ def test_a_slave_that_is_not_the_only_one_constructed_is_not_taken(fmu_dir, monk
     first = Opened(fmu, "force-first", True)  # imports the FMU's copy of the package
     try:
         assert first.direct()
-        base = sys.modules[type(_slave_named("force-first")).__module__.rsplit(".", 1)[0] + ".base"]
+        # the FMU's copy of components/shared/base.py, from its slave's module (<copy>.components.muscle_force.slave)
+        base = sys.modules[type(_slave_named("force-first")).__module__.rsplit(".", 2)[0] + ".shared.base"]
     finally:
         first.close(initialized=False)
     once = base._hand_to_loader

@@ -7,14 +7,14 @@ import inspect
 
 import pytest
 
-from pmexo_fmu import loop
-from pmexo_fmu.cosim import scenario_system
+from pmexo_fmu.system import loop
+from pmexo_fmu.engines.cosim import scenario_system
 from pmexo_fmu.errors import PmexoError
-from pmexo_fmu.fmu_set import NATIVE_FMUS
-from pmexo_fmu.slaves import FMU_CLASSES, fmu_class
-from pmexo_fmu.slaves.stages import DTHETA_LIMIT, THETA_LIMIT
-from pmexo_fmu.scenarios import build
-from pmexo_fmu.loop import LOOP, PHASES
+from pmexo_fmu.build.fmu_set import NATIVE_FMUS
+from pmexo_fmu.components import FMU_CLASSES, fmu_class
+from pmexo_fmu.components.shared.stage import DTHETA_LIMIT, THETA_LIMIT
+from pmexo_fmu.system.scenarios import build
+from pmexo_fmu.system.loop import LOOP, PHASES
 
 
 @pytest.mark.parametrize("row", LOOP, ids=lambda r: r.instance)
@@ -32,7 +32,7 @@ def test_each_row_names_real_ports(row):
 
 
 def test_every_fmu_has_its_page_from_a_row():
-    from pmexo_fmu.fmu_docs import page
+    from pmexo_fmu.docgen.fmu_pages import page
 
     for name in (*FMU_CLASSES, *NATIVE_FMUS):
         assert page(name).equations and page(name).reference["outputs"]
@@ -70,7 +70,7 @@ def test_a_row_may_name_alternative_models_and_a_system_chooses_among_them():
 
 
 def test_scenarios_never_branch_on_a_scenarios_name():
-    scenarios = importlib.import_module("pmexo_fmu.scenarios")  # pmexo_fmu.scenarios is also the API's function
+    scenarios = importlib.import_module("pmexo_fmu.system.scenarios")  # pmexo_fmu.system.scenarios is also the API's function
     tree = ast.parse(inspect.getsource(scenarios))
     names = set(scenarios.SCENARIOS)
     for node in ast.walk(tree):

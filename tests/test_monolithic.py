@@ -10,11 +10,11 @@ import pytest
 
 from orchestration.errors import SimulationError
 from pmexo_fmu.errors import ScenarioError
-from pmexo_fmu.monolithic import run_monolithic
-from pmexo_fmu.metrics import tracking_metrics
-from pmexo_fmu.results import read_results
-from pmexo_fmu.runner import run_scenario
-from pmexo_fmu.scenarios import build
+from pmexo_fmu.engines.monolithic import run_monolithic
+from pmexo_fmu.runs.metrics import tracking_metrics
+from pmexo_fmu.runs.results import read_results
+from pmexo_fmu.runs.runner import run_scenario
+from pmexo_fmu.system.scenarios import build
 
 
 def _metrics(setup, result):
@@ -118,7 +118,7 @@ class _FailingHuman:
 
 
 def test_a_non_finite_signal_stops_the_run_and_keeps_what_was_recorded(tmp_path, monkeypatch):
-    import pmexo_fmu.runner as runner
+    import pmexo_fmu.runs.runner as runner
 
     real_build = runner.build
     monkeypatch.setattr(runner, "build", lambda *a, **k: dataclasses.replace(
@@ -135,7 +135,7 @@ def test_a_non_finite_signal_stops_the_run_and_keeps_what_was_recorded(tmp_path,
 
 
 def test_a_state_that_turns_non_finite_is_named(monkeypatch):
-    import pmexo_fmu.loop as loop
+    import pmexo_fmu.system.loop as loop
 
     real, calls = loop.pressure_rates, []
 

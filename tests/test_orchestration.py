@@ -10,14 +10,14 @@ import pytest
 from orchestration.errors import CosimError, OrchestrationError, SimulationError, SystemDefinitionError
 from orchestration.master import Execution, Observer, TimeEvent
 from orchestration.run import run_system
-from pmexo_fmu.cosim import run_cosim
-from pmexo_fmu.cosim import StepSizes, scenario_system
+from pmexo_fmu.engines.cosim import run_cosim
+from pmexo_fmu.engines.cosim import StepSizes, scenario_system
 from orchestration.system import Component, Connection, Experiment, System, check_system
 from pmexo_fmu.errors import PmexoError
-from pmexo_fmu.monolithic import run_monolithic
-from pmexo_fmu.results import read_results
-from pmexo_fmu.runner import run_scenario
-from pmexo_fmu.scenarios import build
+from pmexo_fmu.engines.monolithic import run_monolithic
+from pmexo_fmu.runs.results import read_results
+from pmexo_fmu.runs.runner import run_scenario
+from pmexo_fmu.system.scenarios import build
 
 
 def gait_system(fmu_dir, stop=1.0, **overrides):
@@ -297,7 +297,7 @@ def test_ctrl_c_frees_every_instance_and_keeps_the_rows(fmu_dir, tmp_path, monke
 
 
 def test_the_convergence_study(fmu_dir, tmp_path):
-    from pmexo_fmu.converge import run_study
+    from pmexo_fmu.studies.converge import run_study
 
     rep = run_study("gait", str(tmp_path), {"k_switch": "continuous", "robust_gain": "table"}, stop_time=1.0,
                     steps=(5e-4, 1e-3),
@@ -317,7 +317,7 @@ def test_the_convergence_study(fmu_dir, tmp_path):
 def test_a_scenario_run_keeps_the_masters_warnings(fmu_dir, tmp_path, monkeypatch):
     """What the master and the FMUs warn of during a scenario's co-simulation reaches its summary
     (summary.json, the printed summary, Result.summary): cosim.run_cosim once dropped them."""
-    import pmexo_fmu.cosim as cosim
+    import pmexo_fmu.engines.cosim as cosim
 
     real = cosim.run_system
 

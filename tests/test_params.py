@@ -6,9 +6,10 @@ from types import SimpleNamespace
 
 import pytest
 
-from pmexo_fmu.slaves import params as P
-from pmexo_fmu.model.sources import GaitReference, HumanTorque, PressureSchedule
-from pmexo_fmu.scenarios import build
+from pmexo_fmu.components import params as P
+from pmexo_fmu.components.gait_reference.model import GaitReference, PressureSchedule
+from pmexo_fmu.components.human_torque.model import HumanTorque
+from pmexo_fmu.system.scenarios import build
 
 SETUP = build("gait", {"subject": "S2", "human": "obstruct", "obstruct_torque_nm": 31.0, "obstruct_end": 0.7,
                        "valve": "deadband", "k_switch": "continuous", "acceleration": "model",

@@ -20,13 +20,13 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 
 from orchestration.errors import SimulationError
 from orchestration.fmi import unzipped
-from pmexo_fmu.model import bounds
+from pmexo_fmu.components.shared import bounds
 
 OK, DISCARD = 0, 2
 
 
 def pmexo(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "pmexo_fmu.cli", *args], cwd=cwd, capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "pmexo_fmu.interfaces.cli", *args], cwd=cwd, capture_output=True, text=True,
                           timeout=300)
 
 
@@ -48,8 +48,8 @@ def test_a_start_above_the_supply_is_refused_naming_the_parameters(tmp_path, eng
 
 
 def test_the_bounds_themselves():
-    from pmexo_fmu.model.plant import PlantParams
-    from pmexo_fmu.model.pressure import contractions, muscle_volume
+    from pmexo_fmu.components.shared.plant import PlantParams
+    from pmexo_fmu.components.muscle_pressure.model import contractions, muscle_volume
 
     p = PlantParams()
     assert bounds.pressure_floor(p.gas) == -100.0e3  # 1 kPa absolute
@@ -93,7 +93,7 @@ def test_a_push_that_compresses_a_closed_flexor_above_the_supply_runs(tmp_path):
 
 @pytest.fixture(scope="module")
 def plant_fmus(tmp_path_factory):
-    from pmexo_fmu.fmu_set import build_fmus
+    from pmexo_fmu.build.fmu_set import build_fmus
 
     out = tmp_path_factory.mktemp("plant_fmus")
     build_fmus(out, ["KneeLoad", "MusclePressure"])
@@ -248,8 +248,8 @@ def test_a_huge_inertia_through_the_flexion_stop_fails_the_run(gait_ssp, tmp_pat
 def test_the_monolithic_engine_fails_a_run_that_leaves_the_stops():
     import importlib
 
-    sc = importlib.import_module("pmexo_fmu.scenarios")
-    from pmexo_fmu.monolithic import run_monolithic
+    sc = importlib.import_module("pmexo_fmu.system.scenarios")
+    from pmexo_fmu.engines.monolithic import run_monolithic
 
     s = sc.build("gait", stop_time=0.5)
     x = s.initial_state

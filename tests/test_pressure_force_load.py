@@ -5,13 +5,24 @@ import math
 import pytest
 
 from pmexo_fmu.errors import ModelDomainError, ParameterError
-from pmexo_fmu.model.common import GasParams, MuscleGeometry
-from pmexo_fmu.model.force import (
-    ForceParams, damping, flow_mode, force_law, joint_torque, muscle_force, muscle_forces, stiffness,
+from pmexo_fmu.components.shared.common import GasParams, MuscleGeometry
+from pmexo_fmu.components.muscle_force.model import (
+    ForceParams,
+    damping,
+    flow_mode,
+    force_law,
+    joint_torque,
+    muscle_force,
+    muscle_forces,
+    stiffness,
 )
-from pmexo_fmu.model.load import LoadParams, gravity_torque, knee_acceleration
-from pmexo_fmu.model.pressure import (
-    contractions, muscle_volume, pressure_rate, pressure_rates, volume_rate,
+from pmexo_fmu.components.knee_load.model import LoadParams, gravity_torque, knee_acceleration
+from pmexo_fmu.components.muscle_pressure.model import (
+    contractions,
+    muscle_volume,
+    pressure_rate,
+    pressure_rates,
+    volume_rate,
 )
 
 GEO = MuscleGeometry()

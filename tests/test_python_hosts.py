@@ -20,8 +20,8 @@ from types import SimpleNamespace
 
 import pytest
 
-from pmexo_fmu.fmu_build import PACKAGE_DIR, PYTHON_RANGE, build_fmu, python_range_text
-from pmexo_fmu.slaves import FMU_CLASSES
+from pmexo_fmu.build.fmu_build import PACKAGE_DIR, PYTHON_RANGE, build_fmu, python_range_text
+from pmexo_fmu.components import FMU_CLASSES
 
 from helpers import python_version_of, pythons_on_machine
 
@@ -161,13 +161,13 @@ def other_build(tmp_path_factory) -> SimpleNamespace:
     ``src`` (the folder holding that copy) and ``knee`` (its FMU)."""
     src = tmp_path_factory.mktemp("other_src")
     shutil.copytree(PACKAGE_DIR, src / "pmexo_fmu", ignore=shutil.ignore_patterns("__pycache__"))
-    load = src / "pmexo_fmu" / "model" / "load.py"
+    load = src / "pmexo_fmu" / "components" / "knee_load" / "model.py"
     text = load.read_text()
     assert text.count("    G: float = 20.0\n") == 1
     load.write_text(text.replace("    G: float = 20.0\n", "    G: float = 12.0\n"))
     out = tmp_path_factory.mktemp("other_build")
     code = ("import sys; sys.meta_path[:] = [f for f in sys.meta_path if 'editable' not in repr(f).lower()]; "
-            f"sys.path.insert(0, {str(src)!r}); import pmexo_fmu; from pmexo_fmu.fmu_build import build_fmu; "
+            f"sys.path.insert(0, {str(src)!r}); import pmexo_fmu; from pmexo_fmu.build.fmu_build import build_fmu; "
             f"assert pmexo_fmu.__file__.startswith({str(src)!r}), pmexo_fmu.__file__; "
             f"build_fmu('KneeLoad', {str(out)!r})")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
@@ -193,7 +193,7 @@ def test_a_host_with_another_pmexo_fmu_on_its_path(fmus, other_build):
     python = fmpy_host(BUILDER)
     knee = fmus[NAMES.index("KneeLoad")]
     ref = alone(python, "simulate", [knee])
-    pre = (f"import sys; sys.path.insert(0, {str(other_build.src)!r}); import pmexo_fmu.model.load as m; "
+    pre = (f"import sys; sys.path.insert(0, {str(other_build.src)!r}); import pmexo_fmu.components.knee_load.model as m; "
            "assert m.LoadParams().G == 12.0")
     out = run_host(python, "simulate", [knee], pre=pre)
     assert out["host_pmexo_fmu"].startswith(str(other_build.src))  # the host's own stays the host's

@@ -15,9 +15,9 @@ import pytest
 from orchestration.errors import CosimError, SystemDefinitionError
 from orchestration.master import MAX_PLANS, Execution
 from orchestration.system import Component, Experiment, System
-from pmexo_fmu.cosim import run_cosim
+from pmexo_fmu.engines.cosim import run_cosim
 from pmexo_fmu.errors import ScenarioError
-from pmexo_fmu.scenarios import build
+from pmexo_fmu.system.scenarios import build
 
 PMEXO = os.path.join(os.path.dirname(sys.executable), "pmexo")
 
@@ -292,7 +292,7 @@ def test_a_recording_too_large_for_memory_is_refused_before_it_starts(probe_fmu,
 
 
 def test_a_signal_to_a_command_that_never_checks_still_ends_it_as_interrupted():
-    from pmexo_fmu.folders import Interrupted, StopRequest
+    from pmexo_fmu.runs.folders import Interrupted, StopRequest
 
     with pytest.raises(Interrupted) as info:
         with StopRequest():
@@ -309,7 +309,7 @@ def test_a_signal_to_a_command_that_never_checks_still_ends_it_as_interrupted():
 
 
 def test_an_unreported_error_still_marks_the_summary(tmp_path):
-    from pmexo_fmu.folders import RunFolder
+    from pmexo_fmu.runs.folders import RunFolder
 
     with pytest.raises(RuntimeError):
         with RunFolder(str(tmp_path / "r"), {"scenario": "x"}):
@@ -321,7 +321,7 @@ def test_an_unreported_error_still_marks_the_summary(tmp_path):
 def test_setting_an_output_is_refused(fmu_dir):
     from helpers import InProcess
 
-    from pmexo_fmu.slaves.control import Sensors
+    from pmexo_fmu.components.sensors.slave import Sensors
 
     s = InProcess(Sensors)
     vr = s.by_name["theta_meas"].value_reference
@@ -335,8 +335,8 @@ def test_a_signal_during_an_ssp_extraction_stops_it_at_once_and_writes_nothing(f
     command at once (not after the extraction, parsing and checks, which for a large archive
     take seconds), and no run folder is made."""
     import orchestration.ssp as ossp
-    from pmexo_fmu.cli import main
-    from pmexo_fmu.cosim import scenario_system
+    from pmexo_fmu.interfaces.cli import main
+    from pmexo_fmu.engines.cosim import scenario_system
 
     ssp = ossp.export_ssp(scenario_system(build("gait", {}, 1.0), str(fmu_dir)), tmp_path / "gait.ssp")
     copied = []
@@ -372,15 +372,15 @@ def test_an_ignored_hangup_stays_ignored(fmu_dir, tmp_path):
 
 def test_ctrl_c_while_the_command_line_interface_is_imported_ends_without_a_traceback(monkeypatch, capsys):
     """The ``pmexo`` entry point imports the CLI (a tenth of a second) where Ctrl-C is answered."""
-    from pmexo_fmu import entry
+    from pmexo_fmu.interfaces import entry
 
     class Interrupting:
         def find_spec(self, name, path=None, target=None):
-            if name == "pmexo_fmu.cli":
+            if name == "pmexo_fmu.interfaces.cli":
                 raise KeyboardInterrupt
             return None
 
-    monkeypatch.delitem(sys.modules, "pmexo_fmu.cli", raising=False)
+    monkeypatch.delitem(sys.modules, "pmexo_fmu.interfaces.cli", raising=False)
     monkeypatch.setattr(sys, "meta_path", [Interrupting()] + sys.meta_path)
     assert entry.main() == 130
     assert capsys.readouterr().err.strip() == "pmexo: interrupted"
@@ -391,8 +391,8 @@ def test_a_stop_signal_during_a_dask_sweep_is_heard_at_once_and_cancels_what_is_
     comes back: after the first of three runs a SIGTERM ends the batch, and the cluster is left
     with no task of it."""
     distributed = pytest.importorskip("distributed")
-    from pmexo_fmu.folders import Interrupted, StopRequest
-    from pmexo_fmu.sweep import Task, run_batch
+    from pmexo_fmu.runs.folders import Interrupted, StopRequest
+    from pmexo_fmu.studies.sweep import Task, run_batch
 
     tasks = [Task(f"lam{v}", "gait", {"lam": float(v)}, stop_time=2.0 if v == 6 else 20.0) for v in (6, 7, 8)]
     seen = []
@@ -424,7 +424,7 @@ def test_a_scheduler_address_that_is_not_dask_is_refused_after_the_connect_timeo
     import socket
     import threading
 
-    import pmexo_fmu.sweep as sw
+    import pmexo_fmu.studies.sweep as sw
     from pmexo_fmu.errors import PmexoError
 
     pytest.importorskip("distributed")
@@ -459,8 +459,8 @@ def _interrupted_at_the_first(monkeypatch, module, name):
 def test_a_convergence_study_stops_inside_its_first_run(fmu_dir, tmp_path, monkeypatch):
     """Every run of the study hears a stop signal at its next controller sample: the study ends in
     its first run (the monolithic reference), not after the whole study."""
-    import pmexo_fmu.converge as cv
-    from pmexo_fmu.folders import Interrupted, StopRequest
+    import pmexo_fmu.studies.converge as cv
+    from pmexo_fmu.runs.folders import Interrupted, StopRequest
 
     calls = _interrupted_at_the_first(monkeypatch, cv, "run_monolithic")
     cosim = _interrupted_at_the_first(monkeypatch, cv, "run_cosim")
@@ -475,8 +475,8 @@ def test_a_cross_check_stops_inside_libcosims_run(fmu_dir, tmp_path, monkeypatch
     """libcosim runs in slices, with the stop signals looked at between two: the cross-check ends
     inside libcosim's run, before this master's runs."""
     pytest.importorskip("libcosimpy")
-    import pmexo_fmu.crosscheck as cc
-    from pmexo_fmu.folders import Interrupted, StopRequest
+    import pmexo_fmu.studies.crosscheck as cc
+    from pmexo_fmu.runs.folders import Interrupted, StopRequest
 
     ran = []
     real_system = cc.run_system
@@ -501,8 +501,8 @@ def test_a_cross_check_stops_inside_libcosims_run(fmu_dir, tmp_path, monkeypatch
 def test_a_build_stops_at_once_and_leaves_no_partial_file(tmp_path, monkeypatch):
     """pmexo build loads no FMU: a stop signal ends it at once, with the FMUs built so far whole
     and no partial file beside them."""
-    import pmexo_fmu.fmu_build as fb
-    from pmexo_fmu.cli import main
+    import pmexo_fmu.build.fmu_build as fb
+    from pmexo_fmu.interfaces.cli import main
 
     calls = _interrupted_at_the_first(monkeypatch, fb.os, "replace")  # the first FMU's file written, not renamed
     out = tmp_path / "fmus"
@@ -519,13 +519,13 @@ def test_a_stop_signal_ends_a_run_that_an_fmu_call_holds(probe_fmu, tmp_path):
 
     from orchestration import ssp as ossp
     from orchestration.system import Component, Experiment, System
-    from pmexo_fmu.folders import STUCK_AFTER_S
+    from pmexo_fmu.runs.folders import STUCK_AFTER_S
 
     system = System("stuck", [Component("probe", probe_fmu, 0.01, parameters={"hang_at": 0.05})], [],
                     Experiment(0.0, 10.0, 0.01))
     path = ossp.export_ssp(system, tmp_path / "stuck.ssp")
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "pmexo_fmu.cli", "run", "--ssp", str(path), "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-m", "pmexo_fmu.interfaces.cli", "run", "--ssp", str(path), "--out", str(out),
                              "--no-figure", "-q"], stderr=subprocess.PIPE, text=True)
     try:
         deadline = _time.monotonic() + 60
@@ -591,7 +591,7 @@ def test_a_dask_cluster_that_loses_every_worker_fails_what_is_pending_by_name(fm
     """The only worker dies after the first run: the batch does not wait for ever, it fails the runs
     still pending saying why, and keeps the one that came back."""
     distributed = pytest.importorskip("distributed")
-    import pmexo_fmu.sweep as sw
+    import pmexo_fmu.studies.sweep as sw
 
     monkeypatch.setattr(sw, "WORKER_CHECK_S", 0.2)
     monkeypatch.setattr(sw, "NO_WORKER_S", 1.0)
@@ -613,7 +613,7 @@ def test_a_dask_scheduler_lost_mid_batch_fails_what_is_pending_by_name(fmu_dir, 
     """The scheduler's connection drops while runs are pending: each pending run fails naming the
     loss, and the batch returns (a sweep then writes sweep.json) instead of a traceback."""
     distributed = pytest.importorskip("distributed")
-    import pmexo_fmu.sweep as sw
+    import pmexo_fmu.studies.sweep as sw
 
     real = distributed.wait
     calls = []

@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from pmexo_fmu.cli import main
+from pmexo_fmu.interfaces.cli import main
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -19,15 +19,15 @@ def test_the_summary_gives_the_stop_time_the_run_used(tmp_path, capsys):
 
 
 def test_converge_says_when_no_step_is_within_the_tolerance():
-    from pmexo_fmu.converge import within_text
+    from pmexo_fmu.studies.converge import within_text
 
     assert within_text(None, 0.1) == "no step within 0.1 deg"
     assert within_text(0.5, 0.1) == "largest step within 0.1 deg: 0.5 ms"
 
 
 def test_a_shortened_reproduce_still_measures_every_run():
-    from pmexo_fmu.paper import experiments
-    from pmexo_fmu.scenarios import build
+    from pmexo_fmu.studies.paper import experiments
+    from pmexo_fmu.system.scenarios import build
 
     tasks = experiments(5.0)  # the help's quick look
     setups = [build(t.scenario, t.overrides, t.stop_time) for t in tasks]  # none refused on settle_cycles
@@ -37,7 +37,7 @@ def test_a_shortened_reproduce_still_measures_every_run():
 
 
 def test_fmus_readme_lists_every_fmu():
-    from pmexo_fmu.slaves import FMU_CLASSES
+    from pmexo_fmu.components import FMU_CLASSES
 
     text = open(os.path.join(ROOT, "fmus", "README.md")).read()
     assert set(re.findall(r"`(\w+)\.fmu`", text)) == set(FMU_CLASSES)
@@ -46,9 +46,9 @@ def test_fmus_readme_lists_every_fmu():
 def test_the_start_values_example_of_the_help_names_real_parameters(fmu_dir):
     from orchestration.system import describe_fmu
 
-    from pmexo_fmu.loop import COMPONENTS
+    from pmexo_fmu.system.loop import COMPONENTS
 
-    from pmexo_fmu.cli import parser
+    from pmexo_fmu.interfaces.cli import parser
 
     run = parser()._subparsers._group_actions[0].choices["run"]
     help_text = next(a.help for a in run._actions if "--start-values" in a.option_strings)

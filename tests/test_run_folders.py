@@ -7,7 +7,7 @@ import os
 import pytest
 
 import pmexo_fmu as pm
-from pmexo_fmu.cli import main
+from pmexo_fmu.interfaces.cli import main
 from pmexo_fmu.errors import PmexoError
 
 RUN = ["run", "gait", "--engine", "monolithic", "--stop-time", "0.3", "-q"]
@@ -78,7 +78,7 @@ def test_the_api_refuses_the_same_way(tmp_path):
     (["compliance", "--engine", "monolithic", "--step", "0.0005"], "compliance-monolithic-step0.5ms"),
 ])
 def test_default_folder_names_are_short_and_differ_by_engine_settings(args, name):
-    from pmexo_fmu.cli import _refuse_unused, default_run_name, parser
+    from pmexo_fmu.interfaces.cli import _refuse_unused, default_run_name, parser
 
     parsed = parser().parse_args(["run"] + args)
     _refuse_unused(parsed)  # fills in the defaults of the options not given

@@ -9,12 +9,12 @@ import pytest
 
 import pmexo_fmu as pm
 from pmexo_fmu.errors import ParameterError, PmexoError, ScenarioError
-from pmexo_fmu.metrics import SAFE_OVERSHOOT_DEG, safety_metrics
-from pmexo_fmu.model.controller import HEAVIEST_LEG_J, MECHANISM_J, ControllerParams
-from pmexo_fmu.model.sources import SUBJECTS, leg_segment
-from pmexo_fmu.monolithic import run_monolithic
-from pmexo_fmu.scenarios import build
-from pmexo_fmu.metrics import run_metrics
+from pmexo_fmu.runs.metrics import SAFE_OVERSHOOT_DEG, safety_metrics
+from pmexo_fmu.components.sliding_mode_controller.model import HEAVIEST_LEG_J, MECHANISM_J, ControllerParams
+from pmexo_fmu.components.human_torque.model import SUBJECTS, leg_segment
+from pmexo_fmu.engines.monolithic import run_monolithic
+from pmexo_fmu.system.scenarios import build
+from pmexo_fmu.runs.metrics import run_metrics
 
 PUSH = {"subject": "S4", "p0_kpa": 360, "obstruct_torque_nm": 30.0}
 
@@ -131,7 +131,7 @@ def test_the_window_metrics_read_exactly_the_window_s_samples():
     """A trace whose error is +2 deg on the obstruction window's samples (60-72 % of each cycle) and
     -1 deg elsewhere: the window's metrics see only the +2, wherever the window starts, and the
     release's baseline starts where the torque starts to fall."""
-    from pmexo_fmu.metrics import window_mask
+    from pmexo_fmu.runs.metrics import window_mask
 
     setup = build("compliance", {"human": "obstruct"})
     t = np.round(np.arange(0.0, setup.stop_time + 1e-9, setup.controller.period), 12)
@@ -156,7 +156,7 @@ def test_the_window_pressure_metrics_use_the_set_point_the_controller_received()
     """With the GaitAssessment module on (D24), the controller's set point is the module's, not the
     reference's: the average pressure is measured against that."""
     from orchestration.run import RunResult
-    from pmexo_fmu.loop import columns_for
+    from pmexo_fmu.system.loop import columns_for
 
     setup = build("assist", {"assessment": "on", "human": "obstruct"})
     cols = columns_for(setup)
@@ -174,7 +174,7 @@ def test_the_window_pressure_metrics_use_the_set_point_the_controller_received()
 def test_a_run_that_ends_on_a_set_point_step_measures_no_zero_length_segment():
     """gait cut at 10 s ends on the 200 -> 320 kPa step: the 320 kPa level is too short to measure
     (no RMS, max or rise), and its one instant, the step itself, is no pressure error of the run."""
-    from pmexo_fmu.metrics import tracking_metrics
+    from pmexo_fmu.runs.metrics import tracking_metrics
 
     setup = build("gait", stop_time=10.0)
     r = run_monolithic(setup)

@@ -4,9 +4,9 @@
 import pytest
 
 from pmexo_fmu.errors import ScenarioError
-from pmexo_fmu.model.plant import plant_signals
-from pmexo_fmu.model.sources import SUBJECTS, leg_segment
-from pmexo_fmu.scenarios import SCENARIOS, build, describe, resolve
+from pmexo_fmu.components.shared.plant import plant_signals
+from pmexo_fmu.components.human_torque.model import SUBJECTS, leg_segment
+from pmexo_fmu.system.scenarios import SCENARIOS, build, describe, resolve
 
 
 def test_gait_is_fig3():

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from pmexo_fmu.errors import ParameterError, ScenarioError
-from pmexo_fmu.slaves.control import Sensors
-from pmexo_fmu.model.sensors import Butterworth2, SensorParams, gaussian, quantise, sense
-from pmexo_fmu.scenarios import build
+from pmexo_fmu.components.sensors.slave import Sensors
+from pmexo_fmu.components.sensors.model import Butterworth2, SensorParams, gaussian, quantise, sense
+from pmexo_fmu.system.scenarios import build
 
 from helpers import InProcess
 
@@ -159,7 +159,7 @@ def test_sensors_fmu_holds_between_its_samples():
 def test_realistic_sensing_closes_the_loop():
     """With the realistic stage the paper's loop still tracks: the honest cost of
     measuring the acceleration, measured on the monolithic engine."""
-    from pmexo_fmu.monolithic import run_monolithic
+    from pmexo_fmu.engines.monolithic import run_monolithic
 
     s = build("compliance", {"sensors": "realistic", "subject": "S1", "p0_kpa": 360, "cycles": 2})
     r = run_monolithic(s)

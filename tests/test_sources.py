@@ -5,9 +5,8 @@ import math
 import pytest
 
 from pmexo_fmu.errors import ParameterError
-from pmexo_fmu.model.sources import (
-    SUBJECTS, GaitReference, HumanTorque, PressureSchedule, leg_segment, read_normative_curve,
-)
+from pmexo_fmu.components.human_torque.model import SUBJECTS, HumanTorque, leg_segment
+from pmexo_fmu.components.gait_reference.model import GaitReference, PressureSchedule, read_normative_curve
 
 
 def test_fourier_fit_of_the_normative_curve():

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from orchestration.run import run_system
-from pmexo_fmu.cosim import scenario_system
+from pmexo_fmu.engines.cosim import scenario_system
 from orchestration.ssp import SspError, export_ssp, read_ssp
-from pmexo_fmu.scenarios import build
+from pmexo_fmu.system.scenarios import build
 
 from helpers import rewritten_ssp
 
@@ -213,7 +213,7 @@ def test_a_plain_ssp_runs_on_its_fmus_default_steps_or_on_step(gait, tmp_path, p
     with pytest.raises(SspError, match=r"give one \(read_ssp's step, in seconds\)$"):
         read_ssp(stripped)
     from pmexo_fmu.errors import PmexoError
-    from pmexo_fmu.runner import run_ssp as run_ssp_folder
+    from pmexo_fmu.runs.runner import run_ssp as run_ssp_folder
 
     with pytest.raises(PmexoError, match=r"--step SECONDS on the command line$"):
         run_ssp_folder(str(stripped), str(tmp_path / "out"))
@@ -387,7 +387,7 @@ def test_a_step_size_hint_that_is_no_step_is_refused_by_name(gait, tmp_path, val
     (["kne.J", "0.7"], r"start value kne\.J: no component 'kne' in .*; did you mean 'knee'\?"),
 ])
 def test_a_misspelt_start_value_of_an_ssp_gets_a_did_you_mean(gait, tmp_path, capsys, words, message):
-    from pmexo_fmu.cli import main
+    from pmexo_fmu.interfaces.cli import main
 
     ssp = export_ssp(gait, tmp_path / "gait.ssp")
     assert main(["run", "--ssp", str(ssp), "--out", str(tmp_path / "run"), "--start-values", *words, "-q"]) == 2

@@ -10,11 +10,11 @@ def test_model_and_scenarios_need_only_the_standard_library():
         import sys
         for mod in ("numpy", "scipy", "matplotlib"):
             sys.modules[mod] = None  # any import of these now fails
-        from pmexo_fmu.model.controller import ControllerParams, Reference, smc_control
-        from pmexo_fmu.model.plant import PlantParams, PlantState, plant_signals
-        from pmexo_fmu.model.sources import GaitReference
-        from pmexo_fmu.model.sensors import SensorParams, sense
-        from pmexo_fmu.scenarios import build
+        from pmexo_fmu.components.sliding_mode_controller.model import ControllerParams, Reference, smc_control
+        from pmexo_fmu.components.shared.plant import PlantParams, PlantState, plant_signals
+        from pmexo_fmu.components.gait_reference.model import GaitReference
+        from pmexo_fmu.components.sensors.model import SensorParams, sense
+        from pmexo_fmu.system.scenarios import build
         s = build("gait")
         m, _ = sense(None, *s.initial_state[:2], 0.1, *s.initial_state[2:], SensorParams(mode="realistic"))
         u = smc_control(m.theta, m.dtheta, m.P_F, m.P_E, Reference(*s.reference(0.0), 200e3, 0.0), s.controller,

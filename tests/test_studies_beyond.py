@@ -7,8 +7,8 @@ import os
 
 import pytest
 
-from pmexo_fmu.studies import anti_windup_limit_deg_s, assist_study, integral_study
-from pmexo_fmu.cli import main
+from pmexo_fmu.studies.further import anti_windup_limit_deg_s, assist_study, integral_study
+from pmexo_fmu.interfaces.cli import main
 
 
 def test_integral_study_reports_windup_and_the_clamp_bounds_it(tmp_path):
@@ -44,7 +44,7 @@ def test_study_command_refuses_a_bad_job_count(capsys):
 
 
 def test_a_study_run_that_fails_is_named_and_stops_the_study(tmp_path, monkeypatch):
-    from pmexo_fmu.studies import _run_all
+    from pmexo_fmu.studies.further import _run_all
 
     monkeypatch.chdir(tmp_path)
     with pytest.raises(Exception) as info:

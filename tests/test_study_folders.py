@@ -7,8 +7,8 @@ import os
 
 import pytest
 
-from pmexo_fmu import sweep as sweep_module
-from pmexo_fmu.cli import main
+from pmexo_fmu.studies import sweep as sweep_module
+from pmexo_fmu.interfaces.cli import main
 from pmexo_fmu.errors import PmexoError
 
 SWEEP = ["sweep", "gait", "--engine", "monolithic", "--stop-time", "0.3", "--jobs", "1", "-q"]

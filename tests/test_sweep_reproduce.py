@@ -6,15 +6,23 @@ import math
 import pytest
 from helpers import run_or_die
 
-from pmexo_fmu.paper import (
-    FIG4_SUBJECTS, FREQUENCIES, MAP_TORQUES, PRESSURES, READINGS, authority_table, experiments, obstruct_name, trends,
+from pmexo_fmu.studies.paper import (
+    FIG4_SUBJECTS,
+    FREQUENCIES,
+    MAP_TORQUES,
+    PRESSURES,
+    READINGS,
+    authority_table,
+    experiments,
+    obstruct_name,
+    trends,
 )
-from pmexo_fmu.reproduce import reproduce
-from pmexo_fmu.scenarios import parse_grid
-from pmexo_fmu.sweep import Outcome, Task, expand_grid, run_batch, sweep
+from pmexo_fmu.studies.reproduce import reproduce
+from pmexo_fmu.system.scenarios import parse_grid
+from pmexo_fmu.studies.sweep import Outcome, Task, expand_grid, run_batch, sweep
 from pmexo_fmu.errors import PmexoError, ScenarioError
-from pmexo_fmu.model.sources import SUBJECTS, leg_segment
-from pmexo_fmu.scenarios import build
+from pmexo_fmu.components.human_torque.model import SUBJECTS, leg_segment
+from pmexo_fmu.system.scenarios import build
 
 
 def test_grids():
@@ -139,8 +147,8 @@ def test_the_sudden_movement_trend_fails_on_each_of_its_bars(fault, torque):
 
 
 def test_every_trend_has_its_mechanism_text_for_the_report():
-    from pmexo_fmu.paper import CLAIMS
-    from pmexo_fmu.paper_report import MECHANISM_TEXT, _mechanisms
+    from pmexo_fmu.studies.paper import CLAIMS
+    from pmexo_fmu.studies.paper_report import MECHANISM_TEXT, _mechanisms
 
     assert len(MECHANISM_TEXT) == len(CLAIMS)
     report = {"trends": [{"claim": c, "verdict": "not reproduced"} for c in CLAIMS], "trends_by_reading": {}}
@@ -216,7 +224,7 @@ def test_a_sweep_checks_its_grid_before_running(fmu_dir, tmp_path):
 
 
 def test_tables_are_strict_json(tmp_path):
-    from pmexo_fmu.sweep import write_table
+    from pmexo_fmu.studies.sweep import write_table
 
     out = [Outcome("a", "gait", {"p0_kpa": 1}, "ok", {"rms_error_deg": float("nan"), "x": 1.5})]
     csv_path, json_path = write_table(out, str(tmp_path))
@@ -237,8 +245,8 @@ def test_fig4_is_judged_as_the_paper_judges_it_under_each_saturation_reading():
     relaxed run, the back-drive (mean of the largest deviations) and the average pressure's
     largest distance from its set point (largest of the subjects); the report's Fig 4 table has
     a row per reading and pressure with those numbers."""
-    from pmexo_fmu.paper import compliance_map, map_layout
-    from pmexo_fmu.paper_report import _fig4_section
+    from pmexo_fmu.studies.paper import compliance_map, map_layout
+    from pmexo_fmu.studies.paper_report import _fig4_section
 
     def runs(pre, scale):
         subjects, torques = map_layout(pre.rstrip(":") or "default")

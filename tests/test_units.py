@@ -5,7 +5,8 @@ import math
 
 import pytest
 
-from pmexo_fmu import results, units
+from pmexo_fmu.runs import results
+from pmexo_fmu import units
 from pmexo_fmu.units import DISPLAY_UNITS, UNITS
 
 # How much of the SI unit one of each prefixed or named display unit is.

@@ -5,9 +5,14 @@ import math
 import pytest
 
 from pmexo_fmu.errors import ModelDomainError, ParameterError
-from pmexo_fmu.model.common import GasParams
-from pmexo_fmu.model.valve import (
-    ValveParams, area_from_voltage, effective_area, flow_function, valve_mass_flow, valve_voltage,
+from pmexo_fmu.components.shared.common import GasParams
+from pmexo_fmu.components.valve_flow.model import (
+    ValveParams,
+    area_from_voltage,
+    effective_area,
+    flow_function,
+    valve_mass_flow,
+    valve_voltage,
 )
 
 GAS = GasParams()

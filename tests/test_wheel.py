@@ -57,8 +57,9 @@ def test_the_wheel_holds_every_file_the_package_reads(wheel_env):
 
     wheel, _ = wheel_env
     names = set(zipfile.ZipFile(wheel).namelist())
-    for path in ("pmexo_fmu/data/knee_flexion_normative.csv", "pmexo_fmu/native/loader.c",
-                 *(f"pmexo_fmu/native/smc/{f}" for f in os.listdir(ROOT / "pmexo_fmu" / "native" / "smc"))):
+    c = "pmexo_fmu/components/sliding_mode_controller_c"
+    for path in ("pmexo_fmu/components/gait_reference/knee_flexion_normative.csv", "pmexo_fmu/build/loader.c",
+                 *(f"{c}/{f}" for f in os.listdir(ROOT / c))):
         assert path in names, path
 
 

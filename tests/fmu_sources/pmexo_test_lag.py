@@ -1,14 +1,14 @@
 """A stateful stage for the test that adds a stage to the loop: a first-order lag on each
 muscle pressure, as a pressure transducer's (``T dP_lag/dt = P - P_lag``).
 
-It is written as a module of ``pmexo_fmu.slaves`` (the test copies it there), as a new stage
-of the loop is: a slave class over the base class, its ports, its states and its dependencies.
+It is written as the ``slave.py`` of a new FMU folder, ``pmexo_fmu/components/pressure_lag`` (the test
+copies it there), as a new stage of the loop is: a slave class over the base class, its ports, its states and its dependencies.
 """
 
 from __future__ import annotations
 
-from .base import PmexoSlave, Port
-from . import params as P
+from .. import params as P
+from ..shared.base import PmexoSlave, Port
 
 
 class PressureLag(PmexoSlave):
