@@ -96,7 +96,7 @@ class Sample:
     integral: float = 0.0
 
 
-class _Loop:
+class _RunStages:
     """The stages of one run and how the engine feeds them: the recorded columns, the plant
     assembled from its rows, the supervising laws (their inputs from the loop's wiring), the
     sensors' inputs and the outputs that drive the controller's set point."""
@@ -116,37 +116,37 @@ class _Loop:
         self.params = {s.instance: s.law_params(setup) for s in self.by_phase["supervise"]}
         self.states: dict[str, Any] = {s.instance: None for s in self.by_phase["supervise"]}
 
-    def record(self, q: Sample, phase: str) -> None:
+    def record(self, sample: Sample, phase: str) -> None:
         """Record the stages of ``phase`` (the plant's rows apart: :meth:`record_plant`)."""
         for s in self.by_phase[phase]:
-            for var, value in s.extract(q).items():
+            for var, value in s.extract(sample).items():
                 if var in s.signals:
-                    q.values[f"{s.instance}.{var}"] = value
+                    sample.values[f"{s.instance}.{var}"] = value
 
-    def record_plant(self, q: Sample) -> None:
-        """Record the plant's rows: the assembled plant's values under the command (``q.plant``)."""
+    def record_plant(self, sample: Sample) -> None:
+        """Record the plant's rows: the assembled plant's values under the command (``sample.plant``)."""
         for s in self.plant_rows:
             for var in s.signals:
-                q.values[f"{s.instance}.{var}"] = q.plant[f"{s.instance}.{var}"]
+                sample.values[f"{s.instance}.{var}"] = sample.plant[f"{s.instance}.{var}"]
 
-    def supervise(self, q: Sample, guard) -> None:
+    def supervise(self, sample: Sample, guard) -> None:
         """Run the supervising stages' laws on what the sensing stages recorded."""
         for s in self.by_phase["supervise"]:
-            inputs = {port: q.values[src] for src, port in self.inputs[s.instance]}
-            q.supervised[s.instance], self.states[s.instance] = guard(
-                s.law, q.t, self.states[s.instance], inputs, self.params[s.instance])
-        self.record(q, "supervise")
+            inputs = {port: sample.values[src] for src, port in self.inputs[s.instance]}
+            sample.supervised[s.instance], self.states[s.instance] = guard(
+                s.law, sample.t, self.states[s.instance], inputs, self.params[s.instance])
+        self.record(sample, "supervise")
 
-    def row(self, q: Sample, first: bool) -> list[float]:
-        values, columns = q.values, self.columns
+    def row(self, sample: Sample, first: bool) -> list[float]:
+        values, columns = sample.values, self.columns
         if first and set(values) != set(columns):
-            raise SimulationError("monolithic", "columns", q.t, sorted(set(values) ^ set(columns)),
+            raise SimulationError("monolithic", "columns", sample.t, sorted(set(values) ^ set(columns)),
                                   "the recorded values do not match the signal table")
         row = [values[c] for c in columns]
         for c, v in zip(columns, row):
             if not math.isfinite(v):
                 comp, _, var = c.partition(".")
-                raise SimulationError(comp, var, q.t, v, "is not finite")
+                raise SimulationError(comp, var, sample.t, v, "is not finite")
         return row
 
 
@@ -204,7 +204,7 @@ class _Engine:
     command held."""
 
     def __init__(self, setup: ScenarioSetup, n_sense: int, n_sub: int, integrator: str, rtol, atol):
-        self.setup, self.loop = setup, _Loop(setup)
+        self.setup, self.loop = setup, _RunStages(setup)
         self.plant = self.loop.plant
         self.sensed = self.plant.reader(self.loop.sensed)  # the sensors' inputs
         self.n_sense, self.n_sub, self.integrator, self.rtol, self.atol = n_sense, n_sub, integrator, rtol, atol
@@ -228,22 +228,22 @@ class _Engine:
         P0, dP0 = setup.schedule(t)
         tau_h = setup.human(t)
         m, self.sensor_state = _guard(self._sense, t, t, self.sensor_state)
-        q = Sample(t, r, P0, dP0, tau_h, m, {"time": t})
-        self.loop.record(q, "sense")
-        self.loop.supervise(q, _guard)
+        point = Sample(t, r, P0, dP0, tau_h, m, {"time": t})
+        self.loop.record(point, "sense")
+        self.loop.supervise(point, _guard)
         p0_src, dp0_src = self.loop.set_point
-        ref = Reference(r.theta, r.dtheta, r.ddtheta, r.dddtheta, q.values[p0_src], q.values[dp0_src])
+        ref = Reference(r.theta, r.dtheta, r.ddtheta, r.dddtheta, point.values[p0_src], point.values[dp0_src])
         u = _guard(smc_control, t, m.theta, m.dtheta, m.P_F, m.P_E, ref, setup.controller, self.ctrl_modes,
                    m.ddtheta if self.measured else None, self.integral)
         self.ctrl_modes = (u.inflating_F, u.inflating_E)
-        q.integral, self.integral = self.integral, u.integral
-        q.u = u
-        self.loop.record(q, "act")  # the controller's row: its command drives the plant
-        held = {col: q.values[col] for col in self.plant.held_columns}
+        point.integral, self.integral = self.integral, u.integral
+        point.u = u
+        self.loop.record(point, "act")  # the controller's row: its command drives the plant
+        held = {col: point.values[col] for col in self.plant.held_columns}
         self.plant.hold(held)  # from this sample on (zero-order hold)
-        q.plant = _guard(self.plant.values, t, t, self.x)
-        self.loop.record_plant(q)
-        return self.loop.row(q, t == 0.0), held
+        point.plant = _guard(self.plant.values, t, t, self.x)
+        self.loop.record_plant(point)
+        return self.loop.row(point, t == 0.0), held
 
     def advance(self, t: float, held: dict[str, float]) -> None:
         """Integrate the plant over one controller period under the command ``held``, sampling the

@@ -191,12 +191,12 @@ def start_acceleration(setup) -> float:
 LOOP: list[Stage] = [
     Stage(
         "reference", ("GaitReference",), "controller",
-        lambda s, st: {**P.REFERENCE.values(s.reference), **P.SCHEDULE.values(s.schedule)},
+        lambda s, steps: {**P.REFERENCE.values(s.reference), **P.SCHEDULE.values(s.schedule)},
         {"theta_ref": "knee angle reference", "dtheta_ref": "its first derivative",
          "ddtheta_ref": "its second derivative", "dddtheta_ref": "its third derivative",
          "P0_ref": "average-pressure set point, gauge", "dP0_ref": "its derivative"},
-        lambda q: {"theta_ref": q.r.theta, "dtheta_ref": q.r.dtheta, "ddtheta_ref": q.r.ddtheta,
-                   "dddtheta_ref": q.r.dddtheta, "P0_ref": q.P0, "dP0_ref": q.dP0},
+        lambda sample: {"theta_ref": sample.r.theta, "dtheta_ref": sample.r.dtheta, "ddtheta_ref": sample.r.ddtheta,
+                   "dddtheta_ref": sample.r.dddtheta, "P0_ref": sample.P0, "dP0_ref": sample.dP0},
         phase="sense", page=Page("""\
 - θ_ref(t) = c₀ + Σₖ aₖ cos(kωt) + bₖ sin(kωt), ω = 2π·`gait_frequency`: a least-squares
   Fourier fit with `harmonics` terms of the normative knee-flexion curve carried in the FMU
@@ -205,9 +205,9 @@ LOOP: list[Stage] = [
         inputs={}, outputs=["theta_ref", "dtheta_ref", "ddtheta_ref", "dddtheta_ref", "P0_ref", "dP0_ref"],
         stop=5.0, step=0.01, start={"p0_schedule": "0:200000,2:320000", "p0_ramp": 1.0}))),
     Stage(
-        "human", ("HumanTorque",), "mechanics", lambda s, st: P.HUMAN.values(s.human),
+        "human", ("HumanTorque",), "mechanics", lambda s, steps: P.HUMAN.values(s.human),
         {"tau_h": "torque of the human on the knee, positive flexing"},
-        lambda q: {"tau_h": q.tau_h}, signal=lambda s: lambda t: {"tau_h": s.human(t)},
+        lambda sample: {"tau_h": sample.tau_h}, signal=lambda s: lambda t: {"tau_h": s.human(t)},
         phase="sense", page=Page("""\
 - relaxed: τ_h = 0
 - `obstruct`: τ_h = −`magnitude`·w(phase), w = 1 inside [`window_start`, `window_end`] of
@@ -217,14 +217,14 @@ LOOP: list[Stage] = [
   FMU's own fit of the reference with `harmonics` terms.""", dict(
         inputs={}, outputs=["tau_h"], stop=5.0, step=0.01, start={"obstruct": True}))),
     Stage(
-        "sensors", ("Sensors",), "sensors", lambda s, st: P.SENSORS.values(s.sensors),
+        "sensors", ("Sensors",), "sensors", lambda s, steps: P.SENSORS.values(s.sensors),
         {"theta_meas": "knee angle as the controller receives it",
          "dtheta_meas": "knee velocity as the controller receives it",
          "ddtheta_meas": "knee acceleration as the controller receives it",
          "P_F_meas": "flexor pressure as the controller receives it, gauge",
          "P_E_meas": "extensor pressure as the controller receives it, gauge"},
-        lambda q: {"theta_meas": q.m.theta, "dtheta_meas": q.m.dtheta, "ddtheta_meas": q.m.ddtheta,
-                   "P_F_meas": q.m.P_F, "P_E_meas": q.m.P_E},
+        lambda sample: {"theta_meas": sample.m.theta, "dtheta_meas": sample.m.dtheta, "ddtheta_meas": sample.m.ddtheta,
+                   "P_F_meas": sample.m.P_F, "P_E_meas": sample.m.P_E},
         # the knee's acceleration at the end of its last step, not its feedthrough ddtheta: no algebraic loop
         wiring={"sensors.ddtheta": "knee.ddtheta_meas"},
         phase="sense", page=Page("""\
@@ -247,13 +247,13 @@ the controller at the same instant.""", dict(
         start={"realistic": True}))),
     Stage(
         "controller", tuple(CONTROLLER_FMUS.values()), "controller",
-        lambda s, st: {**P.CONTROLLER.values(s.controller), **P.model_values(s.controller.model)},
+        lambda s, steps: {**P.CONTROLLER.values(s.controller), **P.model_values(s.controller.model)},
         {"A_F": "flexor valve area command (> 0 fills, < 0 exhausts)", "A_E": "extensor valve area command",
          "U_F": "flexor valve voltage (eq 51)", "U_E": "extensor valve voltage (eq 51)",
          "sigma1": "trajectory sliding variable (eq 31)", "sigma2": "average-pressure sliding variable (eq 32)",
          "e_integral": "integral of the tracking error in sigma1 (integral surface; 0 otherwise)"},
-        lambda q: {"A_F": q.u.A_F, "A_E": q.u.A_E, "U_F": q.u.U_F, "U_E": q.u.U_E, "sigma1": q.u.sigma1,
-                   "sigma2": q.u.sigma2, "e_integral": q.integral},
+        lambda sample: {"A_F": sample.u.A_F, "A_E": sample.u.A_E, "U_F": sample.u.U_F, "U_E": sample.u.U_E, "sigma1": sample.u.sigma1,
+                   "sigma2": sample.u.sigma2, "e_integral": sample.integral},
         # the controller sees the plant only through the 1 kHz sensing stage (D21)
         wiring={f"controller.{v}": f"sensors.{v}_meas" for v in ("theta", "dtheta", "ddtheta", "P_F", "P_E")},
         choose=controller_fmu,  # the scenario parameter controller: python or c
@@ -290,7 +290,7 @@ orders the exchange by the declared dependencies applies the command without del
         outputs=["A_F", "A_E", "U_F", "U_E", "sigma1", "sigma2"], stop=1.0, step=0.01, start={}))),
     Stage(
         "valve", ("ValveFlow",), "pneumatics",
-        lambda s, st: {**P.GAS.values(s.plant.gas), **P.VALVE_FLOW.values(s.plant.valve)},
+        lambda s, steps: {**P.GAS.values(s.plant.gas), **P.VALVE_FLOW.values(s.plant.valve)},
         {"mdot_F": "mass flow into the flexors", "mdot_E": "mass flow into the extensors"},
         None, dynamics=VALVE,
         page=Page("""\
@@ -308,9 +308,9 @@ Per side, with the area saturated at ±A_max (eq 10-11, D8):
         outputs=["mdot_F", "mdot_E"], stop=1.0, step=1e-3, start={}))),
     Stage(
         "muscle_pressure", ("MusclePressure",), "pneumatics",
-        lambda s, st: {**P.GAS.values(s.plant.gas), **P.GEOMETRY.values(s.plant.geometry),
+        lambda s, steps: {**P.GAS.values(s.plant.gas), **P.GEOMETRY.values(s.plant.geometry),
                        "P_F_start": s.initial_state.P_F, "P_E_start": s.initial_state.P_E,
-                       "max_step": min(st.pneumatics, 1e-3)},
+                       "max_step": min(steps.pneumatics, 1e-3)},
         {"P_F": "flexor pressure, gauge", "P_E": "extensor pressure, gauge"},
         None, dynamics=MUSCLE_PRESSURE,
         page=Page("""\
@@ -325,7 +325,7 @@ Integrated with RK4 substeps of at most `max_step`.""", dict(
         outputs=["P_F", "P_E"], stop=1.0, step=1e-3, start={"P_F_start": 300e3, "P_E_start": 300e3}))),
     Stage(
         "muscle_force", ("MuscleForce",), "mechanics",
-        lambda s, st: {**P.GEOMETRY.values(s.plant.geometry), **P.FORCE.values(s.plant.force)},
+        lambda s, steps: {**P.GEOMETRY.values(s.plant.geometry), **P.FORCE.values(s.plant.force)},
         {"F_F": "cable force of one flexor muscle", "F_E": "cable force of one extensor muscle",
          "tau": "net muscle torque, positive flexing"},
         None, dynamics=MUSCLE_FORCE,
@@ -343,9 +343,9 @@ Per muscle, P in gauge bar (eq 4-6, D2-D5):
         outputs=["F_F", "F_E", "tau"], stop=1.0, step=1e-3, start={}))),
     Stage(
         "knee", ("KneeLoad",), "mechanics",
-        lambda s, st: {**P.LOAD.values(s.plant.load), "theta_start": s.initial_state.theta,
+        lambda s, steps: {**P.LOAD.values(s.plant.load), "theta_start": s.initial_state.theta,
                        "dtheta_start": s.initial_state.dtheta, "ddtheta_start": start_acceleration(s),
-                       "max_step": min(st.mechanics, 1e-3)},
+                       "max_step": min(steps.mechanics, 1e-3)},
         {"theta": "knee flexion angle", "dtheta": "knee angular velocity", "ddtheta": "knee angular acceleration",
          "tau_stop": "torque of the joint's end stops, positive flexing"},
         None, dynamics=KNEE,
@@ -363,11 +363,11 @@ Integrated with RK4 substeps of at most `max_step`.""", dict(
         inputs={"tau": lambda t: 10.0 * np.sin(2 * np.pi * t), "tau_h": lambda t: 0 * t},
         outputs=["theta", "dtheta", "ddtheta"], stop=1.0, step=1e-3, start={"theta_start": 0.3}))),
     Stage(
-        "assessment", ("GaitAssessment",), "controller", lambda s, st: P.ASSESSMENT.values(s.assessment),
+        "assessment", ("GaitAssessment",), "controller", lambda s, steps: P.ASSESSMENT.values(s.assessment),
         {"P0_ref": "average-pressure set point the GaitAssessment module sends, gauge",
          "dP0_ref": "its derivative", "P0_target": "the target the set point moves to, gauge",
          "error_rms": "RMS tracking error of the last completed gait cycle"},
-        lambda q: q.supervised["assessment"],
+        lambda sample: sample.supervised["assessment"],
         wiring={
             # the set point comes from the assessment, not from GaitReference's fixed schedule (D24)
             "controller.P0_ref": "assessment.P0_ref", "controller.dP0_ref": "assessment.dP0_ref",
