@@ -441,6 +441,39 @@ def test_a_scheduler_address_that_is_not_dask_is_refused_after_the_connect_timeo
     server.close()
 
 
+
+def test_a_scheduler_address_that_answers_http_is_refused_by_name(monkeypatch):
+    """A server that answers in another protocol (a web proxy's "HTTP/1.1 ..."): distributed reads
+    those bytes as a frame length and asks for exabytes (a MemoryError). The batch refuses the
+    address by name instead."""
+    import socket
+    import threading
+
+    import pmexo_fmu.studies.sweep as sw
+    from pmexo_fmu.errors import PmexoError
+
+    pytest.importorskip("distributed")
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+
+    def answer():
+        while True:
+            try:
+                conn, _ = server.accept()
+                conn.sendall(b"HTTP/1.1 403 Forbidden\r\nContent-Length: 0\r\n\r\n")
+            except OSError:
+                return
+
+    threading.Thread(target=answer, daemon=True).start()
+    monkeypatch.setattr(sw, "CONNECT_TIMEOUT", 20.0)
+    address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    tasks = [sw.Task("a", "gait", {}, stop_time=0.1, engine="monolithic")]
+    with pytest.raises(PmexoError, match=rf"the server at '{address}' does not answer as a Dask scheduler "
+                                         r"\(MemoryError: .*\(give --scheduler"):
+        sw.run_batch(tasks, scheduler=address)
+    server.close()
+
 def _interrupted_at_the_first(monkeypatch, module, name):
     """Wrap ``module.name`` to count its calls and send SIGTERM to this process in the first; return the counter."""
     calls = []

@@ -257,6 +257,11 @@ def _connect(Client, scheduler: str):
     exc = made.get("error")
     if isinstance(exc, (OSError, TimeoutError, ValueError, TypeError)):
         raise PmexoError(f"cannot reach the Dask scheduler {scheduler!r}: {type(exc).__name__}: {exc} {hint}") from None
+    if isinstance(exc, Exception):  # something answered, but not in Dask's protocol: distributed read its bytes as
+        # frame lengths (a MemoryError of exabytes) or as a message it cannot decode
+        said = str(exc)[:200]
+        raise PmexoError(f"the server at {scheduler!r} does not answer as a Dask scheduler "
+                         f"({type(exc).__name__}: {said}) {hint}") from None
     if exc is not None:
         raise exc
     return made["client"]
