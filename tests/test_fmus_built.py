@@ -62,6 +62,14 @@ def test_pmexo_validate_reports_problems_of_a_bare_pythonfmu_description(tmp_pat
     assert "output 'ddtheta' declares no dependencies" in problems
 
 
+
+@pytest.mark.parametrize("member", ["/tmp/pmexo-evil.txt", "../evil.txt", "C:/evil.txt"])
+def test_pmexo_validate_refuses_an_fmu_a_master_would_not_extract(tmp_path, fmu_dir, member):
+    """An archive member outside the FMU's folder: the run refuses the FMU, so validate does not call it ok."""
+    bad = rewritten_archive(fmu_dir / "KneeLoad.fmu", tmp_path / "KneeLoad.fmu", "", extra=[(member, b"x")])
+    problems = validate(str(bad))
+    assert len(problems) == 1 and f"member {member!r} has a path outside the archive's folder" in problems[0], problems
+
 def test_valve_flow_fmu_against_the_model(fmu_dir):
     u = signals(A_F=lambda t: 2.84e-5 * np.sin(20 * t), A_E=lambda t: -2.0e-5 * np.cos(15 * t),
                 P_F=lambda t: 50e3 + 1000e3 * t, P_E=lambda t: 500e3 - 600e3 * t)

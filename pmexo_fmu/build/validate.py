@@ -6,7 +6,10 @@ The project's checks, on any FMI 2.0 FMU (not only pmexo's):
 - every output declares its dependencies (``ModelStructure/Outputs/Unknown/@dependencies``),
   so that a master can order direct feedthrough;
 - every start value lies within its variable's min/max;
-- a ``DefaultExperiment`` with a step size is present.
+- a ``DefaultExperiment`` with a step size is present;
+- the archive is one a master extracts: a regular zip file, no member outside its folder
+  (absolute, a drive, ``..``), no member or total that would exhaust the machine (the master's
+  own check, ``orchestration.fmi.check_archive``, which refuses such an FMU at a run).
 """
 
 from __future__ import annotations
@@ -17,6 +20,9 @@ import xml.etree.ElementTree as ET
 import zipfile
 
 from fmpy.validation import validate_fmu
+
+from orchestration.errors import OrchestrationError
+from orchestration.fmi import check_archive
 
 
 def project_checks(fmu_path: str) -> list[str]:
@@ -76,6 +82,10 @@ def validate(fmu_path: str) -> list[str]:
         return [f"{fmu_path}: a folder, not an FMU file (give its FMUs: {os.path.join(fmu_path, '*.fmu')})"]
     if not os.path.isfile(fmu_path):
         return [f"{fmu_path}: no such file"]
+    try:
+        check_archive(fmu_path)  # before fmpy reads it: a master would refuse to extract it
+    except OrchestrationError as exc:
+        return [str(exc)]
     try:
         problems = [f"fmpy: {p}" for p in validate_fmu(fmu_path)]
     except Exception as exc:  # fmpy raises on unreadable archives
