@@ -40,7 +40,7 @@ def _check(text: str, figures: dict, unmarked: bool = True) -> list[str]:
         decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
         tolerance = 0.5 * 10.0 ** (int(exponent or 0) - decimals) + (1e-9 if not exponent else 0.0)
         if abs(figures[key] - value) > tolerance:
-            problems.append(f"{key}: the README says {shown}, docs/figures.json {figures[key]!r}")
+            problems.append(f"{key}: the page says {shown}, docs/figures.json {figures[key]!r}")
     for number, unit in MEASURED.findall(_prose(MARKER.sub("", text))) if unmarked else ():
         problems.append(f"{number} {unit}: a measured number with no marker naming its key in docs/figures.json")
     return problems
