@@ -70,7 +70,7 @@ def _classify(case: Case, ws: str) -> tuple[str, str]:
     if p.returncode == 0:
         return "silent", f"exit 0: {tail}"
     missing = [w for w in case.words if w.lower() not in out.lower()]
-    return ("clear", "") if not missing else ("unclear", f"does not name {missing}: {tail}")
+    return ("clear", tail) if not missing else ("unclear", f"does not name {missing}: {tail}")
 
 
 def _run_case(case: Case, fmu_dir: str, root: str) -> tuple[Case, str, str]:
@@ -399,10 +399,10 @@ except (PmexoError, OrchestrationError, KeyError) as exc:  # the API's refusals 
 """
 
 
-def _api(code, words=(), expect="error"):
+def _api(code, words=(), expect="error", category="api"):
     """A case of the Python API: its refusals are exceptions of the package's own error types
     (and KeyError for a missing signal, as a Mapping does); any other exception is a traceback."""
-    return Case("api", code.split("\n")[-1][:60], ["python", API_PROLOGUE, code], expect, words)
+    return Case(category, code.split("\n")[-1][:60], ["python", API_PROLOGUE, code], expect, words)
 
 
 def api_cases() -> list[Case]:
@@ -493,9 +493,135 @@ def fmi_cases() -> list[Case]:
                                                  "print(s.getReal([2])); s.terminate(); s.freeInstance()"], "ok")]
 
 
+# -- the last edges: failures that must reach the user as one message, with what was recorded kept
+PROBE = {"fmu": None}
+"""The probe FMU (tests/fmu_sources/pmexo_test_probe.py: faults on request), built once by main()."""
+
+
+def _probe_ssp(parameters, stop=10.0):
+    def setup(ws):
+        from orchestration import ssp as ossp
+        from orchestration.system import Component, Experiment, System
+
+        system = System("probe", [Component("probe", PROBE["fmu"], 0.01, parameters=parameters)], [],
+                        Experiment(0.0, stop, 0.01))
+        ossp.export_ssp(system, os.path.join(ws, "x.ssp"))
+    return setup
+
+
+SIGNALLED = r"""
+import json, os, signal, subprocess, sys, time
+argv, sig = json.loads(sys.argv[1]), getattr(signal, sys.argv[2])
+p = subprocess.Popen([sys.executable, "-m", "pmexo_fmu.interfaces.cli", *argv, "--out", "r", "--no-figure", "-q"],
+                     stderr=subprocess.PIPE, text=True)
+deadline = time.monotonic() + 40
+while time.monotonic() < deadline and not os.path.exists("r/results.csv") and p.poll() is None:
+    time.sleep(0.1)
+time.sleep(1.5)
+p.send_signal(sig)
+try:
+    err = p.communicate(timeout=30)[1]
+except subprocess.TimeoutExpired:
+    p.kill()
+    print("HANG: no end 30 s after", sys.argv[2])
+    sys.exit(3)
+print(err, file=sys.stderr)
+sys.exit(p.returncode or 0)
+"""
+
+
+def _signalled(argv, sig):
+    return ["python", SIGNALLED, json.dumps(argv), sig]
+
+
+def _summary_true(ws, proc):
+    """A run stopped by a signal: its summary says so (never "running"), beside the rows it kept."""
+    if "HANG" in (proc.stdout or ""):
+        return "hang"
+    try:
+        with open(os.path.join(ws, "r", "summary.json")) as fh:
+            summary = json.load(fh)
+    except (OSError, ValueError):
+        return "lying"
+    if summary.get("status") != "interrupted" or not summary.get("rows_recorded"):
+        return "lying"
+    return None
+
+
+def _fmu_with_member(member):
+    def setup(ws):
+        src = os.path.join(ws, "fmus", "KneeLoad.fmu")
+        with zipfile.ZipFile(src) as zin, zipfile.ZipFile(os.path.join(ws, "k.fmu"), "w") as zout:
+            for info in zin.infolist():
+                zout.writestr(info, zin.read(info))
+            zout.writestr(member, b"x")
+    return setup
+
+
+def _guid_edited(name):
+    def setup(ws):  # the model description of another build: its GUID differs from the binary's
+        with zipfile.ZipFile(os.path.join(ws, "fmus", f"{name}.fmu")) as zin, \
+                zipfile.ZipFile(os.path.join(ws, "k.fmu"), "w") as zout:
+            for info in zin.infolist():
+                data = zin.read(info)
+                if info.filename == "modelDescription.xml":
+                    data = data.replace(b'guid="', b'guid="0', 1)
+                zout.writestr(info, data)
+    return setup
+
+
+
+
+def reliability_cases() -> list[Case]:
+    """Each failure of a run, a batch or an FMU call reaches the user as one message naming what
+    failed and where; what was recorded is kept; a stop signal is never a lie or a hang."""
+    hint = lambda v: _ssp_from(lambda t: t.replace('StepSizeHint value="', f'StepSizeHint value="{v}" x="', 1))
+    run_ssp = ["run", "--ssp", "x.ssp", "--no-figure", "-q", "--out", "r"]
+    long_gait = ["run", "gait", "--stop-time", "60"]
+    c = [
+        Case("reliability", "an SSP StepSizeHint of -0.01 s", run_ssp + ["--stop-time", "0.05"], "error",
+             ("StepSizeHint",), hint("-0.01")),
+        Case("reliability", "an SSP StepSizeHint of 0 s", run_ssp + ["--stop-time", "0.05"], "error",
+             ("StepSizeHint",), hint("0")),
+        Case("reliability", "an SSP output interval NaN", ["run", "--ssp", "x.ssp", "--output-interval", "nan", "-q"],
+             "error", ("--output-interval",), _ssp_from()),
+        Case("reliability", "gait_frequency_hz=2", ["run", "gait", "--set", "gait_frequency_hz=2"] + QUICK, "error",
+             ("gait_frequency_hz",)),
+        Case("reliability", "gait_frequency_hz=5", ["run", "gait", "--set", "gait_frequency_hz=5"] + QUICK, "error",
+             ("gait_frequency_hz",)),
+        _api("pm.run('gait', steps=float('nan'), stop_time=0.05)", ("steps=",), category="reliability"),
+        _api("pm.run(None)", ("scenario",), category="reliability"),
+        _api("pm.run('gait', set={b'lam': 8}, stop_time=0.05, engine='monolithic')", ("b'lam'",),
+             category="reliability"),
+        _api("import resource; resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))\n"
+             "pm.run('gait', stop_time=2.0, out='r', figure=False)", ("File too large", ".fmu"),
+             category="reliability"),
+        Case("reliability", "an FMU member with an absolute path", ["validate", "k.fmu"], "error", ("outside",),
+             _fmu_with_member("/tmp/pmexo-battery-evil.txt")),
+        Case("reliability", "an FMU member above its folder", ["validate", "k.fmu"], "error", ("outside",),
+             _fmu_with_member("../evil.txt")),
+        *(Case("reliability", f"{name} with its GUID edited",
+               ["python", API_PROLOGUE, "from orchestration.fmi import FmuInstance\nFmuInstance('k.fmu', 'knee')"],
+               "error", ("guid",), _guid_edited(name)) for name in ("KneeLoad", "SlidingModeControllerC")),
+        Case("reliability", "a Dask scheduler that cannot be routed",
+             ["sweep", "gait", "--grid", "lam=6,8", "--stop-time", "0.05", "--scheduler", "tcp://10.255.255.1:8786",
+              "-q", "--out", "s"], "error", ("10.255.255.1",)),
+        Case("reliability", "an FMU whose model exits the interpreter", run_ssp + ["--stop-time", "1"], "error",
+             ("probe", "fmi2DoStep", "SystemExit"), _probe_ssp({"exit_at": 0.05}, 1.0)),
+        Case("reliability", "SIGUSR1 during a run", _signalled(long_gait, "SIGUSR1"), "error", ("SIGUSR1",),
+             check=_summary_true),
+        Case("reliability", "SIGTERM during a run", _signalled(long_gait, "SIGTERM"), "error", ("SIGTERM",),
+             check=_summary_true),
+        Case("reliability", "SIGTERM while an FMU call holds the run",
+             _signalled(["run", "--ssp", "x.ssp"], "SIGTERM"), "error", ("probe: fmi2DoStep",),
+             _probe_ssp({"hang_at": 0.05}), _summary_true),
+    ]
+    return c
+
+
 def all_cases() -> list[Case]:
     return (parameter_cases() + extreme_cases() + cli_cases() + folder_cases() + ssp_cases() + api_cases()
-            + physics_cases() + boundary_cases() + fmi_cases())
+            + physics_cases() + boundary_cases() + fmi_cases() + reliability_cases())
 
 
 def main(argv=None) -> int:
@@ -508,6 +634,11 @@ def main(argv=None) -> int:
     fmu_dir = os.path.abspath(args.fmu_dir)
     cases = [c for c in all_cases() if not args.only or c.category.startswith(args.only)]
     root = tempfile.mkdtemp(prefix="battery-")
+    if any(c.category == "reliability" for c in cases):
+        from pythonfmu.builder import FmuBuilder
+
+        src = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fmu_sources", "pmexo_test_probe.py")
+        PROBE["fmu"] = str(FmuBuilder.build_FMU(src, dest=os.path.join(root, "probe")))
     for c in cases:  # the TMPDIR cases run under a folder of that name
         if "TMPDIR" in c.env:
             name = c.name.split("'")[1]
