@@ -26,8 +26,9 @@ import zipfile
 PMEXO = [sys.executable, "-m", "pmexo_fmu.interfaces.cli"]
 
 
-def stop_times(argv: list[str], cwd: str, sig: int, delay: float) -> tuple[float | None, float, int]:
-    """(seconds from the signal to the message (None: no message), to the exit, exit status)."""
+def stop_times(argv: list[str], cwd: str, sig: int, delay: float) -> tuple[float | None, float | None, int]:
+    """(seconds from the signal to the message (None: no message), to the exit (None: the command
+    had ended before the signal, so nothing was measured), exit status)."""
     proc = subprocess.Popen(PMEXO + argv, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     sent: list[float] = []
     said: list[float] = []
@@ -40,6 +41,9 @@ def stop_times(argv: list[str], cwd: str, sig: int, delay: float) -> tuple[float
     reader = threading.Thread(target=read)
     reader.start()
     time.sleep(delay)
+    if proc.poll() is not None:  # done already: a faster machine than the delay was chosen for
+        reader.join()
+        return None, None, proc.returncode
     sent.append(time.perf_counter())
     proc.send_signal(sig)
     proc.wait()
@@ -61,7 +65,7 @@ def _large_ssp(src: str, dest: str, megabytes: int) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--signal", default="SIGINT", choices=("SIGINT", "SIGTERM", "SIGHUP"))
-    ap.add_argument("--delay", type=float, default=3.0, help="seconds from the start to the signal")
+    ap.add_argument("--delay", type=float, default=1.0, help="seconds from the start to the signal")
     ap.add_argument("--json", help="also write each command's times (s from the signal) to this file (docs/cli.md "
                                    "cites it through python -m pmexo_fmu.docgen.figures)")
     args = ap.parse_args()
@@ -73,24 +77,32 @@ def main() -> None:
         _large_ssp(os.path.join(ws, "gait.ssp"), os.path.join(ws, "large.ssp"), 300)
         f = ["--fmu-dir", "fmus"]
         cases = {
-            "run gait (co-simulation)": ["run", "gait", "--out", "r1", *f],
-            "run gait --engine monolithic": ["run", "gait", "--engine", "monolithic", "--out", "r2"],
+            "run gait (co-simulation)": ["run", "gait", "--stop-time", "300", "--out", "r1", *f],
+            "run gait --engine monolithic": ["run", "gait", "--stop-time", "300", "--engine", "monolithic", "--out", "r2"],
             "run --ssp large.ssp (extracting)": ["run", "--ssp", "large.ssp", "--out", "r3"],
             "sweep gait (2 local processes)": ["sweep", "gait", "--grid", "lam=6,7,8", "--jobs", "2", "--out", "r4", *f],
             "converge gait": ["converge", "gait", "--stop-time", "10", "--out", "r5", *f],
             "crosscheck gait (libcosim)": ["crosscheck", "gait", "--stop-time", "10", "--out", "r6", *f],
-            "reproduce --only fig3": ["reproduce", "--only", "fig3", "--out", "r7", *f],
+            "reproduce --only fig4": ["reproduce", "--only", "fig4", "--out", "r7", *f],
             "build (into a new folder)": ["build", "--out", "fmus2", "-q"],
             "export-ssp (building its FMUs)": ["export-ssp", "gait", "--out", "x.ssp", "--fmu-dir", "fmus3", "-q"],
         }
         print(f"{args.signal} {args.delay:g} s after the start; seconds from the signal")
         print(f"  {'command':36s} {'message':>8s} {'exit':>7s}  status")
-        measured = {}
+        measured, early = {}, []
         for label, argv in cases.items():
             said, ended, code = stop_times(argv, ws, sig, args.delay)
+            if ended is None:
+                print(f"  {label:36s} ended (exit {code}) before the signal: not measured; try a shorter --delay")
+                early.append(label)
+                continue
             said_text = f"{said:8.3f}" if said is not None else "    none"
             print(f"  {label:36s} {said_text} {ended:7.3f}  {code}")
             measured[label] = {"message_s": said, "end_s": ended, "exit": code}
+    if early:
+        print(f"not measured: {', '.join(early)}", file=sys.stderr)
+    if args.json and early:
+        sys.exit(f"{args.json} not written: {len(early)} command(s) ended before the signal")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"signal": args.signal, "delay_s": args.delay, "commands": measured}, fh, indent=1)

@@ -549,4 +549,6 @@ def _print_compare(rep: dict) -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from pmexo_fmu.interfaces.entry import finished
+
+    sys.exit(finished(main()))
