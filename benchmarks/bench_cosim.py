@@ -38,7 +38,7 @@ import sys
 import tempfile
 import time
 
-from common import arguments, bare_calls, best_in_turn
+from common import arguments, bare_calls, best_in_turn, write_json
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 
@@ -260,6 +260,10 @@ def main() -> None:
     print(f"  C / Python controller         {orch_c / orch:7.2f}   (orchestrator; bare hand loop: {bare_c / bare:.2f})")
     print(f"  peak RSS, 60 s with every output at every tick: {mem60['maxrss_mb']:.0f} MB "
           f"({mem60['rows']} rows x {mem60['columns']} columns); 1 s: {mem1['maxrss_mb']:.0f} MB")
+    write_json(args.json, {"stop_time_s": T, "repeat": args.repeat, "wall_s": {
+        "orchestrator": orch, "fast_paths_off": slow, "without_sensors": no_sensors, "hand_loop": floor,
+        "bare_hand_loop": bare, "monolithic": mono, "orchestrator_c": orch_c, "bare_hand_loop_c": bare_c},
+        "peak_rss_mb": {"60s": mem60["maxrss_mb"], "1s": mem1["maxrss_mb"]}})
 
 
 if __name__ == "__main__":

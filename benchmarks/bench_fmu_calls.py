@@ -32,7 +32,7 @@ import os
 import tempfile
 import time
 
-from common import bare_calls
+from common import bare_calls, write_json
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 from pythonfmu.builder import FmuBuilder
@@ -128,6 +128,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("-n", type=int, default=2000, help="calls per round")
     ap.add_argument("--repeat", type=int, default=5, help="rounds; the best counts")
+    ap.add_argument("--json", help="also write the us per call (loader and pythonfmu's library, by FMU) to this file")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         build_fmus(tmp)
@@ -139,7 +140,7 @@ def main() -> None:
               f"  {'cycle':>6s}")
         print(f"{'FMU':24s} {'in':>3s} {'out':>3s}  " + " ".join(f"{c:>7s}" for c in cols) + "  "
               + " ".join(f"{c:>7s}" for c in cols) + f"  {'ratio':>6s}")
-        results = {}
+        results, table = {}, {}
         for name in [*FMU_CLASSES, "Trivial"]:
             if name == "Trivial":
                 ins, outs, h = [f"u{i}" for i in range(4)], [f"y{i}" for i in range(4)], 1e-3
@@ -161,6 +162,7 @@ def main() -> None:
             print(f"{name:24s} {len(ins):3d} {len(outs):3d}  " + " ".join(f"{x:7.2f}" for x in d) + "  "
                   + " ".join(f"{x:7.2f}" for x in p) + f"  {d[3] / p[3]:6.2f}")
             results[name] = d
+            table[name] = {"loader": dict(zip(cols, d)), "pythonfmu": dict(zip(cols, p))}
         cls = fmu_class("SlidingModeController")  # the C controller has the same ports
         ins = [p.name for p in cls.PORTS if p.causality == "input"]
         outs = [p.name for p in cls.PORTS if p.causality == "output"]
@@ -176,6 +178,8 @@ def main() -> None:
         print(f"{C_CONTROLLER + ' (C, no Python)':40s}  " + " ".join(f"{x:7.2f}" for x in c))
         print(f"cycle (setReal + doStep + getReal): the C controller takes {c[3] / py[3]:.3f} of the Python one's time "
               f"({py[3] / c[3]:.0f}x faster)")
+        table[C_CONTROLLER] = {"c": dict(zip(cols, c))}
+        write_json(args.json, {"n": args.n, "repeat": args.repeat, "us_per_call": table})
 
 
 if __name__ == "__main__":

@@ -3,16 +3,26 @@
 from __future__ import annotations
 
 import argparse
+import json
 import ctypes
 import time
 
 
 def arguments(doc: str, stop_time: float = 10.0, repeat: int = 3) -> argparse.Namespace:
-    """The usual ``--stop-time`` and ``--repeat`` options, with the script's docstring as help."""
+    """The usual ``--stop-time``, ``--repeat`` and ``--json`` options, with the script's docstring as help."""
     ap = argparse.ArgumentParser(description=doc)
     ap.add_argument("--stop-time", type=float, default=stop_time, help="simulated time, s")
     ap.add_argument("--repeat", type=int, default=repeat, help="runs of each case; the best counts")
+    ap.add_argument("--json", help="also write the measured values to this file (the docs cite them through "
+                                   "python -m pmexo_fmu.docgen.figures)")
     return ap.parse_args()
+
+
+def write_json(path: str | None, values: dict) -> None:
+    """``values`` into ``path`` (nothing if None)."""
+    if path:
+        with open(path, "w") as fh:
+            json.dump(values, fh, indent=1)
 
 
 def wall(fn) -> float:
