@@ -19,7 +19,7 @@ NORMATIVE_CSV = os.path.join(os.path.dirname(os.path.abspath(__file__)), "knee_f
 """Public normative knee-flexion curve (Schwartz et al. 2008), shipped in this FMU's folder."""
 
 HARMONICS = 6
-"""Harmonics of the reference's Fourier fit: 0.099 deg RMS from the normative curve (D15)."""
+"""Harmonics of the reference's Fourier fit (its RMS distance from the normative curve: docs/model.md, D15)."""
 
 def read_normative_curve(path: str = NORMATIVE_CSV) -> tuple[list[float], list[float]]:
     """(gait-cycle percent, knee flexion deg) rows of a two-column CSV; ``#`` lines are comments."""
