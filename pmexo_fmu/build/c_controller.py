@@ -290,11 +290,11 @@ class CompileError(RuntimeError):
 
 
 def compile_library(sources: str | os.PathLike, dest: str | os.PathLike, cc: str, target: str = "linux64",
-                    extra: tuple[str, ...] = ()) -> Path:
-    """Compile the C sources in ``sources`` (:func:`write_sources`) into the shared library
-    ``dest`` with the compiler ``cc``, for ``target`` (``linux64``, or ``win64`` with
-    mingw-w64), warning-free (:data:`WARNING_FLAGS`); raise :class:`CompileError` with the
-    compiler's output if it fails."""
+                    extra: tuple[str, ...] = (), files: tuple[str, ...] = SOURCE_FILES, model: str = MODEL_NAME) -> Path:
+    """Compile the C sources in ``sources`` (:func:`write_sources`; ``files`` of them, the FMU
+    ``model``'s) into the shared library ``dest`` with the compiler ``cc``, for ``target``
+    (``linux64``, or ``win64`` with mingw-w64), warning-free (:data:`WARNING_FLAGS`); raise
+    :class:`CompileError` with the compiler's output if it fails."""
     sources, dest = Path(sources), Path(dest)
     flags = ["-shared", "-O2", *WARNING_FLAGS, *FLOAT_FLAGS, *extra]
     if target == "linux64":
@@ -303,13 +303,13 @@ def compile_library(sources: str | os.PathLike, dest: str | os.PathLike, cc: str
         flags += ["-static-libgcc"]
     else:
         raise CompileError(f"no build for the platform {target!r} (linux64 or win64)")
-    cmd = [cc, *flags, "-I", str(sources), *(str(sources / f) for f in SOURCE_FILES), "-o", str(dest), "-lm"]
+    cmd = [cc, *flags, "-I", str(sources), *(str(sources / f) for f in files), "-o", str(dest), "-lm"]
     try:
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     except (OSError, subprocess.TimeoutExpired) as exc:
         raise CompileError(f"the C compiler {cc} could not run: {exc}") from exc
     if r.returncode != 0 or not dest.is_file():
-        raise CompileError(f"{cc} failed on the {MODEL_NAME} sources:\n{(r.stderr or r.stdout).strip()}")
+        raise CompileError(f"{cc} failed on the {model} sources:\n{(r.stderr or r.stdout).strip()}")
     return dest
 
 

@@ -60,9 +60,9 @@ LOADER_TARGET = "libpythonfmu-export.so"
 """The name pythonfmu's library takes beside the loader in ``binaries/linux64``."""
 _BUNDLED = ("__init__.py", "errors.py", "components")
 """What of this package travels inside each FMU: nothing that needs numpy."""
-_NOT_BUNDLED = ("__pycache__", "*.pyc", "*.md", "*_ref.csv", "sliding_mode_controller_c")
+_NOT_BUNDLED = ("__pycache__", "*.pyc", "*.md", "*_ref.csv", "sliding_mode_controller_c", "delay")
 """What of those folders stays out: the pages and reference CSVs (documentation, not inputs of the
-model) and the C controller's sources (a FMU of its own)."""
+model) and the C FMUs' sources (the controller's and the Delay FMU's: FMUs of their own)."""
 
 class BuildError(PmexoError):
     """An FMU could not be built or its description is inconsistent."""

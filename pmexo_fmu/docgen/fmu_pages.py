@@ -190,6 +190,9 @@ def index() -> str:
              "meaning, direct dependencies) and a reference result.", ""]
     for name in PAGES:
         lines.append(f"- [{name}](../../{page_path(name).as_posix()}): {_summary(name)}")
+    lines.append("- [Delay](../../pmexo_fmu/components/delay/Delay.md): a transport delay with jitter, sample-and-hold "
+                 "and packet loss on N channels, in C, for any connection of any master (`python -m "
+                 "pmexo_fmu.docgen.delay_page` writes its page)")
     return "\n".join(lines) + "\n"
 
 
