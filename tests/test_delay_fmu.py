@@ -267,3 +267,16 @@ def test_its_page_is_current_and_it_reproduces_its_reference_result(delay_fmu):
     for col in ref.dtype.names:
         np.testing.assert_array_equal(res[col], ref[col], err_msg=col)
     assert np.ptp(res["y1"]) > 1.0
+
+
+@pytest.mark.parametrize("delay, jitter, seed", [(0, 0, 1), (4, 0, 1), (6, 3, 5), (5, 5, 9)])
+def test_the_monolithic_engines_delay_line_is_the_fmus_law_sample_for_sample(delay_fmu, delay, jitter, seed):
+    from pmexo_fmu.system.bus import DelayLine
+
+    u = np.random.default_rng(seed).normal(size=300)
+    line = Line(delay_fmu, delay=delay * H, jitter=jitter * H, seed=seed)
+    y, _ = line.run(u)
+    line.close()
+    py = DelayLine(delay * H, jitter * H, seed)
+    expected = np.array([py.at(n * H, (x, -x)) for n, x in enumerate(u)])
+    assert np.array_equal(y, expected)

@@ -97,6 +97,7 @@ COMMANDS = {
 PARSED_ONLY = {
     "pmexo study integral": "about 75 s of runs on two cores, and no flag shortens a study",
     "pmexo study assist": "about 65 s of runs on two cores, and no flag shortens a study",
+    "pmexo study latency": "80 runs, about 80 s on two cores, and no flag shortens a study",
     "pmexo sweep bandwidth --grid gait_frequency_hz=0.2,0.4,0.7 --scheduler tcp://HOST:8786": "a cluster's address",
 }
 TEMPLATES = ("./your_host",)  # a block that shows how to start a host of yours

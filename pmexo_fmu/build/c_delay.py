@@ -170,7 +170,7 @@ def build_delay_fmu(channels: int, out_dir: str | os.PathLike = "fmus", log=None
         if mingw:
             dll = c_controller.compile_library(src, Path(tmp) / f"{name}.dll", mingw, "win64", **compile_)
             binaries[f"binaries/win64/{name}.dll"] = str(dll)
-        part = dest.with_suffix(".fmu.part")
+        part = dest.with_name(f".{dest.name}.{os.getpid()}.part")  # two builders never share a partial file
         with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("modelDescription.xml", model_description(channels, guid_text))
             for f in sorted(src.iterdir()):
@@ -182,3 +182,16 @@ def build_delay_fmu(channels: int, out_dir: str | os.PathLike = "fmus", log=None
                 "compiler": cc if binaries else None}))
         os.replace(part, dest)
     return dest
+
+
+def ensure_delay_fmu(channels: int, fmu_dir: str | os.PathLike) -> Path:
+    """``<fmu_dir>/Delay<channels>.fmu``, built there if it is missing or was built from other
+    sources (its ``resources/pmexo_build.json`` digest)."""
+    path = Path(fmu_dir) / f"{model_name(_check_channels(channels))}.fmu"
+    try:
+        with zipfile.ZipFile(path) as z:
+            if json.loads(z.read("resources/pmexo_build.json"))["digest"] == delay_digest(channels):
+                return path
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        pass
+    return build_delay_fmu(channels, fmu_dir)

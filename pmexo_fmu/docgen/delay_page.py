@@ -40,7 +40,8 @@ a_i = max(a_i, a_{i−1}), so a sample that would overtake the one sent before i
 with `drop_late` true a sample that arrives after a newer one has been delivered is dropped
 (`samples_dropped` counts them). The outputs at a communication point t are the values of the
 newest sample that has arrived, a_i ≤ t; until the first arrives, the first sample sent (the
-line starts full of the initial value, as a bus that has been running does).
+line starts full of the initial value, as a bus that has been running does; in initialization
+mode the outputs are the inputs).
 
 So with J = 0 and a delay of k communication steps, y(t_n) = u(t_{n−k}): the inputs shifted by
 exactly k samples, and with d = 0 the outputs are the inputs (direct feedthrough: the model

@@ -66,8 +66,9 @@ def check_monolithic(setup: ScenarioSetup, integrator: str = "rk4", step: float 
                             f"{MAX_STEPS:.3g}: shorten the run")
     n_samples = _ticks(setup.stop_time, period, "stop time", "controller period")
     n_sense = _ticks(period, sp.period, "controller period", "sensor period")
-    # An ideal sensor's intermediate samples change nothing: integrate whole controller periods.
-    if sp.mode == "ideal":
+    # An ideal sensor's intermediate samples change nothing: integrate whole controller periods
+    # (unless a bus carries them: it sends a sample every sensing period, D28).
+    if sp.mode == "ideal" and not setup.bus.active:
         n_sense = 1
     n_sub = _ticks(period / n_sense, step, "sensor period" if n_sense > 1 else "controller period",
                    "integration step") if integrator == "rk4" else 0
@@ -215,6 +216,8 @@ class _Engine:
         self.integral = 0.0  # the integral of e (integral surface, D23)
         self.plant.hold({col: 0.0 for col in self.plant.held_columns})
         self.sensor_state = None
+        # the buses (D28): the Delay FMU's law on the sensing and the actuation connections
+        self.sensing_bus, self.actuation_bus = setup.bus.line("sensing"), setup.bus.line("actuation")
 
     def _sense(self, t, state):
         # The sensors see the plant under the command held until t (the acceleration it gives).
@@ -229,6 +232,8 @@ class _Engine:
         tau_h = setup.human(t)
         m, self.sensor_state = _guard(self._sense, t, t, self.sensor_state)
         point = Sample(t, r, P0, dP0, tau_h, m, {"time": t})
+        if self.sensing_bus is not None:  # the controller reads what the bus delivers now
+            m = m._replace(**dict(zip(SENSED, self.sensing_bus.at(t, (getattr(m, v) for v in SENSED)))))
         self.loop.record(point, "sense")
         self.loop.supervise(point, _guard)
         p0_src, dp0_src = self.loop.set_point
@@ -240,19 +245,27 @@ class _Engine:
         point.u = u
         self.loop.record(point, "act")  # the controller's row: its command drives the plant
         held = {col: point.values[col] for col in self.plant.held_columns}
-        self.plant.hold(held)  # from this sample on (zero-order hold)
+        self.plant.hold(self._delivered(t, held))  # from this sample on (zero-order hold)
         point.plant = _guard(self.plant.values, t, t, self.x)
         self.loop.record_plant(point)
         return self.loop.row(point, t == 0.0), held
+
+    def _delivered(self, t: float, held: dict[str, float]) -> dict[str, float]:
+        """The command the valves have at ``t``: ``held``, or what the actuation bus delivers of it."""
+        if self.actuation_bus is None:
+            return held
+        return dict(zip(held, self.actuation_bus.at(t, held.values())))
 
     def advance(self, t: float, held: dict[str, float]) -> None:
         """Integrate the plant over one controller period under the command ``held``, sampling the
         sensors at their own period."""
         plant = self.plant
-        plant.hold(held)
+        plant.hold(self._delivered(t, held))
         f, commit = plant.derivative, plant.commit
         for j in range(self.n_sense):
             tj = t + j * self.interval
+            if j:
+                plant.hold(self._delivered(tj, held))
             if self.integrator == "rk4":
                 out = _guard(solve_rk4, tj, f, tj, self.x, self.interval, self.n_sub, plant.state_names, commit)
             else:
@@ -267,7 +280,9 @@ class _Engine:
                 raise SimulationError("plant", "state", tj, out.value, out.message)
             self.x = tuple(out.y)
             if j < self.n_sense - 1:
-                _, self.sensor_state = _guard(self._sense, tj + self.interval, tj + self.interval, self.sensor_state)
+                m, self.sensor_state = _guard(self._sense, tj + self.interval, tj + self.interval, self.sensor_state)
+                if self.sensing_bus is not None:  # every sensing period sends a sample
+                    self.sensing_bus.at(tj + self.interval, (getattr(m, v) for v in SENSED))
 
 
 def _ivp_interval(f, t0, t1, x, rtol, atol):

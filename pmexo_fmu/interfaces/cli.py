@@ -378,15 +378,20 @@ def _cmd_sweep(args) -> int:
 
 def _cmd_study(args) -> int:
     from pmexo_fmu.studies.further import assist_study, integral_study
+    from pmexo_fmu.studies.latency import latency_study
 
     out = args.out or os.path.join("results", f"study-{args.name}")
-    fn = integral_study if args.name == "integral" else assist_study
+    fn = {"integral": integral_study, "assist": assist_study, "latency": latency_study}[args.name]
     if args.jobs is not None and args.jobs < 1:
         raise PmexoError(f"--jobs {args.jobs} must be >= 1")
     rep = fn(out, args.engine, args.fmu_dir, args.jobs, overwrite=args.overwrite,
              progress=_batch_progress if not args.quiet and not args.json else None)
     if args.name == "integral":
         print(f"paper's claim: {rep['verdict']['paper_claim']}")
+    if args.name == "latency":
+        for bus, m in rep["margins_ms"].items():
+            print(f"{bus} bus: within every bar up to {min((v for v in m.values() if v is not None), default=0):g} ms "
+                  f"({', '.join(f'{k} {v if v is not None else 0:g} ms' for k, v in m.items())})")
     print(f"wrote {out}/{args.name}.md, {args.name}.json, {args.name}.png")
     args.result = rep
     return 0

@@ -258,9 +258,10 @@ def _parser_compare(add) -> None:
 
 
 def _parser_study(add) -> None:
-    st = add("study", help="beyond the paper: 'integral' (the integral surface after a release) or "
-                           "'assist' (the gait-assessment module against the fixed set point)")
-    st.add_argument("name", choices=("integral", "assist"), help="which study")
+    st = add("study", help="beyond the paper: 'integral' (the integral surface after a release), "
+                           "'assist' (the gait-assessment module against the fixed set point) or 'latency' "
+                           "(the loop against transport delay and jitter on its buses)")
+    st.add_argument("name", choices=("integral", "assist", "latency"), help="which study")
     st.add_argument("--out", help="output directory (default: results/study-NAME)")
     st.add_argument("--engine", choices=("cosim", "monolithic"), default="cosim",
                     help="engine of every run (cosim; monolithic is about 10x faster)")

@@ -49,6 +49,7 @@ configuration differs in any of them is not replaced without ``overwrite``."""
 OTHER_COMMANDS = {"sweep.json": "pmexo sweep", "converge.json": "pmexo converge",
                   "crosscheck.json": "pmexo crosscheck", "reproduce.json": "pmexo reproduce",
                   "integral.json": "pmexo study integral", "assist.json": "pmexo study assist",
+                  "latency.json": "pmexo study latency",
                   "study.json": "a study command (pmexo sweep, converge, crosscheck, reproduce or study)"}
 """A file that marks a folder as another command's."""
 STUDY_RECORD = "study.json"
@@ -59,6 +60,7 @@ STUDY_FILES = {
     "pmexo reproduce": ("report.md", "reproduce.json", "runs.csv", "runs.json", "*.png", "*.svg"),
     "pmexo study integral": ("integral.json", "integral.md", "integral.png", "integral.svg"),
     "pmexo study assist": ("assist.json", "assist.md", "assist.png", "assist.svg"),
+    "pmexo study latency": ("latency.json", "latency.md", "latency.png", "latency.svg"),
 }
 """What each study command writes into its folder (names or patterns): removed from the folder
 before it runs again; anything else there is not its own."""

@@ -21,6 +21,7 @@ import numbers
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
+from pmexo_fmu.system.bus import BusParams, bus_params
 from pmexo_fmu.system.controller_fmus import CONTROLLER_FMUS
 from pmexo_fmu.system.controller_fmus import DEFAULT as CONTROLLER_DEFAULT
 from pmexo_fmu.errors import ParameterError, ScenarioError
@@ -152,6 +153,13 @@ COMMON = _specs(
               "range of strapped legs, D27) or table (TABLE I's k1/phi1 as printed)", str, ROBUST_GAINS),
     ParamSpec("controller_leg", CONTROLLER_LEGS[0], "the SMC's plant model: none (TABLE I's mechanism) or "
               "subject (with the subject's leg from their height and weight, D27)", str, CONTROLLER_LEGS),
+    ParamSpec("sensing_delay_ms", 0.0, "transport delay from the sensors to the controller, ms, a whole number of "
+              "sensing periods (0: none; the co-simulation puts a Delay FMU on those connections)"),
+    ParamSpec("actuation_delay_ms", 0.0, "transport delay from the controller to the valves, ms, a whole number of "
+              "sensing periods (0: none)"),
+    ParamSpec("jitter_ms", 0.0, "largest deviation of each sample's delay on a delayed bus, ms, uniform and at most "
+              "its delay (samples stay in order)"),
+    ParamSpec("bus_seed", 1, "seed of the buses' jitter (the sensing bus; the actuation bus takes seed + 1)", int),
     ParamSpec("saturation", _CTRL.saturation, "SMC command beyond the valves: pressure (sigma2 kept first, "
               "then sigma1; D25), scale (the flow vector scaled) or clip (each area clipped on its own)",
               str, SATURATIONS),
@@ -257,6 +265,8 @@ class ScenarioSetup:
     initial_modes: tuple[bool, bool] = (True, True)
     assessment: AssessmentParams | None = None
     """The GaitAssessment module that sets P0 (the ``assist`` scenario, D24); None: the schedule does."""
+    bus: BusParams = BusParams()
+    """Transport delay and jitter on the sensing and actuation connections (none by default)."""
 
 
 def parse_schedule(text: str, scenario: str = "gait") -> tuple[tuple[float, float], ...]:
@@ -332,6 +342,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
             robust_gain=v["robust_gain"], J_plant_min=j_range[0], J_plant_max=j_range[1],
         )
         sensors = _sensors(name, v)
+        bus = bus_params(name, v, sensors.period)
         reference = GaitReference.fit(f, v["harmonics"])
         active = _active(v, f, plant)
         assessment = _assessment(v, f, controller.period)
@@ -363,7 +374,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
     return ScenarioSetup(
         name=name, values=v, plant=plant, controller=controller, sensors=sensors, reference=reference,
         schedule=schedule, human=human, stop_time=duration, metrics_start=min(settle, duration),
-        initial_state=x0, assessment=assessment,
+        initial_state=x0, assessment=assessment, bus=bus,
     )
 
 

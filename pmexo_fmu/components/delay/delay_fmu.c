@@ -615,6 +615,7 @@ FMI2_EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[
         return answer(in);
     }
     if (in->mode == M_STEPPING || in->mode == M_TERMINATED) deliver(in);
+    else memcpy(in->y, in->u, sizeof in->y); /* initialization: the line starts full of the initial inputs */
     for (i = 0; i < n; i++) {
         fmi2ValueReference r = vr[i];
         value[i] = r < N ? in->u[r] : r < 2 * N ? in->y[r - N] : r == VR_DELAY ? in->delay : r == VR_JITTER
