@@ -104,7 +104,7 @@ def test_the_studies_reports_in_the_docs_are_the_generated_ones():
 
     figures = _figures()
     blocks = {m.group(2): m.group(3) for doc in DOCS for m in STUDY_BLOCK.finditer(doc.read_text())}
-    assert set(blocks) == {k[len("_study_"):] for k in figures if k.startswith("_study_")} == {"integral", "assist"}
+    assert set(blocks) == {k[len("_study_"):] for k in figures if k.startswith("_study_")} == {"integral", "assist", "latency"}
     for name, text in blocks.items():
         assert text == figures[f"_study_{name}"], f"docs: the {name} study's block differs from docs/figures.json"
 

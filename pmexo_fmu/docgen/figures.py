@@ -14,6 +14,7 @@ that drew them (:data:`IMAGES`).
     pmexo reproduce --jobs 2
     pmexo study integral --jobs 2
     pmexo study assist --jobs 2
+    pmexo study latency --jobs 2
     S=--steps=0.00025,0.0005,0.001,0.002
     pmexo converge gait $S
     pmexo converge gait $S --set k_switch=continuous --out results/converge-gait-continuous
@@ -51,6 +52,7 @@ from typing import Any
 from pmexo_fmu import __version__
 from pmexo_fmu.errors import PmexoError
 from pmexo_fmu.studies.further import assist_markdown, integral_markdown
+from pmexo_fmu.studies.latency import latency_markdown
 
 FIGURES = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "docs",
                        "figures.json")
@@ -380,10 +382,32 @@ def study_block(markdown: str, image: str) -> str:
     return "\n".join(out) + "\n"
 
 
-def study_blocks(integral_dir: str, assist_dir: str) -> dict[str, str]:
+def study_blocks(integral_dir: str, assist_dir: str, latency_dir: str) -> dict[str, str]:
     """The studies' reports for docs/beyond.md, from their folders' JSON (rendered as the studies render them)."""
     return {"_study_integral": study_block(integral_markdown(_load(integral_dir, "integral.json")), "img/integral.png"),
-            "_study_assist": study_block(assist_markdown(_load(assist_dir, "assist.json")), "img/assist.png")}
+            "_study_assist": study_block(assist_markdown(_load(assist_dir, "assist.json")), "img/assist.png"),
+            "_study_latency": study_block(latency_markdown(_load(latency_dir, "latency.json")), "img/latency.png")}
+
+
+LATENCY_BARS = {"rms": "rms_error_deg", "release": "release_overshoot_deg", "reversals": "valve_reversals_per_s"}
+
+
+def latency_figures(folder: str) -> dict[str, float]:
+    """docs/model.md's and docs/beyond.md's numbers of ``pmexo study latency`` (D28): each bus's margin
+    for each bar, the sigma1 loop's estimate, and the tracking error with none and with 20 ms of
+    sensing delay."""
+    report = _load(folder, "latency.json")
+    out = {}
+    for bus, m in report["margins_ms"].items():
+        for short, key in LATENCY_BARS.items():
+            if m[key] is None:
+                raise PmexoError(f"{folder}: the {bus} bus is beyond the {key} bar at no delay at all")
+            out[f"latency_margin_{bus}_{short}_ms"] = m[key]
+    out["latency_estimate_ms"] = report["delay_estimate_ms"]
+    points = {r["point"]: r for r in report["points"]}
+    out["latency_rms_none_deg"] = points["none"]["rms_error_deg"]
+    out["latency_rms_sensing_20_deg"] = points["sensing 20 ms"]["rms_error_deg"]
+    return out
 
 
 def write_blocks(values: dict, docs_dir: str) -> list[str]:
@@ -406,7 +430,8 @@ def write_blocks(values: dict, docs_dir: str) -> list[str]:
 IMAGES = {"fig3.png": ("reproduce", "fig3.png"), "fig4.png": ("reproduce", "fig4.png"),
           "fig4-15nm.png": ("reproduce", "fig4-15nm.png"), "fig4-clip.png": ("reproduce", "fig4-clip.png"),
           "compliance_map.png": ("reproduce", "compliance_map.png"),
-          "integral.png": ("integral", "integral.png"), "assist.png": ("assist", "assist.png")}
+          "integral.png": ("integral", "integral.png"), "assist.png": ("assist", "assist.png"),
+          "latency.png": ("latency", "latency.png")}
 """docs/img's figures: name -> (the folder it comes from, its name there)."""
 
 
@@ -443,6 +468,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reproduce", default=os.path.join("results", "reproduce"), help="pmexo reproduce's folder")
     ap.add_argument("--integral", default=os.path.join("results", "study-integral"), help="pmexo study integral's")
     ap.add_argument("--assist", default=os.path.join("results", "study-assist"), help="pmexo study assist's")
+    ap.add_argument("--latency", default=os.path.join("results", "study-latency"), help="pmexo study latency's")
     ap.add_argument("--results", default="results", help="the folder holding the other folders and the benchmarks' files")
     ap.add_argument("--out", default=FIGURES, help="the file to write (default: docs/figures.json)")
     args = ap.parse_args(argv)
@@ -450,14 +476,15 @@ def main(argv: list[str] | None = None) -> int:
         values = figures(args.reproduce, args.integral, args.assist,
                          [(prefix, os.path.join(args.results, folder)) for prefix, folder in CONVERGE],
                          os.path.join(args.results, CROSSCHECK), args.results, args.results)
+        values.update({k: float(v) for k, v in latency_figures(args.latency).items()})
     except PmexoError as exc:
         print(f"pmexo: error: {exc}", file=sys.stderr)
         return 2
-    values.update(study_blocks(args.integral, args.assist))
+    values.update(study_blocks(args.integral, args.assist, args.latency))
     docs_dir = os.path.dirname(os.path.abspath(args.out))
     try:
         values["_images"] = copy_images({"reproduce": args.reproduce, "integral": args.integral,
-                                         "assist": args.assist}, docs_dir)
+                                         "assist": args.assist, "latency": args.latency}, docs_dir)
     except PmexoError as exc:
         print(f"pmexo: error: {exc}", file=sys.stderr)
         return 2
