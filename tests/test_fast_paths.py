@@ -56,8 +56,10 @@ def _run(fmu_dir, out: Path, switch: str | None, *args) -> bytes:
                                   ("gait", "--stop-time", "1.0", "--set", "controller=c"),
                                   ("gait", "--stop-time", "1.0", "--algorithm", "jacobi"),
                                   ("gait", "--stop-time", "1.0", "--pneumatics-step", "0.0005", "--mechanics-step",
-                                   "0.002")],
-                         ids=["gait", "obstruct-realistic", "c-controller", "jacobi", "steps-0.5-2ms"])
+                                   "0.002"),
+                                  ("gait", "--stop-time", "1.0", "--set", "sensing_delay_ms=5", "--set",
+                                   "actuation_delay_ms=3", "--set", "jitter_ms=2")],
+                         ids=["gait", "obstruct-realistic", "c-controller", "jacobi", "steps-0.5-2ms", "delayed"])
 def test_the_closed_loop_records_the_same_bits_with_every_fast_path_off(args, fmu_dir, tmp_path):
     fast = _run(fmu_dir, tmp_path / "fast", None, *args)
     assert fast.count(b"\n") > 100  # a run, recorded

@@ -141,3 +141,24 @@ def test_the_latency_study_finds_where_the_loop_gives_way(fmu_dir, tmp_path):
     for f in ("latency.json", "latency.md", "latency.png", "study.json"):
         assert (tmp_path / f).stat().st_size > 100
     assert "| sensing 100 ms |" in (tmp_path / "latency.md").read_text()
+
+
+def test_a_users_own_system_takes_a_delay_on_any_connection(fmu_dir, tmp_path):
+    """delay_connections puts the Delay FMU on connections of any System (here an SSP read back),
+    keeping a connection's factor and offset, and refuses what it cannot do by name."""
+    from orchestration.ssp import export_ssp, read_ssp
+    from pmexo_fmu.system.bus import delay_connections
+
+    ssp = export_ssp(scenario_system(build("gait", {}, 0.5), str(fmu_dir)), tmp_path / "gait.ssp")
+    system = read_ssp(ssp)
+    delayed = delay_connections(system, ["knee.tau", "controller.theta"], 0.004, fmu_dir=str(tmp_path), step=1e-3)
+    wired = {(c.source, c.target) for c in delayed.connections}
+    assert {("muscle_force.tau", "bus.u1"), ("bus.y1", "knee.tau"), ("bus.y2", "controller.theta")} <= wired
+    r, _ = run_system(delayed, "gauss-seidel", ["muscle_force.tau", "bus.y1"], 1e-3)
+    assert np.array_equal(r["bus.y1"][4:], r["muscle_force.tau"][:-4])
+    with pytest.raises(ScenarioError, match=r"\['knee.nothing'\] is driven by no connection"):
+        delay_connections(system, ["knee.nothing"], 0.004, fmu_dir=str(tmp_path))
+    with pytest.raises(ScenarioError, match="delay 0.0025 s is not a whole number"):
+        delay_connections(system, ["knee.tau"], 0.0025, fmu_dir=str(tmp_path), step=1e-3)
+    with pytest.raises(ScenarioError, match="already has a component 'knee'"):
+        delay_connections(system, ["knee.tau"], 0.004, fmu_dir=str(tmp_path), name="knee")

@@ -20,8 +20,8 @@ from orchestration.run import RunResult, run_system
 from orchestration.system import Component, Connection, Experiment, System, step_gcd
 
 from pmexo_fmu.errors import PmexoError
-from pmexo_fmu.build.c_delay import ensure_delay_fmu
 from pmexo_fmu.build.fmu_set import ensure_fmus
+from pmexo_fmu.system.bus import delay_connections
 from pmexo_fmu.system.scenarios import ScenarioSetup
 from pmexo_fmu.system.loop import LOOP, columns_for, connections, stages_for, wiring_exceptions
 
@@ -82,9 +82,9 @@ def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSize
     chosen = _chosen_models(setup, stages, models or {})
     components = [Component(s.instance, fmu_path(fmu_dir, chosen[s.instance]), getattr(st, s.step_group),
                             s.parameters(setup, st)) for s in stages]
-    components, pairs = _with_buses(setup, st, fmu_dir, components, connections(stages))
-    wires = [Connection(src, dst) for src, dst in pairs]
-    return System(setup.name, components, wires, Experiment(0.0, setup.stop_time, st.base))
+    wires = [Connection(src, dst) for src, dst in connections(stages)]
+    return _with_buses(setup, st, fmu_dir, System(setup.name, components, wires, Experiment(0.0, setup.stop_time,
+                                                                                          st.base)))
 
 
 BUSES = (("sensing_bus", "sensing", "sensors.", "controller.", "sensors"),
@@ -92,22 +92,15 @@ BUSES = (("sensing_bus", "sensing", "sensors.", "controller.", "sensors"),
 """(instance, bus, from, to, step group): where a scenario's delays put a Delay FMU (D28)."""
 
 
-def _with_buses(setup, st, fmu_dir, components, pairs):
-    """The components and connections with a Delay FMU on each delayed bus: every connection from
-    the bus's source stage to its destination goes through one of its channels, in order."""
-    if not setup.bus.active:
-        return components, pairs
-    components, through = list(components), {}
+def _with_buses(setup, st, fmu_dir, system: System) -> System:
+    """``system`` with a Delay FMU on each delayed bus: every connection from the bus's source stage
+    to its destination goes through one of its channels, in order (:func:`pmexo_fmu.system.bus.delay_connections`)."""
     for name, which, src, dst, group in BUSES:
         params = setup.bus.fmu_parameters(which)
-        if params["delay"] <= 0.0:
-            continue
-        carried = [(s, d) for s, d in pairs if s.startswith(src) and d.startswith(dst)]
-        fmu = ensure_delay_fmu(len(carried), fmu_dir)
-        components.append(Component(name, str(fmu), getattr(st, group), params))
-        for k, (s, d) in enumerate(carried, start=1):
-            through[(s, d)] = [(s, f"{name}.u{k}"), (f"{name}.y{k}", d)]
-    return components, [p for pair in pairs for p in through.get(pair, [pair])]
+        if params["delay"] > 0.0:
+            targets = [c.target for c in system.connections if c.source.startswith(src) and c.target.startswith(dst)]
+            system = delay_connections(system, targets, fmu_dir=fmu_dir, name=name, step=getattr(st, group), **params)
+    return system
 
 
 def _chosen_models(setup, stages, models: dict[str, str]) -> dict[str, str]:

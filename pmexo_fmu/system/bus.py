@@ -47,6 +47,46 @@ class BusParams:
         return {"delay": delay, "jitter": self.jitter, "seed": self.seed if which == "sensing" else self.seed + 1}
 
 
+def delay_connections(system, targets, delay: float, jitter: float = 0.0, seed: int = 1, fmu_dir: str = "fmus",
+                      name: str = "bus", step: float | None = None):
+    """A copy of an :class:`orchestration.system.System` (a scenario's, an SSP's, your own) with the
+    Delay FMU on the connections into ``targets`` (their ``component.variable`` names, in channel
+    order): one instance ``name`` of ``Delay<N>`` (built into ``fmu_dir`` if need be), stepping at
+    ``step`` (by default the experiment's base step), each connection through one of its channels,
+    its factor and offset kept on the way in. Refused by name: a target no connection drives, a
+    component named ``name`` already, a delay or jitter the Delay FMU would refuse."""
+    from dataclasses import replace
+
+    from orchestration.system import Component, Connection
+    from pmexo_fmu.build.c_delay import ensure_delay_fmu
+
+    targets = list(targets)
+    step = system.experiment.base_step if step is None else step
+    driven = {c.target: c for c in system.connections}
+    unknown = [t for t in targets if t not in driven]
+    if unknown or not targets:
+        raise ScenarioError(f"delay_connections: {unknown or 'no targets'} {'is' if len(unknown) == 1 else 'are'} "
+                            f"driven by no connection of system {system.name!r}")
+    if any(c.name == name for c in system.components):
+        raise ScenarioError(f"delay_connections: system {system.name!r} already has a component {name!r}")
+    n = round(delay / step) if math.isfinite(delay) and step > 0 else -1
+    if not (math.isfinite(delay) and delay >= 0.0) or n < 0 or abs(n * step - delay) > 1e-9 * max(1.0, delay):
+        raise ScenarioError(f"delay_connections: delay {delay!r} s is not a whole number (>= 0) of the step {step!r} s")
+    if not (math.isfinite(jitter) and 0.0 <= jitter <= delay * (1 + 1e-9)):
+        raise ScenarioError(f"delay_connections: jitter {jitter!r} s must be >= 0 and at most the delay {delay!r} s")
+    fmu = ensure_delay_fmu(len(targets), fmu_dir)
+    channel = {t: k for k, t in enumerate(targets, start=1)}
+    wires = []
+    for c in system.connections:
+        if c.target in channel:
+            k = channel[c.target]
+            wires += [Connection(c.source, f"{name}.u{k}", c.factor, c.offset), Connection(f"{name}.y{k}", c.target)]
+        else:
+            wires.append(c)
+    bus = Component(name, str(fmu), step, {"delay": delay, "jitter": jitter, "seed": seed})
+    return replace(system, components=[*system.components, bus], connections=wires)
+
+
 def _at_least_zero(name: str, v: dict, key: str) -> float:
     if not v[key] >= 0:
         raise ScenarioError(f"scenario {name!r}: parameter {key!r} = {v[key]!r} must be >= 0")
