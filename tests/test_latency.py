@@ -136,7 +136,8 @@ def test_the_latency_study_finds_where_the_loop_gives_way(fmu_dir, tmp_path):
     assert set(points) == {"none", "sensing 100 ms", "actuation 100 ms", "sensing 10 ms, jitter 5 ms"}
     assert points["none"]["rms_error_deg"] < 2.0 < points["sensing 100 ms"]["rms_error_deg"]
     assert points["actuation 100 ms"]["rms_error_deg"] > 2.0
-    assert r["margins_ms"]["sensing"]["rms_error_deg"] == 0 and r["margins_ms"]["actuation"]["rms_error_deg"] == 0
+    m = r["margins_ms"]["default"]
+    assert m["sensing"]["rms_error_deg"] == 0 and m["actuation"]["rms_error_deg"] == 0
     assert 50.0 < r["delay_estimate_ms"] < 150.0 and r["controller_period_ms"] == 10.0
     for f in ("latency.json", "latency.md", "latency.png", "study.json"):
         assert (tmp_path / f).stat().st_size > 100
@@ -162,3 +163,12 @@ def test_a_users_own_system_takes_a_delay_on_any_connection(fmu_dir, tmp_path):
         delay_connections(system, ["knee.tau"], 0.0025, fmu_dir=str(tmp_path), step=1e-3)
     with pytest.raises(ScenarioError, match="already has a component 'knee'"):
         delay_connections(system, ["knee.tau"], 0.004, fmu_dir=str(tmp_path), name="knee")
+
+
+def test_the_latency_studys_readings_are_checked_and_apply_to_it_alone(capsys):
+    from pmexo_fmu.interfaces.cli import main
+
+    assert main(["study", "integral", "--readings", "table", "--out", "never"]) == 2
+    assert "--readings does not apply to 'pmexo study integral'" in capsys.readouterr().err
+    assert main(["study", "latency", "--readings", "default,tabel", "--out", "never"]) == 2
+    assert "unknown reading(s) ['tabel'] (did you mean 'table'?)" in capsys.readouterr().err

@@ -243,13 +243,16 @@ def _refuse_unused(args) -> None:
                                             f"runs, pmexo run --ssp FILE.ssp --algorithm {args.algorithm}"))
     elif cmd in ("sweep", "study") and args.engine == "monolithic":
         refused.append((given("fmu_dir"), "where the co-simulation's FMUs are; the monolithic engine needs none"))
+    if cmd == "study" and args.name != "latency":
+        refused.append((given("readings"), "the model readings of 'pmexo study latency' (or 'pmexo reproduce')"))
     if cmd in ("sweep", "reproduce") and args.scheduler:
         refused.append((given("jobs"), "the local worker processes; with --scheduler the Dask cluster's workers "
                                        "run the tasks"))
     for options, why in refused:
         if options:
             what = f"{cmd} --ssp" if cmd == "run" and args.ssp else \
-                f"{cmd} --engine {args.engine}" if getattr(args, "engine", "cosim") != "cosim" else cmd
+                f"{cmd} --engine {args.engine}" if getattr(args, "engine", "cosim") != "cosim" else \
+                f"{cmd} {args.name}" if cmd == "study" else cmd
             raise PmexoError(f"{', '.join(options)} {'does' if len(options) == 1 else 'do'} not apply to "
                              f"'pmexo {what}': {'it sets' if len(options) == 1 else 'they set'} {why}")
     # the defaults of the options left out (None above: not given)
@@ -384,14 +387,20 @@ def _cmd_study(args) -> int:
     fn = {"integral": integral_study, "assist": assist_study, "latency": latency_study}[args.name]
     if args.jobs is not None and args.jobs < 1:
         raise PmexoError(f"--jobs {args.jobs} must be >= 1")
+    extra = {}
+    if args.readings is not None:  # _refuse_unused refused it for the other studies
+        extra["readings"] = [s.strip() for s in args.readings.split(",") if s.strip()]
     rep = fn(out, args.engine, args.fmu_dir, args.jobs, overwrite=args.overwrite,
-             progress=_batch_progress if not args.quiet and not args.json else None)
+             progress=_batch_progress if not args.quiet and not args.json else None, **extra)
     if args.name == "integral":
         print(f"paper's claim: {rep['verdict']['paper_claim']}")
     if args.name == "latency":
-        for bus, m in rep["margins_ms"].items():
-            print(f"{bus} bus: within every bar up to {min((v for v in m.values() if v is not None), default=0):g} ms "
-                  f"({', '.join(f'{k} {v if v is not None else 0:g} ms' for k, v in m.items())})")
+        for reading, by_bus in rep["margins_ms"].items():
+            for bus, m in by_bus.items():
+                within = [v for v in m.values()]
+                print(f"{reading}: {bus} bus within every bar up to "
+                      f"{'no delay' if None in within else f'{min(within):g} ms'} "
+                      f"({', '.join(f'{k} ' + ('lost' if v is None else f'{v:g} ms') for k, v in m.items())})")
     print(f"wrote {out}/{args.name}.md, {args.name}.json, {args.name}.png")
     args.result = rep
     return 0

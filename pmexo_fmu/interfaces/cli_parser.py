@@ -267,6 +267,9 @@ def _parser_study(add) -> None:
                     help="engine of every run (cosim; monolithic is about 10x faster)")
     _add_fmu_dir(st)
     st.add_argument("--jobs", type=int, help="local worker processes (default: all cores)")
+    st.add_argument("--readings", metavar="NAMES",
+                    help="latency only: the model readings to run it under, comma-separated (default: default; "
+                         "docs/reproduce.md lists them, e.g. default,table,clip)")
     st.add_argument("--overwrite", action="store_true",
                     help="replace the results of another configuration that the output folder holds")
 

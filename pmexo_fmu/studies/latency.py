@@ -27,8 +27,9 @@ from pmexo_fmu.errors import PmexoError
 from pmexo_fmu.runs.folders import StudyFolder
 from pmexo_fmu.runs.results import save_figure
 from pmexo_fmu.studies.further import ENGINES, PRESSURES_KPA, _written
+from pmexo_fmu.studies.paper import READINGS
 from pmexo_fmu.studies.sweep import Task, run_batch
-from pmexo_fmu.system.scenarios import build
+from pmexo_fmu.system.scenarios import build, closest
 
 DELAYS_MS = (0, 10, 20, 30, 40, 50, 60, 80, 100)
 JITTER_DELAY_MS = 20
@@ -38,7 +39,14 @@ BARS = {"rms_error_deg": 2.0, "release_overshoot_deg": 5.0, "valve_reversals_per
 """The bars a point must stay within: tracking, safety after a release, chatter (D27)."""
 
 
-def _points(delays: Sequence[float], jitters: Sequence[float], jitter_delay: float) -> list[tuple[str, dict]]:
+def _points(delays: Sequence[float], jitters: Sequence[float], jitter_delay: float,
+            reading: str = "default") -> list[tuple[str, dict]]:
+    """(label, scenario parameters) of every point under one model reading (docs/reproduce.md)."""
+    pre, over = ("" if reading == "default" else f"{reading}: "), READINGS[reading][0]
+    return [(pre + label, {**over, **o}) for label, o in _bus_points(delays, jitters, jitter_delay)]
+
+
+def _bus_points(delays, jitters, jitter_delay) -> list[tuple[str, dict]]:
     points = [("none", {})]
     for bus in ("sensing", "actuation"):
         points += [(f"{bus} {d:g} ms", {f"{bus}_delay_ms": d}) for d in delays if d > 0]
@@ -55,22 +63,28 @@ def sigma1_slope(setup) -> float:
 
 def latency_study(out_dir: str, engine: str = "cosim", fmu_dir: str = "fmus", jobs: int | None = None,
                   delays: Sequence[float] = DELAYS_MS, jitters: Sequence[float] = JITTERS_MS,
-                  jitter_delay: float = JITTER_DELAY_MS, figure: bool = True, overwrite: bool = False,
-                  progress=None) -> dict:
-    """The latency study (module docstring); writes latency.json/.md/.png into ``out_dir``, a
+                  jitter_delay: float = JITTER_DELAY_MS, readings: Sequence[str] = ("default",),
+                  figure: bool = True, overwrite: bool = False, progress=None) -> dict:
+    """The latency study (module docstring) under each of ``readings`` (the model readings of
+    ``pmexo reproduce``: ``default``, ``table`` for TABLE I's gain, ``clip`` for each valve clipped
+    on its own, ...); writes latency.json/.md/.png into ``out_dir``, a
     :class:`~pmexo_fmu.runs.folders.StudyFolder`."""
     if engine not in ENGINES:
         raise PmexoError(f"unknown engine {engine!r}; choose one of {ENGINES}")
-    points = _points(delays, jitters, jitter_delay)
+    unknown = [r for r in readings if r not in READINGS]
+    if unknown or not readings:
+        hint = f" ({closest(unknown[0], READINGS)})" if unknown and closest(unknown[0], READINGS).startswith("did") else ""
+        raise PmexoError(f"unknown reading(s) {unknown or readings!r}{hint}; choose from {list(READINGS)}")
+    points = [p for r in readings for p in _points(delays, jitters, jitter_delay, r)]
     for _, o in points:
         build("gait", o, 1.0)  # a bad delay is refused before anything runs
     configuration = {"engine": engine, "delays_ms": list(delays), "jitters_ms": list(jitters),
-                     "jitter_delay_ms": jitter_delay, "push_nm": PUSH_NM}
+                     "jitter_delay_ms": jitter_delay, "push_nm": PUSH_NM, "readings": list(readings)}
     with StudyFolder(out_dir, "pmexo study latency", configuration, overwrite):
         if engine == "cosim":  # built once, before the workers need them
             ensure_delay_fmu(5, fmu_dir)
             ensure_delay_fmu(2, fmu_dir)
-        return _latency_into(out_dir, engine, fmu_dir, jobs, points, figure, progress)
+        return _latency_into(out_dir, engine, fmu_dir, jobs, points, list(readings), figure, progress)
 
 
 def _runs(points):
@@ -82,14 +96,15 @@ def _runs(points):
     return runs
 
 
-def _latency_into(out_dir, engine, fmu_dir, jobs, points, figure, progress) -> dict:
+def _latency_into(out_dir, engine, fmu_dir, jobs, points, readings, figure, progress) -> dict:
     runs = _runs(points)
     tasks = [Task(f"{i}:{label}:{s}", s, o, None, engine) for i, (label, s, o) in enumerate(runs)]
     outcomes = run_batch(tasks, jobs, None, fmu_dir, progress)
     rows = []
     for k, (label, o) in enumerate(points):
         gait, *pushed = outcomes[4 * k: 4 * k + 4]
-        row = {"point": label, "sensing_delay_ms": o.get("sensing_delay_ms", 0), "actuation_delay_ms":
+        reading = label.split(": ")[0] if ": " in label else "default"
+        row = {"point": label, "reading": reading, "sensing_delay_ms": o.get("sensing_delay_ms", 0), "actuation_delay_ms":
                o.get("actuation_delay_ms", 0), "jitter_ms": o.get("jitter_ms", 0), "failed": []}
         for x in (gait, *pushed):
             if x.status != "ok":
@@ -105,18 +120,18 @@ def _latency_into(out_dir, engine, fmu_dir, jobs, points, figure, progress) -> d
         rows.append(row)
     setup = build("gait", {"subject": "fig3"})
     w = sigma1_slope(setup)
-    report = {"engine": engine, "push_nm": PUSH_NM, "bars": BARS, "points": rows,
-              "margins_ms": margins(rows), "sigma1_slope_s": w, "delay_estimate_ms": 1e3 * math.pi / (2.0 * w),
+    report = {"engine": engine, "push_nm": PUSH_NM, "bars": BARS, "readings": readings, "points": rows,
+              "margins_ms": {r: margins([x for x in rows if x["reading"] == r]) for r in readings}, "sigma1_slope_s": w, "delay_estimate_ms": 1e3 * math.pi / (2.0 * w),
               "controller_period_ms": 1e3 * setup.controller.period}
     report["figures"] = latency_figure(rows, out_dir, report["delay_estimate_ms"]) if figure else []
     return _written(report, out_dir, "latency", latency_markdown)
 
 
-def _sweep(rows, bus):
-    """The points of one bus's delay sweep (no jitter), by delay."""
+def _sweep(rows, bus, reading: str = "default"):
+    """The points of one bus's delay sweep (no jitter) under one reading, by delay."""
     other = "actuation" if bus == "sensing" else "sensing"
-    return sorted(((r[f"{bus}_delay_ms"], r) for r in rows if r["jitter_ms"] == 0 and r[f"{other}_delay_ms"] == 0),
-                  key=lambda x: x[0])
+    return sorted(((r[f"{bus}_delay_ms"], r) for r in rows if r["jitter_ms"] == 0 and r[f"{other}_delay_ms"] == 0
+                   and r.get("reading", "default") == reading), key=lambda x: x[0])
 
 
 def margins(rows) -> dict:
@@ -156,11 +171,14 @@ def latency_markdown(report: dict) -> str:
              "release_overshoot_deg": f"within {bars['release_overshoot_deg']:g} deg past the reference after a "
                                       "release",
              "valve_reversals_per_s": f"at most {bars['valve_reversals_per_s']:g} valve reversals a second"}
-    lines += ["", "Largest delay up to which every point stays within the bar:", "",
-              "| bar | sensing bus ms | actuation bus ms |", "|---|---|---|"]
-    m = report["margins_ms"]
+    readings = report["readings"]
+    lines += ["", "Largest delay up to which every point stays within the bar (ms; *lost*: not even without a delay):",
+              "", "| bar | " + " | ".join(f"{r}: sensing bus | {r}: actuation bus" for r in readings) + " |",
+              "|---|" + "---|---|" * len(readings)]
     for key, text in names.items():
-        lines.append(f"| {text} | {_f(m['sensing'][key], 'g')} | {_f(m['actuation'][key], 'g')} |")
+        m = report["margins_ms"]
+        lines.append(f"| {text} | " + " | ".join(f"{_f(m[r]['sensing'][key], 'g')} | {_f(m[r]['actuation'][key], 'g')}"
+                                                 for r in readings) + " |")
     lines += ["", f"From the loop's time scales: the sigma1 loop's slope for Fig 3's subject is "
               f"{report['sigma1_slope_s']:.1f} 1/s (D27), and a delay uses up a first-order loop's phase margin at "
               f"slope x delay = pi/2: {report['delay_estimate_ms']:.0f} ms, from sigma1 alone. The loop gives way "
@@ -177,14 +195,17 @@ def latency_figure(rows, out_dir: str, estimate_ms: float | None = None) -> list
     panels = ((axes[0, 0], "rms_error_deg", "tracking RMS error, deg (gait)"),
               (axes[0, 1], "release_overshoot_deg", "past the reference after a release, deg\n(worst pressure)"),
               (axes[0, 2], "valve_reversals_per_s", "valve reversals per second (worst run)"))
+    readings = sorted({r.get("reading", "default") for r in rows}, key=lambda r: r != "default")
     for ax, key, title in panels:
-        for bus, c in colours.items():
-            pts = [(d, r[key]) for d, r in _sweep(rows, bus)]
-            ax.plot([d for d, v in pts if v is not None], [v for d, v in pts if v is not None], "o-", color=c,
-                    label=f"delay on the {bus} bus")
-            lost = [d for d, v in pts if v is None]
-            if lost:
-                ax.plot(lost, [BARS[key]] * len(lost), "x", color=c, ms=10, label=f"{bus}: loop lost")
+        for reading, style in zip(readings, ("o-", "s--", "^:", "d-.")):
+            for bus, c in colours.items():
+                pts = [(d, r[key]) for d, r in _sweep(rows, bus, reading)]
+                tag = "" if reading == "default" else f" ({reading})"
+                ax.plot([d for d, v in pts if v is not None], [v for d, v in pts if v is not None], style, color=c,
+                        label=f"delay on the {bus} bus{tag}")
+                lost = [d for d, v in pts if v is None]
+                if lost:
+                    ax.plot(lost, [BARS[key]] * len(lost), "x", color=c, ms=10, label=f"{bus}{tag}: loop lost")
         ax.axhline(BARS[key], color="k", ls="--", lw=1, label=f"bar: {BARS[key]:g}")
         if estimate_ms is not None and key == "rms_error_deg":
             ax.axvline(estimate_ms, color="grey", ls=":", label=f"sigma1 loop's delay margin: {estimate_ms:.0f} ms")
@@ -201,8 +222,8 @@ def latency_figure(rows, out_dir: str, estimate_ms: float | None = None) -> list
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     ax = axes[1, 2]
-    jit = sorted((r["jitter_ms"], r["rms_error_deg"]) for r in rows
-                 if r["sensing_delay_ms"] == JITTER_DELAY_MS and r["actuation_delay_ms"] == 0)
+    jit = sorted((r["jitter_ms"], r["rms_error_deg"]) for r in rows if r["sensing_delay_ms"] == JITTER_DELAY_MS
+                 and r["actuation_delay_ms"] == 0 and r.get("reading", "default") == "default")
     ax.plot([j for j, v in jit if v is not None], [v for j, v in jit if v is not None], "s-", color="C0")
     ax.set(title=f"tracking RMS error, deg, against jitter\n(sensing bus at {JITTER_DELAY_MS} ms)",
            xlabel="jitter (largest deviation of a sample's delay), ms")
