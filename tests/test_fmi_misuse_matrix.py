@@ -18,7 +18,9 @@ CC = shutil.which("cc") or shutil.which("gcc")
 VALGRIND = shutil.which("valgrind")
 HERE = Path(__file__).parent
 CLEAN_ENV = {"PATH": "/usr/bin:/bin"}
-MODELS = ("SlidingModeController", "SlidingModeControllerC")
+MODELS = ("SlidingModeController", "SlidingModeControllerC", "Delay2")
+PORTS = {"Delay2": ("u1", "drop_late")}
+"""The Real input and the Boolean parameter the host sets (the controllers': A_F, surface_integral)."""
 
 pytestmark = pytest.mark.skipif(CC is None or not sys.platform.startswith("linux"),
                                 reason="needs a C compiler on Linux")
@@ -53,16 +55,20 @@ def host(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def unzipped(fmu_dir, tmp_path_factory):
+    from pmexo_fmu.build.c_delay import ensure_delay_fmu
+
     out = {}
     for model in MODELS:
-        fmu = Path(fmu_dir) / f"{model}.fmu"
+        fmu = Path(fmu_dir) / f"{model}.fmu" if model not in PORTS else \
+            ensure_delay_fmu(2, tmp_path_factory.mktemp("delay"))
         dest = tmp_path_factory.mktemp(model)
         with zipfile.ZipFile(fmu) as z:
             z.extractall(dest)
         md = read_model_description(str(fmu))
         vrs = {v.name: v.valueReference for v in md.modelVariables}
+        real, boolean = PORTS.get(model, ("A_F", "surface_integral"))
         out[model] = [str(dest / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"),
-                      (dest / "resources").as_uri(), md.guid, str(vrs["A_F"]), str(vrs["surface_integral"])]
+                      (dest / "resources").as_uri(), md.guid, str(vrs[real]), str(vrs[boolean])]
     return out
 
 
@@ -91,17 +97,18 @@ def test_each_misuse_is_an_error_at_the_call_with_a_message(host, unzipped, mode
         assert not any(line.startswith(f"log {ERROR}") for line in logs), logs
 
 
-def test_the_two_controllers_answer_the_matrix_alike(host, unzipped):
+def test_the_c_fmus_answer_the_matrix_as_the_python_controller_does(host, unzipped):
     answers = {model: [_run(host, unzipped[model], case)[1] for case in CASES] for model in MODELS}
-    assert answers["SlidingModeController"] == answers["SlidingModeControllerC"]
+    assert answers["SlidingModeController"] == answers["SlidingModeControllerC"] == answers["Delay2"]
 
 
 @pytest.mark.skipif(VALGRIND is None, reason="needs valgrind")
 @pytest.mark.parametrize("case", ["free twice", "a step after free", "get before initialization", "setBoolean 5",
                                   "a correct sequence"])
-def test_the_c_fmu_is_clean_under_valgrind(host, unzipped, case):
+@pytest.mark.parametrize("model", ["SlidingModeControllerC", "Delay2"])
+def test_the_c_fmu_is_clean_under_valgrind(host, unzipped, case, model):
     """No read of freed memory, no invalid access: a second free and a call after free look the
     handle up before they touch it."""
-    r, calls, _ = _run(host, unzipped["SlidingModeControllerC"], case, valgrind=True)
+    r, calls, _ = _run(host, unzipped[model], case, valgrind=True)
     assert r.returncode == 0, r.stderr[-3000:]
     assert calls == CASES[case][0]

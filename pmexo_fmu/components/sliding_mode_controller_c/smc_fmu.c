@@ -869,7 +869,7 @@ FMI2_EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind
 /* -- what the model description says this FMU cannot do ------------------------------------------ */
 
 static fmi2Status unsupported(fmi2Component c, const char *function) {
-    Instance *in = live(c, "fmi2GetStringStatus");
+    Instance *in = live(c, function);
     char text[160];
     if (!in) return fmi2Error;
     put(text, sizeof text, "%s is not supported (see the model description's capabilities)", function);
