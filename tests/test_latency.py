@@ -125,6 +125,10 @@ def test_a_margin_is_the_largest_delay_up_to_which_every_point_is_within_its_bar
     assert m["sensing"] == {"rms_error_deg": 20, "release_overshoot_deg": 20, "valve_reversals_per_s": 60}
     # the point with no delay belongs to both sweeps; a lost loop (None) ends the margin
     assert m["actuation"]["rms_error_deg"] == 0
+    # another reading's sweep is its own
+    table = [dict(r, reading="table", rms_error_deg=0.5) for r in rows if r["rms_error_deg"] is not None]
+    assert margins(rows + table, "table")["sensing"]["rms_error_deg"] == 60
+    assert margins(rows + table)["sensing"]["rms_error_deg"] == 20
 
 
 def test_the_latency_study_finds_where_the_loop_gives_way(fmu_dir, tmp_path):

@@ -14,7 +14,7 @@ that drew them (:data:`IMAGES`).
     pmexo reproduce --jobs 2
     pmexo study integral --jobs 2
     pmexo study assist --jobs 2
-    pmexo study latency --jobs 2
+    pmexo study latency --jobs 2 --readings default,table
     S=--steps=0.00025,0.0005,0.001,0.002
     pmexo converge gait $S
     pmexo converge gait $S --set k_switch=continuous --out results/converge-gait-continuous
@@ -398,11 +398,16 @@ def latency_figures(folder: str) -> dict[str, float]:
     sensing delay."""
     report = _load(folder, "latency.json")
     out = {}
-    for bus, m in report["margins_ms"].items():
+    for bus, m in report["margins_ms"]["default"].items():
         for short, key in LATENCY_BARS.items():
             if m[key] is None:
                 raise PmexoError(f"{folder}: the {bus} bus is beyond the {key} bar at no delay at all")
             out[f"latency_margin_{bus}_{short}_ms"] = m[key]
+    if "table" not in report["margins_ms"]:
+        raise PmexoError(f"{folder}: the docs cite the latency study under TABLE I's gain too: run it with "
+                         "--readings default,table")
+    for bus, m in report["margins_ms"]["table"].items():
+        out[f"latency_margin_table_{bus}_rms_ms"] = m["rms_error_deg"]
     out["latency_estimate_ms"] = report["delay_estimate_ms"]
     points = {r["point"]: r for r in report["points"]}
     out["latency_rms_none_deg"] = points["none"]["rms_error_deg"]

@@ -121,7 +121,7 @@ def _latency_into(out_dir, engine, fmu_dir, jobs, points, readings, figure, prog
     setup = build("gait", {"subject": "fig3"})
     w = sigma1_slope(setup)
     report = {"engine": engine, "push_nm": PUSH_NM, "bars": BARS, "readings": readings, "points": rows,
-              "margins_ms": {r: margins([x for x in rows if x["reading"] == r]) for r in readings}, "sigma1_slope_s": w, "delay_estimate_ms": 1e3 * math.pi / (2.0 * w),
+              "margins_ms": {r: margins(rows, r) for r in readings}, "sigma1_slope_s": w, "delay_estimate_ms": 1e3 * math.pi / (2.0 * w),
               "controller_period_ms": 1e3 * setup.controller.period}
     report["figures"] = latency_figure(rows, out_dir, report["delay_estimate_ms"]) if figure else []
     return _written(report, out_dir, "latency", latency_markdown)
@@ -134,15 +134,15 @@ def _sweep(rows, bus, reading: str = "default"):
                    and r.get("reading", "default") == reading), key=lambda x: x[0])
 
 
-def margins(rows) -> dict:
-    """bus -> bar -> the largest delay up to which every point of the sweep is within the bar
-    (None: not even the first), ms."""
+def margins(rows, reading: str = "default") -> dict:
+    """bus -> bar -> the largest delay up to which every point of the sweep under ``reading`` is
+    within the bar (None: not even the first), ms."""
     out = {}
     for bus in ("sensing", "actuation"):
         out[bus] = {}
         for key, bar in BARS.items():
             best = None
-            for d, r in _sweep(rows, bus):
+            for d, r in _sweep(rows, bus, reading):
                 if r[key] is None or r[key] > bar:
                     break
                 best = d
@@ -179,7 +179,7 @@ def latency_markdown(report: dict) -> str:
         m = report["margins_ms"]
         lines.append(f"| {text} | " + " | ".join(f"{_f(m[r]['sensing'][key], 'g')} | {_f(m[r]['actuation'][key], 'g')}"
                                                  for r in readings) + " |")
-    lines += ["", f"From the loop's time scales: the sigma1 loop's slope for Fig 3's subject is "
+    lines += ["", f"From the loop's time scales: the sigma1 loop's slope for Fig 3's subject (default reading) is "
               f"{report['sigma1_slope_s']:.1f} 1/s (D27), and a delay uses up a first-order loop's phase margin at "
               f"slope x delay = pi/2: {report['delay_estimate_ms']:.0f} ms, from sigma1 alone. The loop gives way "
               "before it: the pressure stage's own lag (its linearised time constants, D19) and the controller's "
@@ -217,7 +217,7 @@ def latency_figure(rows, out_dir: str, estimate_ms: float | None = None) -> list
             pts = [(d, r[f"backdrive_{p}_deg"]) for d, r in _sweep(rows, bus)]
             ax.plot([d for d, v in pts if v is not None], [v for d, v in pts if v is not None], "o-", color=c,
                     label=f"{p} kPa")
-        ax.set(title=f"largest back-drive under a {PUSH_NM:g} N m push, deg\n(delay on the {bus} bus)",
+        ax.set(title=f"largest back-drive under a {PUSH_NM:g} N m push, deg\n(delay on the {bus} bus, default reading)",
                xlabel="delay, ms")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
@@ -225,7 +225,7 @@ def latency_figure(rows, out_dir: str, estimate_ms: float | None = None) -> list
     jit = sorted((r["jitter_ms"], r["rms_error_deg"]) for r in rows if r["sensing_delay_ms"] == JITTER_DELAY_MS
                  and r["actuation_delay_ms"] == 0 and r.get("reading", "default") == "default")
     ax.plot([j for j, v in jit if v is not None], [v for j, v in jit if v is not None], "s-", color="C0")
-    ax.set(title=f"tracking RMS error, deg, against jitter\n(sensing bus at {JITTER_DELAY_MS} ms)",
+    ax.set(title=f"tracking RMS error, deg, against jitter\n(sensing bus at {JITTER_DELAY_MS} ms, default reading)",
            xlabel="jitter (largest deviation of a sample's delay), ms")
     ax.grid(alpha=0.3)
     fig.suptitle("The loop against transport delay: where tracking, safety after a release and the valves give way")
