@@ -75,9 +75,11 @@ OUTCOMES = {
     "compare": {"-": (["compare", "a", "b"], {"--signals": A, "--labels": A, "--out": A})},
     "study": {
         "cosim": (["study", "integral"], {"--out": A, "--engine": A, "--fmu-dir": A, "--jobs": A,
-                                          "--overwrite": A}),
+                                          "--overwrite": A, "--readings": R}),
         "monolithic": (["study", "integral", "--engine", "monolithic"], {
-            "--out": A, "--engine": A, "--fmu-dir": R, "--jobs": A, "--overwrite": A}),
+            "--out": A, "--engine": A, "--fmu-dir": R, "--jobs": A, "--overwrite": A, "--readings": R}),
+        "latency": (["study", "latency"], {"--out": A, "--engine": A, "--fmu-dir": A, "--jobs": A,
+                                           "--overwrite": A, "--readings": A}),
     },
 }
 
@@ -245,6 +247,9 @@ def recorded(monkeypatch):
         {"baseline": "a", "runs": [], "differences": {}, "figure": None, "signals": []}))
     monkeypatch.setattr(pmexo_fmu.studies.further, "integral_study", recorder({"verdict": {"paper_claim": "-"}}))
     monkeypatch.setattr(pmexo_fmu.studies.further, "assist_study", recorder({}))
+    import pmexo_fmu.studies.latency
+
+    monkeypatch.setattr(pmexo_fmu.studies.latency, "latency_study", recorder({"margins_ms": {}}))
     return calls
 
 

@@ -7,6 +7,7 @@ fmpy and in a C host with an empty environment."""
 from __future__ import annotations
 
 import ctypes
+import itertools
 import shutil
 import subprocess
 import sys
@@ -18,6 +19,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
+from orchestration import fmi
 from pmexo_fmu.build.c_delay import build_delay_fmu, model_description
 from pmexo_fmu.errors import PmexoError
 
@@ -46,11 +48,10 @@ class Line:
     def __init__(self, fmu: Path, **parameters):
         self.md = read_model_description(str(fmu))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.messages: list[str] = []
-        self._cb = _callbacks(self.messages)
+        self.name = _instance_name()
         self.f = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(str(fmu)),
-                           modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="bus")
-        self.f.instantiate(loggingOn=True, callbacks=self._cb)
+                           modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+        self.f.instantiate(loggingOn=True, callbacks=fmi._callbacks())
         self.statuses = [self.set(name, value) for name, value in parameters.items()]
         self.f.setupExperiment(startTime=0.0)
         self.f.enterInitializationMode()
@@ -74,6 +75,10 @@ class Line:
             t = (n + 1) * h
         return np.array(ys), statuses
 
+    @property
+    def messages(self) -> list[str]:
+        return _messages(self.name)
+
     def counters(self) -> list[int]:
         return self.f.getInteger([self.vr["samples_lost"], self.vr["samples_dropped"]])
 
@@ -82,24 +87,17 @@ class Line:
         self.f.freeInstance()
 
 
-def _callbacks(sink: list[str]):
-    """fmpy's callbacks with a logger that keeps each message (formatted by fmpy's proxy)."""
-    from ctypes import byref
+_NAMES = itertools.count()
 
-    from fmpy import calloc, free
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                           fmi2CallbackLoggerTYPE)
-    from fmpy.logging import addLoggerProxy
 
-    def logger(env, instance, status, category, message):
-        sink.append(message.decode(errors="replace"))
+def _instance_name() -> str:
+    return f"bus{next(_NAMES)}"
 
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(logger)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(cb))
-    return cb
+
+def _messages(name: str) -> list[str]:
+    """What the instance ``name`` logged, through the master's process-wide callbacks (fmpy's logger
+    proxy keeps one logger per process: a test's own would be freed while later FMUs log)."""
+    return [r.message for r in fmi._ORPHANS if r.instance == name]
 
 
 SIGNAL = np.random.default_rng(7).normal(size=60)
@@ -179,7 +177,7 @@ def test_a_parameter_outside_its_range_is_refused_at_the_call_by_name(delay_fmu,
     line = Line(delay_fmu, **{name: value})
     assert line.statuses == [3]  # fmi2Error at the call
     line.close()
-    assert any(says in m and "Delay2 'bus'" in m for m in line.messages), line.messages
+    assert any(says in m and f"Delay2 '{line.name}'" in m for m in line.messages), line.messages
 
 
 @pytest.mark.parametrize("parameters, says", [
@@ -196,11 +194,10 @@ def test_a_delay_the_step_cannot_give_is_a_discarded_step_that_names_it(delay_fm
 
 
 def test_misuse_is_an_error_at_the_call_and_a_second_free_a_message(delay_fmu):
-    messages: list[str] = []
-    cb = _callbacks(messages)
+    name = _instance_name()
     md = read_model_description(str(delay_fmu))
-    f = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(delay_fmu)), modelIdentifier="Delay2", instanceName="bus")
-    f.instantiate(loggingOn=True, callbacks=cb)
+    f = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(delay_fmu)), modelIdentifier="Delay2", instanceName=name)
+    f.instantiate(loggingOn=True, callbacks=fmi._callbacks())
     one = (ctypes.c_double * 1)(1.0)
     assert status(f.fmi2DoStep, f.component, 0.0, H, True) == 3  # before initialization
     assert status(f.fmi2SetReal, f.component, (ctypes.c_uint * 1)(99), 1, one) == 3
@@ -214,7 +211,7 @@ def test_misuse_is_an_error_at_the_call_and_a_second_free_a_message(delay_fmu):
     f.terminate()
     f.fmi2FreeInstance(component)
     f.fmi2FreeInstance(component)  # recognised, not a crash
-    joined = "\n".join(messages)
+    joined = "\n".join(_messages(name))
     for says in ("fmi2DoStep called before fmi2ExitInitializationMode", "value reference 99: no variable",
                  "'y1' is an output: it cannot be set", "parameter delay is fixed",
                  "a co-simulation FMU cannot jump in time", "fmi2FreeInstance on an instance that fmi2FreeInstance "
