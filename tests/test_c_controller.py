@@ -222,7 +222,7 @@ def test_the_c_fmu_has_no_python_in_it(fmu_dir, tmp_path):
         lib = tmp_path / "lib.so"
         lib.write_bytes(z.read(f"binaries/linux64/{C}.so"))
     assert not any(n.startswith("resources/pmexo_fmu") or n.endswith(".py") for n in names)
-    assert {f"sources/{f}" for f in ("smc_fmu.c", "smc_law.c", "smc_law.h", "smc_model.h", "pmexo_fmi2.h")} <= names
+    assert {f"sources/{f}" for f in ("smc_fmu.c", "smc_law.c", "smc_law.h", "smc_model.h", "pmexo_fmi2.h", "pmexo_fmi2_common.h")} <= names
     readelf = shutil.which("readelf")
     if readelf is None:
         pytest.skip("needs readelf")

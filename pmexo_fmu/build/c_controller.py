@@ -52,7 +52,7 @@ PYTHON_MODEL = "SlidingModeController"
 SOURCE_DIR = Path(__file__).resolve().parent.parent / "components" / "sliding_mode_controller_c"
 SOURCE_FILES = ("smc_fmu.c", "smc_law.c")
 """The C files a tool compiles (the model description's ``<SourceFiles>``)."""
-HEADER_FILES = ("smc_law.h", "pmexo_fmi2.h")
+HEADER_FILES = ("smc_law.h", "pmexo_fmi2.h", "pmexo_fmi2_common.h")
 GENERATED_HEADER = "smc_model.h"
 WARNING_FLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror")
 """The flags every compilation of the C sources takes: the sources are warning-free C99."""

@@ -3,7 +3,7 @@
 A bus between the sensors, the controller and the valves (CAN, EtherCAT, a DAQ card) delays
 every sample and jitters the delay. No co-simulation master models that on a connection, so it
 is an FMU of its own that any master can put on one: its C source
-(``components/delay/delay_fmu.c``, C99 and libm, the FMI header of the C controller's folder)
+(``components/delay/delay_fmu.c``, C99 and libm, the FMI headers of the C controller's folder)
 and its page (``components/delay/Delay.md``) say what it does. FMI 2.0 has no arrays, so the
 channel count is fixed per build: :func:`build_delay_fmu` writes ``Delay<N>.fmu`` for the N asked,
 with its sources, the linux64 binary of this machine's C compiler and a win64 one where mingw-w64
@@ -33,7 +33,8 @@ from pmexo_fmu.errors import PmexoError
 
 SOURCE_DIR = Path(__file__).resolve().parent.parent / "components" / "delay"
 SOURCE_FILES = ("delay_fmu.c",)
-FMI_HEADER = c_controller.SOURCE_DIR / "pmexo_fmi2.h"
+FMI_HEADERS = (c_controller.SOURCE_DIR / "pmexo_fmi2.h", c_controller.SOURCE_DIR / "pmexo_fmi2_common.h")
+"""The FMI types and what the project's C FMUs share (the C controller's folder holds them)."""
 GENERATED_HEADER = "delay_model.h"
 MAX_CHANNELS = 64
 """The most channels one Delay FMU carries (a bus of more is several FMUs)."""
@@ -64,7 +65,7 @@ def _check_channels(channels) -> int:
 def delay_digest(channels: int) -> str:
     """A digest of what ``Delay<channels>`` is made of: its C source, the FMI header, this module."""
     h = hashlib.sha256(f"{channels}\0".encode())
-    for f in (*(SOURCE_DIR / n for n in SOURCE_FILES), FMI_HEADER, Path(__file__)):
+    for f in (*(SOURCE_DIR / n for n in SOURCE_FILES), *FMI_HEADERS, Path(__file__)):
         h.update(f"{f.name}\0".encode() + f.read_bytes())
     return h.hexdigest()[:16]
 
@@ -154,7 +155,8 @@ def build_delay_fmu(channels: int, out_dir: str | os.PathLike = "fmus", log=None
         src.mkdir()
         for f in SOURCE_FILES:
             shutil.copy(SOURCE_DIR / f, src / f)
-        shutil.copy(FMI_HEADER, src / FMI_HEADER.name)
+        for header in FMI_HEADERS:
+            shutil.copy(header, src / header.name)
         (src / GENERATED_HEADER).write_text(model_header(channels, guid_text))
         cc = fmu_build.c_compiler()
         compile_ = dict(files=SOURCE_FILES, model=name)

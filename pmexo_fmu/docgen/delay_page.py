@@ -75,7 +75,8 @@ on a connection.
 
 FMI 2.0 co-simulation source FMU in C (C99 and libm, no Python), built by
 `pmexo_fmu.build.c_delay.build_delay_fmu(N, folder)` as `DelayN.fmu` (model identifier `DelayN`)
-with its sources (`delay_fmu.c`, `pmexo_fmi2.h` and the generated `delay_model.h`), the linux64
+with its sources (`delay_fmu.c`, `pmexo_fmi2.h`, `pmexo_fmi2_common.h` and the generated
+`delay_model.h`), the linux64
 binary of the machine's C compiler and a win64 one where mingw-w64 is installed. Every call out
 of the calling sequence, an unknown value reference, a non-finite input and a parameter outside
 its range is refused at the call with fmi2Error and a message naming the FMU, the instance, the

@@ -76,7 +76,9 @@ RMS). Chosen in a scenario with `--set controller=c`.
 It carries:
 
 - `sources/` (listed in the model description's `<SourceFiles>`): `smc_fmu.c` (the FMI
-  functions), `smc_law.c` (the law), `smc_law.h`, `pmexo_fmi2.h` (the FMI 2.0 types) and
+  functions), `smc_law.c` (the law), `smc_law.h`, `pmexo_fmi2.h` (the FMI 2.0 types),
+  `pmexo_fmi2_common.h` (what it shares with the project's other C FMU: the registry of live
+  instances, the status functions and the unsupported capabilities) and
   `smc_model.h` (generated: the variables and the parameter table). A tool that imports
   source FMUs compiles the two `.c` files for its own platform (fmpy's `build_platform_binary`,
   CMake with the FMI standard's headers, builds it from the sources alone: tested); by hand,
