@@ -166,13 +166,14 @@ class Strict(MockModel):
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("steps", [(1, 2, 3), (2, 3), (1, 5, 7), (3, 4)])
-def test_components_at_rates_that_do_not_nest_each_step_at_their_own_multiples(algorithm, steps):
+@pytest.mark.parametrize("base", [0.001, 0.0001])
+def test_components_at_rates_that_do_not_nest_each_step_at_their_own_multiples(algorithm, steps, base):
     """Steps of 2 and 3 base steps (and primes): the master's plan repeats every lcm of them, and
-    each component steps exactly at the multiples of its own step, never jumping in time."""
+    each component steps exactly at the multiples of its own step, never jumping in time (a step
+    as a user writes it, 0.0003 s on a 0.0001 s base, is 2.9999999999999996 base steps in floats)."""
     calls = []
     instantiate, describe = mock_backend({"strict": Strict}, calls)
-    base = 0.001
-    comps = [Component(f"c{n}", "strict", n * base) for n in steps]
+    comps = [Component(f"c{n}", "strict", round(n * base, 12)) for n in steps]
     stop = 2 * math.lcm(*steps) * base  # two periods of the plan
     system = System("rates", comps, [], Experiment(0.0, round(stop, 12), base))
     ex = Execution(system, algorithm, instantiate=instantiate, describe=describe)
