@@ -224,6 +224,9 @@ def test_channels_outside_the_range_are_refused_by_name(tmp_path):
         with pytest.raises(PmexoError, match=r"Delay FMU: channels = .* must be a whole number from 1 to 64"):
             build_delay_fmu(bad, tmp_path)
     assert b'modelIdentifier="Delay5"' in model_description(5, "{g}")
+    assert b'<Real unit="Pa"/>' in model_description(2, "{g}", ("rad", "Pa"))
+    with pytest.raises(PmexoError, match="units .* must be one unit a channel"):
+        model_description(2, "{g}", ("rad", "furlong"))
 
 
 def test_it_runs_in_a_c_host_with_no_environment_and_shifts_a_recorded_signal(delay_fmu, fmu_dir, tmp_path):

@@ -46,6 +46,15 @@ def test_the_buses_delay_the_controllers_inputs_and_the_valves_commands_by_whole
                         ("controller.A_F", "actuation_bus.y1", 4)):
         assert np.array_equal(r[out][k:], r[src][:-k]) and np.all(r[out][:k] == r[src][0]), out
     assert np.ptp(r["controller.A_F"]) > 0
+    # each bus carries its channels in the units of the inputs they drive, and validates clean
+    from orchestration.system import describe_fmu
+    from pmexo_fmu.build.validate import validate
+
+    for bus, units in (("sensing_bus", ["rad", "rad/s", "Pa", "Pa", "rad/s2"]), ("actuation_bus", ["m2", "m2"])):
+        fmu = system.component(bus).fmu
+        info = describe_fmu(fmu)
+        assert [info[f"y{k}"].unit for k in range(1, len(units) + 1)] == units, bus
+        assert validate(fmu) == [], bus
 
 
 def test_a_delayed_gait_run_is_the_same_in_both_engines_within_a_tenth_of_a_degree(fmu_dir):

@@ -56,8 +56,9 @@ The channel count N is fixed per build (FMI 2.0 has no arrays): `DelayN` carries
 
 def port_table() -> str:
     rows = ["| name | causality | type | unit | start | meaning |", "|---|---|---|---|---|---|",
-            "| `u1`..`uN` | input | Real | - | 0 | the values sent, one channel each |",
-            "| `y1`..`yN` | output | Real | - | | the newest sample arrived — depends directly on its `u` |"]
+            "| `u1`..`uN` | input | Real | its channel's, or none | 0 | the values sent, one channel each |",
+            "| `y1`..`yN` | output | Real | its channel's, or none | | the newest sample arrived — depends "
+            "directly on its `u` |"]
     for name, ptype, start, unit, description in PARAMETERS:
         rows.append(f"| `{name}` | parameter | {ptype} | {unit or '-'} | {str(start).lower()} | {description} |")
     for name, description in COUNTERS:
@@ -74,7 +75,10 @@ between sensors, controller and valves (CAN, EtherCAT, a DAQ card) as an FMU any
 on a connection.
 
 FMI 2.0 co-simulation source FMU in C (C99 and libm, no Python), built by
-`pmexo_fmu.build.c_delay.build_delay_fmu(N, folder)` as `DelayN.fmu` (model identifier `DelayN`)
+`pmexo_fmu.build.c_delay.build_delay_fmu(N, folder)` as `DelayN.fmu` (model identifier `DelayN`;
+with `units=`, one SI unit a channel, each channel's ports declare it and the FMU is
+`DelayN_<digest of the units>`: the scenarios' buses are built so, in the units of the inputs they
+drive)
 with its sources (`delay_fmu.c`, `pmexo_fmi2.h`, `pmexo_fmi2_common.h` and the generated
 `delay_model.h`), the linux64
 binary of the machine's C compiler and a win64 one where mingw-w64 is installed. Every call out

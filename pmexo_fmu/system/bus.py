@@ -74,7 +74,8 @@ def delay_connections(system, targets, delay: float, jitter: float = 0.0, seed: 
         raise ScenarioError(f"delay_connections: delay {delay!r} s is not a whole number (>= 0) of the step {step!r} s")
     if not (math.isfinite(jitter) and 0.0 <= jitter <= delay * (1 + 1e-9)):
         raise ScenarioError(f"delay_connections: jitter {jitter!r} s must be >= 0 and at most the delay {delay!r} s")
-    fmu = ensure_delay_fmu(len(targets), fmu_dir)
+    units = [_unit(system, t) for t in targets]  # each channel in the unit of the input it drives
+    fmu = ensure_delay_fmu(len(targets), fmu_dir, units if any(units) else None)
     channel = {t: k for k, t in enumerate(targets, start=1)}
     wires = []
     for c in system.connections:
@@ -85,6 +86,17 @@ def delay_connections(system, targets, delay: float, jitter: float = 0.0, seed: 
             wires.append(c)
     bus = Component(name, str(fmu), step, {"delay": delay, "jitter": jitter, "seed": seed})
     return replace(system, components=[*system.components, bus], connections=wires)
+
+
+def _unit(system, target: str) -> str | None:
+    """The unit the input ``component.variable`` of ``system`` declares, if the unit table knows it."""
+    from orchestration.system import describe_fmu
+    from pmexo_fmu.units import UNITS
+
+    comp, _, var = target.partition(".")
+    info = describe_fmu(system.component(comp).fmu).get(var)
+    unit = info.unit if info is not None else None
+    return unit if unit in UNITS else None
 
 
 def _at_least_zero(name: str, v: dict, key: str) -> float:
