@@ -219,9 +219,9 @@ def build_delay_fmu(channels: int, out_dir: str | os.PathLike = "fmus", log=None
     return dest
 
 
-def ensure_delay_fmu(channels: int, fmu_dir: str | os.PathLike, units=None) -> Path:
+def ensure_delay_fmu(channels: int, fmu_dir: str | os.PathLike, units=None, log=None) -> Path:
     """The Delay FMU of ``channels`` (and ``units``) in ``fmu_dir``, built there if it is missing or
-    was built from other sources (its ``resources/pmexo_build.json`` digest)."""
+    was built from other sources (its ``resources/pmexo_build.json`` digest); ``log`` hears of a build."""
     path = Path(fmu_dir) / f"{model_name(_check_channels(channels), units)}.fmu"
     try:
         with zipfile.ZipFile(path) as z:
@@ -229,4 +229,6 @@ def ensure_delay_fmu(channels: int, fmu_dir: str | os.PathLike, units=None) -> P
                 return path
     except (OSError, KeyError, ValueError, zipfile.BadZipFile):
         pass
+    if log:
+        log(f"building {path.stem} into {fmu_dir}")
     return build_delay_fmu(channels, fmu_dir, units=units)

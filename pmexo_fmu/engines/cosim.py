@@ -68,7 +68,7 @@ def fmu_path(fmu_dir: str, model: str) -> str:
 
 
 def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSizes = StepSizes(),
-                    models: dict[str, str] | None = None) -> System:
+                    models: dict[str, str] | None = None, log=None) -> System:
     """The co-simulation system of a scenario (see :func:`pmexo_fmu.system.scenarios.build`): a component
     per stage of :data:`pmexo_fmu.system.loop.LOOP` in the loop, wired by port name.
 
@@ -84,7 +84,7 @@ def scenario_system(setup: ScenarioSetup, fmu_dir: str = "fmus", steps: StepSize
                             s.parameters(setup, st)) for s in stages]
     wires = [Connection(src, dst) for src, dst in connections(stages)]
     return _with_buses(setup, st, fmu_dir, System(setup.name, components, wires, Experiment(0.0, setup.stop_time,
-                                                                                          st.base)))
+                                                                                          st.base)), log)
 
 
 BUSES = (("sensing_bus", "sensing", "sensors.", "controller.", "sensors"),
@@ -92,14 +92,15 @@ BUSES = (("sensing_bus", "sensing", "sensors.", "controller.", "sensors"),
 """(instance, bus, from, to, step group): where a scenario's delays put a Delay FMU (D28)."""
 
 
-def _with_buses(setup, st, fmu_dir, system: System) -> System:
+def _with_buses(setup, st, fmu_dir, system: System, log=None) -> System:
     """``system`` with a Delay FMU on each delayed bus: every connection from the bus's source stage
     to its destination goes through one of its channels, in order (:func:`pmexo_fmu.system.bus.delay_connections`)."""
     for name, which, src, dst, group in BUSES:
         params = setup.bus.fmu_parameters(which)
         if params["delay"] > 0.0:
             targets = [c.target for c in system.connections if c.source.startswith(src) and c.target.startswith(dst)]
-            system = delay_connections(system, targets, fmu_dir=fmu_dir, name=name, step=getattr(st, group), **params)
+            system = delay_connections(system, targets, fmu_dir=fmu_dir, name=name, step=getattr(st, group), log=log,
+                                       **params)
     return system
 
 

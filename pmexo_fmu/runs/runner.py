@@ -178,8 +178,9 @@ def prepare_scenario(name: str, overrides: dict[str, Any] | None = None, stop_ti
             "pneumatics": steps.pneumatics, "mechanics": steps.mechanics, "sensors": steps.sensors,
             "controller": steps.controller, "base": steps.base})
         with StopRequest.immediate():  # building and checking, no FMU instantiated: a signal stops it at once
-            ensure_fmus(fmu_dir, log=(lambda m: print(f"pmexo: {m}", file=sys.stderr)) if log else None)
-            system = scenario_system(setup, fmu_dir, steps)
+            say = (lambda m: print(f"pmexo: {m}", file=sys.stderr)) if log else None
+            ensure_fmus(fmu_dir, log=say)
+            system = scenario_system(setup, fmu_dir, steps, log=say)
             Execution.check(system, algorithm, max_ticks=max_ticks)  # before any file
             _extract(system)
 

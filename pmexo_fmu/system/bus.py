@@ -48,13 +48,14 @@ class BusParams:
 
 
 def delay_connections(system, targets, delay: float, jitter: float = 0.0, seed: int = 1, fmu_dir: str = "fmus",
-                      name: str = "bus", step: float | None = None):
+                      name: str = "bus", step: float | None = None, log=None):
     """A copy of an :class:`orchestration.system.System` (a scenario's, an SSP's, your own) with the
     Delay FMU on the connections into ``targets`` (their ``component.variable`` names, in channel
     order): one instance ``name`` of ``Delay<N>`` (built into ``fmu_dir`` if need be), stepping at
     ``step`` (by default the experiment's base step), each connection through one of its channels,
     its factor and offset kept on the way in. Refused by name: a target no connection drives, a
-    component named ``name`` already, a delay or jitter the Delay FMU would refuse."""
+    component named ``name`` already, a delay or jitter the Delay FMU would refuse. ``log`` hears of a
+    Delay FMU built."""
     from dataclasses import replace
 
     from orchestration.system import Component, Connection
@@ -75,7 +76,7 @@ def delay_connections(system, targets, delay: float, jitter: float = 0.0, seed: 
     if not (math.isfinite(jitter) and 0.0 <= jitter <= delay * (1 + 1e-9)):
         raise ScenarioError(f"delay_connections: jitter {jitter!r} s must be >= 0 and at most the delay {delay!r} s")
     units = [_unit(system, t) for t in targets]  # each channel in the unit of the input it drives
-    fmu = ensure_delay_fmu(len(targets), fmu_dir, units if any(units) else None)
+    fmu = ensure_delay_fmu(len(targets), fmu_dir, units if any(units) else None, log)
     channel = {t: k for k, t in enumerate(targets, start=1)}
     wires = []
     for c in system.connections:
