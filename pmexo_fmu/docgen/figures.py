@@ -409,6 +409,7 @@ def latency_figures(folder: str) -> dict[str, float]:
     for bus, m in report["margins_ms"]["table"].items():
         out[f"latency_margin_table_{bus}_rms_ms"] = m["rms_error_deg"]
     out["latency_estimate_ms"] = report["delay_estimate_ms"]
+    out["latency_estimate_table_ms"] = report["delay_estimate_by_reading_ms"]["table"]
     points = {r["point"]: r for r in report["points"]}
     out["latency_rms_none_deg"] = points["none"]["rms_error_deg"]
     out["latency_rms_sensing_20_deg"] = points["sensing 20 ms"]["rms_error_deg"]

@@ -61,6 +61,12 @@ def sigma1_slope(setup) -> float:
     return c.model.load.J / setup.plant.load.J * c.gain_factor * c.k1 / c.phi1
 
 
+def estimates(readings: Sequence[str]) -> dict[str, float]:
+    """reading -> the sigma1 loop's delay margin for Fig 3's subject, pi / (2 w), ms (module docstring)."""
+    return {r: 1e3 * math.pi / (2.0 * sigma1_slope(build("gait", {"subject": "fig3", **READINGS[r][0]})))
+            for r in readings}
+
+
 def latency_study(out_dir: str, engine: str = "cosim", fmu_dir: str = "fmus", jobs: int | None = None,
                   delays: Sequence[float] = DELAYS_MS, jitters: Sequence[float] = JITTERS_MS,
                   jitter_delay: float = JITTER_DELAY_MS, readings: Sequence[str] = ("default",),
@@ -121,7 +127,8 @@ def _latency_into(out_dir, engine, fmu_dir, jobs, points, readings, figure, prog
     setup = build("gait", {"subject": "fig3"})
     w = sigma1_slope(setup)
     report = {"engine": engine, "push_nm": PUSH_NM, "bars": BARS, "readings": readings, "points": rows,
-              "margins_ms": {r: margins(rows, r) for r in readings}, "sigma1_slope_s": w, "delay_estimate_ms": 1e3 * math.pi / (2.0 * w),
+              "margins_ms": {r: margins(rows, r) for r in readings}, "sigma1_slope_s": w,
+              "delay_estimate_ms": 1e3 * math.pi / (2.0 * w), "delay_estimate_by_reading_ms": estimates(readings),
               "controller_period_ms": 1e3 * setup.controller.period}
     report["figures"] = latency_figure(rows, out_dir, report["delay_estimate_ms"]) if figure else []
     return _written(report, out_dir, "latency", latency_markdown)
@@ -183,7 +190,12 @@ def latency_markdown(report: dict) -> str:
               f"{report['sigma1_slope_s']:.1f} 1/s (D27), and a delay uses up a first-order loop's phase margin at "
               f"slope x delay = pi/2: {report['delay_estimate_ms']:.0f} ms, from sigma1 alone. The loop gives way "
               "before it: the pressure stage's own lag (its linearised time constants, D19) and the controller's "
-              f"{report['controller_period_ms']:g} ms hold take their share of the phase.", ""]
+              f"{report['controller_period_ms']:g} ms hold take their share of the phase."]
+    others = {r: v for r, v in report.get("delay_estimate_by_reading_ms", {}).items() if r != "default"}
+    if others:
+        lines[-1] += " The same estimate under the other readings: " + ", ".join(
+            f"{r} {v:.0f} ms" for r, v in others.items()) + "."
+    lines.append("")
     lines += [f"![latency]({os.path.basename(f)})" for f in report.get("figures", []) if f.endswith(".png")]
     return "\n".join(lines) + "\n"
 
