@@ -330,8 +330,9 @@ def _cmd_export_ssp(args) -> int:
     from pmexo_fmu.system.scenarios import build
 
     setup = build(args.scenario, _parse_sets(args.set), args.stop_time)
-    ensure_fmus(args.fmu_dir)
-    system = scenario_system(setup, args.fmu_dir, _steps(args))
+    say = None if args.quiet else (lambda m: print(f"pmexo: {m}", file=sys.stderr))
+    ensure_fmus(args.fmu_dir, log=say)
+    system = scenario_system(setup, args.fmu_dir, _steps(args), log=say)
     for w in check_system(system):
         print(f"pmexo: warning: {w}", file=sys.stderr)
     path = export_ssp(system, args.out)
