@@ -322,40 +322,51 @@ def build_c_fmu(out_dir: str | os.PathLike = "fmus", log=None) -> Path:
     (a function of one text) hears which compiler built which binary."""
     digest = c_digest()
     guid_text = guid(digest)
+    with tempfile.TemporaryDirectory(prefix="pmexo_cbuild_") as tmp:
+        src = write_sources(Path(tmp) / "sources", guid_text)
+        return package_source_fmu(out_dir, MODEL_NAME, src, SOURCE_FILES, model_description(guid_text), digest, log)
+
+
+def package_source_fmu(out_dir: str | os.PathLike, name: str, src: Path, files: tuple[str, ...],
+                       description: bytes, digest: str, log=None) -> Path:
+    """Write ``<out_dir>/<name>.fmu``, a C source FMU (the project's: this controller, the Delay FMU):
+    ``sources/`` (the folder ``src``, whose ``files`` a tool compiles), the model ``description``, the
+    binaries this machine's compilers give (``binaries/linux64`` with the C compiler, ``binaries/win64``
+    with mingw-w64 where it is installed; with neither the build warns and the FMU carries its
+    sources alone) and ``resources/pmexo_build.json`` with ``digest``. Written whole or not at all."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    dest = out_dir / f"{MODEL_NAME}.fmu"
+    dest = out_dir / f"{name}.fmu"
     binaries: dict[str, str] = {}
-    with tempfile.TemporaryDirectory(prefix="pmexo_cbuild_") as tmp:
+    cc = fmu_build.c_compiler()
+    with tempfile.TemporaryDirectory(prefix="pmexo_cbin_") as tmp:
         tmp = Path(tmp)
-        src = write_sources(tmp / "sources", guid_text)
-        cc = fmu_build.c_compiler()
         if not _linux_host():
-            warnings.warn(f"{MODEL_NAME}: no linux64 binary built on {sys.platform} {platform.machine()}: the FMU "
-                          "carries its sources for a tool to compile", fmu_build.BuildWarning, stacklevel=2)
+            warnings.warn(f"{name}: no linux64 binary built on {sys.platform} {platform.machine()}: the FMU "
+                          "carries its sources for a tool to compile", fmu_build.BuildWarning, stacklevel=3)
         elif cc is None:
-            warnings.warn(f"{MODEL_NAME}: no C compiler found (set CC, or install cc, gcc or clang): the FMU "
-                          "carries its sources alone, with no linux64 binary", fmu_build.BuildWarning, stacklevel=2)
+            warnings.warn(f"{name}: no C compiler found (set CC, or install cc, gcc or clang): the FMU "
+                          "carries its sources alone, with no linux64 binary", fmu_build.BuildWarning, stacklevel=3)
         else:
-            lib = compile_library(src, tmp / f"{MODEL_NAME}.so", cc)
-            binaries[f"binaries/linux64/{MODEL_NAME}.so"] = str(lib)
+            lib = compile_library(src, tmp / f"{name}.so", cc, files=files, model=name)
+            binaries[f"binaries/linux64/{name}.so"] = str(lib)
             if log:
-                log(f"{MODEL_NAME}: linux64 binary compiled with {cc}")
+                log(f"{name}: linux64 binary compiled with {cc}")
         mingw = shutil.which(MINGW)
         if mingw:
-            dll = compile_library(src, tmp / f"{MODEL_NAME}.dll", mingw, "win64")
-            binaries[f"binaries/win64/{MODEL_NAME}.dll"] = str(dll)
+            dll = compile_library(src, tmp / f"{name}.dll", mingw, "win64", files=files, model=name)
+            binaries[f"binaries/win64/{name}.dll"] = str(dll)
             if log:
-                log(f"{MODEL_NAME}: win64 binary cross-compiled with {mingw} (not run here)")
-        part = dest.with_suffix(".fmu.part")
+                log(f"{name}: win64 binary cross-compiled with {mingw} (not run here)")
+        part = dest.with_name(f".{dest.name}.{os.getpid()}.part")  # two builders never share a partial file
         with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr("modelDescription.xml", model_description(guid_text))
+            z.writestr("modelDescription.xml", description)
             for f in sorted(src.iterdir()):
                 z.write(f, f"sources/{f.name}")
             for arcname, path in binaries.items():
                 z.write(path, arcname)
             z.writestr("resources/pmexo_build.json", json.dumps({
-                "model": MODEL_NAME, "version": __version__, "digest": digest,
+                "model": name, "version": __version__, "digest": digest,
                 "binaries": sorted(binaries), "compiler": cc if binaries else None}))
         os.replace(part, dest)
     return dest

@@ -22,13 +22,12 @@ import json
 import os
 import shutil
 import tempfile
-import warnings
 import zipfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from pmexo_fmu import __version__
-from pmexo_fmu.build import c_controller, fmu_build
+from pmexo_fmu.build import c_controller
 from pmexo_fmu.errors import PmexoError
 from pmexo_fmu.units import UNITS
 
@@ -179,10 +178,6 @@ def build_delay_fmu(channels: int, out_dir: str | os.PathLike = "fmus", log=None
     name = model_name(channels, units)
     digest = delay_digest(channels, units)
     guid_text = c_controller.guid(digest)
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    dest = out_dir / f"{name}.fmu"
-    binaries: dict[str, str] = {}
     with tempfile.TemporaryDirectory(prefix="pmexo_delaybuild_") as tmp:
         src = Path(tmp) / "sources"
         src.mkdir()
@@ -191,32 +186,8 @@ def build_delay_fmu(channels: int, out_dir: str | os.PathLike = "fmus", log=None
         for header in FMI_HEADERS:
             shutil.copy(header, src / header.name)
         (src / GENERATED_HEADER).write_text(model_header(channels, guid_text, units))
-        cc = fmu_build.c_compiler()
-        compile_ = dict(files=SOURCE_FILES, model=name)
-        if not c_controller._linux_host() or cc is None:
-            warnings.warn(f"{name}: no linux64 binary built (no C compiler, or not a linux64 machine): the FMU carries "
-                          "its sources for a tool to compile", fmu_build.BuildWarning, stacklevel=2)
-        else:
-            lib = c_controller.compile_library(src, Path(tmp) / f"{name}.so", cc, **compile_)
-            binaries[f"binaries/linux64/{name}.so"] = str(lib)
-            if log:
-                log(f"{name}: linux64 binary compiled with {cc}")
-        mingw = shutil.which(c_controller.MINGW)
-        if mingw:
-            dll = c_controller.compile_library(src, Path(tmp) / f"{name}.dll", mingw, "win64", **compile_)
-            binaries[f"binaries/win64/{name}.dll"] = str(dll)
-        part = dest.with_name(f".{dest.name}.{os.getpid()}.part")  # two builders never share a partial file
-        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr("modelDescription.xml", model_description(channels, guid_text, units))
-            for f in sorted(src.iterdir()):
-                z.write(f, f"sources/{f.name}")
-            for arcname, path in binaries.items():
-                z.write(path, arcname)
-            z.writestr("resources/pmexo_build.json", json.dumps({
-                "model": name, "version": __version__, "digest": digest, "binaries": sorted(binaries),
-                "compiler": cc if binaries else None}))
-        os.replace(part, dest)
-    return dest
+        return c_controller.package_source_fmu(out_dir, name, src, SOURCE_FILES,
+                                               model_description(channels, guid_text, units), digest, log)
 
 
 def ensure_delay_fmu(channels: int, fmu_dir: str | os.PathLike, units=None, log=None) -> Path:
