@@ -201,6 +201,7 @@ def test_misuse_is_an_error_at_the_call_and_a_second_free_a_message(delay_fmu):
     one = (ctypes.c_double * 1)(1.0)
     assert status(f.fmi2DoStep, f.component, 0.0, H, True) == 3  # before initialization
     assert status(f.fmi2SetReal, f.component, (ctypes.c_uint * 1)(99), 1, one) == 3
+    assert status(f.fmi2SetupExperiment, f.component, 1, float("nan"), 0.0, 0, 0.0) == 3
     f.setupExperiment(startTime=0.0)
     f.enterInitializationMode()
     f.exitInitializationMode()
@@ -214,6 +215,7 @@ def test_misuse_is_an_error_at_the_call_and_a_second_free_a_message(delay_fmu):
     joined = "\n".join(_messages(name))
     for says in ("fmi2DoStep called before fmi2ExitInitializationMode", "value reference 99: no variable",
                  "'y1' is an output: it cannot be set", "parameter delay is fixed",
+                 "tolerance nan is not a finite number >= 0",
                  "a co-simulation FMU cannot jump in time", "fmi2FreeInstance on an instance that fmi2FreeInstance "
                  "has freed"):
         assert says in joined, says

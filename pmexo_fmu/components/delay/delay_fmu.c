@@ -28,7 +28,6 @@
 #include "delay_model.h"
 
 #define N DELAY_CHANNELS
-enum { M_INSTANTIATED, M_INITIALIZATION, M_STEPPING, M_TERMINATED };
 enum { T_REAL, T_INTEGER, T_BOOLEAN };
 enum { C_INPUT, C_OUTPUT, C_PARAMETER };
 /* value references: u1..uN, y1..yN, then the parameters and the counters */
@@ -70,6 +69,9 @@ typedef struct {
 } Instance;
 
 #define PMEXO_MODEL_NAME DELAY_MODEL_NAME
+#define PMEXO_GUID DELAY_GUID
+#define PMEXO_REPR num
+static const char *num(double x, char *buf);
 #include "pmexo_fmi2_common.h" /* live(), put(), log_status() and the FMI functions both C FMUs share */
 
 /* -- text and logging -- */
@@ -110,26 +112,10 @@ static int causality(fmi2ValueReference vr) {
     return vr < N ? C_INPUT : vr < 2 * N || vr == VR_LOST || vr == VR_DROPPED ? C_OUTPUT : C_PARAMETER;
 }
 
-static void refuse_call(Instance *in, const char *message) {
-    log_status(in, fmi2Error, message);
-    in->misused = 1;
-}
-
-static fmi2Status answer(Instance *in) {
-    int misused = in->misused;
-    in->misused = 0;
-    return misused ? fmi2Error : fmi2OK;
-}
-
 static void fault(Instance *in, const char *text) { /* the next step is discarded with this message */
     put(in->fault_text, sizeof in->fault_text, "%s", text);
     in->faulted = 1;
     log_status(in, fmi2Error, text);
-}
-
-static const char *mode_name(int mode) {
-    static const char *const names[] = {"instantiated", "initialization", "stepping", "terminated"};
-    return names[mode];
 }
 
 /* -- the line -- */
@@ -261,47 +247,10 @@ static int whole_multiple(double x, double h) {
 FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String guid,
                                           fmi2String resources, const fmi2CallbackFunctions *functions,
                                           fmi2Boolean visible, fmi2Boolean loggingOn) {
-    Instance *in;
-    fmi2CallbackLogger logger = functions ? functions->logger : NULL;
-    fmi2ComponentEnvironment env = functions ? functions->componentEnvironment : NULL;
-    const char *name = instanceName ? instanceName : "";
-    size_t n;
+    Instance *in = new_instance(instanceName, fmuType, guid, functions, loggingOn);
     (void)resources;
     (void)visible;
-    if (!logger) {
-        fprintf(stderr, "%s '%s': fmi2Instantiate without %s: this FMU reports every refusal through the host's "
-                "logger (instance not made)\n", DELAY_MODEL_NAME, name, functions ? "a logger" : "callback functions");
-        return NULL;
-    }
-    if (!name[strspn(name, " \t\r\n")]) {
-        logger(env, name, fmi2Error, "logStatusError", "%s '': fmi2Instantiate with %s: FMI 2.0 asks for a non-empty "
-               "one, which names the instance in every message (instance not made)", DELAY_MODEL_NAME,
-               instanceName ? "an empty instance name" : "no instance name (NULL)");
-        return NULL;
-    }
-    if (fmuType != fmi2CoSimulation) {
-        logger(env, name, fmi2Error, "logStatusError",
-               "%s '%s': this FMU is for co-simulation only (fmi2Instantiate with another fmuType)", DELAY_MODEL_NAME,
-               name);
-        return NULL;
-    }
-    if (!guid || strcmp(guid, DELAY_GUID) != 0) {
-        logger(env, name, fmi2Error, "logStatusError", "%s '%s': fmi2Instantiate with GUID %s, but this FMU's is %s (a "
-               "model description of another build)", DELAY_MODEL_NAME, name, guid ? guid : "(none)", DELAY_GUID);
-        return NULL;
-    }
-    in = (Instance *)calloc(1, sizeof(Instance));
     if (!in) return NULL;
-    n = strlen(name) + 1;
-    in->name = (char *)malloc(n);
-    if (!in->name) {
-        free(in);
-        return NULL;
-    }
-    memcpy(in->name, name, n);
-    in->logger = logger;
-    in->env = env;
-    in->logging = loggingOn != 0;
     set_defaults(in);
     register_live(in);
     return in;
@@ -319,73 +268,16 @@ FMI2_EXPORT void fmi2FreeInstance(fmi2Component c) {
 FMI2_EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                            fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     Instance *in = live(c, "fmi2SetupExperiment");
-    char text[TEXT], a[40], b[40];
-    (void)toleranceDefined;
-    (void)tolerance;
     if (!in) return fmi2Error;
-    if (in->mode != M_INSTANTIATED) {
-        put(text, sizeof text, "fmi2SetupExperiment in %s mode: it comes before fmi2EnterInitializationMode "
-            "(call ignored)", mode_name(in->mode));
-        refuse_call(in, text);
-    }
-    else if (!isfinite(startTime)) {
-        put(text, sizeof text, "fmi2SetupExperiment: start time %s s is not finite (call ignored)", num(startTime, a));
-        refuse_call(in, text);
-    }
-    else if (stopTimeDefined && !(stopTime >= startTime && isfinite(stopTime))) {
-        put(text, sizeof text, "fmi2SetupExperiment: stop time %s s is not a finite time at or after the start time "
-            "%s s (call ignored)", num(stopTime, a), num(startTime, b));
-        refuse_call(in, text);
-    }
-    else {
-        in->time = in->start = startTime;
-        in->has_stop = stopTimeDefined != 0;
-        in->stop = stopTime;
-    }
+    setup_experiment(in, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime);
     return answer(in);
-}
-
-FMI2_EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    Instance *in = live(c, "fmi2EnterInitializationMode");
-    char text[TEXT];
-    if (!in) return fmi2Error;
-    if (in->mode != M_INSTANTIATED) {
-        put(text, sizeof text, "fmi2EnterInitializationMode called %s: it is allowed once, after fmi2Instantiate "
-            "(call ignored)", in->mode == M_INITIALIZATION ? "twice" : "after initialization");
-        refuse_call(in, text);
-        return answer(in);
-    }
-    in->mode = M_INITIALIZATION;
-    return fmi2OK;
 }
 
 FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Instance *in = live(c, "fmi2ExitInitializationMode");
-    char text[TEXT];
     if (!in) return fmi2Error;
-    if (in->mode != M_INITIALIZATION) {
-        put(text, sizeof text, "fmi2ExitInitializationMode called %s (call ignored)",
-            in->mode == M_INSTANTIATED ? "without fmi2EnterInitializationMode" : "after initialization");
-        refuse_call(in, text);
-        return answer(in);
-    }
-    in->mode = M_STEPPING;
+    if (!exit_initialization(in)) return answer(in);
     configure(in);
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
-    Instance *in = live(c, "fmi2Terminate");
-    char text[TEXT];
-    if (!in) return fmi2Error;
-    if (in->mode != M_STEPPING) {
-        if (in->mode == M_TERMINATED) put(text, sizeof text, "fmi2Terminate called twice (call ignored)");
-        else put(text, sizeof text, "fmi2Terminate in %s mode: it ends a simulation that fmi2ExitInitializationMode "
-                 "started (call ignored)", mode_name(in->mode));
-        refuse_call(in, text);
-        return answer(in);
-    }
-    in->mode = M_TERMINATED;
     return fmi2OK;
 }
 
@@ -561,29 +453,6 @@ FMI2_EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference v
     return answer(in);
 }
 
-/* why a step cannot be taken (a misuse: fmi2Error), or NULL */
-static const char *misuse(const Instance *in, double t, double h, char *buf, size_t size) {
-    char a[40], b[40];
-    if (in->mode != M_STEPPING)
-        return in->mode == M_TERMINATED ? "fmi2DoStep called after fmi2Terminate"
-                                        : "fmi2DoStep called before fmi2ExitInitializationMode";
-    if (!(isfinite(h) && h > 0.0)) {
-        put(buf, size, "communication step %s s at t = %s s must be a finite number > 0", num(h, a), num(t, b));
-        return buf;
-    }
-    if (!(isfinite(t) && fabs(t - in->time) <= tol(in->time))) {
-        put(buf, size, "doStep from t = %s s, but this instance is at t = %s s (a co-simulation FMU cannot jump in "
-            "time)", num(t, a), num(in->time, b));
-        return buf;
-    }
-    if (in->has_stop && t + h > in->stop + tol(in->stop)) {
-        put(buf, size, "communication step %s s from t = %s s ends after the stop time %s s that fmi2SetupExperiment "
-            "gave", num(h, a), num(t, b), num(in->stop, a + 20));
-        return buf;
-    }
-    return NULL;
-}
-
 /* a parameter the step shows to be unusable: a fault (the step is discarded) */
 static int step_fault(Instance *in, double h) {
     char text[TEXT], a[40], b[40], t[40];
@@ -603,7 +472,7 @@ FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2B
     const char *why;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!in) return fmi2Error;
-    why = misuse(in, t, h, buf, sizeof buf);
+    why = step_misuse(in, t, h, buf, sizeof buf);
     if (why) {
         put(text, sizeof text, "%s: step refused", why);
         refuse_call(in, text);

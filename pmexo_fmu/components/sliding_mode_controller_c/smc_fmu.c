@@ -25,8 +25,6 @@
 #define SMC_MODEL_TABLES
 #include "smc_law.h"
 
-enum { M_INSTANTIATED, M_INITIALIZATION, M_STEPPING, M_TERMINATED };
-
 #define N_FAULTS 80
 #define FAULT_TEXT (SMC_MESSAGE + 256)
 
@@ -69,14 +67,11 @@ typedef struct {
 } Instance;
 
 #define PMEXO_MODEL_NAME SMC_MODEL_NAME
+#define PMEXO_GUID SMC_GUID
+#define PMEXO_REPR smc_repr
 #include "pmexo_fmi2_common.h" /* live(), put(), log_status() and the FMI functions both C FMUs share */
 
 /* -- text ------------------------------------------------------------------------------------ */
-
-static const char *fmt_time(double t, char *buf) { /* Python's f"{t:.6g}" */
-    sprintf(buf, "%.6g", t);
-    return buf;
-}
 
 static const char *repr_text(const char *s, char *buf, size_t size) { /* Python's repr of a str */
     size_t n = 0;
@@ -100,31 +95,7 @@ static const char *repr_text(const char *s, char *buf, size_t size) { /* Python'
     return buf;
 }
 
-static char *copy_text(const char *s) {
-    size_t n = strlen(s ? s : "") + 1;
-    char *c = (char *)malloc(n);
-    if (c) memcpy(c, s ? s : "", n);
-    return c;
-}
-
 /* -- logging and faults (PmexoSlave._log, _warn_once, _fault) ----------------------------------- */
-
-/* PmexoSlave._refuse_call: a misused call answers fmi2Error (logged, unless a fault said it) */
-static void refuse_call(Instance *in, const char *message) {
-    if (message) log_status(in, fmi2Error, message);
-    in->misused = 1;
-}
-
-static fmi2Status answer(Instance *in) {
-    int misused = in->misused;
-    in->misused = 0;
-    return misused ? fmi2Error : fmi2OK;
-}
-
-static const char *mode_name(int mode) {
-    static const char *const names[] = {"instantiated", "initialization", "stepping", "terminated"};
-    return names[mode];
-}
 
 static int fault_index(const Instance *in, const char *key) {
     int i;
@@ -254,48 +225,10 @@ static void refresh(Instance *in) {
 FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String guid,
                                           fmi2String resources, const fmi2CallbackFunctions *functions,
                                           fmi2Boolean visible, fmi2Boolean loggingOn) {
-    Instance *in;
-    fmi2CallbackLogger logger = functions ? functions->logger : NULL;
-    fmi2ComponentEnvironment env = functions ? functions->componentEnvironment : NULL;
-    const char *name = instanceName ? instanceName : "";
+    Instance *in = new_instance(instanceName, fmuType, guid, functions, loggingOn);
     (void)resources;
-    /* FMI 2.0: the callback functions and their logger are given, the instance name is not empty */
-    if (!logger) {
-        fprintf(stderr, "%s '%s': fmi2Instantiate without %s: this FMU reports every refusal through the host's "
-                "logger (instance not made)\n", SMC_MODEL_NAME, name, functions ? "a logger" : "callback functions");
-        return NULL;
-    }
-    if (!name[strspn(name, " \t\r\n")]) {
-        logger(env, name, fmi2Error, "logStatusError", "%s '': fmi2Instantiate with %s: FMI 2.0 asks for a non-empty "
-               "one, which names the instance in every message (instance not made)", SMC_MODEL_NAME,
-               instanceName ? "an empty instance name" : "no instance name (NULL)");
-        return NULL;
-    }
     (void)visible;
-    if (fmuType != fmi2CoSimulation) {
-        if (logger)
-            logger(env, name, fmi2Error, "logStatusError",
-                   "%s '%s': this FMU is for co-simulation only (fmi2Instantiate with another fmuType)",
-                   SMC_MODEL_NAME, name);
-        return NULL;
-    }
-    if (!guid || strcmp(guid, SMC_GUID) != 0) {
-        if (logger)
-            logger(env, name, fmi2Error, "logStatusError",
-                   "%s '%s': fmi2Instantiate with GUID %s, but this FMU's is %s (a model description of "
-                   "another build)", SMC_MODEL_NAME, name, guid ? guid : "(none)", SMC_GUID);
-        return NULL;
-    }
-    in = (Instance *)calloc(1, sizeof(Instance));
     if (!in) return NULL;
-    in->name = copy_text(name);
-    if (!in->name) {
-        free(in);
-        return NULL;
-    }
-    in->logger = logger;
-    in->env = env;
-    in->logging = loggingOn != 0;
     set_defaults(in);
     register_live(in);
     return in;
@@ -314,84 +247,18 @@ FMI2_EXPORT void fmi2FreeInstance(fmi2Component c) {
 FMI2_EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                            fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     Instance *in = live(c, "fmi2SetupExperiment");
-    char text[FAULT_TEXT], a[40], b[40];
     if (!in) return fmi2Error;
-    if (in->mode != M_INSTANTIATED) {
-        put(text, sizeof text, "fmi2SetupExperiment in %s mode: it comes before fmi2EnterInitializationMode "
-            "(call ignored)", mode_name(in->mode));
-        refuse_call(in, text);
-    }
-    else if (!isfinite(startTime)) {
-        put(text, sizeof text, "fmi2SetupExperiment: start time %s s is not finite (call ignored)", smc_repr(startTime, a));
-        refuse_call(in, text);
-    }
-    else if (stopTimeDefined && !(stopTime >= startTime && isfinite(stopTime))) {
-        put(text, sizeof text, "fmi2SetupExperiment: stop time %s s is not a finite time at or after the start time "
-            "%s s (call ignored)", smc_repr(stopTime, a), smc_repr(startTime, b));
-        refuse_call(in, text);
-    }
-    else if (toleranceDefined && !(tolerance >= 0.0 && isfinite(tolerance))) {
-        put(text, sizeof text, "fmi2SetupExperiment: tolerance %s is not a finite number >= 0 (call ignored)",
-            smc_repr(tolerance, a));
-        refuse_call(in, text);
-    }
-    else {
-        in->time = startTime;
-        in->start = in->next_sample = startTime;
-        in->has_stop = stopTimeDefined != 0;
-        in->stop = stopTime;
-    }
+    if (setup_experiment(in, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime))
+        in->next_sample = startTime;
     return answer(in);
-}
-
-FMI2_EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    Instance *in = live(c, "fmi2EnterInitializationMode");
-    char text[FAULT_TEXT], what[40];
-    if (!in) return fmi2Error;
-    if (in->mode != M_INSTANTIATED) {
-        if (in->mode == M_INITIALIZATION) put(what, sizeof what, "twice");
-        else put(what, sizeof what, "in %s mode", mode_name(in->mode));
-        put(text, sizeof text, "fmi2EnterInitializationMode called %s: it is allowed once, after fmi2Instantiate "
-            "(call ignored)", what);
-        refuse_call(in, text);
-        return answer(in);
-    }
-    in->mode = M_INITIALIZATION;
-    return fmi2OK;
 }
 
 FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Instance *in = live(c, "fmi2ExitInitializationMode");
-    char text[FAULT_TEXT], what[60];
     if (!in) return fmi2Error;
-    if (in->mode != M_INITIALIZATION) {
-        if (in->mode == M_INSTANTIATED) put(what, sizeof what, "without fmi2EnterInitializationMode");
-        else put(what, sizeof what, "in %s mode", mode_name(in->mode));
-        put(text, sizeof text, "fmi2ExitInitializationMode called %s (call ignored)", what);
-        refuse_call(in, text);
-        return answer(in);
-    }
-    in->mode = M_STEPPING;
+    if (!exit_initialization(in)) return answer(in);
     configure(in);
     in->dirty = 1;
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
-    Instance *in = live(c, "fmi2Terminate");
-    char text[FAULT_TEXT];
-    if (!in) return fmi2Error;
-    if (in->mode == M_TERMINATED) {
-        refuse_call(in, "fmi2Terminate called twice (call ignored)");
-        return answer(in);
-    }
-    if (in->mode != M_STEPPING) {
-        put(text, sizeof text, "fmi2Terminate in %s mode: it ends a simulation that fmi2ExitInitializationMode "
-            "started (call ignored)", mode_name(in->mode));
-        refuse_call(in, text);
-        return answer(in);
-    }
-    in->mode = M_TERMINATED;
     return fmi2OK;
 }
 
@@ -638,31 +505,6 @@ static void check_rate(Instance *in, double h) {
     }
 }
 
-/* PmexoSlave._misuse: why a step cannot be taken, or NULL */
-static const char *misuse(const Instance *in, double t, double h, char *buf, size_t size) {
-    char a[40], b[40], ts[32];
-    if (in->mode != M_STEPPING)
-        return in->mode == M_TERMINATED ? "fmi2DoStep called after fmi2Terminate"
-                                        : "fmi2DoStep called before fmi2ExitInitializationMode";
-    if (!(isfinite(h) && h > 0.0)) {
-        put(buf, size, "communication step %s s at t = %s s must be a finite number > 0", smc_repr(h, a),
-                 fmt_time(t, ts));
-        return buf;
-    }
-    if (!(isfinite(t) && fabs(t - in->time) <= 1e-9 * (fabs(in->time) > 1.0 ? fabs(in->time) : 1.0))) {
-        put(buf, size, "doStep from t = %s s, but this instance is at t = %s s (a co-simulation FMU cannot "
-                 "jump in time)", smc_repr(t, a), smc_repr(in->time, b));
-        return buf;
-    }
-    if (in->has_stop && t + h > in->stop + 1e-9 * (fabs(in->stop) > 1.0 ? fabs(in->stop) : 1.0)) {
-        char te[32];
-        put(buf, size, "communication step %s s from t = %s s ends at %s s, after the stop time %s s that "
-            "fmi2SetupExperiment gave", smc_repr(h, a), fmt_time(t, ts), fmt_time(t + h, te), smc_repr(in->stop, b));
-        return buf;
-    }
-    return NULL;
-}
-
 /* PmexoSlave.do_step with SampledSlave's: 1 if the step was taken */
 static int do_step(Instance *in, double t, double h) {
     char buf[FAULT_TEXT], text[4 * FAULT_TEXT], message[SMC_MESSAGE], ts[32];
@@ -670,7 +512,7 @@ static int do_step(Instance *in, double t, double h) {
     int i;
     size_t len;
     if (!in->rate_checked && in->configured && in->mode == M_STEPPING) check_rate(in, h);
-    why = misuse(in, t, h, buf, sizeof buf);
+    why = step_misuse(in, t, h, buf, sizeof buf);
     if (why) {
         put(text, sizeof text, "%s: step refused", why);
         refuse_call(in, text);
