@@ -17,6 +17,8 @@ from dataclasses import dataclass
 from pmexo_fmu.errors import ScenarioError
 
 MASK = (1 << 64) - 1
+PARAMETERS = ("sensing_delay_ms", "actuation_delay_ms", "jitter_ms")
+"""The scenario parameters of the buses that are times (``bus_seed`` besides)."""
 
 
 @dataclass(frozen=True)
@@ -34,17 +36,16 @@ class BusParams:
     def active(self) -> bool:
         return self.sensing_delay > 0.0 or self.actuation_delay > 0.0
 
-    def line(self, which: str) -> "DelayLine | None":
-        """A fresh line for the ``sensing`` or ``actuation`` bus, or None where it has no delay."""
-        delay = self.sensing_delay if which == "sensing" else self.actuation_delay
-        if delay <= 0.0:
-            return None
-        return DelayLine(delay, self.jitter, self.seed if which == "sensing" else self.seed + 1)
-
     def fmu_parameters(self, which: str) -> dict:
-        """The Delay FMU's parameter values for one bus (as :meth:`line`)."""
+        """The Delay FMU's parameter values for the ``sensing`` or ``actuation`` bus."""
         delay = self.sensing_delay if which == "sensing" else self.actuation_delay
         return {"delay": delay, "jitter": self.jitter, "seed": self.seed if which == "sensing" else self.seed + 1}
+
+    def line(self, which: str) -> "DelayLine | None":
+        """A fresh line with the same parameters for one bus (the monolithic engine's), or None where it
+        has no delay."""
+        p = self.fmu_parameters(which)
+        return DelayLine(**p) if p["delay"] > 0.0 else None
 
 
 def delay_connections(system, targets, delay: float, jitter: float = 0.0, seed: int = 1, fmu_dir: str = "fmus",
@@ -100,25 +101,19 @@ def _unit(system, target: str) -> str | None:
     return unit if unit in UNITS else None
 
 
-def _at_least_zero(name: str, v: dict, key: str) -> float:
-    if not v[key] >= 0:
-        raise ScenarioError(f"scenario {name!r}: parameter {key!r} = {v[key]!r} must be >= 0")
-    return v[key]
-
-
 def bus_params(name: str, v: dict, period: float) -> BusParams:
-    """Scenario ``name``'s buses from its parameter values ``v`` (checked, D28): each delay a whole
-    number of sensing periods (``period``: the rate both engines carry a bus at), the jitter at most
-    every delay it applies to, and none without a delay."""
+    """Scenario ``name``'s buses from its parameter values ``v`` (each of :data:`PARAMETERS` checked
+    >= 0 by the scenario, D28): each delay a whole number of sensing periods (``period``: the rate both
+    engines carry a bus at), the jitter at most every delay it applies to, and none without a delay."""
     delays = {}
     for key in ("sensing_delay_ms", "actuation_delay_ms"):
-        d = _at_least_zero(name, v, key) / 1e3
+        d = v[key] / 1e3
         n = round(d / period)
         if abs(n * period - d) > 1e-9 * max(1.0, d):
             raise ScenarioError(f"scenario {name!r}: parameter {key!r} = {v[key]!r} ms is not a whole number of "
                                 f"sensing periods ({period * 1e3:g} ms): a sample could not arrive on one")
         delays[key] = n * period
-    jitter = _at_least_zero(name, v, "jitter_ms") / 1e3
+    jitter = v["jitter_ms"] / 1e3
     on = [k for k, d in delays.items() if d > 0.0]
     if jitter > 0.0 and not on:
         raise ScenarioError(f"scenario {name!r}: parameter 'jitter_ms' = {v['jitter_ms']!r} applies to a delayed "
@@ -128,7 +123,6 @@ def bus_params(name: str, v: dict, period: float) -> BusParams:
             raise ScenarioError(f"scenario {name!r}: parameter 'jitter_ms' = {v['jitter_ms']!r} is larger than "
                                 f"{key} = {v[key]!r}: a sample would arrive before it was sent (jitter <= delay)")
     return BusParams(delays["sensing_delay_ms"], delays["actuation_delay_ms"], jitter, v["bus_seed"])
-
 
 
 def _uniform(state: int) -> tuple[float, int]:

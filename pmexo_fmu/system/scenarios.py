@@ -21,7 +21,7 @@ import numbers
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
-from pmexo_fmu.system.bus import BusParams, bus_params
+from pmexo_fmu.system.bus import PARAMETERS as BUS_PARAMETERS, BusParams, bus_params
 from pmexo_fmu.system.controller_fmus import CONTROLLER_FMUS
 from pmexo_fmu.system.controller_fmus import DEFAULT as CONTROLLER_DEFAULT
 from pmexo_fmu.errors import ParameterError, ScenarioError
@@ -342,6 +342,8 @@ def build(name: str, overrides: dict[str, Any] | None = None, stop_time: float |
             robust_gain=v["robust_gain"], J_plant_min=j_range[0], J_plant_max=j_range[1],
         )
         sensors = _sensors(name, v)
+        for key in BUS_PARAMETERS:
+            _positive(name, v, key, strict=False)
         bus = bus_params(name, v, sensors.period)
         reference = GaitReference.fit(f, v["harmonics"])
         active = _active(v, f, plant)
