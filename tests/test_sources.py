@@ -6,7 +6,7 @@ import pytest
 
 from pmexo_fmu.errors import ParameterError
 from pmexo_fmu.components.human_torque.model import SUBJECTS, HumanTorque, leg_segment
-from pmexo_fmu.components.gait_reference.model import GaitReference, PressureSchedule, read_normative_curve
+from pmexo_fmu.components.gait_reference.model import GaitReference, PressureSchedule, fit_rms_deg, read_normative_curve
 
 
 def test_fourier_fit_of_the_normative_curve():
@@ -14,6 +14,7 @@ def test_fourier_fit_of_the_normative_curve():
     pct, deg = read_normative_curve()
     err = [math.degrees(ref.at_phase(p / 100)) - d for p, d in zip(pct[:-1], deg[:-1])]
     rms = math.sqrt(sum(e * e for e in err) / len(err))
+    assert fit_rms_deg(ref) == rms  # what docs/figures.json states is this fit's error
     assert rms < 0.15  # D15: ~0.1 deg with 6 harmonics
     assert max(math.degrees(ref.at_phase(p / 200)) for p in range(200)) == pytest.approx(60.5, abs=0.5)
     assert min(math.degrees(ref.at_phase(p / 200)) for p in range(200)) == pytest.approx(4.0, abs=0.6)

@@ -42,7 +42,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import math
 import os
 import re
 import sys
@@ -197,12 +196,9 @@ def mechanism_figures(results: str) -> dict[str, float]:
 
 def reference_fit_figures() -> dict[str, float]:
     """The gait reference's fit to its normative curve (D15), computed, not run."""
-    from pmexo_fmu.components.gait_reference.model import NORMATIVE_CSV, GaitReference, read_normative_curve
+    from pmexo_fmu.components.gait_reference.model import GaitReference, fit_rms_deg
 
-    pct, deg = read_normative_curve(NORMATIVE_CSV)
-    ref = GaitReference.fit()
-    err = [math.degrees(ref.at_phase(x / 100.0)) - d for x, d in zip(pct, deg)]
-    return {"reference_fit_rms_deg": math.sqrt(sum(e * e for e in err) / len(err))}
+    return {"reference_fit_rms_deg": fit_rms_deg(GaitReference.fit())}
 
 
 def bench_figures(folder: str) -> dict[str, float]:

@@ -74,9 +74,7 @@ class GaitReference:
         The last row is dropped when it lies at 100 % (it repeats 0 %). On evenly
         spaced samples the discrete Fourier coefficients are the least-squares fit.
         """
-        pct, deg = read_normative_curve(path)
-        if pct and pct[-1] >= 100.0:
-            pct, deg = pct[:-1], deg[:-1]
+        pct, deg = fit_samples(path)
         n = len(deg)
         require("GaitReference", "harmonics", harmonics,
                 isinstance(harmonics, int) and 1 <= harmonics < n / 2,
@@ -188,3 +186,19 @@ class PressureSchedule:
                 return p_prev + (p_i - p_prev) * s, (p_i - p_prev) * ds / self.ramp
             value = p_i
         return value, rate
+def fit_samples(path: str = NORMATIVE_CSV) -> tuple[list[float], list[float]]:
+    """The normative curve's samples the Fourier fit is made on (percent of the cycle, deg): the
+    last row dropped when it lies at 100 % (it repeats 0 %)."""
+    pct, deg = read_normative_curve(path)
+    if pct and pct[-1] >= 100.0:
+        pct, deg = pct[:-1], deg[:-1]
+    return pct, deg
+
+
+def fit_rms_deg(reference: "GaitReference", path: str = NORMATIVE_CSV) -> float:
+    """The RMS distance of ``reference`` from the samples it was fitted to, deg (D15)."""
+    pct, deg = fit_samples(path)
+    err = [math.degrees(reference.at_phase(x / 100.0)) - d for x, d in zip(pct, deg)]
+    return math.sqrt(sum(e * e for e in err) / len(err))
+
+
