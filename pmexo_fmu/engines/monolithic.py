@@ -233,7 +233,7 @@ class _Engine:
         m, self.sensor_state = _guard(self._sense, t, t, self.sensor_state)
         point = Sample(t, r, P0, dP0, tau_h, m, {"time": t})
         if self.sensing_bus is not None:  # the controller reads what the bus delivers now
-            m = m._replace(**dict(zip(SENSED, self.sensing_bus.at(t, (getattr(m, v) for v in SENSED)))))
+            m = type(m)(*self.sensing_bus.at(t, m))  # a SensorReading: what the controller receives
         self.loop.record(point, "sense")
         self.loop.supervise(point, _guard)
         p0_src, dp0_src = self.loop.set_point
@@ -282,7 +282,7 @@ class _Engine:
             if j < self.n_sense - 1:
                 m, self.sensor_state = _guard(self._sense, tj + self.interval, tj + self.interval, self.sensor_state)
                 if self.sensing_bus is not None:  # every sensing period sends a sample
-                    self.sensing_bus.at(tj + self.interval, (getattr(m, v) for v in SENSED))
+                    self.sensing_bus.at(tj + self.interval, m)
 
 
 def _ivp_interval(f, t0, t1, x, rtol, atol):

@@ -22,7 +22,8 @@ from typing import Sequence
 
 from matplotlib.figure import Figure
 
-from pmexo_fmu.build.c_delay import ensure_delay_fmu
+from pmexo_fmu.build.fmu_set import ensure_fmus
+from pmexo_fmu.engines.cosim import scenario_system
 from pmexo_fmu.errors import PmexoError
 from pmexo_fmu.runs.folders import StudyFolder
 from pmexo_fmu.runs.results import save_figure
@@ -40,10 +41,10 @@ BARS = {"rms_error_deg": 2.0, "release_overshoot_deg": 5.0, "valve_reversals_per
 
 
 def _points(delays: Sequence[float], jitters: Sequence[float], jitter_delay: float,
-            reading: str = "default") -> list[tuple[str, dict]]:
-    """(label, scenario parameters) of every point under one model reading (docs/reproduce.md)."""
+            reading: str = "default") -> list[tuple[str, str, dict]]:
+    """(reading, label, scenario parameters) of every point under one model reading (docs/reproduce.md)."""
     pre, over = ("" if reading == "default" else f"{reading}: "), READINGS[reading][0]
-    return [(pre + label, {**over, **o}) for label, o in _bus_points(delays, jitters, jitter_delay)]
+    return [(reading, pre + label, {**over, **o}) for label, o in _bus_points(delays, jitters, jitter_delay)]
 
 
 def _bus_points(delays, jitters, jitter_delay) -> list[tuple[str, dict]]:
@@ -79,23 +80,24 @@ def latency_study(out_dir: str, engine: str = "cosim", fmu_dir: str = "fmus", jo
         raise PmexoError(f"unknown engine {engine!r}; choose one of {ENGINES}")
     unknown = [r for r in readings if r not in READINGS]
     if unknown or not readings:
-        hint = f" ({closest(unknown[0], READINGS)})" if unknown and closest(unknown[0], READINGS).startswith("did") else ""
+        near = closest(unknown[0], READINGS) if unknown else ""
+        hint = f" ({near})" if near.startswith("did you mean") else ""
         raise PmexoError(f"unknown reading(s) {unknown or readings!r}{hint}; choose from {list(READINGS)}")
     points = [p for r in readings for p in _points(delays, jitters, jitter_delay, r)]
-    for _, o in points:
+    for _, _, o in points:
         build("gait", o, 1.0)  # a bad delay is refused before anything runs
     configuration = {"engine": engine, "delays_ms": list(delays), "jitters_ms": list(jitters),
                      "jitter_delay_ms": jitter_delay, "push_nm": PUSH_NM, "readings": list(readings)}
     with StudyFolder(out_dir, "pmexo study latency", configuration, overwrite):
-        if engine == "cosim":  # built once, before the workers need them
-            ensure_delay_fmu(5, fmu_dir)
-            ensure_delay_fmu(2, fmu_dir)
+        if engine == "cosim":  # the buses' Delay FMUs built once, before the workers need them
+            ensure_fmus(fmu_dir)
+            scenario_system(build("gait", {"sensing_delay_ms": 1, "actuation_delay_ms": 1}, 1.0), fmu_dir)
         return _latency_into(out_dir, engine, fmu_dir, jobs, points, list(readings), figure, progress)
 
 
 def _runs(points):
     runs = []
-    for label, o in points:
+    for _, label, o in points:
         runs.append((label, "gait", {"subject": "fig3", **o}))
         runs += [(label, "compliance", {"subject": "S1", "human": "obstruct", "obstruct_torque_nm": PUSH_NM,
                                         "p0_kpa": p, **o}) for p in PRESSURES_KPA]
@@ -107,11 +109,10 @@ def _latency_into(out_dir, engine, fmu_dir, jobs, points, readings, figure, prog
     tasks = [Task(f"{i}:{label}:{s}", s, o, None, engine) for i, (label, s, o) in enumerate(runs)]
     outcomes = run_batch(tasks, jobs, None, fmu_dir, progress)
     rows = []
-    for k, (label, o) in enumerate(points):
+    for k, (reading, label, o) in enumerate(points):
         gait, *pushed = outcomes[4 * k: 4 * k + 4]
-        reading = label.split(": ")[0] if ": " in label else "default"
-        row = {"point": label, "reading": reading, "sensing_delay_ms": o.get("sensing_delay_ms", 0), "actuation_delay_ms":
-               o.get("actuation_delay_ms", 0), "jitter_ms": o.get("jitter_ms", 0), "failed": []}
+        row = {"point": label, "reading": reading, "failed": [],
+               **{k: o.get(k, 0) for k in ("sensing_delay_ms", "actuation_delay_ms", "jitter_ms")}}
         for x in (gait, *pushed):
             if x.status != "ok":
                 row["failed"].append(f"{x.scenario} {x.overrides.get('p0_kpa', '')}: {x.error}".replace("  ", " "))
@@ -125,10 +126,11 @@ def _latency_into(out_dir, engine, fmu_dir, jobs, points, readings, figure, prog
             if ok else None
         rows.append(row)
     setup = build("gait", {"subject": "fig3"})
-    w = sigma1_slope(setup)
+    estimate = estimates(["default", *readings])
     report = {"engine": engine, "push_nm": PUSH_NM, "bars": BARS, "readings": readings, "points": rows,
-              "margins_ms": {r: margins(rows, r) for r in readings}, "sigma1_slope_s": w,
-              "delay_estimate_ms": 1e3 * math.pi / (2.0 * w), "delay_estimate_by_reading_ms": estimates(readings),
+              "margins_ms": {r: margins(rows, r) for r in readings}, "sigma1_slope_s": sigma1_slope(setup),
+              "delay_estimate_ms": estimate["default"],
+              "delay_estimate_by_reading_ms": {r: estimate[r] for r in readings},
               "controller_period_ms": 1e3 * setup.controller.period}
     report["figures"] = latency_figure(rows, out_dir, report["delay_estimate_ms"]) if figure else []
     return _written(report, out_dir, "latency", latency_markdown)

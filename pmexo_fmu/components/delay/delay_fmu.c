@@ -31,7 +31,6 @@
 enum { T_REAL, T_INTEGER, T_BOOLEAN };
 enum { C_INPUT, C_OUTPUT, C_PARAMETER };
 /* value references: u1..uN, y1..yN, then the parameters and the counters */
-#define VR_Y0 N
 #define VR_DELAY (2 * N)
 #define VR_JITTER (2 * N + 1)
 #define VR_HOLD (2 * N + 2)
