@@ -70,6 +70,10 @@ def main() -> None:
                                    "cites it through python -m pmexo_fmu.docgen.figures)")
     args = ap.parse_args()
     sig = getattr(signal, args.signal)
+    # a signal this benchmark was started with ignored (a job started with & in a shell without job
+    # control ignores SIGINT) would be ignored by every command it starts: deliver it to them
+    if signal.getsignal(sig) is signal.SIG_IGN:
+        signal.signal(sig, signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL)
     with tempfile.TemporaryDirectory(prefix="bench_stop_") as ws:
         subprocess.run(PMEXO + ["build", "--out", "fmus", "-q"], cwd=ws, check=True)
         subprocess.run(PMEXO + ["export-ssp", "gait", "--out", "gait.ssp", "--fmu-dir", "fmus", "-q"], cwd=ws,
@@ -98,11 +102,15 @@ def main() -> None:
                 continue
             said_text = f"{said:8.3f}" if said is not None else "    none"
             print(f"  {label:36s} {said_text} {ended:7.3f}  {code}")
+            if code == 0:  # it ran on to its end: the signal never reached it
+                print(f"  {label:36s} ended normally after the signal: it did not hear it; not measured")
+                early.append(label)
+                continue
             measured[label] = {"message_s": said, "end_s": ended, "exit": code}
     if early:
         print(f"not measured: {', '.join(early)}", file=sys.stderr)
     if args.json and early:
-        sys.exit(f"{args.json} not written: {len(early)} command(s) ended before the signal")
+        sys.exit(f"{args.json} not written: {len(early)} command(s) ended before the signal or did not hear it")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"signal": args.signal, "delay_s": args.delay, "commands": measured}, fh, indent=1)

@@ -204,18 +204,20 @@ def reference_fit_figures() -> dict[str, float]:
 def bench_figures(folder: str) -> dict[str, float]:
     """The start-up and stop times docs/cli.md states, from :data:`BENCHMARKS` in ``folder``: the
     range of ``--version`` and the ``--help`` of every command, the slowest refusal, ``import
-    fmpy`` for scale; the range from a stop signal to each command's message and to its end."""
+    fmpy`` for scale; the longest from a stop signal to a command's message and to its end."""
     best = _load(folder, BENCHMARKS[0])["best_s"]
     helps = [v for k, v in best.items() if k.startswith("pmexo") and not k.endswith("(refused)")]
     refusals = [v for k, v in best.items() if k.endswith("(refused)")]
     stops = _load(folder, BENCHMARKS[1])["commands"].values()
     said = [c["message_s"] for c in stops if c["message_s"] is not None]
     ended = [c["end_s"] for c in stops]
+    if not said:
+        raise PmexoError(f"{os.path.join(folder, BENCHMARKS[1])}: no command said it was interrupted (none heard "
+                         "the signal): run python benchmarks/bench_stop.py again")
     return {"startup_help_min_s": min(helps), "startup_help_max_s": max(helps),
             "startup_refusal_max_s": max(refusals),
             "startup_import_fmpy_s": next(v for k, v in best.items() if "import fmpy" in k),
-            "stop_message_min_s": min(said), "stop_message_max_s": max(said),
-            "stop_end_min_s": min(ended), "stop_end_max_s": max(ended), **speed_figures(folder)}
+            "stop_message_max_s": max(said), "stop_end_max_s": max(ended), **speed_figures(folder)}
 
 
 def speed_figures(folder: str) -> dict[str, float]:
